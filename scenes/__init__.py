@@ -1,0 +1,1 @@
+"""The physics kitchen: vocabulary, State, symbolic domain, tasks, MuJoCo scenes and rendering."""

@@ -1,0 +1,80 @@
+"""The `uamcts` command line.
+
+Each sub-command lives in its own module under ``uamcts.commands`` and exposes two functions:
+``add_arguments(parser)`` and ``run(args) -> int``. Deliberate errors (:class:`UamctsError`) become
+one line on stderr and exit code 2; nothing else is caught.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import os
+import sys
+
+from uamcts.errors import UamctsError
+
+# name -> (module, one-line help). Order is the order of `uamcts --help`.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("uamcts.commands.demo", "run T1 with the full method and write runs/demo/"),
+    "tasks": ("uamcts.commands.tasks", "list the tasks with their optimal plan lengths"),
+    "render": ("uamcts.commands.render", "render the initial scene of a task to a PNG"),
+    "expert": ("uamcts.commands.expert", "execute the optimal symbolic plan in physics"),
+    "plan": ("uamcts.commands.plan", "run one planning episode"),
+    "eval": ("uamcts.commands.evaluate", "reproduce Table I over tasks, methods and seeds"),
+    "collect": ("uamcts.commands.collect", "collect world-model transitions in physics"),
+    "train-wm": ("uamcts.commands.train_wm", "train the ensemble world model"),
+    "eval-wm": ("uamcts.commands.eval_wm", "evaluate a world-model checkpoint"),
+    "eval-models": ("uamcts.commands.eval_models", "quality report of scorers and priors"),
+    "bench": ("uamcts.commands.bench", "measure speed (--json)"),
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse exits with 2 on bad usage already; keep its one-line message."""
+
+
+def _available() -> dict[str, tuple[str, str]]:
+    # A command whose module is not written yet is simply not offered (the project grows command
+    # by command); an import error inside an existing module is a real bug and propagates.
+    out = {}
+    for name, (module, help_text) in COMMANDS.items():
+        if importlib.util.find_spec(module) is not None:
+            out[name] = (module, help_text)
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="uamcts", description=__doc__.splitlines()[0])
+    from uamcts import __version__
+
+    parser.add_argument("--version", action="version", version=f"uamcts {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module, help_text) in _available().items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        mod = importlib.import_module(module)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose otherwise
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except UamctsError as err:
+        print(f"uamcts {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"uamcts {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
