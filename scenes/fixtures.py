@@ -1,0 +1,388 @@
+"""Kitchen fixtures as modules: each one a few :class:`Part` s in a module frame.
+
+Module frame: origin at the centre of the module's front edge on the floor; +x to the right when
+facing it, +y into the module (towards the wall), +z up. Every fixture names its station pose in
+that frame (where the robot base stands to work with it), its regions (receptacles), its
+articulated joints and its interaction sites (handle, button, knob, lever tip).
+
+Dimensions are chosen for a Panda on robosuite's Omron mobile base (arm base 0.9 m above the
+floor, wheeled base reaching 0.15 m ahead of the arm and 0.55 m behind it): counter tops at
+0.9 m, interiors no deeper than 0.55 m from the front, doors narrow enough to swing past the base.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uamcts.scenes.parts import JointSpec, Part
+
+COUNTER_HEIGHT = 0.9
+COUNTER_DEPTH = 0.6
+TOP_THICKNESS = 0.04
+# "on" regions start at the support plane and reach this high: tall enough for a mug or a pan.
+SURFACE_REGION_HALF_HEIGHT = 0.12
+# The robot's arm base stands this far in front of a module (wheeled base front 0.15 m ahead).
+STATION_STANDOFF = 0.32
+
+
+@dataclass(frozen=True)
+class Style:
+    """Colours of one kitchen; sampled per episode from the seed."""
+
+    carcass: tuple = (0.82, 0.80, 0.76, 1.0)
+    top: tuple = (0.35, 0.33, 0.32, 1.0)
+    metal: tuple = (0.70, 0.72, 0.75, 1.0)
+    handle: tuple = (0.15, 0.15, 0.16, 1.0)
+    wood: tuple = (0.55, 0.38, 0.22, 1.0)
+    appliance: tuple = (0.93, 0.93, 0.95, 1.0)
+
+
+@dataclass
+class ArticulationSpec:
+    """An articulated joint of a fixture and what it means in the vocabulary."""
+
+    part: str  # part name; the joint is "<part>_<role>"
+    joint: JointSpec
+    feature: str  # State feature it feeds, e.g. "fridge.joint" or "faucet.control"
+    handle_site: str  # site the skill grasps or pushes: "<part>_<site>"
+
+    @property
+    def joint_name(self) -> str:
+        return f"{self.part}_{self.joint.role}"
+
+
+@dataclass
+class Fixture:
+    name: str  # == its station name
+    width: float
+    depth: float
+    parts: list[tuple[Part, tuple, float]] = field(default_factory=list)  # part, local pos, yaw
+    articulations: list[ArticulationSpec] = field(default_factory=list)
+    station: tuple[float, float, float] = (0.0, -STATION_STANDOFF, math.pi / 2)
+    # visual geoms whose alpha shows an appliance state: appliance -> geom name
+    indicators: dict[str, str] = field(default_factory=dict)
+
+    def add(self, part: Part, pos=(0.0, 0.0, 0.0), yaw: float = 0.0) -> Part:
+        self.parts.append((part, tuple(pos), yaw))
+        return part
+
+
+# --------------------------------------------------------------------------------------------
+# Shared pieces
+# --------------------------------------------------------------------------------------------
+
+
+def _base_cabinet(fx: Fixture, style: Style, solid_to: float, top: bool = True) -> Part:
+    """A base cabinet block from the floor to ``solid_to`` and (optionally) a full counter top."""
+    w, d = fx.width, COUNTER_DEPTH
+    p = Part(f"{fx.name}_carcass")
+    p.box("block", (0, d / 2, solid_to / 2), (w / 2, d / 2, solid_to / 2), style.carcass)
+    if top:
+        z = COUNTER_HEIGHT - TOP_THICKNESS / 2
+        p.box("top", (0, d / 2, z), (w / 2, d / 2, TOP_THICKNESS / 2), style.top)
+    return fx.add(p)
+
+
+def _surface_region(part: Part, receptacle: str, cx: float, cy: float, hx: float, hy: float, z0):
+    h = SURFACE_REGION_HALF_HEIGHT
+    part.region(receptacle, (cx, cy, z0 + h), (hx, hy, h))
+
+
+def _handle_bar(part: Part, x: float, y: float, z: float, vertical: bool, style: Style, name="handle"):
+    """A bar handle standing 4 cm proud of a face at y; the site marks its grasp point."""
+    half = (0.008, 0.008, 0.06) if vertical else (0.06, 0.008, 0.008)
+    part.box(name, (x, y - 0.04, z), half, style.handle)
+    off = 0.045
+    for i, s in enumerate((-1, 1)):
+        pos = (x, y - 0.02, z + s * off) if vertical else (x + s * off, y - 0.02, z)
+        part.box(f"{name}_post{i}", pos, (0.006, 0.02, 0.006), style.handle)
+    part.site(name, (x, y - 0.04, z))
+
+
+def _hinged_box(
+    fx: Fixture,
+    style: Style,
+    receptacle: str,
+    x0: float,
+    x1: float,
+    y0: float,
+    y1: float,
+    z0: float,
+    z1: float,
+    wall: float,
+    colour,
+    door_colour,
+    max_angle: float,
+) -> tuple[Part, Part]:
+    """An open-fronted box with a door hinged on its left front edge (opens towards the robot)."""
+    shell = Part(f"{receptacle}_shell")
+    cx, w2 = (x0 + x1) / 2, (x1 - x0) / 2
+    d2 = (y1 - y0) / 2
+    cy = (y0 + y1) / 2
+    shell.box("bottom", (cx, cy, z0 + wall / 2), (w2, d2, wall / 2), colour)
+    shell.box("roof", (cx, cy, z1 - wall / 2), (w2, d2, wall / 2), colour)
+    shell.box("left", (x0 + wall / 2, cy, (z0 + z1) / 2), (wall / 2, d2, (z1 - z0) / 2), colour)
+    shell.box("right", (x1 - wall / 2, cy, (z0 + z1) / 2), (wall / 2, d2, (z1 - z0) / 2), colour)
+    shell.box("back", (cx, y1 - wall / 2, (z0 + z1) / 2), (w2, wall / 2, (z1 - z0) / 2), colour)
+    inner_h = (z1 - z0) / 2 - wall
+    shell.region(
+        receptacle,
+        (cx, cy + wall / 2, (z0 + z1) / 2),
+        (w2 - wall - 0.005, d2 - wall / 2 - 0.01, inner_h),
+    )
+    fx.add(shell)
+
+    # The door body sits at the hinge; its geoms extend along +x. Positive angle opens (the
+    # free edge swings towards -y, the aisle).
+    door_w = x1 - x0
+    t = 0.02
+    door = Part(f"{receptacle}_door", density=300)
+    door.joint = JointSpec(
+        role="hinge",
+        kind="hinge",
+        axis=(0, 0, -1),
+        pos=(0, 0, 0),
+        range=(0.0, max_angle),
+        open_value=max_angle,
+        damping=2.0,
+        frictionloss=0.3,
+    )
+    door.box("panel", (door_w / 2, -t / 2, 0), (door_w / 2, t / 2, (z1 - z0) / 2), door_colour)
+    _handle_bar(door, door_w - 0.05, -t, 0.0, vertical=True, style=style)
+    fx.add(door, (x0, y0, (z0 + z1) / 2))
+    fx.articulations.append(
+        ArticulationSpec(door.name, door.joint, f"{receptacle}.joint", f"{door.name}_handle")
+    )
+    return shell, door
+
+
+# --------------------------------------------------------------------------------------------
+# The fixtures
+# --------------------------------------------------------------------------------------------
+
+
+def fridge(style: Style) -> Fixture:
+    fx = Fixture("fridge", width=1.0, depth=0.65)
+    body = Part("fridge_body")
+    # freezer block below the fresh-food compartment; the compartment floor is the shelf
+    body.box("freezer", (-0.2, 0.325, 0.44), (0.3, 0.325, 0.44), style.appliance)
+    fx.add(body)
+    _hinged_box(
+        fx, style, "fridge", -0.5, 0.1, 0.0, 0.65, 0.88, 1.45, 0.03,
+        style.appliance, style.appliance, max_angle=1.75,
+    )
+    side = Part("fridge_side_counter")
+    side.box("block", (0.3, 0.3, 0.43), (0.2, 0.3, 0.43), style.carcass)
+    side.box("top", (0.3, 0.3, COUNTER_HEIGHT - 0.02), (0.2, 0.3, 0.02), style.top)
+    _surface_region(side, "counter_fridge", 0.3, 0.28, 0.16, 0.22, COUNTER_HEIGHT)
+    fx.add(side)
+    fx.station = (0.1, -STATION_STANDOFF - 0.05, math.pi / 2)
+    return fx
+
+
+def drawer_unit(style: Style) -> Fixture:
+    fx = Fixture("drawer", width=0.8, depth=COUNTER_DEPTH)
+    w, d = fx.width, COUNTER_DEPTH
+    carcass = Part("drawer_carcass")
+    carcass.box("block", (0, d / 2, 0.34), (w / 2, d / 2, 0.34), style.carcass)
+    for i, x in enumerate((-w / 2 + 0.015, w / 2 - 0.015)):
+        carcass.box(f"side{i}", (x, d / 2, 0.77), (0.015, d / 2, 0.09), style.carcass)
+    carcass.box("back", (0, d - 0.015, 0.77), (w / 2, 0.015, 0.09), style.carcass)
+    carcass.box("top", (0, d / 2, COUNTER_HEIGHT - 0.02), (w / 2, d / 2, 0.02), style.top)
+    _surface_region(carcass, "counter_drawer", 0, 0.28, 0.34, 0.22, COUNTER_HEIGHT)
+    fx.add(carcass)
+
+    tray = Part("drawer_tray", density=300)
+    travel = 0.34
+    tray.joint = JointSpec(
+        role="slide", kind="slide", axis=(0, -1, 0), pos=(0, 0, 0), range=(0.0, travel),
+        open_value=travel, damping=5.0, frictionloss=1.0,
+    )
+    tw, td = w / 2 - 0.035, 0.27
+    tray.box("floor", (0, td, 0.695), (tw, td - 0.01, 0.008), style.wood)
+    tray.box("front", (0, 0.01, 0.77), (w / 2 - 0.02, 0.01, 0.085), style.carcass)
+    tray.box("left", (-tw, td, 0.75), (0.008, td - 0.01, 0.05), style.wood)
+    tray.box("right", (tw, td, 0.75), (0.008, td - 0.01, 0.05), style.wood)
+    tray.box("rear", (0, 2 * td - 0.01, 0.75), (tw, 0.008, 0.05), style.wood)
+    _handle_bar(tray, 0.0, 0.0, 0.79, vertical=False, style=style)
+    tray.region("drawer", (0, td, 0.76), (tw - 0.02, td - 0.03, 0.06))
+    fx.add(tray)
+    fx.articulations.append(
+        ArticulationSpec(tray.name, tray.joint, "drawer.joint", f"{tray.name}_handle")
+    )
+    fx.station = (0.0, -STATION_STANDOFF - 0.12, math.pi / 2)
+    return fx
+
+
+def sink(style: Style) -> Fixture:
+    fx = Fixture("sink", width=0.8, depth=COUNTER_DEPTH)
+    w, d = fx.width, COUNTER_DEPTH
+    bx0, bx1, by0, by1, bz = -0.35, 0.05, 0.08, 0.48, 0.72
+    p = Part("sink_carcass")
+    p.box("block", (0, d / 2, 0.35), (w / 2, d / 2, 0.35), style.carcass)
+    zt = COUNTER_HEIGHT - 0.02
+    p.box("top_front", (0, by0 / 2, zt), (w / 2, by0 / 2, 0.02), style.top)
+    p.box("top_back", (0, (by1 + d) / 2, zt), (w / 2, (d - by1) / 2, 0.02), style.top)
+    p.box("top_left", ((-w / 2 + bx0) / 2, (by0 + by1) / 2, zt), ((bx0 + w / 2) / 2, (by1 - by0) / 2, 0.02), style.top)
+    p.box("top_right", ((bx1 + w / 2) / 2, (by0 + by1) / 2, zt), ((w / 2 - bx1) / 2, (by1 - by0) / 2, 0.02), style.top)
+    cx, cy = (bx0 + bx1) / 2, (by0 + by1) / 2
+    p.box("basin_floor", (cx, cy, bz - 0.01), ((bx1 - bx0) / 2, (by1 - by0) / 2, 0.01), style.metal)
+    hz = (COUNTER_HEIGHT - 0.04 - bz) / 2
+    zc = bz + hz
+    p.box("basin_l", (bx0 + 0.005, cy, zc), (0.005, (by1 - by0) / 2, hz), style.metal)
+    p.box("basin_r", (bx1 - 0.005, cy, zc), (0.005, (by1 - by0) / 2, hz), style.metal)
+    p.box("basin_f", (cx, by0 + 0.005, zc), ((bx1 - bx0) / 2, 0.005, hz), style.metal)
+    p.box("basin_b", (cx, by1 - 0.005, zc), ((bx1 - bx0) / 2, 0.005, hz), style.metal)
+    p.region("sink_basin", (cx, cy, bz + 0.09), ((bx1 - bx0) / 2 - 0.015, (by1 - by0) / 2 - 0.015, 0.09))
+    _surface_region(p, "counter_sink", 0.225, 0.28, 0.14, 0.2, COUNTER_HEIGHT)
+    # faucet column and spout; the water is a visual cylinder whose alpha shows faucet on/off
+    fxp, fyp = cx, 0.54
+    p.cylinder("faucet_column", (fxp, fyp, COUNTER_HEIGHT + 0.12), 0.018, 0.12, style.metal)
+    p.box("faucet_spout", (fxp, fyp - 0.08, COUNTER_HEIGHT + 0.23), (0.012, 0.08, 0.012), style.metal)
+    p.cylinder("water", (fxp, fyp - 0.15, (COUNTER_HEIGHT + 0.23 + bz) / 2), 0.008,
+               (COUNTER_HEIGHT + 0.23 - bz) / 2, (0.3, 0.55, 0.95, 0.0), visual_only=True)
+    fx.add(p)
+    fx.indicators["faucet"] = "sink_carcass_water"
+
+    lever = Part("faucet_lever", density=300)
+    lever.joint = JointSpec(
+        role="hinge", kind="hinge", axis=(0, 0, 1), pos=(0, 0, 0), range=(0.0, 0.9),
+        open_value=0.9, damping=0.5, frictionloss=0.2,
+    )
+    lever.cylinder("hub", (0, 0, 0), 0.02, 0.015, style.metal)
+    lever.box("arm", (0, -0.06, 0.0), (0.01, 0.06, 0.01), style.metal)
+    lever.site("tip", (0, -0.11, 0.0))
+    fx.add(lever, (fxp, fyp, COUNTER_HEIGHT + 0.26))
+    fx.articulations.append(
+        ArticulationSpec(lever.name, lever.joint, "faucet.control", f"{lever.name}_tip")
+    )
+    fx.station = (-0.1, -STATION_STANDOFF - 0.05, math.pi / 2)
+    return fx
+
+
+def stove(style: Style) -> Fixture:
+    fx = Fixture("stove", width=0.8, depth=COUNTER_DEPTH)
+    p = _base_cabinet(fx, style, solid_to=COUNTER_HEIGHT - TOP_THICKNESS)
+    for side, x in (("left", -0.2), ("right", 0.2)):
+        p.cylinder(f"{side}_ring", (x, 0.3, COUNTER_HEIGHT + 0.002), 0.1, 0.002, (0.1, 0.1, 0.1, 1), visual_only=True)
+        p.cylinder(f"{side}_glow", (x, 0.3, COUNTER_HEIGHT + 0.004), 0.08, 0.002, (0.95, 0.25, 0.05, 0.0), visual_only=True)
+        _surface_region(p, f"burner_{side}", x, 0.3, 0.14, 0.14, COUNTER_HEIGHT)
+        fx.indicators[f"burner_{side}"] = f"stove_carcass_{side}_glow"
+        knob = Part(f"knob_{side}", density=300)
+        knob.joint = JointSpec(
+            role="hinge", kind="hinge", axis=(0, -1, 0), pos=(0, 0, 0), range=(0.0, 1.6),
+            open_value=1.6, damping=0.2, frictionloss=0.05,
+        )
+        # a cylinder facing the robot (axis along -y) with a fin to grip and to show the angle
+        knob.cylinder("dial", (0, -0.01, 0), 0.025, 0.01, style.handle, quat=(0.7071068, 0.7071068, 0, 0))
+        knob.box("fin", (0, -0.03, 0), (0.006, 0.012, 0.022), style.metal)
+        knob.site("grip", (0, -0.03, 0))
+        fx.add(knob, (x, 0.0, 0.8))
+        fx.articulations.append(
+            ArticulationSpec(knob.name, knob.joint, f"burner_{side}.control", f"{knob.name}_grip")
+        )
+    return fx
+
+
+def microwave(style: Style) -> Fixture:
+    fx = Fixture("microwave", width=0.8, depth=COUNTER_DEPTH)
+    _base_cabinet(fx, style, solid_to=COUNTER_HEIGHT - TOP_THICKNESS)
+    z0, z1 = COUNTER_HEIGHT, COUNTER_HEIGHT + 0.3
+    shell, _ = _hinged_box(
+        fx, style, "microwave", -0.38, 0.04, 0.12, 0.52, z0, z1, 0.02,
+        style.appliance, (0.2, 0.2, 0.22, 1.0), max_angle=1.75,
+    )
+    # control panel right of the door, with the start button
+    shell.box("panel", (0.09, 0.32, (z0 + z1) / 2), (0.05, 0.2, (z1 - z0) / 2), style.appliance)
+    shell.box("light", (-0.17, 0.45, z1 - 0.03), (0.05, 0.02, 0.005), (1.0, 0.8, 0.2, 0.0), visual_only=True)
+    fx.indicators["microwave"] = "microwave_shell_light"
+    button = Part("microwave_button", density=300)
+    button.joint = JointSpec(
+        role="press", kind="slide", axis=(0, 1, 0), pos=(0, 0, 0), range=(0.0, 0.012),
+        open_value=0.012, damping=0.5, stiffness=150.0,
+    )
+    button.box("cap", (0, -0.008, 0), (0.022, 0.008, 0.018), (0.3, 0.6, 0.3, 1.0))
+    button.site("face", (0, -0.016, 0))
+    fx.add(button, (0.09, 0.12, z0 + 0.12))
+    fx.articulations.append(
+        ArticulationSpec(button.name, button.joint, "microwave.control", f"{button.name}_face")
+    )
+    top = Part("microwave_counter")
+    top.box("marker", (0.27, 0.3, COUNTER_HEIGHT + 0.0005), (0.11, 0.22, 0.0005), style.top, visual_only=True)
+    _surface_region(top, "counter_microwave", 0.27, 0.28, 0.11, 0.2, COUNTER_HEIGHT)
+    fx.add(top)
+    return fx
+
+
+def cabinet(style: Style) -> Fixture:
+    fx = Fixture("cabinet", width=0.8, depth=COUNTER_DEPTH)
+    _base_cabinet(fx, style, solid_to=COUNTER_HEIGHT - TOP_THICKNESS)
+    _hinged_box(
+        fx, style, "cabinet", -0.38, 0.06, 0.1, 0.55, COUNTER_HEIGHT, COUNTER_HEIGHT + 0.36, 0.02,
+        style.wood, style.wood, max_angle=1.75,
+    )
+    top = Part("cabinet_counter")
+    top.box("marker", (0.24, 0.3, COUNTER_HEIGHT + 0.0005), (0.13, 0.22, 0.0005), style.top, visual_only=True)
+    _surface_region(top, "counter_cabinet", 0.24, 0.28, 0.13, 0.2, COUNTER_HEIGHT)
+    fx.add(top)
+    return fx
+
+
+def dining_table(style: Style) -> Fixture:
+    fx = Fixture("dining_table", width=1.0, depth=0.7)
+    p = Part("dining_table_body")
+    h = 0.75
+    p.box("top", (0, 0.35, h - 0.02), (0.5, 0.35, 0.02), style.wood)
+    for i, (x, y) in enumerate(((-0.45, 0.05), (0.45, 0.05), (-0.45, 0.65), (0.45, 0.65))):
+        p.box(f"leg{i}", (x, y, (h - 0.04) / 2), (0.025, 0.025, (h - 0.04) / 2), style.wood)
+    _surface_region(p, "dining_table", 0, 0.3, 0.42, 0.25, h)
+    fx.add(p)
+    fx.station = (0.0, -STATION_STANDOFF + 0.02, math.pi / 2)
+    return fx
+
+
+def trash_can(style: Style) -> Fixture:
+    fx = Fixture("trash_can", width=0.4, depth=0.4)
+    p = Part("trash_can_body")
+    h, r, t = 0.55, 0.18, 0.012
+    colour = (0.25, 0.35, 0.3, 1.0)
+    p.box("floor", (0, 0.2, t / 2), (r, r, t / 2), colour)
+    p.box("wall_f", (0, 0.2 - r + t / 2, h / 2), (r, t / 2, h / 2), colour)
+    p.box("wall_b", (0, 0.2 + r - t / 2, h / 2), (r, t / 2, h / 2), colour)
+    p.box("wall_l", (-r + t / 2, 0.2, h / 2), (t / 2, r, h / 2), colour)
+    p.box("wall_r", (r - t / 2, 0.2, h / 2), (t / 2, r, h / 2), colour)
+    p.region("trash_can", (0, 0.2, h / 2 + 0.02), (r - t, r - t, h / 2))
+    fx.add(p)
+    fx.station = (0.0, -STATION_STANDOFF - 0.05, math.pi / 2)
+    return fx
+
+
+FIXTURE_BUILDERS = {
+    "fridge": fridge,
+    "drawer": drawer_unit,
+    "sink": sink,
+    "stove": stove,
+    "microwave": microwave,
+    "cabinet": cabinet,
+    "dining_table": dining_table,
+    "trash_can": trash_can,
+}
+
+
+def sample_style(rng: np.random.Generator) -> Style:
+    """Colour randomisation: small hue/brightness changes around a plausible kitchen palette."""
+
+    def jitter(c, amount=0.08):
+        rgb = np.clip(np.array(c[:3]) + rng.uniform(-amount, amount, 3), 0.05, 0.98)
+        return tuple(float(v) for v in rgb) + (1.0,)
+
+    carcasses = [(0.82, 0.80, 0.76), (0.55, 0.62, 0.70), (0.45, 0.55, 0.45), (0.88, 0.86, 0.80)]
+    tops = [(0.35, 0.33, 0.32), (0.75, 0.72, 0.68), (0.25, 0.25, 0.28)]
+    return Style(
+        carcass=jitter(carcasses[rng.integers(len(carcasses))] + (1,)),
+        top=jitter(tops[rng.integers(len(tops))] + (1,), 0.04),
+        wood=jitter((0.55, 0.38, 0.22, 1.0)),
+    )

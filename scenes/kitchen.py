@@ -1,0 +1,577 @@
+"""The physics kitchen: built with robosuite's modelling API, compiled to a plain mujoco.MjModel.
+
+Two objects with two lifecycles:
+
+* :class:`KitchenModel` — built once per (layout, robot): the compiled MjModel and every index
+  the detectors and skills need (bodies, joints, sites, regions). Built models are cached per
+  process; a cold build takes about 2-3 s, a warm one is a copy.
+* :class:`Kitchen` — one live simulation (its own MjModel copy, MjData and object states). An
+  episode starts with :meth:`Kitchen.reset`, which applies the seed's layout jitter and colours,
+  places the objects, and lets physics settle.
+
+Fixture jitter and colours are written into the model arrays at reset (body_pos, geom_rgba), so
+a new seed never recompiles.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import math
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+import uamcts.scenes._robosuite  # noqa: F401  (quiet import first)
+from robosuite.models import MujocoWorldBase
+from robosuite.utils.mjcf_utils import new_element, new_geom
+
+from uamcts.errors import SceneError
+from uamcts.scenes.fixtures import Style, sample_style
+from uamcts.scenes.geometry import Pose2D, yaw_quat
+from uamcts.scenes.layouts import DEFAULT_LAYOUT, Layout, resolve_layout
+from uamcts.scenes.object_states import ObjectStates
+from uamcts.scenes.objects import ObjectGeometry, build_object_part
+from uamcts.scenes.parts import PlacedPart
+from uamcts.scenes.robots import DEFAULT_ROBOT, build_robot_model, robot_spec
+from uamcts.scenes.vocabulary import (
+    APPLIANCES,
+    OBJECTS,
+    OPENABLES,
+    RECEPTACLES,
+    STATIONS,
+    ReceptacleKind,
+)
+
+TIMESTEP = 0.002
+# Objects that do not exist yet (slices before their loaf is cut) rest on the floor out here,
+# far outside every region: they take part in physics but in no fact.
+PARKING = np.array([12.0, 12.0, 0.0])
+SETTLE_SECONDS = 0.4
+
+
+@dataclass(frozen=True)
+class KitchenConfig:
+    layout: str = DEFAULT_LAYOUT
+    robot: str = DEFAULT_ROBOT
+    jitter_pos: float = 0.02  # metres: per-module position noise from the seed
+    jitter_yaw: float = 0.015  # radians
+    randomise_colours: bool = True
+
+
+# --------------------------------------------------------------------------------------------
+# Model building
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ObjectIndex:
+    name: str
+    body: int
+    qpos: int  # address of the free joint's 7 qpos
+    qvel: int
+    geoms: np.ndarray  # collision geom ids
+    grasp_site: int
+    geometry: ObjectGeometry
+
+
+@dataclass
+class RegionIndex:
+    receptacle: str
+    kind: ReceptacleKind
+    site: int
+    half: np.ndarray
+
+
+@dataclass
+class JointIndex:
+    feature: str
+    joint: int
+    qpos: int
+    dof: int
+    open_value: float
+    handle_site: int
+    fixture: str
+
+
+@dataclass
+class RobotIndex:
+    arm_joints: np.ndarray  # joint ids
+    arm_qpos: np.ndarray
+    arm_dof: np.ndarray
+    arm_actuators: np.ndarray
+    base_qpos: np.ndarray  # x, y, yaw
+    base_dof: np.ndarray
+    base_actuators: np.ndarray
+    torso_qpos: int
+    torso_dof: int
+    torso_actuator: int
+    gripper_actuators: np.ndarray
+    gripper_qpos: np.ndarray
+    gripper_ctrl_open: np.ndarray
+    gripper_ctrl_closed: np.ndarray
+    finger_geoms: tuple[np.ndarray, np.ndarray]  # left pad geoms, right pad geoms
+    robot_geoms: np.ndarray  # every collision geom of the robot
+    grip_site: int
+    robot_bodies: np.ndarray
+
+
+@dataclass
+class KitchenModel:
+    """The compiled kitchen and its indices. Treat ``model`` as a template: copy before use."""
+
+    layout_name: str
+    robot_name: str
+    model: mujoco.MjModel
+    objects: dict[str, ObjectIndex]
+    regions: dict[str, RegionIndex]
+    joints: dict[str, JointIndex]  # by State feature name, e.g. "fridge.joint"
+    robot: RobotIndex
+    fixture_bodies: dict[str, list[tuple[int, np.ndarray, float]]]  # fixture -> (body, local pos, yaw)
+    fixture_geoms: np.ndarray
+    indicators: dict[str, int]  # appliance / "mug_dirt" / "<obj>_cut" -> geom id
+    colour_groups: dict[str, np.ndarray]  # style slot -> geom ids
+    build_seconds: float = 0.0
+    xml: str = field(default="", repr=False)
+
+
+def _world_xml(layout: Layout, robot_name: str, rng: np.random.Generator) -> tuple[str, dict]:
+    world = MujocoWorldBase()
+    option = world.root.find("option")
+    option.set("timestep", str(TIMESTEP))
+    option.set("integrator", "implicitfast")
+    option.set("cone", "elliptic")
+    option.set("impratio", "5")
+    world.root.find("compiler").set("angle", "radian")
+    visual = world.root.find("visual") or ET.SubElement(world.root, "visual")
+    quality = visual.find("quality") or ET.SubElement(visual, "quality")
+    quality.set("shadowsize", "1024")
+    wb = world.worldbody
+    wb.append(new_geom("floor", "plane", size=(8, 8, 0.1), rgba=(0.62, 0.58, 0.52, 1), group=1,
+                       contype=1, conaffinity=1))
+    wb.append(new_element("light", "sun", directional="true", pos="0 -1 4", dir="0.2 0.4 -1",
+                          diffuse="0.75 0.75 0.72", specular="0.1 0.1 0.1", castshadow="false"))
+    wb.append(new_element("light", "fill", directional="true", pos="0 -3 3", dir="0 0.6 -0.6",
+                          diffuse="0.35 0.35 0.38", specular="0 0 0", castshadow="false"))
+    wb.append(new_element("camera", "overview", pos="0 -5.2 4.2", xyaxes="1 0 0 0 0.62 0.78",
+                          fovy="58", mode="fixed"))
+    wb.append(new_element("camera", "topdown", pos="0 -1.4 7.0", xyaxes="1 0 0 0 1 0",
+                          fovy="60", mode="fixed"))
+
+    parts_meta: dict[str, list] = {}
+    contact = world.root.find("contact")
+    for fname, placed in layout.fixtures.items():
+        parts_meta[fname] = []
+        # jointed parts are held in place by their joint limits: skip their contacts with the
+        # static parts of their own fixture (a closed door resting on its frame costs contacts
+        # every step and adds nothing)
+        static = [p.name for p, _, _ in placed.fixture.parts if p.joint is None]
+        for p, _, _ in placed.fixture.parts:
+            if p.joint is not None:
+                for s in static:
+                    contact.append(new_element("exclude", None, body1=f"{p.name}_root", body2=f"{s}_root"))
+        for part, local, yaw in placed.fixture.parts:
+            pp = PlacedPart(part, placed.frame.apply(local), placed.frame.compose_yaw(yaw))
+            obj = pp.build()
+            world.merge_assets(obj)
+            wb.append(obj.get_obj())
+            parts_meta[fname].append((part.name, np.array(local), yaw))
+
+    geometries: dict[str, ObjectGeometry] = {}
+    for i, spec in enumerate(OBJECTS):
+        part, geo = build_object_part(spec.name, rng)
+        geometries[spec.name] = geo
+        pp = PlacedPart(part, PARKING + np.array([0.3 * i, 0, geo.bottom_offset + 0.01]), 0.0)
+        obj = pp.build()
+        world.merge_assets(obj)
+        wb.append(obj.get_obj())
+
+    robot = build_robot_model(robot_name)
+    world.merge(robot)
+    return world.get_xml(), {"parts": parts_meta, "geometries": geometries}
+
+
+def _geoms_of_body_tree(model: mujoco.MjModel, root: int) -> np.ndarray:
+    bodies = [b for b in range(model.nbody) if _is_descendant(model, b, root)]
+    return np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] in bodies], dtype=int)
+
+
+def _is_descendant(model, body: int, root: int) -> bool:
+    while body != 0:
+        if body == root:
+            return True
+        body = model.body_parentid[body]
+    return root == 0
+
+
+def _collision(model, geoms) -> np.ndarray:
+    return np.array([g for g in geoms if model.geom_contype[g] or model.geom_conaffinity[g]], dtype=int)
+
+
+def _index_robot(model: mujoco.MjModel, robot_name: str) -> RobotIndex:
+    spec = robot_spec(robot_name)
+    names = [model.joint(j).name for j in range(model.njnt)]
+    arm = [j for j, n in enumerate(names) if n.startswith("robot0_joint")]
+    if len(arm) != len(spec.home):
+        raise SceneError(f"robot {robot_name}: {len(arm)} arm joints, home has {len(spec.home)}")
+    act_names = [model.actuator(a).name for a in range(model.nu)]
+    arm_act = [act_names.index(f"robot0_torq_j{i + 1}") for i in range(len(arm))]
+    base_j = [names.index(f"mobilebase0_joint_mobile_{k}") for k in ("forward", "side", "yaw")]
+    base_a = [act_names.index(f"mobilebase0_actuator_mobile_{k}") for k in ("forward", "side", "yaw")]
+    torso_j = names.index("mobilebase0_joint_torso_height")
+    grip_a = [a for a, n in enumerate(act_names) if n.startswith("gripper0_")]
+    grip_j = [j for j, n in enumerate(names) if n.startswith("gripper0_")]
+    lo = np.array([model.actuator_ctrlrange[a][0] for a in grip_a])
+    hi = np.array([model.actuator_ctrlrange[a][1] for a in grip_a])
+    # For the Panda the finger actuators open towards +/-; read which end is "open" from the
+    # gripper's joint ranges: open = far from zero.
+    open_ctrl = np.where(np.abs(hi) >= np.abs(lo), hi, lo)
+    closed_ctrl = np.where(np.abs(hi) >= np.abs(lo), lo, hi)
+    site_names = [model.site(s).name for s in range(model.nsite)]
+    grip = [s for s, n in enumerate(site_names) if n.startswith("gripper0") and n.endswith("grip_site")]
+    if not grip:
+        raise SceneError(f"robot {robot_name}: no grip site")
+    root = model.body("robot0_base").id
+    robot_geoms = _collision(model, _geoms_of_body_tree(model, root))
+    bodies = np.array([b for b in range(model.nbody) if _is_descendant(model, b, root)])
+    gnames = {g: model.geom(g).name for g in robot_geoms}
+    left = np.array([g for g, n in gnames.items() if "finger" in n and ("left" in n or "finger1" in n)])
+    right = np.array([g for g, n in gnames.items() if "finger" in n and ("right" in n or "finger2" in n)])
+    if left.size == 0 or right.size == 0:  # generic fallback: split finger geoms by body
+        fingers = [g for g in robot_geoms if "finger" in model.body(model.geom_bodyid[g]).name]
+        half = len(fingers) // 2
+        left, right = np.array(fingers[:half]), np.array(fingers[half:])
+    return RobotIndex(
+        arm_joints=np.array(arm),
+        arm_qpos=np.array([model.jnt_qposadr[j] for j in arm]),
+        arm_dof=np.array([model.jnt_dofadr[j] for j in arm]),
+        arm_actuators=np.array(arm_act),
+        base_qpos=np.array([model.jnt_qposadr[j] for j in base_j]),
+        base_dof=np.array([model.jnt_dofadr[j] for j in base_j]),
+        base_actuators=np.array(base_a),
+        torso_qpos=int(model.jnt_qposadr[torso_j]),
+        torso_dof=int(model.jnt_dofadr[torso_j]),
+        torso_actuator=act_names.index("mobilebase0_actuator_torso_height"),
+        gripper_actuators=np.array(grip_a),
+        gripper_qpos=np.array([model.jnt_qposadr[j] for j in grip_j]),
+        gripper_ctrl_open=open_ctrl,
+        gripper_ctrl_closed=closed_ctrl,
+        finger_geoms=(left, right),
+        robot_geoms=robot_geoms,
+        grip_site=grip[0],
+        robot_bodies=bodies,
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_build(layout_name: str, robot_name: str) -> KitchenModel:
+    t0 = time.perf_counter()
+    layout = resolve_layout(layout_name, Style())
+    xml, meta = _world_xml(layout, robot_name, np.random.default_rng(0))
+    model = mujoco.MjModel.from_xml_string(xml)
+
+    objects = {}
+    for spec in OBJECTS:
+        body = model.body(f"{spec.name}_root").id
+        jnt = model.joint(f"{spec.name}_free").id
+        geoms = _collision(model, _geoms_of_body_tree(model, body))
+        objects[spec.name] = ObjectIndex(
+            spec.name, body, int(model.jnt_qposadr[jnt]), int(model.jnt_dofadr[jnt]), geoms,
+            model.site(f"{spec.name}_grasp").id, meta["geometries"][spec.name],
+        )
+    regions = {}
+    site_names = [model.site(i).name for i in range(model.nsite)]
+    for r in RECEPTACLES:
+        # region sites are "<part>_region_<receptacle>"
+        sid = next(i for i, n in enumerate(site_names) if n.endswith(f"_region_{r.name}"))
+        regions[r.name] = RegionIndex(r.name, r.kind, sid, model.site_size[sid].copy())
+    joints = {}
+    for fname, placed in layout.fixtures.items():
+        for art in placed.fixture.articulations:
+            jid = model.joint(art.joint_name).id
+            joints[art.feature] = JointIndex(
+                art.feature, jid, int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid]),
+                art.joint.open_value, model.site(art.handle_site).id, fname,
+            )
+    expected = {f"{r.name}.joint" for r in OPENABLES} | {f"{a.name}.control" for a in APPLIANCES}
+    if set(joints) != expected:
+        raise SceneError(f"fixture joints {sorted(joints)} do not match the vocabulary")
+
+    fixture_bodies = {
+        fname: [(model.body(f"{pname}_root").id, local, yaw) for pname, local, yaw in parts]
+        for fname, parts in meta["parts"].items()
+    }
+    fixture_geoms = np.array(
+        [g for parts in fixture_bodies.values() for b, _, _ in parts for g in range(model.ngeom)
+         if model.geom_bodyid[g] == b and (model.geom_contype[g] or model.geom_conaffinity[g])]
+    )
+    indicators = {}
+    for fname, placed in layout.fixtures.items():
+        for appliance, gname in placed.fixture.indicators.items():
+            indicators[appliance] = model.geom(gname + "_vis").id
+    indicators["mug_dirt"] = model.geom("mug_dirt_vis").id
+    for o in ("bread", "tomato"):
+        indicators[f"{o}_cut"] = model.geom(f"{o}_cut_vis").id
+
+    colour_groups = _colour_groups(model)
+    robot = _index_robot(model, robot_name)
+    km = KitchenModel(
+        layout_name, robot_name, model, objects, regions, joints, robot, fixture_bodies,
+        fixture_geoms, indicators, colour_groups, time.perf_counter() - t0, xml,
+    )
+    return km
+
+
+def _colour_groups(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Visual geoms by style slot, found by their default colours (set from ``Style()``)."""
+    default = Style()
+    groups: dict[str, list[int]] = {"carcass": [], "top": [], "wood": []}
+    for g in range(model.ngeom):
+        if model.geom_contype[g] or model.geom_conaffinity[g]:
+            continue
+        rgba = model.geom_rgba[g]
+        for slot in groups:
+            if np.allclose(rgba, getattr(default, slot), atol=1e-4):
+                groups[slot].append(g)
+    return {k: np.array(v, dtype=int) for k, v in groups.items()}
+
+
+def build_kitchen_model(layout: str = DEFAULT_LAYOUT, robot: str = DEFAULT_ROBOT) -> KitchenModel:
+    """The compiled kitchen for a layout and robot (cached per process; validates the names)."""
+    resolve_layout(layout)  # raises UnknownNameError with the valid names
+    robot_spec(robot)
+    return _cached_build(layout, robot)
+
+
+# --------------------------------------------------------------------------------------------
+# The live simulation
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Placement:
+    """A symbolic initial condition realised by :meth:`Kitchen.reset`.
+
+    Duck-compatible with ``uamcts.scenes.initial.InitialConditions``: the attributes read are
+    ``robot_station``, ``locations`` (object -> receptacle, objects absent at start omitted),
+    ``clean`` (cleanable objects that start clean) and ``open`` (openables that start open).
+    """
+
+    robot_station: str
+    locations: dict[str, str]
+    clean: frozenset[str] = frozenset()
+    open: frozenset[str] = frozenset()
+
+
+class Kitchen:
+    """One live physics kitchen: MjModel copy, MjData, object states, and the robot's servo."""
+
+    def __init__(self, config: KitchenConfig | None = None):
+        self.config = config or KitchenConfig()
+        self.km = build_kitchen_model(self.config.layout, self.config.robot)
+        self.model = copy.deepcopy(self.km.model)
+        self.data = mujoco.MjData(self.model)
+        self.robot_spec = robot_spec(self.config.robot)
+        self.layout: Layout = resolve_layout(self.config.layout)
+        self.states = ObjectStates()
+        self._base_rgba = self.model.geom_rgba.copy()
+        self._base_body_pos = self.model.body_pos.copy()
+        self._base_body_quat = self.model.body_quat.copy()
+        self.placement: Placement | None = None
+        self.servo = JointServo(self)
+
+    # -- episode lifecycle -----------------------------------------------------------------
+    def reset(self, placement, seed: int, max_attempts: int = 8) -> int:
+        """Start an episode: jitter, colours, placement, settle. Returns the attempt used.
+
+        A placement that does not fit or does not stay put is resampled deterministically from
+        ``(seed, attempt)``; after ``max_attempts`` a :class:`SceneError` names the culprit.
+        """
+        last = ""
+        for attempt in range(max_attempts):
+            rng = np.random.default_rng([seed, attempt])
+            self._apply_episode_variation(rng)
+            ok, last = self._place(placement, rng)
+            if ok:
+                self.placement = placement
+                return attempt
+        raise SceneError(f"no valid placement for seed {seed} after {max_attempts} tries: {last}")
+
+    def _apply_episode_variation(self, rng: np.random.Generator) -> None:
+        cfg = self.config
+        n = len(self.layout.fixtures)
+        jitter = np.zeros((n, 3))
+        jitter[:, :2] = rng.uniform(-cfg.jitter_pos, cfg.jitter_pos, (n, 2))
+        jitter[:, 2] = rng.uniform(-cfg.jitter_yaw, cfg.jitter_yaw, n)
+        try:
+            self.layout = resolve_layout(cfg.layout, jitter=jitter)
+        except SceneError:  # a jitter that breaks clearance: fall back to the nominal layout
+            self.layout = resolve_layout(cfg.layout)
+        m = self.model
+        m.body_pos[:] = self._base_body_pos
+        m.body_quat[:] = self._base_body_quat
+        for fname, parts in self.km.fixture_bodies.items():
+            frame = self.layout.fixtures[fname].frame
+            for body, local, yaw in parts:
+                m.body_pos[body] = frame.apply(local)
+                m.body_quat[body] = yaw_quat(frame.compose_yaw(yaw))
+        m.geom_rgba[:] = self._base_rgba
+        if cfg.randomise_colours:
+            style = sample_style(rng)
+            for slot, geoms in self.km.colour_groups.items():
+                if geoms.size:
+                    m.geom_rgba[geoms] = getattr(style, slot)
+
+    def _place(self, placement, rng: np.random.Generator) -> tuple[bool, str]:
+        m, d, km = self.model, self.data, self.km
+        mujoco.mj_resetData(m, d)
+        self.states = ObjectStates()
+        # robot at its start station, arm at home
+        st = self.layout.station(placement.robot_station)
+        self.set_base_pose(st)
+        d.qpos[km.robot.torso_qpos] = self.robot_spec.torso_height
+        d.qpos[km.robot.arm_qpos] = self.robot_spec.home
+        d.qpos[km.robot.gripper_qpos] = 0.0
+        # fixture joints
+        for feat, j in km.joints.items():
+            rec = feat.split(".")[0]
+            d.qpos[j.qpos] = 0.9 * j.open_value if (feat.endswith(".joint") and rec in placement.open) else 0.0
+        for o in OBJECTS:
+            if o.cleanable:
+                self.states.clean[o.name] = o.name in placement.clean
+        mujoco.mj_forward(m, d)
+        # objects: sample in their receptacle regions, non-overlapping
+        taken: dict[str, list[tuple[np.ndarray, float]]] = {}
+        for i, o in enumerate(OBJECTS):
+            oi = km.objects[o.name]
+            rec = placement.locations.get(o.name)
+            if rec is None:
+                self._set_object_pose(o.name, PARKING + np.array([0.3 * i, 0, oi.geometry.bottom_offset + 0.002]), 0.0)
+                continue
+            pos = self._sample_in_region(o.name, rec, rng, taken.setdefault(rec, []))
+            if pos is None:
+                return False, f"{o.name} does not fit in {rec}"
+            yaw = float(rng.uniform(-math.pi, math.pi))
+            if o.name in ("knife", "pan"):  # handle towards the robot side, within +-40 degrees
+                station = self.layout.station(self.receptacle_station(rec))
+                yaw = station.yaw + math.pi + float(rng.uniform(-0.7, 0.7))
+            self._set_object_pose(o.name, pos, yaw)
+        mujoco.mj_forward(m, d)
+        self.servo.hold_current()
+        self.step(int(SETTLE_SECONDS / TIMESTEP))
+        from uamcts.scenes.predicates import object_location
+
+        for o, rec in placement.locations.items():
+            where = object_location(self, o)
+            if where != rec:
+                return False, f"{o} settled in {where}, not {rec}"
+        if not np.all(np.isfinite(d.qpos)):
+            return False, "simulation unstable while settling"
+        return True, ""
+
+    # -- helpers used by reset, detectors and skills ---------------------------------------
+    @staticmethod
+    def receptacle_station(receptacle: str) -> str:
+        return next(r.station for r in RECEPTACLES if r.name == receptacle)
+
+    def region_frame(self, receptacle: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        reg = self.km.regions[receptacle]
+        return self.data.site_xpos[reg.site], self.data.site_xmat[reg.site].reshape(3, 3), reg.half
+
+    def _sample_in_region(self, obj: str, rec: str, rng, taken) -> np.ndarray | None:
+        centre, R, half = self.region_frame(rec)
+        geo = self.km.objects[obj].geometry
+        margin = geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
+        hx, hy = half[0] - margin, half[1] - margin
+        if hx <= 0 or hy <= 0:
+            hx, hy = max(hx, 0.0), max(hy, 0.0)
+        for _ in range(40):
+            local = np.array([rng.uniform(-hx, hx), rng.uniform(-hy, hy), 0.0])
+            world = centre + R @ local
+            if all(np.linalg.norm(world[:2] - p[:2]) > geo.footprint_radius + r for p, r in taken):
+                # container regions start at the interior floor, surface regions at the support
+                floor = centre[2] - half[2]
+                world[2] = floor + geo.bottom_offset + 0.003
+                taken.append((world, geo.footprint_radius))
+                return world
+        return None
+
+    def _set_object_pose(self, obj: str, pos, yaw: float) -> None:
+        oi = self.km.objects[obj]
+        self.data.qpos[oi.qpos : oi.qpos + 3] = pos
+        self.data.qpos[oi.qpos + 3 : oi.qpos + 7] = yaw_quat(yaw)
+        self.data.qvel[oi.qvel : oi.qvel + 6] = 0.0
+
+    def set_base_pose(self, pose: Pose2D) -> None:
+        self.data.qpos[self.km.robot.base_qpos] = (pose.x, pose.y, pose.yaw)
+
+    def base_pose(self) -> Pose2D:
+        x, y, yaw = self.data.qpos[self.km.robot.base_qpos]
+        return Pose2D(x, y, yaw)
+
+    def joint_normalised(self, feature: str) -> float:
+        j = self.km.joints[feature]
+        return float(np.clip(self.data.qpos[j.qpos] / j.open_value, 0.0, 1.0))
+
+    def object_position(self, obj: str) -> np.ndarray:
+        return self.data.xpos[self.km.objects[obj].body].copy()
+
+    # -- stepping --------------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance physics ``n`` steps under the servo; object-state rules run every 10 steps."""
+        m, d = self.model, self.data
+        for i in range(n):
+            self.servo.apply()
+            mujoco.mj_step(m, d)
+            if (i % 10) == 9:
+                self.states.update(self)
+        self.states.update(self)
+
+    def sim_time(self) -> float:
+        return float(self.data.time)
+
+
+class JointServo:
+    """Holds the robot at target joint values: arm PD + gravity compensation, base velocity
+    servo, torso PD + bias, gripper position actuators. Skills move the targets."""
+
+    ARM_KP = np.array([400.0, 400.0, 400.0, 300.0, 150.0, 100.0, 60.0])
+    ARM_KD = np.array([40.0, 40.0, 40.0, 30.0, 12.0, 8.0, 4.0])
+    BASE_GAIN = 6.0  # commanded base velocity per metre (radian) of error
+
+    def __init__(self, kitchen: Kitchen):
+        self.k = kitchen
+        r = kitchen.km.robot
+        n = len(r.arm_qpos)
+        self.kp = np.resize(self.ARM_KP, n)
+        self.kd = np.resize(self.ARM_KD, n)
+        self.arm_target = np.zeros(n)
+        self.base_target = np.zeros(3)
+        self.torso_target = 0.0
+        self.gripper_closed = False
+
+    def hold_current(self) -> None:
+        d, r = self.k.data, self.k.km.robot
+        self.arm_target = d.qpos[r.arm_qpos].copy()
+        self.base_target = d.qpos[r.base_qpos].copy()
+        self.torso_target = float(d.qpos[r.torso_qpos])
+
+    def apply(self) -> None:
+        d, r = self.k.data, self.k.km.robot
+        q = d.qpos[r.arm_qpos]
+        qd = d.qvel[r.arm_dof]
+        tau = self.kp * (self.arm_target - q) - self.kd * qd + d.qfrc_bias[r.arm_dof]
+        lo = self.k.model.actuator_ctrlrange[r.arm_actuators, 0]
+        hi = self.k.model.actuator_ctrlrange[r.arm_actuators, 1]
+        d.ctrl[r.arm_actuators] = np.clip(tau, lo, hi)
+        err = self.base_target - d.qpos[r.base_qpos]
+        err[2] = (err[2] + math.pi) % (2 * math.pi) - math.pi
+        blo = self.k.model.actuator_ctrlrange[r.base_actuators, 0]
+        bhi = self.k.model.actuator_ctrlrange[r.base_actuators, 1]
+        d.ctrl[r.base_actuators] = np.clip(self.BASE_GAIN * err, blo, bhi)
+        t_err = self.torso_target - d.qpos[r.torso_qpos]
+        d.ctrl[r.torso_actuator] = 4000.0 * t_err - 200.0 * d.qvel[r.torso_dof] + d.qfrc_bias[r.torso_dof]
+        d.ctrl[r.gripper_actuators] = r.gripper_ctrl_closed if self.gripper_closed else r.gripper_ctrl_open

@@ -1,0 +1,206 @@
+"""Kitchen layouts: where each fixture module stands, and the robot's stations and aisle.
+
+Every layout holds the same fixtures (the vocabulary does not change), arranged differently, so
+generalisation to an unseen layout can be measured. A layout is validated when it is resolved:
+fixtures may not overlap, and the straight base paths between aisle points must clear every
+fixture footprint (the navigation skill drives exactly those paths).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uamcts.errors import SceneError, UnknownNameError
+from uamcts.scenes.fixtures import FIXTURE_BUILDERS, Fixture, Style
+from uamcts.scenes.geometry import Pose2D, wrap_angle
+
+# How far behind its station the robot's arm base stops in the aisle before travelling: enough
+# for the wheeled base (0.55 m behind the arm) to turn without touching the counter.
+AISLE_BACKOFF = 0.55
+# The base footprint in the arm-base frame (x forward): the wheeled base box, padded 3 cm.
+BASE_FOOTPRINT = ((-0.58, 0.18), (-0.28, 0.28))
+
+
+@dataclass(frozen=True)
+class LayoutSpec:
+    name: str
+    description: str
+    rows: tuple[tuple[tuple[float, float, float], tuple[str, ...]], ...]  # origin pose, modules
+    freestanding: tuple[tuple[str, tuple[float, float, float]], ...]
+
+
+LAYOUTS: dict[str, LayoutSpec] = {
+    "galley": LayoutSpec(
+        "galley",
+        "one counter run along the back wall; dining table and trash can across the aisle",
+        rows=(((-2.6, 0.0, 0.0), ("fridge", "drawer", "sink", "stove", "microwave", "cabinet")),),
+        freestanding=(("dining_table", (-0.9, -2.3, math.pi)), ("trash_can", (1.2, -2.3, math.pi))),
+    ),
+    "l_shape": LayoutSpec(
+        "l_shape",
+        "two counter runs meeting in a corner; table and trash can on the open side",
+        rows=(
+            ((-1.4, 0.0, 0.0), ("fridge", "drawer", "sink")),
+            ((-2.0, -3.4, math.pi / 2), ("stove", "microwave", "cabinet")),
+        ),
+        freestanding=(
+            ("dining_table", (1.9, -2.4, -math.pi / 2)),
+            ("trash_can", (1.9, -0.9, -math.pi / 2)),
+        ),
+    ),
+    "island": LayoutSpec(
+        "island",
+        "a wall run and an island run facing it; table and trash can at the aisle ends",
+        rows=(
+            ((-1.3, 0.0, 0.0), ("fridge", "sink", "microwave")),
+            ((1.2, -2.2, math.pi), ("drawer", "stove", "cabinet")),
+        ),
+        freestanding=(
+            ("dining_table", (-2.4, -1.1, math.pi / 2)),
+            ("trash_can", (2.3, -1.1, -math.pi / 2)),
+        ),
+    ),
+}
+LAYOUT_NAMES: tuple[str, ...] = tuple(LAYOUTS)
+DEFAULT_LAYOUT = "galley"
+
+
+@dataclass
+class PlacedFixture:
+    fixture: Fixture
+    frame: Pose2D
+
+    @property
+    def station_pose(self) -> Pose2D:
+        sx, sy, syaw = self.fixture.station
+        p = self.frame.apply((sx, sy, 0.0))
+        return Pose2D(p[0], p[1], self.frame.compose_yaw(syaw))
+
+    @property
+    def aisle_pose(self) -> Pose2D:
+        s = self.station_pose
+        return Pose2D(s.x - AISLE_BACKOFF * math.cos(s.yaw), s.y - AISLE_BACKOFF * math.sin(s.yaw), s.yaw)
+
+    def footprint(self) -> np.ndarray:
+        """Corners (4, 2) of the module's floor rectangle in the world."""
+        w, d = self.fixture.width, self.fixture.depth
+        local = [(-w / 2, 0), (w / 2, 0), (w / 2, d), (-w / 2, d)]
+        return np.array([self.frame.apply((x, y, 0))[:2] for x, y in local])
+
+
+@dataclass
+class Layout:
+    spec: LayoutSpec
+    fixtures: dict[str, PlacedFixture]
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def station(self, name: str) -> Pose2D:
+        return self.fixtures[name].station_pose
+
+    def aisle(self, name: str) -> Pose2D:
+        return self.fixtures[name].aisle_pose
+
+    def path(self, start: str | None, goal: str, start_pose: Pose2D | None = None) -> list[Pose2D]:
+        """Base waypoints from a station (or any pose) to ``goal``'s station via the aisle."""
+        pts: list[Pose2D] = []
+        if start is not None:
+            pts.append(self.aisle(start))
+        elif start_pose is not None:
+            pts.append(start_pose)
+        a = self.aisle(goal)
+        if pts:
+            # turn in place at the start aisle point, then travel, then approach
+            pts.append(Pose2D(pts[-1].x, pts[-1].y, a.yaw))
+        pts += [a, self.station(goal)]
+        return pts
+
+
+def _rect_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Separating-axis test for two convex quadrilaterals given as (4, 2) corners."""
+    for poly in (a, b):
+        for i in range(4):
+            edge = poly[(i + 1) % 4] - poly[i]
+            axis = np.array([-edge[1], edge[0]])
+            pa, pb = a @ axis, b @ axis
+            if pa.max() <= pb.min() or pb.max() <= pa.min():
+                return False
+    return True
+
+
+def base_footprint(pose: Pose2D) -> np.ndarray:
+    (x0, x1), (y0, y1) = BASE_FOOTPRINT
+    local = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    return np.array([pose.apply((x, y, 0))[:2] for x, y in local])
+
+
+def _shrink(corners: np.ndarray, by: float = 0.001) -> np.ndarray:
+    centre = corners.mean(axis=0)
+    d = corners - centre
+    return centre + d - by * np.sign(d)
+
+
+def _validate(layout: Layout) -> None:
+    placed = list(layout.fixtures.values())
+    for i, a in enumerate(placed):
+        for b in placed[i + 1 :]:
+            # modules in a row share an edge: shrink by 1 mm so touching is not overlapping
+            if _rect_overlap(_shrink(a.footprint()), _shrink(b.footprint())):
+                raise SceneError(f"layout {layout.name}: {a.fixture.name} overlaps {b.fixture.name}")
+    names = list(layout.fixtures)
+    for s in names:
+        for g in names:
+            if s == g:
+                continue
+            pts = layout.path(s, g)
+            for p, q in zip(pts[:-1], pts[1:]):
+                dyaw = wrap_angle(q.yaw - p.yaw)
+                for t in np.linspace(0, 1, 12):
+                    pose = Pose2D(p.x + t * (q.x - p.x), p.y + t * (q.y - p.y), p.yaw + t * dyaw)
+                    fp = base_footprint(pose)
+                    for f in placed:
+                        if _rect_overlap(fp, f.footprint()):
+                            raise SceneError(
+                                f"layout {layout.name}: path {s}->{g} hits {f.fixture.name}"
+                            )
+
+
+def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | None = None) -> Layout:
+    """Place every fixture of layout ``name``; ``jitter`` (n_modules, 3) nudges module poses."""
+    if name not in LAYOUTS:
+        raise UnknownNameError("layout", name, LAYOUT_NAMES)
+    spec = LAYOUTS[name]
+    style = style or Style()
+    fixtures: dict[str, PlacedFixture] = {}
+    k = 0
+
+    def nudge(pose: Pose2D) -> Pose2D:
+        nonlocal k
+        if jitter is None:
+            return pose
+        dx, dy, dyaw = jitter[k % len(jitter)]
+        k += 1
+        return Pose2D(pose.x + dx, pose.y + dy, pose.yaw + dyaw)
+
+    for (ox, oy, oyaw), modules in spec.rows:
+        row = Pose2D(ox, oy, oyaw)
+        offset = 0.0
+        for mod in modules:
+            fx = FIXTURE_BUILDERS[mod](style)
+            centre = row.apply((offset + fx.width / 2, 0.0, 0.0))
+            fixtures[mod] = PlacedFixture(fx, nudge(Pose2D(centre[0], centre[1], oyaw)))
+            offset += fx.width
+    for mod, (x, y, yaw) in spec.freestanding:
+        fx = FIXTURE_BUILDERS[mod](style)
+        fixtures[mod] = PlacedFixture(fx, nudge(Pose2D(x, y, yaw)))
+    missing = set(FIXTURE_BUILDERS) - set(fixtures)
+    if missing:  # pragma: no cover - guarded by tests
+        raise SceneError(f"layout {name} lacks fixtures {sorted(missing)}")
+    layout = Layout(spec, fixtures)
+    _validate(layout)
+    return layout

@@ -1,0 +1,193 @@
+"""Facts read from physics, and the State the planner sees.
+
+Every threshold that turns a continuous reading into a fact is defined here, next to its meaning:
+
+* at(s): the base within ``AT_POS_TOL`` metres and ``AT_YAW_TOL`` radians of station s's pose.
+* holding(o): the grasp is welded (assisted mode), or both finger pads touch o.
+* in(o, r): o's body origin lies inside r's region box (a box site that moves with drawers) and
+  o is not held.
+* on(o, s): o's origin lies inside the box above surface s, o is not held, and o touches
+  something that is not the robot (it is supported, not hovering).
+* open(r): the door or drawer joint beyond ``OPEN_THRESHOLD`` of its travel.
+* is_on(a): the faucet lever / burner knob beyond half its travel; the microwave's latch.
+* clean, hot, cold, sliced: the object states (see ``object_states``).
+
+Objects that do not exist yet (a slice before its loaf is cut) have no location facts.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uamcts.scenes.geometry import points_in_box, wrap_angle
+from uamcts.scenes.state import FEATURE_INDEX, NUM_FEATURES, State
+from uamcts.scenes.vocabulary import (
+    APPLIANCES,
+    CONTAINERS,
+    FACT_INDEX,
+    NUM_FACTS,
+    OBJECTS,
+    OPENABLES,
+    RECEPTACLES,
+    STATIONS,
+    SURFACES,
+    Fact,
+    ReceptacleKind,
+)
+
+AT_POS_TOL = 0.08
+AT_YAW_TOL = 0.15
+# A door or drawer is open beyond this fraction of its travel (about 45 degrees for the doors).
+OPEN_THRESHOLD = 0.3
+
+
+def _fi(pred: str, *args: str) -> int:
+    return FACT_INDEX[Fact(pred, tuple(args)).key]
+
+
+def current_station(kitchen) -> str | None:
+    base = kitchen.base_pose()
+    for s in STATIONS:
+        p = kitchen.layout.station(s.name)
+        if (
+            abs(base.x - p.x) < AT_POS_TOL
+            and abs(base.y - p.y) < AT_POS_TOL
+            and abs(wrap_angle(base.yaw - p.yaw)) < AT_YAW_TOL
+        ):
+            return s.name
+    return None
+
+
+def exists(kitchen, obj: str) -> bool:
+    spec = OBJECTS[[o.name for o in OBJECTS].index(obj)]
+    return spec.slice_of is None or kitchen.states.sliced.get(spec.slice_of, False)
+
+
+def held_object(kitchen) -> str | None:
+    grasp = getattr(kitchen, "grasped", None)
+    if grasp:
+        return grasp
+    left, right = _finger_contacts(kitchen)
+    both = left & right
+    return next(iter(sorted(both))) if both else None
+
+
+def _finger_contacts(kitchen) -> tuple[set[str], set[str]]:
+    d, km = kitchen.data, kitchen.km
+    lset, rset = set(km.robot.finger_geoms[0].tolist()), set(km.robot.finger_geoms[1].tolist())
+    body_to_obj = {oi.body: name for name, oi in km.objects.items()}
+    left, right = set(), set()
+    for i in range(d.ncon):
+        c = d.contact[i]
+        for a, b in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+            obj = body_to_obj.get(int(kitchen.model.geom_bodyid[b]))
+            if obj is None:
+                continue
+            if a in lset:
+                left.add(obj)
+            elif a in rset:
+                right.add(obj)
+    return left, right
+
+
+def _supported(kitchen) -> set[str]:
+    """Objects touching something other than the robot."""
+    d, m, km = kitchen.data, kitchen.model, kitchen.km
+    robot = set(km.robot.robot_geoms.tolist())
+    body_to_obj = {oi.body: name for name, oi in km.objects.items()}
+    out = set()
+    for i in range(d.ncon):
+        c = d.contact[i]
+        g1, g2 = int(c.geom1), int(c.geom2)
+        o1 = body_to_obj.get(int(m.geom_bodyid[g1]))
+        o2 = body_to_obj.get(int(m.geom_bodyid[g2]))
+        if o1 and g2 not in robot:
+            out.add(o1)
+        if o2 and g1 not in robot:
+            out.add(o2)
+    return out
+
+
+def object_location(kitchen, obj: str, supported: set[str] | None = None) -> str | None:
+    """The receptacle whose region holds ``obj`` (containers first), or None."""
+    if not exists(kitchen, obj) or held_object(kitchen) == obj:
+        return None
+    pos = kitchen.object_position(obj)
+    for r in CONTAINERS:
+        c, R, half = kitchen.region_frame(r.name)
+        if points_in_box(pos, c, R, half)[0]:
+            return r.name
+    for r in SURFACES:
+        c, R, half = kitchen.region_frame(r.name)
+        if points_in_box(pos, c, R, half)[0]:
+            if supported is None:
+                supported = _supported(kitchen)
+            return r.name if obj in supported else None
+    return None
+
+
+def read_facts(kitchen) -> np.ndarray:
+    facts = np.zeros(NUM_FACTS, dtype=bool)
+    st = current_station(kitchen)
+    if st is not None:
+        facts[_fi("at", st)] = True
+    held = held_object(kitchen)
+    if held is not None:
+        facts[_fi("holding", held)] = True
+    supported = _supported(kitchen)
+    for o in OBJECTS:
+        if o.name == held:
+            continue
+        where = object_location(kitchen, o.name, supported)
+        if where is None:
+            continue
+        kind = next(r.kind for r in RECEPTACLES if r.name == where)
+        facts[_fi("in" if kind is ReceptacleKind.CONTAINER else "on", o.name, where)] = True
+    for r in OPENABLES:
+        if kitchen.joint_normalised(f"{r.name}.joint") > OPEN_THRESHOLD:
+            facts[_fi("open", r.name)] = True
+    for a in APPLIANCES:
+        if kitchen.states.appliance_on(kitchen, a.name):
+            facts[_fi("is_on", a.name)] = True
+    s = kitchen.states
+    for o in OBJECTS:
+        if o.cleanable and s.clean.get(o.name, False):
+            facts[_fi("clean", o.name)] = True
+        if o.sliceable and s.sliced.get(o.name, False):
+            facts[_fi("sliced", o.name)] = True
+        if o.heatable and s.hot.get(o.name, False):
+            facts[_fi("hot", o.name)] = True
+        if o.coolable and s.cold.get(o.name, False):
+            facts[_fi("cold", o.name)] = True
+    return facts
+
+
+def read_features(kitchen) -> np.ndarray:
+    d, km = kitchen.data, kitchen.km
+    f = np.zeros(NUM_FEATURES, dtype=np.float32)
+    for o in OBJECTS:
+        oi = km.objects[o.name]
+        i = FEATURE_INDEX[f"{o.name}.x"]
+        f[i : i + 3] = d.xpos[oi.body]
+        f[i + 3 : i + 7] = d.xquat[oi.body]
+    for r in OPENABLES:
+        f[FEATURE_INDEX[f"{r.name}.joint"]] = kitchen.joint_normalised(f"{r.name}.joint")
+    for a in APPLIANCES:
+        if a.name == "microwave":
+            value = 1.0 if kitchen.states.microwave_on else 0.0
+        else:
+            value = kitchen.joint_normalised(f"{a.name}.control")
+        f[FEATURE_INDEX[f"{a.name}.control"]] = value
+    r = km.robot
+    opening = np.abs(d.qpos[r.gripper_qpos]).sum()
+    full = np.abs(r.gripper_ctrl_open - r.gripper_ctrl_closed).sum()
+    f[FEATURE_INDEX["gripper.opening"]] = float(np.clip(opening / max(full, 1e-6), 0, 1))
+    base = kitchen.base_pose()
+    i = FEATURE_INDEX["base.x"]
+    f[i : i + 4] = (base.x, base.y, np.sin(base.yaw), np.cos(base.yaw))
+    return f
+
+
+def read_state(kitchen) -> State:
+    """The State of the live kitchen: facts and features, read from physics."""
+    return State(read_facts(kitchen), read_features(kitchen))
