@@ -476,20 +476,33 @@ def step_compact(s: Compact, index: int) -> tuple[Compact, str | None]:
     return effect(s, code, t), None
 
 
-#: per station: the action indices that can possibly apply there (navigate and slice anywhere)
+def _expansion_rank(i: int) -> tuple[int, int]:
+    # Puts on surfaces before puts into containers: among equally short plans the search then
+    # prefers setting a thing down on the counter to stowing it in the nearest cupboard.
+    code, t = ACTION_CODES[i]
+    return (1 if code == V_PUT and REC_CONTAINER[t] else 0, i)
+
+
+#: per station: the action indices that can possibly apply there (navigate and slice anywhere),
+#: in expansion order (action-index order, except puts on surfaces before puts into containers)
 STATION_ACTIONS: tuple[tuple[int, ...], ...] = tuple(
     tuple(
-        i
-        for i, (code, t) in enumerate(ACTION_CODES)
-        if code in (V_NAV, V_SLICE, V_PICK) or _action_station(code, t) == st
+        sorted(
+            (
+                i
+                for i, (code, t) in enumerate(ACTION_CODES)
+                if code in (V_NAV, V_SLICE, V_PICK) or _action_station(code, t) == st
+            ),
+            key=_expansion_rank,
+        )
     )
     for st in range(NS)
 )
-_ALL_ACTIONS = tuple(range(NUM_ACTIONS))
+_ALL_ACTIONS = tuple(sorted(range(NUM_ACTIONS), key=_expansion_rank))
 
 
 def successors(s: Compact) -> list[tuple[int, Compact]]:
-    """Every (action index, successor) that changes the state, in action-index order."""
+    """Every (action index, successor) that changes the state, in expansion order."""
     out = []
     cands = STATION_ACTIONS[s.station] if s.station >= 0 else _ALL_ACTIONS
     for i in cands:
