@@ -1,0 +1,30 @@
+"""Action priors P(a | s, T): ``make_prior(name, **kw)`` with name in :data:`PRIOR_NAMES`.
+
+``uniform``, ``embedding`` (all-MiniLM-L6-v2), ``openai`` (any OpenAI-compatible endpoint),
+``hf`` (SayCan-style scoring with a local causal LM), ``llamacpp`` (a local llama.cpp server).
+Backend modules load lazily: importing this package imports neither torch nor llama.cpp.
+"""
+
+from uamcts.models.priors.base import (
+    LABELS,
+    PRIOR_NAMES,
+    CircuitBreaker,
+    Prior,
+    build_prior_prompt,
+    entropy,
+    make_prior,
+    prior_class,
+)
+from uamcts.models.priors.uniform import UniformPrior
+
+__all__ = [
+    "LABELS",
+    "PRIOR_NAMES",
+    "CircuitBreaker",
+    "Prior",
+    "UniformPrior",
+    "build_prior_prompt",
+    "entropy",
+    "make_prior",
+    "prior_class",
+]
