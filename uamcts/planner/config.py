@@ -1,0 +1,228 @@
+"""`PlannerConfig`: every symbol of Algorithm 1's Require line, plus the switches of the extensions.
+
+The four methods of Table I are the presets in :data:`PRESETS` (the one place they are defined):
+
+=========  =========================================================================
+``wm``      world model only: uniform prior, no shaping (beta = 0, alpha = 0),
+            only the world model's uncertainty (lambda_vlm = lambda_pi = 0)
+``wm+vlm``  + progress shaping by the scorer (Eqs. 1-2) and its uncertainty
+``wm+llm``  + the language-model prior P(a|s) and its entropy (no shaping)
+``full``    everything: prior, shaping, all three uncertainties, the phi schedule
+=========  =========================================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Union
+
+from uamcts.errors import ConfigError, UnknownNameError
+
+PhiSpec = Union[float, str]
+
+PHI_MODES = ("node", "adaptive")
+FEASIBILITY_MODES = ("expected", "sample", "ignore")
+ROLLOUT_POLICIES = ("uniform", "prior")
+TERMINAL_POTENTIALS = ("score", "zero")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """One object with every knob of the planner; validated on construction (:class:`ConfigError`).
+
+    Algorithm 1 (the paper's symbols):
+        num_simulations  B, the simulation budget per decision (>= 1)
+        horizon          H, rollout length in the world model (0: no rollout, leaf = bootstrap)
+        gamma            discount in (0, 1]
+        beta             shaping weight of Eq. 1 (>= 0; 0 disables shaping)
+        alpha            terminal bootstrap weight of Eq. 2, in [0, 0.3]
+        lambda_wm, lambda_vlm, lambda_pi   uncertainty weights of Eq. 4 (>= 0)
+        phi              the schedule value of Eq. 5: a number in [0, 1] (fixed), ``"node"``
+                         (phi = Phi(s), the scorer's progress at the node being selected from) or
+                         ``"adaptive"`` (Phi(s) corrected by observed uncertainty, an extension)
+        rho_max          risk penalty scale, rho(phi) = rho_max * phi (>= 0)
+        c_u_max          uncertainty bonus scale, c_u(phi) = c_u_max * (1 - phi) (>= 0)
+        c_puct           prior exploration constant (>= 0)
+        use_prior        False: search with a uniform P(a|s) and u_pi = 0 whatever prior is given
+
+    Rollout / semantics (what users of mctx and LightZero expect to be able to set):
+        feasibility      how p_success enters: ``"expected"`` (a failure ends the imagined
+                         trajectory with -violation_penalty, weighted by 1 - p), ``"sample"``
+                         (rollouts draw success ~ Bernoulli(p); tree edges use the expectation),
+                         ``"ignore"`` (p treated as 1; for ablations)
+        violation_penalty   cost of an imagined infeasible action (>= 0)
+        rollout_policy   ``"uniform"`` or ``"prior"`` (sample the prior at every rollout state)
+        terminal_potential  Phi of terminal states: ``"score"`` (the scorer's value, as in the
+                         paper) or ``"zero"`` (Ng et al.'s condition for exact policy invariance)
+        q_init           Q of an unvisited edge
+        max_depth        deepest tree node that is expanded (deeper leaves: bootstrap only)
+        dirichlet_alpha, dirichlet_fraction   AlphaZero root noise (off with fraction 0)
+
+    Extensions beyond the paper (all off by default = the paper's form):
+        transpositions   merge nodes with equal state keys (a DAG; the paper's future work)
+        reuse_subtree    keep the tree between real steps; the budget counts reused visits
+        adaptive_stop    stop when the best root action cannot be overtaken in the budget left,
+                         or when the principal variation reaches the goal with confidence
+        stop_goal_confidence, stop_min_visits, stop_check_every   its goal test
+        batch_size       leaves evaluated per batch (batched world model / scorer calls)
+        virtual_loss     the pessimistic value added per pending visit while batching
+        cache            memoise prior and scorer calls by state key (also across searches)
+        cache_size       entries per cache before it is cleared
+        adaptive_gain    strength of the uncertainty correction of phi = "adaptive"
+        split_uncertainty   opt-in: bonus on the epistemic part (lambda_wm*u_wm), penalty on the
+                         rest (lambda_vlm*u_vlm + lambda_pi*u_pi) instead of one u in both terms
+    """
+
+    num_simulations: int = 64
+    horizon: int = 5
+    gamma: float = 0.95
+    beta: float = 1.0
+    alpha: float = 0.1
+    lambda_wm: float = 1.0
+    lambda_vlm: float = 1.0
+    lambda_pi: float = 1.0
+    phi: PhiSpec = "node"
+    rho_max: float = 1.0
+    c_u_max: float = 1.0
+    c_puct: float = 1.25
+    use_prior: bool = True
+
+    feasibility: str = "expected"
+    violation_penalty: float = 0.0
+    rollout_policy: str = "uniform"
+    terminal_potential: str = "score"
+    q_init: float = 0.0
+    max_depth: int = 64
+    dirichlet_alpha: float = 0.3
+    dirichlet_fraction: float = 0.0
+
+    transpositions: bool = False
+    reuse_subtree: bool = False
+    adaptive_stop: bool = False
+    stop_goal_confidence: float = 0.9
+    stop_min_visits: int = 8
+    stop_check_every: int = 8
+    batch_size: int = 1
+    virtual_loss: float = 1.0
+    cache: bool = False
+    cache_size: int = 200_000
+    adaptive_gain: float = 0.5
+    split_uncertainty: bool = False
+
+    def __post_init__(self) -> None:
+        _int(self, "num_simulations", 1)
+        _int(self, "horizon", 0)
+        _int(self, "max_depth", 1)
+        _int(self, "batch_size", 1)
+        _int(self, "stop_min_visits", 1)
+        _int(self, "stop_check_every", 1)
+        _int(self, "cache_size", 1)
+        g = _num(self, "gamma")
+        if not 0.0 < g <= 1.0:
+            raise ConfigError(f"gamma must be in (0, 1], got {g}")
+        a = _num(self, "alpha")
+        if not 0.0 <= a <= 0.3:
+            raise ConfigError(f"alpha (terminal bootstrap) must be in [0, 0.3], got {a}")
+        for name in ("beta", "lambda_wm", "lambda_vlm", "lambda_pi", "rho_max", "c_u_max",
+                     "c_puct", "violation_penalty", "virtual_loss", "adaptive_gain"):
+            v = _num(self, name)
+            if v < 0:
+                raise ConfigError(f"{name} must be >= 0 (it is a weight), got {v}")
+        _num(self, "q_init")
+        da = _num(self, "dirichlet_alpha")
+        if da <= 0:
+            raise ConfigError(f"dirichlet_alpha must be > 0, got {da}")
+        for name in ("dirichlet_fraction", "stop_goal_confidence"):
+            v = _num(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ConfigError(f"{name} must be in [0, 1], got {v}")
+        phi = self.phi
+        if isinstance(phi, str):
+            if phi not in PHI_MODES:
+                raise ConfigError(f"phi must be a number in [0, 1] or one of {', '.join(PHI_MODES)}; "
+                                  f"got {phi!r}")
+        else:
+            v = _num(self, "phi")
+            if not 0.0 <= v <= 1.0:
+                raise ConfigError(f"phi must be in [0, 1], got {v}")
+        _choice(self, "feasibility", FEASIBILITY_MODES)
+        _choice(self, "rollout_policy", ROLLOUT_POLICIES)
+        _choice(self, "terminal_potential", TERMINAL_POTENTIALS)
+        for name in ("use_prior", "transpositions", "reuse_subtree", "adaptive_stop", "cache",
+                     "split_uncertainty"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
+
+    # -- conveniences ---------------------------------------------------------------------------
+    def replace(self, **changes: Any) -> "PlannerConfig":
+        """A copy with some fields changed (validated again)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise UnknownNameError("planner config field", sorted(unknown)[0],
+                                   [f.name for f in dataclasses.fields(self)])
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "PlannerConfig":
+        """Build from a mapping (YAML / JSON); unknown keys are an error listing the valid ones."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        for k in data:
+            if k not in names:
+                raise UnknownNameError("planner config field", k, names)
+        return cls(**data)
+
+
+def _num(cfg: PlannerConfig, name: str) -> float:
+    v = getattr(cfg, name)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(f"{name} must be a finite number, got {v!r}")
+    return float(v)
+
+
+def _int(cfg: PlannerConfig, name: str, lo: int) -> None:
+    v = getattr(cfg, name)
+    if isinstance(v, bool) or not hasattr(v, "__index__"):
+        raise ConfigError(f"{name} must be an integer, got {v!r}")
+    if int(v) < lo:
+        hint = " (a budget of 0 simulations cannot choose an action)" \
+            if name == "num_simulations" else ""
+        raise ConfigError(f"{name} must be >= {lo}{hint}, got {v}")
+    object.__setattr__(cfg, name, int(v))
+
+
+def _choice(cfg: PlannerConfig, name: str, valid: tuple[str, ...]) -> None:
+    v = getattr(cfg, name)
+    if v not in valid:
+        raise UnknownNameError(name, v, valid)
+
+
+# The four methods of Table I, defined here and nowhere else.
+_PAPER = dict(num_simulations=64, horizon=5, gamma=0.95, c_puct=1.25)
+PRESETS: dict[str, PlannerConfig] = {
+    "wm": PlannerConfig(**_PAPER, beta=0.0, alpha=0.0, lambda_wm=1.0, lambda_vlm=0.0,
+                        lambda_pi=0.0, phi=0.5, rho_max=1.0, c_u_max=1.0, use_prior=False),
+    "wm+vlm": PlannerConfig(**_PAPER, beta=1.0, alpha=0.1, lambda_wm=1.0, lambda_vlm=1.0,
+                            lambda_pi=0.0, phi="node", rho_max=1.0, c_u_max=1.0,
+                            use_prior=False),
+    "wm+llm": PlannerConfig(**_PAPER, beta=0.0, alpha=0.0, lambda_wm=1.0, lambda_vlm=0.0,
+                            lambda_pi=1.0, phi=0.5, rho_max=1.0, c_u_max=1.0),
+    "full": PlannerConfig(**_PAPER, beta=1.0, alpha=0.1, lambda_wm=1.0, lambda_vlm=1.0,
+                          lambda_pi=1.0, phi="node", rho_max=1.0, c_u_max=1.0),
+}
+
+def preset(name: str, **overrides: Any) -> PlannerConfig:
+    """The config of a Table I method (``wm``, ``wm+vlm``, ``wm+llm``, ``full``), with overrides."""
+    try:
+        cfg = PRESETS[name]
+    except (KeyError, TypeError):
+        raise UnknownNameError("planner preset", name, PRESETS) from None
+    return cfg.replace(**overrides) if overrides else cfg
+
+
+__all__ = ["PlannerConfig", "PRESETS", "preset", "PHI_MODES", "FEASIBILITY_MODES",
+           "ROLLOUT_POLICIES", "TERMINAL_POTENTIALS"]
