@@ -156,8 +156,8 @@ def _world_xml(layout: Layout, robot_name: str, rng: np.random.Generator) -> tup
                           diffuse="0.75 0.75 0.72", specular="0.1 0.1 0.1", castshadow="false"))
     wb.append(new_element("light", "fill", directional="true", pos="0 -3 3", dir="0 0.6 -0.6",
                           diffuse="0.35 0.35 0.38", specular="0 0 0", castshadow="false"))
-    wb.append(new_element("camera", "overview", pos="0 -5.2 4.2", xyaxes="1 0 0 0 0.62 0.78",
-                          fovy="58", mode="fixed"))
+    wb.append(new_element("camera", "overview", pos="0 -3.7 2.5", xyaxes="1 0 0 0 0.436 0.9",
+                          fovy="62", mode="fixed"))
     wb.append(new_element("camera", "topdown", pos="0 -1.4 7.0", xyaxes="1 0 0 0 1 0",
                           fovy="60", mode="fixed"))
 
@@ -381,6 +381,10 @@ class Kitchen:
         self._base_body_pos = self.model.body_pos.copy()
         self._base_body_quat = self.model.body_quat.copy()
         self.placement: Placement | None = None
+        # the object welded to the hand in "assisted" grasp mode (set by the skills), else None
+        self.grasped: str | None = None
+        yaw_joint = self.model.jnt_qposadr.tolist().index(int(self.km.robot.base_qpos[2]))
+        self._yaw_pivot = self.model.jnt_pos[yaw_joint][:2].copy()
         self.servo = JointServo(self)
 
     # -- episode lifecycle -----------------------------------------------------------------
@@ -429,6 +433,7 @@ class Kitchen:
         m, d, km = self.model, self.data, self.km
         mujoco.mj_resetData(m, d)
         self.states = ObjectStates()
+        self.grasped = None
         # robot at its start station, arm at home
         st = self.layout.station(placement.robot_station)
         self.set_base_pose(st)
@@ -505,12 +510,25 @@ class Kitchen:
         self.data.qpos[oi.qpos + 3 : oi.qpos + 7] = yaw_quat(yaw)
         self.data.qvel[oi.qvel : oi.qvel + 6] = 0.0
 
+    # The base pose is the arm base's planar pose in the world. robosuite's Omron base turns
+    # about a hinge 0.21 m behind the arm base, so joint values and pose differ by that lever.
+    def pose_to_base_qpos(self, pose: Pose2D) -> np.ndarray:
+        p = self._yaw_pivot
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        rp = np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]])
+        return np.array([pose.x - p[0] + rp[0], pose.y - p[1] + rp[1], pose.yaw])
+
+    def base_qpos_to_pose(self, q) -> Pose2D:
+        p = self._yaw_pivot
+        c, s = math.cos(q[2]), math.sin(q[2])
+        rp = np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]])
+        return Pose2D(q[0] + p[0] - rp[0], q[1] + p[1] - rp[1], q[2])
+
     def set_base_pose(self, pose: Pose2D) -> None:
-        self.data.qpos[self.km.robot.base_qpos] = (pose.x, pose.y, pose.yaw)
+        self.data.qpos[self.km.robot.base_qpos] = self.pose_to_base_qpos(pose)
 
     def base_pose(self) -> Pose2D:
-        x, y, yaw = self.data.qpos[self.km.robot.base_qpos]
-        return Pose2D(x, y, yaw)
+        return self.base_qpos_to_pose(self.data.qpos[self.km.robot.base_qpos])
 
     def joint_normalised(self, feature: str) -> float:
         j = self.km.joints[feature]
@@ -518,6 +536,58 @@ class Kitchen:
 
     def object_position(self, obj: str) -> np.ndarray:
         return self.data.xpos[self.km.objects[obj].body].copy()
+
+    def slice(self, loaf: str) -> bool:
+        """Cut ``loaf``: it becomes sliced and its pre-made slice appears beside it.
+
+        Called by the Slice primitive once the knife has gone through; returns False (and
+        changes nothing) if the loaf is not resting in a receptacle or is already sliced.
+        """
+        from uamcts.scenes.predicates import object_location
+
+        piece = next((o.name for o in OBJECTS if o.slice_of == loaf), None)
+        where = object_location(self, loaf)
+        if piece is None or where is None or self.states.sliced.get(loaf, False):
+            return False
+        taken = [
+            (self.object_position(o.name), self.km.objects[o.name].geometry.footprint_radius)
+            for o in OBJECTS
+            if o.name != piece and object_location(self, o.name) == where
+        ]
+        rng = np.random.default_rng(int(self.data.time * 1000))
+        pos = self._sample_in_region(piece, where, rng, taken)
+        if pos is None:  # no room: the slice lies on top of the loaf
+            pos = self.object_position(loaf) + np.array([0, 0, 0.08])
+        self._set_object_pose(piece, pos, float(rng.uniform(-math.pi, math.pi)))
+        self.states.sliced[loaf] = True
+        mujoco.mj_forward(self.model, self.data)
+        return True
+
+    # -- snapshots: imagined states are rendered and replayed from these -------------------
+    def snapshot(self) -> "KitchenSnapshot":
+        d = self.data
+        return KitchenSnapshot(
+            d.time, d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy(),
+            self.states.copy(), getattr(self, "grasped", None),
+            (self.servo.arm_target.copy(), self.servo.base_target.copy(), self.servo.torso_target,
+             self.servo.gripper_closed),
+        )
+
+    def restore(self, snap: "KitchenSnapshot") -> None:
+        d = self.data
+        d.time = snap.time
+        d.qpos[:] = snap.qpos
+        d.qvel[:] = snap.qvel
+        d.act[:] = snap.act
+        d.ctrl[:] = snap.ctrl
+        self.states = snap.states.copy()
+        self.grasped = snap.grasped
+        a, b, t, g = snap.servo
+        self.servo.arm_target, self.servo.base_target = a.copy(), b.copy()
+        self.servo.torso_target, self.servo.gripper_closed = t, g
+        mujoco.mj_forward(self.model, d)
+        self.states._show(self, self.states.appliance_on(self, "faucet"),
+                          {b: self.states.appliance_on(self, b) for b in ("burner_left", "burner_right")})
 
     # -- stepping --------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
@@ -532,6 +602,18 @@ class Kitchen:
 
     def sim_time(self) -> float:
         return float(self.data.time)
+
+
+@dataclass(frozen=True)
+class KitchenSnapshot:
+    time: float
+    qpos: np.ndarray
+    qvel: np.ndarray
+    act: np.ndarray
+    ctrl: np.ndarray
+    states: ObjectStates
+    grasped: str | None
+    servo: tuple
 
 
 class JointServo:

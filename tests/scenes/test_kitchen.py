@@ -1,0 +1,235 @@
+"""The physics kitchen: every layout compiles, every predicate is made true and false by physics,
+seeds are deterministic. One Kitchen per module keeps this fast (a reset is ~0.4 s)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uamcts.errors import SceneError, UnknownNameError
+from uamcts.scenes.kitchen import Kitchen, KitchenConfig, Placement, build_kitchen_model
+from uamcts.scenes.layouts import LAYOUT_NAMES
+from uamcts.scenes.predicates import object_location, read_facts, read_state
+from uamcts.scenes.state import NUM_FEATURES
+from uamcts.scenes.vocabulary import FACT_INDEX, OPENABLES, Fact
+
+BASIC = Placement(
+    "dining_table",
+    {
+        "mug": "cabinet",
+        "bread": "counter_sink",
+        "knife": "drawer",
+        "apple": "fridge",
+        "pan": "counter_cabinet",
+        "bowl": "counter_drawer",
+        "cup": "dining_table",
+        "tomato": "counter_fridge",
+        "sponge": "counter_microwave",
+    },
+)
+
+
+def holds(kitchen, pred, *args) -> bool:
+    return bool(read_facts(kitchen)[FACT_INDEX[Fact(pred, tuple(args)).key]])
+
+
+@pytest.fixture(scope="module")
+def kitchen():
+    k = Kitchen(KitchenConfig())
+    k.reset(BASIC, seed=0)
+    return k
+
+
+@pytest.fixture
+def fresh(kitchen):
+    """The module kitchen, reset to its start snapshot after each test."""
+    snap = kitchen.snapshot()
+    yield kitchen
+    kitchen.restore(snap)
+
+
+@pytest.mark.parametrize("layout", LAYOUT_NAMES)
+def test_every_layout_compiles_and_places(layout):
+    km = build_kitchen_model(layout)
+    assert km.model.nbody > 40
+    k = Kitchen(KitchenConfig(layout=layout))
+    k.reset(BASIC, seed=3)
+    state = read_state(k)
+    for obj, rec in BASIC.locations.items():
+        pred = "in" if rec in ("cabinet", "drawer", "fridge", "sink_basin", "microwave", "trash_can") else "on"
+        assert state.holds(pred, obj, rec), (layout, obj, rec, state.true_facts())
+    assert state.holds("at", "dining_table")
+
+
+def test_unknown_names_list_valid_choices():
+    with pytest.raises(UnknownNameError, match="galley"):
+        build_kitchen_model("mansion")
+    with pytest.raises(UnknownNameError, match="Panda"):
+        build_kitchen_model("galley", "R2D2")
+
+
+def test_initial_state_matches_placement(kitchen):
+    facts = read_state(kitchen).true_facts()
+    assert "in(mug,cabinet)" in facts and "in(knife,drawer)" in facts
+    assert "on(cup,dining_table)" in facts
+    assert not any(f.startswith("open(") for f in facts)  # everything starts closed
+    assert not any("slice" in f for f in facts)  # slices do not exist yet
+
+
+@pytest.mark.parametrize("openable", [r.name for r in OPENABLES])
+def test_open_closed_read_from_joint(fresh, openable):
+    j = fresh.km.joints[f"{openable}.joint"]
+    fresh.data.qpos[j.qpos] = 0.8 * j.open_value
+    fresh.step(1)
+    assert holds(fresh, "open", openable)
+    fresh.data.qpos[j.qpos] = 0.05 * j.open_value
+    fresh.step(1)
+    assert not holds(fresh, "open", openable)
+
+
+@pytest.mark.parametrize("appliance", ["faucet", "burner_left", "burner_right"])
+def test_controls_turn_appliances_on_and_off(fresh, appliance):
+    j = fresh.km.joints[f"{appliance}.control"]
+    fresh.data.qpos[j.qpos] = j.open_value
+    fresh.step(1)
+    assert holds(fresh, "is_on", appliance)
+    fresh.data.qpos[j.qpos] = 0.0
+    fresh.step(1)
+    assert not holds(fresh, "is_on", appliance)
+
+
+def _press_button(k):
+    j = k.km.joints["microwave.control"]
+    for _ in range(12):  # a finger holds the button in for a moment...
+        k.data.qpos[j.qpos] = j.open_value
+        k.data.qvel[j.dof] = 0
+        k.step(1)
+    k.data.qpos[j.qpos] = 0.0
+    k.step(10)  # ...and lets go
+
+
+def test_microwave_button_latches_only_with_door_closed(fresh):
+    _press_button(fresh)
+    assert holds(fresh, "is_on", "microwave")
+    door = fresh.km.joints["microwave.joint"]
+    fresh.data.qpos[door.qpos] = 0.8 * door.open_value
+    fresh.step(10)
+    assert not holds(fresh, "is_on", "microwave")  # opening the door stops it
+    _press_button(fresh)
+    assert not holds(fresh, "is_on", "microwave")  # and it will not start while open
+
+
+def test_at_station_from_base_pose(fresh):
+    assert holds(fresh, "at", "dining_table")
+    fresh.set_base_pose(fresh.layout.station("sink"))
+    fresh.servo.hold_current()
+    fresh.step(1)
+    assert holds(fresh, "at", "sink") and not holds(fresh, "at", "dining_table")
+    aisle = fresh.layout.aisle("sink")
+    fresh.set_base_pose(aisle)
+    fresh.servo.hold_current()
+    fresh.step(1)
+    assert not any(holds(fresh, "at", s) for s in ("sink", "dining_table"))
+
+
+def test_in_and_on_follow_the_object(fresh):
+    assert holds(fresh, "on", "bread", "counter_sink")
+    centre, _, half = fresh.region_frame("sink_basin")
+    fresh._set_object_pose("bread", centre - np.array([0, 0, half[2] - 0.04]), 0.0)
+    fresh.step(100)
+    assert holds(fresh, "in", "bread", "sink_basin")
+    assert not holds(fresh, "on", "bread", "counter_sink")
+
+
+def test_on_needs_support_not_hovering(fresh):
+    centre, _, half = fresh.region_frame("counter_drawer")
+    bowl = fresh.km.objects["bowl"]
+    fresh._set_object_pose("bowl", centre + np.array([0.0, 0.0, 0.05]), 0.0)  # mid-air
+    fresh.model.body_gravcomp[bowl.body] = 1.0  # keep it floating for the check
+    fresh.step(1)
+    assert not holds(fresh, "on", "bowl", "counter_drawer")
+    fresh.model.body_gravcomp[bowl.body] = 0.0
+    fresh.step(250)
+    assert holds(fresh, "on", "bowl", "counter_drawer")
+
+
+def test_drawer_region_moves_with_the_drawer(fresh):
+    assert holds(fresh, "in", "knife", "drawer")
+    before = fresh.object_position("knife")
+    j = fresh.km.joints["drawer.joint"]
+    for q in np.linspace(0, j.open_value, 400):  # pulled out over 0.8 s: friction carries the knife
+        fresh.data.qpos[j.qpos] = q
+        fresh.data.qvel[j.dof] = j.open_value / 0.8
+        fresh.step(1)
+    fresh.data.qvel[j.dof] = 0
+    fresh.step(50)
+    assert holds(fresh, "open", "drawer")
+    assert holds(fresh, "in", "knife", "drawer")
+    assert np.linalg.norm(fresh.object_position("knife") - before) > 0.2
+
+
+def test_holding_from_assisted_grasp(fresh):
+    assert not holds(fresh, "holding", "apple")
+    fresh.grasped = "apple"
+    assert holds(fresh, "holding", "apple")
+    assert not holds(fresh, "in", "apple", "fridge")  # a held object is nowhere else
+    fresh.grasped = None
+    assert not holds(fresh, "holding", "apple")
+
+
+def test_faucet_cleans_what_is_in_the_basin(fresh):
+    assert not holds(fresh, "clean", "mug")
+    centre, _, half = fresh.region_frame("sink_basin")
+    fresh._set_object_pose("mug", centre - np.array([0, 0, half[2] - 0.05]), 0.0)
+    fresh.step(50)
+    assert holds(fresh, "in", "mug", "sink_basin") and not holds(fresh, "clean", "mug")
+    j = fresh.km.joints["faucet.control"]
+    fresh.data.qpos[j.qpos] = j.open_value
+    fresh.step(20)
+    assert holds(fresh, "clean", "mug")
+    # the dirt is visible in the rendered model until the mug is clean
+    assert fresh.model.geom_rgba[fresh.km.indicators["mug_dirt"], 3] == 0.0
+
+
+def test_microwave_heats_and_fridge_cools(fresh):
+    centre, _, half = fresh.region_frame("microwave")
+    fresh._set_object_pose("apple", centre - np.array([0, 0, half[2] - 0.04]), 0.0)
+    fresh.step(50)
+    assert holds(fresh, "in", "apple", "microwave")
+    _press_button(fresh)
+    assert holds(fresh, "hot", "apple") and not holds(fresh, "cold", "apple")
+    centre, _, half = fresh.region_frame("fridge")
+    fresh._set_object_pose("apple", centre - np.array([0, 0, half[2] - 0.04]), 0.0)
+    fresh.step(50)
+    assert holds(fresh, "cold", "apple") and not holds(fresh, "hot", "apple")
+
+
+def test_slice_brings_the_premade_slice(fresh):
+    assert not holds(fresh, "sliced", "bread")
+    assert object_location(fresh, "bread_slice") is None
+    assert fresh.slice("bread")
+    fresh.step(100)
+    assert holds(fresh, "sliced", "bread")
+    assert holds(fresh, "on", "bread_slice", "counter_sink")
+    assert not fresh.slice("bread")  # only once
+
+
+def test_same_seed_same_state_different_seed_differs():
+    a, b, c = Kitchen(), Kitchen(), Kitchen()
+    a.reset(BASIC, seed=7)
+    b.reset(BASIC, seed=7)
+    c.reset(BASIC, seed=8)
+    sa, sb, sc = read_state(a), read_state(b), read_state(c)
+    assert sa.features.shape == (NUM_FEATURES,)
+    np.testing.assert_array_equal(sa.facts, sb.facts)
+    np.testing.assert_allclose(sa.features, sb.features)
+    np.testing.assert_array_equal(a.model.geom_rgba, b.model.geom_rgba)
+    assert not np.allclose(sa.features, sc.features)
+    assert not np.array_equal(a.model.geom_rgba, c.model.geom_rgba)
+
+
+def test_overfull_placement_is_a_clear_error_not_a_crash():
+    k = Kitchen()
+    crowded = Placement("sink", {o: "counter_microwave" for o in ("mug", "apple", "cup", "bowl", "tomato", "pan")})
+    with pytest.raises(SceneError, match="does not fit|settled"):
+        k.reset(crowded, seed=0, max_attempts=2)
