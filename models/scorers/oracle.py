@@ -66,6 +66,9 @@ def hidden_objects(state: State, objects: Iterable[str]) -> list[str]:
 def _names_in(item: Any) -> list[str]:
     """Object names among the arguments of a literal: "in(mug,cabinet)", a Fact, a tuple..."""
     args: Iterable[str]
+    if hasattr(item, "true") or hasattr(item, "false"):  # a Goal or a checklist Subgoal
+        lits = tuple(getattr(item, "true", ()) or ()) + tuple(getattr(item, "false", ()) or ())
+        return [n for lit in lits for n in _names_in(lit)]
     if isinstance(item, str):
         m = _ARG_RE.search(item)
         args = m.group(1).split(",") if m else [item]
@@ -94,10 +97,12 @@ def relevant_objects(task: object) -> tuple[str, ...]:
         items = getattr(task, attr, None)
         if items is None or isinstance(items, str):
             continue
+        if hasattr(items, "true") or hasattr(items, "false"):
+            found += _names_in(items)
+            continue
         try:
             for it in items:
-                for part in (it if isinstance(it, (tuple, list)) and it and not isinstance(it[0], str) else [it]):
-                    found += _names_in(part)
+                found += _names_in(it)
         except TypeError:
             continue
     if not found:
