@@ -1,0 +1,147 @@
+"""The switchable extensions: each against the paper's form (correctness, not timing)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uamcts.planner import Planner, PlannerConfig, preset
+from uamcts.planner.toy import FactWorld, TreeMDP, TrivialModel
+
+PLAIN = dict(lambda_wm=0.0, lambda_vlm=0.0, lambda_pi=0.0, beta=0.0, alpha=0.0, horizon=0,
+             phi=0.5)
+
+
+def world():
+    w = FactWorld(n=5, ordered=3)
+    return w, w.scorer(), w.prior()
+
+
+def test_transpositions_merge_nodes_and_keep_the_plan():
+    w, sc, pr = world()
+    base = preset("full", num_simulations=200, horizon=3)
+    a = Planner(base).search(w.initial(), w, sc, pr, rng=0)
+    b = Planner(base.replace(transpositions=True)).search(w.initial(), w, sc, pr, rng=0)
+    assert b.action == a.action == 0
+    assert b.stats["expansions"] < a.stats["expansions"]
+    keys = [k for k in b.tree.key if k is not None]
+    assert len(keys) == len(set(keys))  # one node per state
+
+
+def test_subtree_reuse_carries_visits_into_the_next_step():
+    w, sc, pr = world()
+    c = preset("full", num_simulations=100, horizon=3, reuse_subtree=True)
+    p = Planner(c)
+    r1 = p.search(w.initial(), w, sc, pr, rng=0)
+    s1 = w.apply(w.initial(), r1.action)
+    child = r1.tree.edges[r1.tree.root].child[r1.action]
+    carried = sum(r1.tree.edges[child].n)
+    assert carried > 0
+    r2 = p.search(s1, w, sc, pr, rng=1)
+    assert r2.simulations_used == 100 - carried
+    assert r2.visits.sum() == 100
+    # a state the tree has not seen starts afresh
+    r3 = Planner(c).search(s1, w, sc, pr, rng=1)
+    assert r3.simulations_used == 100
+
+
+def test_reuse_is_dropped_when_the_models_change():
+    w, sc, pr = world()
+    p = Planner(preset("full", num_simulations=50, reuse_subtree=True))
+    r1 = p.search(w.initial(), w, sc, pr, rng=0)
+    r2 = p.search(w.apply(w.initial(), r1.action), w, w.scorer(), pr, rng=0)
+    assert r2.simulations_used == 50
+
+
+def test_adaptive_stop_returns_the_same_action_with_fewer_simulations():
+    for seed in range(4):
+        m = TreeMDP(branching=4, depth=3, seed=seed)
+        c = PlannerConfig(**PLAIN, num_simulations=800, c_puct=2.0)
+        full = Planner(c).search((), m, rng=0)
+        early = Planner(c.replace(adaptive_stop=True, stop_goal_confidence=0.0)).search(
+            (), m, rng=0)
+        assert early.action == full.action
+        assert early.simulations_used < full.simulations_used
+        assert early.stop_reason == "decided"
+
+
+def test_adaptive_stop_on_a_confident_imagined_goal():
+    w, sc, pr = world()
+    c = preset("full", num_simulations=400, horizon=5, adaptive_stop=True)
+    r = Planner(c).search(w.initial(), w, sc, pr, rng=0)
+    assert r.stop_reason in ("goal", "decided") and r.simulations_used < 400
+    assert r.action == 0
+
+
+def test_batched_leaves_with_virtual_loss_find_the_optimum_with_fewer_model_calls():
+    m = TreeMDP(branching=3, depth=3, seed=1, gamma=0.9)
+    c = PlannerConfig(**PLAIN, num_simulations=2000, gamma=0.9, c_puct=4.0)
+    seq = Planner(c).search((), m, rng=0)
+    bat = Planner(c.replace(batch_size=8)).search((), m, rng=0)
+    assert bat.action == seq.action == int(np.argmax(m.optimal_q()))
+    assert bat.simulations_used == 2000 and bat.visits.sum() == 2000
+    m = TrivialModel(num_actions=8, max_depth=20)
+    c = preset("wm", num_simulations=128, horizon=4)
+    seq = Planner(c).search(0, m, rng=0)
+    bat = Planner(c.replace(batch_size=16)).search(0, m, rng=0)
+    assert seq.stats["wm_calls"] == 1 + 128 * 5
+    assert bat.stats["wm_calls"] == 1 + 8 * 5
+    assert bat.stats["wm_transitions"] == seq.stats["wm_transitions"]
+
+
+def test_virtual_loss_spreads_a_batch():
+    m = TreeMDP(branching=4, depth=3, seed=0)
+    c = PlannerConfig(**PLAIN, num_simulations=8, batch_size=8, virtual_loss=1.0)
+    r = Planner(c).search((), m, rng=0)
+    assert (r.visits > 0).sum() >= 3
+
+
+def test_cache_saves_prior_and_scorer_calls_and_keeps_the_result():
+    w, sc, pr = world()
+    c = preset("full", num_simulations=150, horizon=4)
+    a = Planner(c).search(w.initial(), w, sc, pr, rng=0)
+    b = Planner(c.replace(cache=True)).search(w.initial(), w, sc, pr, rng=0)
+    assert b.action == a.action
+    np.testing.assert_array_equal(a.visits, b.visits)
+    assert b.stats["scorer_states"] < a.stats["scorer_states"]
+    assert b.stats["cache_hits"] > 0
+
+
+def test_adaptive_phi_moves_phi_with_uncertainty():
+    w = FactWorld(n=4, ordered=2, risky=(1,), u_risky=2.0)
+    c = preset("full", num_simulations=100, horizon=2, phi="adaptive", adaptive_gain=0.5)
+    r = Planner(c).search(w.initial(), w, w.scorer(), w.prior(), rng=0)
+    t = r.tree
+    diffs = [abs(t.phi_used[n] - t.phi[n]) for n in t.phi_used]
+    assert max(diffs) > 0.0
+    assert all(0.0 <= v <= 1.0 for v in t.phi_used.values())
+
+
+def test_legal_mask_from_the_task_applies_at_every_node():
+    class Masked(FactWorld):
+        def legal_mask(self, states):
+            m = np.ones((len(states), self.num_actions), dtype=bool)
+            m[:, self.n:] = False  # never clear a fact
+            return m
+
+    w = Masked(n=4, ordered=2)
+    r = Planner(preset("full", num_simulations=60, horizon=2)).search(
+        w.initial(), w, w.scorer(), w.prior(), rng=0)
+    for e in r.tree.edges:
+        if e is not None:
+            assert sum(e.n[w.n:]) == 0
+
+
+@pytest.mark.parametrize("ext", ["transpositions", "cache", "reuse_subtree", "adaptive_stop"])
+def test_each_extension_alone_still_solves_the_fact_world(ext):
+    w, sc, pr = world()
+    c = preset("full", num_simulations=150, horizon=4).replace(**{ext: True})
+    p = Planner(c)
+    rng = np.random.default_rng(0)
+    s = w.initial()
+    for _ in range(8):
+        r = p.search(s, w, sc, pr, rng=rng)
+        s = w.execute(s, r.action, rng)
+        if all(s):
+            break
+    assert all(s)
