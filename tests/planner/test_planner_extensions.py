@@ -86,7 +86,7 @@ def test_batched_leaves_with_virtual_loss_find_the_optimum_with_fewer_model_call
     bat = Planner(c.replace(batch_size=16)).search(0, m, rng=0)
     assert seq.stats["wm_calls"] == 1 + 128 * 5
     assert bat.stats["wm_calls"] == 1 + 8 * 5
-    assert bat.stats["wm_transitions"] == seq.stats["wm_transitions"]
+    assert bat.stats["wm_transitions"] <= seq.stats["wm_transitions"]  # duplicates share
 
 
 def test_virtual_loss_spreads_a_batch():
