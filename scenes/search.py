@@ -19,7 +19,16 @@ never overestimates:
   off), one heater on if something must be heated and no burner runs, appliances on now that must
   end off are switched off;
 * navigation: every station where one of the counted actions must happen, other than the current
-  one, needs one navigate.
+  one, needs one navigate;
+* the one-arm door dance, at most one per container: (a) a goal object must leave container ``r``
+  that must end closed, and none of its remaining destinations is at ``r``'s station: after the
+  pickup the hand must be emptied before ``close(r)``, either by an extra put (and pickup) at that
+  station or by coming back to it later; (b) a goal object not in the hand must enter the closed
+  container ``r`` and lies at another station, with no other destination at ``r``'s station:
+  ``open(r)`` needs an empty hand, so the robot visits ``r``'s station, fetches the object and
+  comes back, or sets the object down there on an extra receptacle. Either way one more action
+  (a navigate to that station, or a put) than the other terms count; the stations differ
+  between containers (one door per station), so these extra actions are distinct.
 
 Visited states are keyed by the canonical compact tuple of :mod:`uamcts.scenes.domain` (a
 bijection with the packed fact vector of a consistent state). A node cap and a depth cap raise
@@ -150,6 +159,7 @@ _HEAT = -2  # pseudo-receptacle: "some microwave or burner"
 _HEAT_PLACES = frozenset((D.MICROWAVE_R, *D.BURNERS_R))
 _HEATERS = (1 << D.MICROWAVE_A) | sum(1 << a for a in D.BURNER_REC)
 _BURNERS_ON = sum(1 << a for a in D.BURNER_REC)
+_HEAT_STATIONS = frozenset(D.REC_STATION[r] for r in _HEAT_PLACES)
 
 def _closed(s: D.Compact, r: int) -> bool:
     return D.REC_OPENABLE[r] and not s.opened >> r & 1
@@ -161,6 +171,7 @@ def heuristic(s: D.Compact, goal: Goal) -> int:
     stations: set[int] = set()
     need_open = 0
     cold_needed = clean_needed = heat_needed = False
+    dance = 0  # containers whose door forces an extra visit or an extra put (one arm)
     goal_objs = g.objects
 
     for o in goal_objs:
@@ -231,6 +242,24 @@ def heuristic(s: D.Compact, goal: Goal) -> int:
             stations.add(D.REC_STATION[cur])
             if _closed(s, cur):
                 need_open |= 1 << cur
+        # one arm: the door dance (see the module docstring)
+        if cur >= 0 and W:
+            w_st = {D.REC_STATION[r] for r in W if r >= 0}
+            if _HEAT in W:
+                w_st |= _HEAT_STATIONS
+            cst = D.REC_STATION[cur]
+            if D.REC_OPENABLE[cur] and g.closed >> cur & 1 and cst not in w_st:
+                dance |= 1 << cur  # leaving a door that must end closed
+            if not held:
+                for r in W:
+                    if r < 0 or not _closed(s, r):
+                        continue
+                    rst = D.REC_STATION[r]
+                    if rst == cst or (_HEAT in W and rst in _HEAT_STATIONS):
+                        continue
+                    if any(x != r and x >= 0 and D.REC_STATION[x] == rst for x in W):
+                        continue
+                    dance |= 1 << r  # entering a closed door, the object fetched from elsewhere
 
     # toggles
     faucet_on = s.on >> D.FAUCET & 1
@@ -264,7 +293,8 @@ def heuristic(s: D.Compact, goal: Goal) -> int:
             puts += 1
 
     stations.discard(s.station)
-    return len(stations) + puts + picks + slices + toggles + opens + closes
+    extra = bin(dance).count("1")
+    return len(stations) + puts + picks + slices + toggles + opens + closes + extra
 
 # --------------------------------------------------------------------------------------------
 # Search

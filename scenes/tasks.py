@@ -266,7 +266,8 @@ def valid_triple(template: str, obj: str, target: str) -> bool:
     if template == "clean_place":
         return spec.cleanable and target != "sink_basin"
     if template == "heat_place":
-        return spec.heatable and target not in ("microwave", "burner_left", "burner_right")
+        # not the fridge either: the goal wants its door closed, and closing it cools what is inside
+        return spec.heatable and target not in ("microwave", "burner_left", "burner_right", "fridge")
     if template == "cool_place":
         return spec.coolable and target != "fridge"
     return True
