@@ -227,6 +227,10 @@ class _Search:
         self.uniform_x = [cfg.c_puct / A] * A
         self.zeros_int = [0] * A
         self.zeros_float = [0.0] * A  # shared, never written
+        self.beta, self.gamma, self.cp, self.q_init = cfg.beta, cfg.gamma, cfg.c_puct, cfg.q_init
+        self.lw, self.lv, self.lp = cfg.lambda_wm, cfg.lambda_vlm, cfg.lambda_pi
+        self.c_u_max, self.rho_max = cfg.c_u_max, cfg.rho_max
+        self.zero_term = cfg.terminal_potential == "zero"
         self.stats = dict(wm_calls=0, wm_transitions=0, scorer_calls=0, scorer_states=0,
                           prior_calls=0, cache_hits=0, expansions=0, rollout_steps=0)
         self.u_sum = 0.0
@@ -395,6 +399,88 @@ class _Search:
                     qb[a] = _NEG_INF
         e.qb = qb
 
+    # -- expansion of one node, the common case: no masks, one node (same result as expand) ------
+    def expand1(self, t: Tree, n: int) -> None:
+        A = self.A
+        s = t.state[n]
+        if self.use_prior:
+            P, upi = self.priors([s])[0]
+        else:
+            P, upi = self.uniform, 0.0
+        sb = [s] * A
+        out = self.wm.step(sb, self.arange)
+        try:
+            ns, ps, uw = out
+        except (TypeError, ValueError):
+            raise ProtocolError("world_model.step must return (next_states, p_success, u_wm)") \
+                from None
+        if type(ns) is not list:
+            ns = list(ns)
+        ps = _vec(ps, A, "p_success", "world_model.step")
+        uw = _vec(uw, A, "u_wm", "world_model.step")
+        if len(ns) != A:
+            raise ProtocolError(f"world_model.step returned {len(ns)} next states for a batch "
+                                f"of {A}")
+        if min(ps) < 0.0 or max(ps) > 1.0:
+            raise ProtocolError("world_model.step returned p_success outside [0, 1]")
+        st = self.stats
+        st["wm_calls"] += 1
+        st["wm_transitions"] += A
+        st["expansions"] += 1
+        rs, codes = self.outcomes(sb, self.arange, ns)
+        if self.use_scorer:
+            phs, uvs = self.score(ns)
+            beta, gamma = self.beta, self.gamma
+            if beta != 0.0:
+                ph = t.phi[n]
+                if self.zero_term:
+                    rs_ = [r + beta * (gamma * (0.0 if tc else f) - ph)
+                           for r, f, tc in zip(rs, phs, codes)]
+                else:
+                    rs_ = [r + beta * (gamma * f - ph) for r, f in zip(rs, phs)]
+            else:
+                rs_ = rs
+        else:
+            phs = uvs = self.zeros_float
+            rs_ = rs
+        lw, lv = self.lw, self.lv
+        pu = self.lp * upi
+        if lv != 0.0 and self.use_scorer:
+            e_u = [lw * x + lv * y + pu for x, y in zip(uw, uvs)]
+        elif pu:
+            e_u = [lw * x + pu for x in uw]
+        elif lw != 0.0:
+            e_u = [lw * x for x in uw]
+        else:
+            e_u = self.zeros_float
+        cpp = self.uniform_x if P is self.uniform else [self.cp * v for v in P]
+        e = Edges(ns, ps, [lw * v for v in uw] if self.split else e_u, phs, uvs, rs, rs_, codes,
+                  e_u, None, P, cpp)
+        t.edges[n] = e
+        t.u_pi[n] = upi
+        if self.phi_mode == "fixed":
+            phi = self.phi_fixed
+        elif self.phi_mode == "node":
+            phi = t.phi[n]
+        else:
+            su = sum(e_u)
+            t.u_node[n] = su / A
+            self.u_sum += su
+            self.u_count += A
+            phi = self.node_phi(t, n)
+        if self.split:
+            self.set_bias(t, n, phi)
+            return
+        t.phi_used[n] = phi
+        k = self.c_u_max * (1.0 - phi) - self.rho_max * phi
+        if k != 0.0 and e_u is not self.zeros_float:
+            e.bias = b = [k * u for u in e_u]
+            qi = self.q_init
+            e.qb = b[:] if qi == 0.0 else [qi + v for v in b]
+        else:
+            e.bias = self.zeros_float
+            e.qb = [self.q_init] * A
+
     # -- expansion of a batch of nodes -----------------------------------------------------------
     def expand(self, t: Tree, nodes: list[int]) -> None:
         cfg, A = self.cfg, self.A
@@ -479,11 +565,8 @@ class _Search:
             if legal_row is not None:
                 e_u = [u if ok else 0.0 for u, ok in zip(e_u, legal_row)]
             e_uwm = [lw * x for x in e_uw] if self.split else e_u
-            if P is self.uniform:
-                x = self.uniform_x[:]
-            else:
-                x = [cp * v for v in P]
-            e = Edges(e_state, e_p, e_uwm, e_phi, e_uv, e_rw, e_r, e_tc, e_u, legal_row, P, x)
+            cpp = self.uniform_x if P is self.uniform else [cp * v for v in P]
+            e = Edges(e_state, e_p, e_uwm, e_phi, e_uv, e_rw, e_r, e_tc, e_u, legal_row, P, cpp)
             t.edges[n] = e
             t.u_pi[n] = upi
             su = sum(e_u)
@@ -596,7 +679,8 @@ class _Search:
         if n is None or old.edges[n] is None:
             return None
         r = old.edges[old.root]  # undo root noise on the old root
-        r.x = [self.cfg.c_puct * p / (1 + c) for p, c in zip(r.prior, r.n)]
+        r.cpp = [self.cfg.c_puct * p for p in r.prior]
+        r.x = [v / (1 + c) for v, c in zip(r.cpp, r.n)]
         old.root = n
         return old
 
@@ -620,7 +704,8 @@ class _Search:
             P = list(e.prior)
             for j, a in enumerate(idx):
                 P[a] = (1 - f) * P[a] + f * noise[j]
-            e.x = [cfg.c_puct * p / (1 + c) for p, c in zip(P, e.n)]
+            e.cpp = [cfg.c_puct * p for p in P]
+            e.x = [v / (1 + c) for v, c in zip(e.cpp, e.n)]
         else:
             P = e.prior
         self.root_prior = P
@@ -654,6 +739,7 @@ class _Search:
         depth, tphi = t.depth, t.phi
         add_node = t.add_node
         expand, rollout = self.expand, self.rollout
+        expand1 = self.expand1 if self.legal_mask is None else None
         stop = cfg.adaptive_stop
         check_every = cfg.stop_check_every
         alpha = cfg.alpha
@@ -682,8 +768,11 @@ class _Search:
                 e = edges[c]
                 if e is None:
                     if depth[c] < max_depth:
-                        expand(t, [c])
-                        g = rollout(t, [c])[0]
+                        if expand1 is not None:
+                            expand1(t, c)
+                        else:
+                            expand(t, [c])
+                        g = rollout(t, [c])[0] if self.cfg.horizon else alpha * tphi[c]
                     else:
                         g = alpha * tphi[c]
                     break
@@ -706,7 +795,7 @@ class _Search:
                 ew[a] = w
                 visits[node] += 1
                 value_sum[node] += g
-                e.x[a] = cp * (root_prior[a] if node == root else e.prior[a]) / (1 + c)
+                e.x[a] = e.cpp[a] / (1 + c)
                 e.qb[a] = w / c + e.bias[a]
             used += 1
             if stop and used < budget:
@@ -786,7 +875,7 @@ class _Search:
                         en[a] += 1
                         e.w[a] -= vl
                         e.qb[a] = e.w[a] / en[a] + e.bias[a]
-                        e.x[a] = cp * (root_prior[a] if node == root else e.prior[a]) / (1 + en[a])
+                        e.x[a] = e.cpp[a] / (1 + en[a])
                         visits[node] += 1
                     if trans:
                         if c in onpath:
@@ -845,7 +934,7 @@ class _Search:
                         en[a] = c
                         ew[a] += g
                         visits[node] += 1
-                        e.x[a] = cp * (root_prior[a] if node == root else e.prior[a]) / (1 + c)
+                        e.x[a] = e.cpp[a] / (1 + c)
                     e.qb[a] = ew[a] / en[a] + e.bias[a]
                     value_sum[node] += g
             used += k

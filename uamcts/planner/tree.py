@@ -26,17 +26,18 @@ TERM_NONE, TERM_END, TERM_GOAL = 0, 1, 2
 class Edges:
     """The A edges of one expanded node: one list of A entries per statistic."""
 
-    __slots__ = ("qb", "x", "n", "w", "child", "bias", "r", "reward", "p", "term", "state",
-                 "phi", "uvlm", "u", "uwm", "legal", "prior")
+    __slots__ = ("qb", "x", "cpp", "n", "w", "child", "bias", "r", "reward", "p", "term",
+                 "state", "phi", "uvlm", "u", "uwm", "legal", "prior")
 
-    def __init__(self, state, p, uwm, phi, uvlm, reward, r, term, u, legal, prior, x):
+    def __init__(self, state, p, uwm, phi, uvlm, reward, r, term, u, legal, prior, cpp):
         a = len(prior)
         self.n = [0] * a
         self.w = [0.0] * a
         self.child = [-1] * a
         self.state, self.p, self.uwm, self.phi, self.uvlm = state, p, uwm, phi, uvlm
         self.reward, self.r, self.term, self.u, self.legal = reward, r, term, u, legal
-        self.prior, self.x = prior, x
+        self.prior, self.cpp = prior, cpp  # cpp = c_puct * P (may be shared, never written)
+        self.x = cpp[:]
         self.bias = self.qb = None
 
 
@@ -48,7 +49,8 @@ class Tree:
     lambda_wm * u_wm), ``r`` (shaped reward r'), ``reward`` (task reward r), ``p``
     (p_success), ``term`` (TERM_* code), ``state`` / ``phi`` / ``uvlm`` (the imagined next
     state and its score), ``child`` (node id or -1), ``legal``, and the two rows the selection
-    reads: ``qb`` = Q + the uncertainty term of Eq. 5 (``bias``) and ``x`` = c_puct*P/(1+N).
+    reads: ``qb`` = Q + the uncertainty term of Eq. 5 (``bias``) and ``x`` = c_puct*P/(1+N)
+    (``cpp`` = c_puct * P; at the root it includes the Dirichlet noise, if any).
     """
 
     def __init__(self, num_actions: int):
