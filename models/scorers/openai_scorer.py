@@ -7,8 +7,10 @@ the frame as a base64 PNG data URL; ``samples`` answers (``n`` in one request wh
 ``progress`` field, a percentage, or a lone number in [0, 1]); unparsable answers are counted
 and dropped. phi is the mean of the parsed samples, u_vlm their variance (or the entropy of
 their 11-bin histogram). The answer format is requested by the capability flag
-``response_format``: ``"json_schema"`` (OpenAI structured outputs, vLLM, llama.cpp),
-``"json_object"`` (JSON mode) or ``"none"`` (prompt only).
+``response_format``: ``"json_schema"`` (OpenAI structured outputs, vLLM, Ollama),
+``"json_object"`` (JSON mode), ``"json_object+schema"`` (llama-cpp-python's server, which
+rejects ``json_schema`` but constrains JSON mode to a schema by grammar) or ``"none"`` (prompt
+only).
 
 Observations of a batch are asked concurrently (``max_workers`` threads).
 """
@@ -27,7 +29,7 @@ from uamcts.models.http import ChatClient, HttpError, choice_text, user_message
 from uamcts.models.observation import Observation
 from uamcts.models.scorers.base import ProgressScorer, histogram_entropy
 
-RESPONSE_FORMATS = ("json_schema", "json_object", "none")
+RESPONSE_FORMATS = ("json_schema", "json_object", "json_object+schema", "none")
 
 SYSTEM_PROMPT = (
     "You judge how much of a household task a robot has completed, from the camera image and "
@@ -78,11 +80,15 @@ def parse_strict(text: str) -> float | None:
 
 
 def parse_lenient(text: str) -> float | None:
-    """The regex fallback: a ``progress`` field, a percentage, or a lone number in [0, 1]."""
+    """The regex fallback: a ``progress`` field, a percentage, or a lone number in [0, 1].
+
+    A whole number in (1, 100] in the field is read as a percentage; other values outside
+    [0, 1] (such as 1.38) are rejected, not clipped.
+    """
     m = _FIELD.search(text)
     if m:
         v = float(m.group(1))
-        if m.group(2) or 1.0 < v <= 100.0:
+        if m.group(2) or (1.0 < v <= 100.0 and v.is_integer()):  # "40" or "40%": a percentage
             v /= 100.0
         return v if 0.0 <= v <= 1.0 else None
     m = _PERCENT.search(text)
@@ -165,6 +171,8 @@ class OpenAIScorer(ProgressScorer):
             }
         elif self.response_format == "json_object":
             p["response_format"] = {"type": "json_object"}
+        elif self.response_format == "json_object+schema":  # llama-cpp-python's grammar-backed form
+            p["response_format"] = {"type": "json_object", "schema": PROGRESS_SCHEMA}
         return {**p, **self.extra_params}
 
     def parse(self, text: str) -> float | None:
