@@ -38,7 +38,7 @@ doors stand open): throwing an apple away is otherwise a seven-step task in this
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -164,7 +164,6 @@ class Task:
     template: str
     obj: str
     target: str
-    _extra: tuple = field(default=(), repr=False, compare=False)
 
     @property
     def triple(self) -> tuple[str, str, str]:
@@ -291,7 +290,7 @@ def make_task(
     starts = scenario.start_places.get(obj, ())
     if template != "slice_place" and len(starts) == 1 and starts[0] != target:
         s = starts[0]
-        items.append(Subgoal(f"take the {_name(obj)} out of {receptacle_spec(s).text}", false=(loc_fact(obj, s),)))
+        items.append(Subgoal(f"the {_name(obj)} is out of {receptacle_spec(s).text}", false=(loc_fact(obj, s),)))
     if template == "clean_place":
         true.append(f"clean({obj})")
         items.append(Subgoal(f"the {_name(obj)} is clean", true=(f"clean({obj})",)))
