@@ -5,6 +5,8 @@
 - ``planner_sims_per_s``: simulations per second on :class:`TrivialModel` (16 actions, depth up
   to 20, no rollout; the ``full`` preset's hybrid UCB with a nonzero uncertainty term), best of
   three runs. The model costs about 3 us a step, so this measures the tree.
+- ``planner_sims_per_cpu_s``: the same per second of process CPU time (steadier on a shared
+  machine).
 - ``planner_ensemble_transitions_per_s``: imagined transitions per second (expansions plus
   rollouts of H = 10) through a 5-member MLP ensemble (numpy, 48 -> 64 -> 33 per member), with
   batched leaves (``batch_size=16``); ``..._sequential`` is the same with one leaf at a time.
@@ -118,12 +120,12 @@ def reference_puct(model, root_state, sims: int, c_puct: float = 1.25,
     return max(range(A), key=lambda a: root.children[a].n)
 
 
-def _best_rate(fn, repeats: int) -> float:
+def _best_rate(fn, repeats: int, clock=time.perf_counter) -> float:
     best = 0.0
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         count = fn()
-        best = max(best, count / (time.perf_counter() - t0))
+        best = max(best, count / max(clock() - t0, 1e-9))
     return best
 
 
@@ -189,6 +191,9 @@ def measure(quick: bool = False) -> dict[str, Any]:
     n_ens = 64 if quick else 512
     res: dict[str, Any] = {}
     res["planner_sims_per_s"] = _best_rate(lambda: _sims_trivial(n_triv), reps)
+    # the same per second of this process's CPU time: steadier when other jobs share the cores
+    res["planner_sims_per_cpu_s"] = _best_rate(lambda: _sims_trivial(n_triv), reps,
+                                               time.process_time)
     res["planner_ensemble_transitions_per_s"] = _best_rate(lambda: _ensemble(n_ens, 16), reps)
     res["planner_ensemble_transitions_per_s_sequential"] = _best_rate(
         lambda: _ensemble(n_ens // 4, 1), reps)
