@@ -237,7 +237,7 @@ def sink(style: Style) -> Fixture:
     p.box("basin_f", (cx, by0 + 0.005, zc), ((bx1 - bx0) / 2, 0.005, hz), style.metal)
     p.box("basin_b", (cx, by1 - 0.005, zc), ((bx1 - bx0) / 2, 0.005, hz), style.metal)
     p.region("sink_basin", (cx, cy, bz + 0.09), ((bx1 - bx0) / 2 - 0.015, (by1 - by0) / 2 - 0.015, 0.09))
-    _surface_region(p, "counter_sink", 0.225, 0.28, 0.14, 0.2, COUNTER_HEIGHT)
+    _surface_region(p, "counter_sink", 0.225, 0.28, 0.16, 0.22, COUNTER_HEIGHT)
     # faucet column and spout; the water is a visual cylinder whose alpha shows faucet on/off
     fxp, fyp = cx, 0.54
     p.cylinder("faucet_column", (fxp, fyp, COUNTER_HEIGHT + 0.12), 0.018, 0.12, style.metal)
@@ -292,11 +292,11 @@ def microwave(style: Style) -> Fixture:
     _base_cabinet(fx, style, solid_to=COUNTER_HEIGHT - TOP_THICKNESS)
     z0, z1 = COUNTER_HEIGHT, COUNTER_HEIGHT + 0.3
     shell, _ = _hinged_box(
-        fx, style, "microwave", -0.38, 0.04, 0.12, 0.52, z0, z1, 0.02,
+        fx, style, "microwave", -0.38, 0.0, 0.12, 0.52, z0, z1, 0.02,
         style.appliance, (0.2, 0.2, 0.22, 1.0), max_angle=1.75,
     )
     # control panel right of the door, with the start button
-    shell.box("panel", (0.09, 0.32, (z0 + z1) / 2), (0.05, 0.2, (z1 - z0) / 2), style.appliance)
+    shell.box("panel", (0.045, 0.32, (z0 + z1) / 2), (0.045, 0.2, (z1 - z0) / 2), style.appliance)
     shell.box("light", (-0.17, 0.45, z1 - 0.03), (0.05, 0.02, 0.005), (1.0, 0.8, 0.2, 0.0), visual_only=True)
     fx.indicators["microwave"] = "microwave_shell_light"
     button = Part("microwave_button", density=300)
@@ -306,13 +306,13 @@ def microwave(style: Style) -> Fixture:
     )
     button.box("cap", (0, -0.008, 0), (0.022, 0.008, 0.018), (0.3, 0.6, 0.3, 1.0))
     button.site("face", (0, -0.016, 0))
-    fx.add(button, (0.09, 0.12, z0 + 0.12))
+    fx.add(button, (0.045, 0.12, z0 + 0.12))
     fx.articulations.append(
         ArticulationSpec(button.name, button.joint, "microwave.control", f"{button.name}_face")
     )
     top = Part("microwave_counter")
-    top.box("marker", (0.27, 0.3, COUNTER_HEIGHT + 0.0005), (0.11, 0.22, 0.0005), style.top, visual_only=True)
-    _surface_region(top, "counter_microwave", 0.27, 0.28, 0.11, 0.2, COUNTER_HEIGHT)
+    top.box("marker", (0.25, 0.3, COUNTER_HEIGHT + 0.0005), (0.14, 0.22, 0.0005), style.top, visual_only=True)
+    _surface_region(top, "counter_microwave", 0.25, 0.28, 0.14, 0.22, COUNTER_HEIGHT)
     fx.add(top)
     return fx
 
@@ -326,7 +326,7 @@ def cabinet(style: Style) -> Fixture:
     )
     top = Part("cabinet_counter")
     top.box("marker", (0.24, 0.3, COUNTER_HEIGHT + 0.0005), (0.13, 0.22, 0.0005), style.top, visual_only=True)
-    _surface_region(top, "counter_cabinet", 0.24, 0.28, 0.13, 0.2, COUNTER_HEIGHT)
+    _surface_region(top, "counter_cabinet", 0.24, 0.28, 0.14, 0.22, COUNTER_HEIGHT)
     fx.add(top)
     return fx
 

@@ -353,17 +353,24 @@ def build_kitchen_model(layout: str = DEFAULT_LAYOUT, robot: str = DEFAULT_ROBOT
 
 @dataclass(frozen=True)
 class Placement:
-    """A symbolic initial condition realised by :meth:`Kitchen.reset`.
+    """A hand-written initial condition for :meth:`Kitchen.reset` (tests, scripts).
 
-    Duck-compatible with ``uamcts.scenes.initial.InitialConditions``: the attributes read are
-    ``robot_station``, ``locations`` (object -> receptacle, objects absent at start omitted),
-    ``clean`` (cleanable objects that start clean) and ``open`` (openables that start open).
+    Tasks use ``uamcts.scenes.initial.InitialConditions`` instead; both offer the attributes
+    read by the reset: ``robot_station``, ``placement`` (object -> receptacle; objects absent at
+    the start are omitted), ``clean``, ``open``, ``on``, ``hot`` and ``cold``.
     """
 
     robot_station: str
     locations: dict[str, str]
     clean: frozenset[str] = frozenset()
     open: frozenset[str] = frozenset()
+    on: frozenset[str] = frozenset()
+    hot: frozenset[str] = frozenset()
+    cold: frozenset[str] = frozenset()
+
+    @property
+    def placement(self) -> dict[str, str]:
+        return self.locations
 
 
 class Kitchen:
@@ -404,6 +411,24 @@ class Kitchen:
                 return attempt
         raise SceneError(f"no valid placement for seed {seed} after {max_attempts} tries: {last}")
 
+    def reset_task(self, task, seed: int):
+        """Start an episode of ``task``: sample its initial conditions from ``seed``, realise
+        them in physics, and return the InitialConditions used."""
+        from uamcts.scenes.initial import sample_initial
+
+        # A symbolic draw that does not fit geometrically (rare: capacities are counted, sizes
+        # are not) is redrawn from (seed, k): deterministic, and never a crash.
+        err: SceneError | None = None
+        for k in range(6):
+            rng = np.random.default_rng(seed if k == 0 else [seed, 1000 + k])
+            initial = sample_initial(task, self.config.layout, rng)
+            try:
+                self.reset(initial, seed, max_attempts=4)
+                return initial
+            except SceneError as e:
+                err = e
+        raise SceneError(f"task {task.id}, seed {seed}: {err}")
+
     def _apply_episode_variation(self, rng: np.random.Generator) -> None:
         cfg = self.config
         n = len(self.layout.fixtures)
@@ -440,19 +465,27 @@ class Kitchen:
         d.qpos[km.robot.torso_qpos] = self.robot_spec.torso_height
         d.qpos[km.robot.arm_qpos] = self.robot_spec.home
         d.qpos[km.robot.gripper_qpos] = 0.0
-        # fixture joints
+        # fixture joints: doors and drawers that start open, controls of appliances that start on
         for feat, j in km.joints.items():
-            rec = feat.split(".")[0]
-            d.qpos[j.qpos] = 0.9 * j.open_value if (feat.endswith(".joint") and rec in placement.open) else 0.0
+            name, kind = feat.split(".")
+            start_on = (kind == "joint" and name in placement.open) or (
+                kind == "control" and name in placement.on and name != "microwave"
+            )
+            d.qpos[j.qpos] = 0.9 * j.open_value if start_on else 0.0
+        self.states.microwave_on = "microwave" in placement.on
         for o in OBJECTS:
             if o.cleanable:
                 self.states.clean[o.name] = o.name in placement.clean
+            if o.heatable:
+                self.states.hot[o.name] = o.name in placement.hot
+            if o.coolable:
+                self.states.cold[o.name] = o.name in placement.cold
         mujoco.mj_forward(m, d)
         # objects: sample in their receptacle regions, non-overlapping
         taken: dict[str, list[tuple[np.ndarray, float]]] = {}
         for i, o in enumerate(OBJECTS):
             oi = km.objects[o.name]
-            rec = placement.locations.get(o.name)
+            rec = placement.placement.get(o.name)
             if rec is None:
                 self._set_object_pose(o.name, PARKING + np.array([0.3 * i, 0, oi.geometry.bottom_offset + 0.002]), 0.0)
                 continue
@@ -469,7 +502,7 @@ class Kitchen:
         self.step(int(SETTLE_SECONDS / TIMESTEP))
         from uamcts.scenes.predicates import object_location
 
-        for o, rec in placement.locations.items():
+        for o, rec in placement.placement.items():
             where = object_location(self, o)
             if where != rec:
                 return False, f"{o} settled in {where}, not {rec}"

@@ -54,23 +54,23 @@ def build_object_part(name: str, rng: np.random.Generator) -> tuple[Part, Object
         p.box("slice", (0, 0, 0), (0.03, 0.036, 0.033), col((0.93, 0.82, 0.6)))
         geo = ObjectGeometry(0.05, 0.033, 0.066)
     elif name == "knife":
-        p.box("handle", (-0.05, 0, 0), (0.05, 0.012, 0.012), col((0.15, 0.1, 0.08)))
-        p.box("blade", (0.065, 0, -0.002), (0.065, 0.002, 0.01), (0.8, 0.8, 0.82, 1.0))
-        p.site("grasp", (-0.05, 0, 0))
+        p.box("handle", (-0.045, 0, 0), (0.045, 0.012, 0.012), col((0.15, 0.1, 0.08)))
+        p.box("blade", (0.055, 0, -0.002), (0.055, 0.002, 0.01), (0.8, 0.8, 0.82, 1.0))
+        p.site("grasp", (-0.045, 0, 0))
         p.density = 700
-        geo = ObjectGeometry(0.13, 0.012, 0.024)
+        geo = ObjectGeometry(0.11, 0.012, 0.024)
     elif name == "apple":
         p.sphere("fruit", (0, 0, 0), 0.034, col((0.75, 0.1, 0.08)))
         p.cylinder("stem", (0, 0, 0.036), 0.003, 0.006, (0.3, 0.2, 0.1, 1.0), visual_only=True)
         geo = ObjectGeometry(0.045, 0.034, 0.068)
     elif name == "pan":
         # solid for collision (one cylinder), hollow to the eye
-        p.cylinder("dish", (0, 0, 0.0), 0.09, 0.02, col((0.2, 0.2, 0.22)))
-        p.cylinder("inside", (0, 0, 0.0205), 0.082, 0.0005, (0.35, 0.35, 0.37, 1.0), visual_only=True)
-        p.box("handle", (0.16, 0, 0.0), (0.07, 0.012, 0.01), col((0.1, 0.08, 0.06)))
-        p.site("grasp", (0.17, 0, 0))
+        p.cylinder("dish", (0, 0, 0.0), 0.075, 0.02, col((0.2, 0.2, 0.22)))
+        p.cylinder("inside", (0, 0, 0.0205), 0.068, 0.0005, (0.35, 0.35, 0.37, 1.0), visual_only=True)
+        p.box("handle", (0.13, 0, 0.0), (0.055, 0.012, 0.01), col((0.1, 0.08, 0.06)))
+        p.site("grasp", (0.145, 0, 0))
         p.density = 400
-        geo = ObjectGeometry(0.16, 0.02, 0.04)
+        geo = ObjectGeometry(0.13, 0.02, 0.04)
     elif name == "bowl":
         p.cylinder("body", (0, 0, 0.0), 0.036, 0.028, col((0.3, 0.5, 0.8)))
         p.cylinder("inside", (0, 0, 0.0285), 0.03, 0.0005, (0.9, 0.9, 0.9, 1.0), visual_only=True)

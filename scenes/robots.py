@@ -31,7 +31,7 @@ class RobotSpec:
 ROBOTS: dict[str, RobotSpec] = {
     "Panda": RobotSpec(
         "Panda", "Panda", "PandaGripper",
-        home=(0.0, -0.004, 0.0, -2.618, 0.0, 2.742, 0.785),
+        home=(0.0, -1.0, 0.0, -2.6, 0.0, 1.7, 0.785),  # tucked: hand 0.27 m ahead, 1.35 m up
     ),
     "UR5e": RobotSpec(
         "UR5e", "UR5e", "Robotiq85Gripper",
