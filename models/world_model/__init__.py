@@ -1,0 +1,1 @@
+"""The learned ensemble world model (issue 5)."""
