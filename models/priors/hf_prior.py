@@ -119,7 +119,12 @@ class HFPrior(Prior):
         return scores
 
     def _probabilities(self, obs: Observation, instruction: str, texts: list[str]) -> np.ndarray:
-        s = self.action_scores(obs, instruction, texts) / self.temperature
+        try:
+            s = self.action_scores(obs, instruction, texts) / self.temperature
+        except (RuntimeError, IndexError) as e:  # e.g. a prompt longer than the model's context
+            err = BackendError(f"the model failed: {e}")
+            err.kind = "model_error"
+            raise err from e
         if not np.all(np.isfinite(s)):
             raise BackendError("non-finite log-likelihoods")
         return np.exp(s - s.max())

@@ -115,9 +115,13 @@ class OpenAIPrior(Prior):
 
     def _probabilities(self, obs: Observation, instruction: str, texts: list[str]) -> np.ndarray:
         msgs = self.messages(obs, instruction, texts)
-        if self.mode == "logprobs":
-            return self._from_logprobs(msgs, texts)
-        return self._from_samples(msgs, texts)
+        try:
+            if self.mode == "logprobs":
+                return self._from_logprobs(msgs, texts)
+            return self._from_samples(msgs, texts)
+        except (KeyError, TypeError, AttributeError, IndexError, ValueError) as e:
+            # an answer of the wrong shape (e.g. a choice that is not an object)
+            raise HttpError("malformed", f"malformed answer: {type(e).__name__}: {e}") from None
 
     # -- logprobs ------------------------------------------------------------------------------
     def _from_logprobs(self, msgs: list[dict[str, Any]], texts: list[str]) -> np.ndarray:

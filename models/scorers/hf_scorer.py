@@ -165,7 +165,13 @@ class HFScorer(ProgressScorer):
     def _score_batch(self, observations: list[Observation], task: object, instruction: str):
         out: list[tuple[float, float] | BackendError] = []
         for obs in observations:
-            s = self.answer_logprobs(obs, instruction)
+            try:
+                s = self.answer_logprobs(obs, instruction)
+            except (RuntimeError, IndexError) as e:  # e.g. a prompt longer than the context
+                err = BackendError(f"the model failed: {e}")
+                err.kind = "model_error"
+                out.append(err)
+                continue
             if not np.all(np.isfinite(s)):
                 out.append(BackendError("non-finite answer likelihoods"))
                 continue

@@ -214,6 +214,8 @@ class OpenAIScorer(ProgressScorer):
             return self.score_one(obs, instruction)
         except BackendError as e:
             return e
+        except (KeyError, TypeError, AttributeError, IndexError, ValueError) as e:
+            return HttpError("malformed", f"malformed answer: {type(e).__name__}: {e}")
 
     def _score_batch(self, observations: list[Observation], task: object, instruction: str):
         if len(observations) == 1 or self.max_workers == 1:

@@ -174,3 +174,18 @@ def test_hf_scorer_on_an_image_text_model(vlm_dir, obs):
     # without a frame the text-only prompt is used
     phi2, _ = s.score([Observation(State.from_facts(["at(sink)"]))], TASK)
     assert 0 <= phi2[0] <= 1 and s.stats["fallbacks"] == 0
+
+
+def test_model_errors_are_counted_fallbacks(causal_dir, obs, monkeypatch):
+    p = make_prior("hf", model_dir=causal_dir)
+    s = make_scorer("hf", model_dir=causal_dir)
+
+    def boom(*a, **k):
+        raise RuntimeError("index out of range in self")
+
+    monkeypatch.setattr(p.model, "forward", boom)
+    monkeypatch.setattr(s.model, "forward", boom)
+    probs, u = p.distribution(obs, TASK, FEW)
+    assert np.allclose(probs, 0.25) and p.stats["fallback_reasons"] == {"model_error": 1}
+    phi, uv = s.score([obs], TASK)
+    assert phi[0] == 0.5 and uv[0] == 0.25 and s.stats["fallback_reasons"] == {"model_error": 1}

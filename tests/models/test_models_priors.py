@@ -167,6 +167,9 @@ def test_server_down_falls_back(dead_url, state, task):
         ({"body": {"choices": [{"message": {"content": "A"}}]}}, "no_logprobs"),
         ({"body": {"error": {"message": "model not found"}}}, "api_error"),
         ({"delay": 1.0, "body": {}}, "timeout"),
+        ({"body": {"choices": ["not an object"]}}, "malformed"),
+        ({"body": {"choices": [{"message": {"content": "A"}, "logprobs": {"content": [{"top_logprobs": [
+            {"token": "A"}, "junk", {"token": "B", "logprob": "nan?"}]}]}}]}}, "no_label"),
     ],
 )
 def test_faults_end_in_counted_fallback(fake_openai, state, task, reply, reason):

@@ -257,6 +257,7 @@ def test_openai_scorer_batch_runs_concurrently_and_in_order(fake_openai, task):
         ({"status": 429, "body": {}, "headers": {"Retry-After": "0"}}, "http_429"),
         ({"body": b"<<garbage>>"}, "bad_json"),
         ({"delay": 1.0, "body": {}}, "timeout"),
+        ({"body": {"choices": ["not an object"]}}, "malformed"),
     ],
 )
 def test_openai_scorer_faults(fake_openai, state, task, reply, reason):
