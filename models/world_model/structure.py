@@ -82,8 +82,12 @@ class FactStructure:
         return self.decode(c, b > 0.5)
 
 
-def build_structure() -> FactStructure:
+def build_structure(categorical: bool = True) -> FactStructure:
+    """The grouped structure; ``categorical=False``: every fact a free bit (no groups)."""
     groups: list[tuple[str, list[int]]] = []
+    if not categorical:
+        return FactStructure((), np.full((0, 1), -1, np.int64), np.zeros((0, 1), bool),
+                             np.arange(NUM_FACTS, dtype=np.int64))
     at = [i for i, f in enumerate(FACTS) if f.predicate == "at"]
     holding = [i for i, f in enumerate(FACTS) if f.predicate == "holding"]
     groups.append(("at", at))

@@ -1,0 +1,184 @@
+"""World-model checkpoints: one safetensors file with a JSON header. No pickle.
+
+The safetensors metadata holds one key, ``uamcts``, a JSON object::
+
+    format            "uamcts-world-model"
+    format_version    1
+    vocabulary_hash   uamcts.scenes.vocabulary.vocabulary_hash() of the scene it was trained on
+    config            the WMConfig (members, hidden sizes, heads, residual, ...)
+    normalisation     feature mean / std and feature-delta mean / std (lists of floats)
+    source            "symbolic" or "physics": where the training transitions came from
+    dataset, training free-form provenance (manifest counts, command, time, steps)
+    tensors_sha256    sha256 over every tensor's name, dtype, shape and bytes, in name order
+
+Loading checks, in order: the file exists; it parses as safetensors; the header is there and is
+JSON of this format; the vocabulary hash equals the scene's; the tensor checksum matches (a
+flipped byte in the data section is caught too); the tensor shapes fit the config. Any failure is
+a :class:`CheckpointError` naming the file and the reason.
+
+A checkpoint path may be the ``.safetensors`` file or the directory that holds ``model.safetensors``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from uamcts.errors import CheckpointError
+from uamcts.scenes.vocabulary import vocabulary_hash
+
+from .network import INPUT_DIM, Normaliser, WMConfig, output_layout, structure_for
+
+FORMAT = "uamcts-world-model"
+FORMAT_VERSION = 1
+MODEL_FILE = "model.safetensors"
+CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
+#: shipped checkpoints, best first (the physics one once it has been trained)
+DEFAULT_NAMES = ("wm_physics", "wm_symbolic")
+
+
+@dataclass
+class Checkpoint:
+    config: WMConfig
+    normaliser: Normaliser
+    tensors: dict[str, np.ndarray]
+    source: str = "symbolic"
+    meta: dict = field(default_factory=dict)  # dataset / training provenance
+    path: Path | None = None
+
+    @property
+    def vocabulary_hash(self) -> str:
+        return self.meta.get("vocabulary_hash", vocabulary_hash())
+
+
+def resolve_path(path) -> Path:
+    p = Path(path)
+    if p.is_dir():
+        p = p / MODEL_FILE
+    return p
+
+
+def default_checkpoint() -> Path:
+    """The shipped default checkpoint (``models/checkpoints/wm_physics`` if present, else wm_symbolic)."""
+    for name in DEFAULT_NAMES:
+        p = CHECKPOINT_DIR / name / MODEL_FILE
+        if p.is_file():
+            return p
+    raise CheckpointError(
+        f"no shipped world-model checkpoint in {CHECKPOINT_DIR} (looked for {', '.join(DEFAULT_NAMES)})")
+
+
+def tensors_digest(tensors: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(tensors):
+        a = np.ascontiguousarray(tensors[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def save_checkpoint(path, ckpt: Checkpoint) -> Path:
+    """Write ``ckpt`` atomically to ``path`` (a file, or a directory that gets model.safetensors)."""
+    from safetensors.numpy import save_file
+
+    p = Path(path)
+    if p.suffix != ".safetensors":
+        p.mkdir(parents=True, exist_ok=True)
+        p = p / MODEL_FILE
+    else:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in ckpt.tensors.items()}
+    header = dict(ckpt.meta)
+    header.update({
+        "format": FORMAT, "format_version": FORMAT_VERSION, "vocabulary_hash": vocabulary_hash(),
+        "config": ckpt.config.to_dict(), "normalisation": ckpt.normaliser.to_dict(),
+        "source": ckpt.source, "tensors_sha256": tensors_digest(tensors),
+    })
+    tmp = p.with_name(p.name + f".tmp{os.getpid()}")
+    save_file(tensors, str(tmp), metadata={"uamcts": json.dumps(header)})
+    os.replace(tmp, p)
+    return p
+
+
+def read_header(path) -> dict:
+    """The JSON header of a checkpoint, unchecked beyond parsing (for reports)."""
+    p = resolve_path(path)
+    try:
+        with open(p, "rb") as f:
+            n = int.from_bytes(f.read(8), "little")
+            if n <= 0 or n > 100_000_000:
+                raise ValueError("bad header length")
+            head = json.loads(f.read(n))
+        return json.loads(head["__metadata__"]["uamcts"])
+    except FileNotFoundError:
+        raise CheckpointError(f"world-model checkpoint {p} does not exist") from None
+    except Exception as err:  # noqa: BLE001
+        raise CheckpointError(f"world-model checkpoint {p} is damaged: unreadable header ({err})") from None
+
+
+def load_checkpoint(path=None) -> Checkpoint:
+    """Load and check a checkpoint (the shipped default when ``path`` is None)."""
+    from safetensors import safe_open
+
+    p = default_checkpoint() if path is None else resolve_path(path)
+    if not p.is_file():
+        raise CheckpointError(f"world-model checkpoint {p} does not exist")
+    try:
+        with safe_open(str(p), framework="numpy") as f:
+            md = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except Exception as err:  # noqa: BLE001 - safetensors raises several types
+        raise CheckpointError(f"world-model checkpoint {p} is damaged: not a readable safetensors file ({err})") from None
+    if "uamcts" not in md:
+        raise CheckpointError(f"world-model checkpoint {p} is damaged: no uamcts header")
+    try:
+        header = json.loads(md["uamcts"])
+    except ValueError as err:
+        raise CheckpointError(f"world-model checkpoint {p} is damaged: the header is not JSON ({err})") from None
+    if header.get("format") != FORMAT:
+        raise CheckpointError(f"{p} is not a uamcts world-model checkpoint (format {header.get('format')!r})")
+    if int(header.get("format_version", -1)) != FORMAT_VERSION:
+        raise CheckpointError(
+            f"world-model checkpoint {p} has format version {header.get('format_version')}, this uamcts "
+            f"reads {FORMAT_VERSION}")
+    if header.get("vocabulary_hash") != vocabulary_hash():
+        raise CheckpointError(
+            f"world-model checkpoint {p} was trained for scene vocabulary {header.get('vocabulary_hash')}, "
+            f"but this scene's vocabulary is {vocabulary_hash()}; retrain it (uamcts train-wm)")
+    if header.get("tensors_sha256") != tensors_digest(tensors):
+        raise CheckpointError(f"world-model checkpoint {p} is damaged: the tensor checksum does not match")
+    try:
+        cfg = WMConfig.from_dict(header["config"])
+        norm = Normaliser.from_dict(header["normalisation"])
+    except Exception as err:  # noqa: BLE001
+        raise CheckpointError(f"world-model checkpoint {p} is damaged: bad config or normalisation ({err})") from None
+    _check_shapes(p, cfg, tensors)
+    meta = {k: v for k, v in header.items() if k not in ("config", "normalisation")}
+    return Checkpoint(cfg, norm, tensors, header.get("source", "unknown"), meta, p)
+
+
+def _check_shapes(p: Path, cfg: WMConfig, tensors: dict[str, np.ndarray]) -> None:
+    out = output_layout(structure_for(cfg))
+    dims = [INPUT_DIM, *cfg.hidden, out.size]
+    K = cfg.members
+    want = {}
+    for i, (a, b) in enumerate(zip(dims[:-1], dims[1:])):
+        want[f"weights.{i}"] = (K, a, b)
+        want[f"biases.{i}"] = (K, 1, b)
+    want.update({"gain_cat": (K, 1, 1), "gain_bit": (K, 1, 1)})
+    for name, shape in want.items():
+        if name not in tensors:
+            raise CheckpointError(f"world-model checkpoint {p} is damaged: tensor {name} is missing")
+        if tuple(tensors[name].shape) != shape:
+            raise CheckpointError(
+                f"world-model checkpoint {p} is damaged: tensor {name} has shape "
+                f"{tuple(tensors[name].shape)}, the config needs {shape}")
+
+
+__all__ = ["CHECKPOINT_DIR", "Checkpoint", "MODEL_FILE", "default_checkpoint", "load_checkpoint",
+           "read_header", "resolve_path", "save_checkpoint"]

@@ -1,0 +1,364 @@
+"""Fast batched inference of the ensemble, and the planner adapter.
+
+:class:`NumpyEnsemble` is the planner's path: weights are pre-extracted from the checkpoint into
+numpy arrays with every constant folded in (feature standardisation into the first layer, the
+one-hot action into a per-action bias table, the padding mask into the categorical biases, the
+feature-delta de-standardisation into the last layer), the K members' first layers are one matrix
+product and the later layers one batched ``matmul``. :class:`TorchEnsemble` computes the same
+with ``torch.inference_mode`` (kept for the speed comparison in :mod:`.benchmark`; the numpy
+path is faster at both batch 1 and batch 256 on these machines, see docs/world_model.md).
+
+**The ensemble's prediction.** Member k gives class probabilities p_k,g for every categorical
+group g, Bernoulli probabilities q_k,j for every free fact j, a success probability s_k and a
+feature-delta mean mu_k. The prediction is the members' mean: next facts = argmax of the mean
+class probabilities per group and (mean q > 0.5) per free fact; p_success = mean s_k; next features
+= features + mean mu_k.
+
+**u_WM** is the members' disagreement: the variance across members of every predicted
+probability, summed over every class of every head::
+
+    u_WM = sum_g sum_c Var_k[p_k,g,c] + 2 sum_j Var_k[q_k,j] + 2 Var_k[s_k]
+
+(population variance over the K members; a Bernoulli head counts twice because its two classes,
+q and 1 - q, have the same variance). It is 0 when all members agree, however unsure each of them
+is (aleatoric noise does not count), and grows with their disagreement; it is summed rather than
+averaged over heads because one wrong fact already makes the predicted state wrong. (The
+Jensen-Shannon divergence was the other candidate; it costs twice the operations for a similar
+error AUROC, see docs/world_model.md.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from uamcts.errors import ConfigError
+from uamcts.scenes.state import NUM_FEATURES, State
+from uamcts.scenes.vocabulary import NUM_ACTIONS, NUM_FACTS
+
+from .checkpoint import Checkpoint, load_checkpoint
+from .network import output_layout, structure_for
+
+_EPS = 1e-7
+
+
+@dataclass
+class Prediction:
+    next_facts: np.ndarray  # bool [B, F]
+    next_features: np.ndarray  # float32 [B, D]
+    p_success: np.ndarray  # float [B]
+    u_wm: np.ndarray  # float [B]
+    fact_probs: np.ndarray | None = None  # float [B, F]: P(fact true) under the mean prediction
+    member_success: np.ndarray | None = None  # [K, B]
+
+
+def _entropy_bernoulli(p):
+    p = np.clip(p, _EPS, 1 - _EPS)
+    return -(p * np.log(p) + (1 - p) * np.log1p(-p))
+
+
+class NumpyEnsemble:
+    """The ensemble in numpy with pre-extracted, constant-folded weights."""
+
+    SMALL = 4  # batches up to this size take the sparse (gather) input path
+
+    def __init__(self, ckpt: Checkpoint):
+        cfg = self.config = ckpt.config
+        self.source = ckpt.source
+        self.structure = st = structure_for(cfg)
+        self.out = out = output_layout(st)
+        K = self.K = cfg.members
+        t = ckpt.tensors
+        n = len(cfg.hidden) + 1
+        norm = ckpt.normaliser
+        F, D, A = NUM_FACTS, NUM_FEATURES, NUM_ACTIONS
+        G, W, Nb = st.num_groups, st.width, st.num_bits
+        self.G, self.W, self.Nb = G, W, Nb
+        GW = self.GW = G * W
+        NP = self.NP = GW + Nb + 1  # the probability block: categorical | free facts | success
+        w0 = t["weights.0"].astype(np.float64)  # [K, F+D+A, H0]
+        b0 = t["biases.0"].astype(np.float64)[:, 0, :]  # [K, H0]
+        wf, wd, wa = w0[:, :F], w0[:, F:F + D], w0[:, F + D:]
+        # features enter raw: (f - m) / s folded into the weights and the bias
+        wd_raw = wd / norm.feat_std[None, :, None]
+        b0 = b0 - np.einsum("d,kdh->kh", norm.feat_mean / norm.feat_std, wd)
+        H0 = self.H0 = w0.shape[2]
+        self.w_fact = np.ascontiguousarray(wf.transpose(1, 0, 2).reshape(F, K * H0), dtype=np.float32)
+        self.w_feat = np.ascontiguousarray(wd_raw.transpose(1, 0, 2).reshape(D, K * H0), dtype=np.float32)
+        self.act_table = np.ascontiguousarray((wa + b0[:, None, :]).transpose(1, 0, 2).reshape(A, K * H0),
+                                              dtype=np.float32)
+        self.hidden_w = [t[f"weights.{i}"].astype(np.float32) for i in range(1, n)]
+        self.hidden_b = [t[f"biases.{i}"].astype(np.float32) for i in range(1, n)]
+        # the last layer: keep cat | bits | success | mean (drop the log-variance), fold the
+        # padding mask into the categorical biases and the delta de-standardisation into the means
+        keep = out.success + 1 + out.D
+        wl = self.hidden_w[-1][:, :, :keep].astype(np.float64)
+        bl = self.hidden_b[-1][:, :, :keep].astype(np.float64)
+        ms = out.mean
+        wl[:, :, ms] *= norm.delta_std
+        bl[:, :, ms] = bl[:, :, ms] * norm.delta_std + norm.delta_mean
+        bl[:, :, out.cat] += np.where(st.valid, 0.0, -1e4).reshape(-1)
+        self.hidden_w[-1] = wl.astype(np.float32)
+        self.hidden_b[-1] = bl.astype(np.float32)
+        assert out.success == out.bits.stop and out.mean.start == NP
+        # the residual skip, linear in the facts: cat gain_k * onehot(current class) with the none
+        # class = 1 - (facts of the group); free facts gain_k * (2 x - 1); success 0
+        self.residual = bool(cfg.residual)
+        gc = t["gain_cat"].astype(np.float64).reshape(K) if cfg.residual else np.zeros(K)
+        gb = t["gain_bit"].astype(np.float64).reshape(K) if cfg.residual else np.zeros(K)
+        S = np.zeros((F, NP))
+        c = np.zeros(NP)
+        for g in range(G):
+            for w in range(1, W):
+                f = st.table[g, w]
+                if f >= 0:
+                    S[f, g * W + w] = 1.0
+                    S[f, g * W] = -1.0
+            c[g * W] = 1.0
+        for j, f in enumerate(st.bits):
+            S[f, GW + j] = 2.0
+            c[GW + j] = -1.0
+        gains = np.concatenate([np.repeat(gc[:, None], GW, 1), np.repeat(gb[:, None], Nb + 1, 1)], 1)  # [K, NP]
+        skip = S[:, None, :] * gains[None]  # [F, K, NP]
+        self.skip_const = (c[None] * gains).astype(np.float32)  # [K, NP]
+        # small batches gather the rows of the true facts once for layer 1 and the skip
+        self.w_sparse = np.ascontiguousarray(
+            np.concatenate([self.w_fact, skip.reshape(F, K * NP).astype(np.float32)], axis=1))
+        self.gain_cat = gc.astype(np.float32).reshape(K, 1, 1, 1)
+        self.gain_bit = gb.astype(np.float32).reshape(K, 1, 1)
+        self._table_safe = np.where(st.table >= 0, st.table, 0).reshape(-1)
+        self._table_real = (st.table >= 0).reshape(1, G, W)
+        self._bits = st.bits
+        self._decode = np.where(st.table >= 0, st.table, F)  # none / padding -> a dummy column
+        self._garange = np.arange(G)[None, :]
+        self._onesW = np.ones(W, dtype=np.float32)
+        self._onesK = np.full((1, K), 1.0 / K, dtype=np.float32)  # the members' mean as a product
+        # u_WM weights: every class of a categorical head once, a Bernoulli head's two classes
+        # (q and 1 - q have the same variance) twice, padding never
+        self._uweight = np.concatenate([st.valid.reshape(-1).astype(np.float32),
+                                        np.full(Nb + 1, 2.0, np.float32)])
+
+    @property
+    def num_actions(self) -> int:
+        return NUM_ACTIONS
+
+    def _forward(self, facts: np.ndarray, features: np.ndarray, actions: np.ndarray):
+        """(out [K, B, O'], probability-block logits with the residual [K, B, NP])."""
+        B, K, H0, NP = facts.shape[0], self.K, self.H0, self.NP
+        small = B <= self.SMALL
+        if small:  # a few sparse fact rows: gather the weight rows of the true facts
+            r = np.empty((B, self.w_sparse.shape[1]), dtype=np.float32)
+            for i in range(B):
+                np.add.reduce(self.w_sparse[facts[i]], axis=0, out=r[i])
+            h = features @ self.w_feat
+            h += r[:, :K * H0]
+        else:
+            h = facts.astype(np.float32) @ self.w_fact
+            h += features @ self.w_feat
+        h += self.act_table[actions]
+        np.maximum(h, 0, out=h)
+        h = h.reshape(B, K, H0).transpose(1, 0, 2)  # [K, B, H0]
+        last = len(self.hidden_w) - 1
+        for i, (w, b) in enumerate(zip(self.hidden_w, self.hidden_b)):
+            h = np.matmul(h, w)
+            h += b
+            if i < last:
+                np.maximum(h, 0, out=h)
+        if not self.residual:
+            return h, h[:, :, :NP].copy()
+        if small:
+            z = r[:, K * H0:].reshape(B, K, NP).transpose(1, 0, 2) + self.skip_const[:, None, :]
+            z += h[:, :, :NP]
+            return h, z
+        z = h[:, :, :NP].copy()
+        G, W, GW = self.G, self.W, self.GW
+        cur = facts[:, self._table_safe].reshape(B, G, W)
+        cur &= self._table_real
+        cur[:, :, 0] = ~cur.any(axis=2)
+        z[:, :, :GW].reshape(K, B, G, W)[...] += self.gain_cat * cur
+        z[:, :, GW:-1] += self.gain_bit * (2.0 * facts[:, self._bits] - 1.0)
+        return h, z
+
+    def predict(self, facts: np.ndarray, features: np.ndarray, actions: np.ndarray,
+                details: bool = False) -> Prediction:
+        facts = np.asarray(facts, dtype=bool)
+        if facts.ndim == 1:
+            facts = facts[None]
+        B, K, G, W, GW = facts.shape[0], self.K, self.G, self.W, self.GW
+        features = np.asarray(features, dtype=np.float32).reshape(B, NUM_FEATURES)
+        actions = np.asarray(actions, dtype=np.int64).reshape(-1)
+        if actions.shape[0] != B:
+            raise ConfigError(f"predict: {B} states but {actions.shape[0]} actions")
+        h, z = self._forward(facts, features, actions)
+        # z becomes the members' probabilities in place: softmax per group, sigmoid per free fact
+        np.clip(z, -60.0, 60.0, out=z)  # exp can neither overflow nor empty a whole group
+        np.exp(z, out=z)
+        if G:
+            zc = z[:, :, :GW].reshape(K, B, G, W)
+            s = zc @ self._onesW  # the group sums as a product: numpy's short-axis sums are slow
+            zc /= s[..., None]
+        zb = z[:, :, GW:]
+        zb /= zb + 1.0
+        pm = (self._onesK @ z.reshape(K, -1)).reshape(B, self.NP)  # mean over members
+        z *= z
+        sq = (self._onesK @ z.reshape(K, -1)).reshape(B, self.NP)
+        sq -= pm * pm  # the members' variance of every probability
+        u = sq @ self._uweight
+        nxt = np.zeros((B, NUM_FACTS + 1), dtype=bool)
+        if G:
+            pmc = pm[:, :GW].reshape(B, G, W)
+            nxt[np.arange(B)[:, None], self._decode[self._garange, pmc.argmax(axis=2)]] = True
+        nxt[:, self._bits] = pm[:, GW:-1] > 0.5
+        mean = h[:, :, self.NP:]
+        next_features = (self._onesK @ mean.reshape(K, -1)).reshape(B, NUM_FEATURES) if B > 1 else \
+            self._onesK @ mean[:, 0, :]
+        next_features += features
+        fact_probs = member_success = None
+        if details:
+            fact_probs = np.zeros((B, NUM_FACTS + 1), dtype=np.float32)
+            if G:
+                np.add.at(fact_probs, (slice(None), self._decode.reshape(-1)), pm[:, :GW])
+            fact_probs[:, self._bits] = pm[:, GW:-1]
+            fact_probs = fact_probs[:, :NUM_FACTS]
+            member_success = np.sqrt(z[:, :, -1])
+        return Prediction(nxt[:, :NUM_FACTS], next_features, pm[:, -1].astype(np.float64),
+                          np.maximum(u, 0.0).astype(np.float64), fact_probs, member_success)
+
+
+class TorchEnsemble:
+    """The same prediction with the torch network under ``torch.inference_mode`` (for comparison)."""
+
+    def __init__(self, ckpt: Checkpoint):
+        import torch
+
+        from .network import build_network
+
+        self.torch = torch
+        self.config = ckpt.config
+        self.net = build_network(ckpt.config)
+        state = {k: torch.from_numpy(np.array(v)) for k, v in ckpt.tensors.items()}
+        state["mask"] = self.net.mask
+        self.net.load_state_dict(state, strict=True)
+        self.net.eval()
+        n = ckpt.normaliser
+        self.fm, self.fs = torch.from_numpy(n.feat_mean), torch.from_numpy(n.feat_std)
+        self.dm, self.ds = torch.from_numpy(n.delta_mean), torch.from_numpy(n.delta_std)
+        st = self.net.structure
+        self.table_safe = torch.from_numpy(np.where(st.table >= 0, st.table, 0).reshape(-1))
+        self.table_real = torch.from_numpy((st.table >= 0).reshape(1, *st.table.shape))
+        self.bits = torch.from_numpy(st.bits)
+        self.decode = torch.from_numpy(np.where(st.table >= 0, st.table, NUM_FACTS))
+        self.table_valid = torch.from_numpy(st.valid.astype(np.float32))[None]
+        self.eye = torch.eye(NUM_ACTIONS)
+
+    @property
+    def num_actions(self) -> int:
+        return NUM_ACTIONS
+
+    def predict(self, facts, features, actions, details: bool = False) -> Prediction:
+        torch = self.torch
+        with torch.inference_mode():
+            f = torch.as_tensor(np.atleast_2d(np.asarray(facts, bool)))
+            B = f.shape[0]
+            x = torch.as_tensor(np.asarray(features, np.float32).reshape(B, NUM_FEATURES))
+            a = torch.as_tensor(np.asarray(actions, np.int64).reshape(-1))
+            ff = f.float()
+            inp = torch.cat([ff, (x - self.fm) / self.fs, self.eye[a]], dim=1)
+            K = self.config.members
+            st = self.net.structure
+            G, W = st.num_groups, st.width
+            cur = (f[:, self.table_safe].reshape(B, G, W) & self.table_real)
+            none = ~cur.any(dim=2, keepdim=True)
+            cur = cur.clone()
+            cur[..., :1] |= none
+            o = self.net(inp.unsqueeze(0).expand(K, B, -1), cur.float(), ff[:, self.bits])
+            nxt = torch.zeros(B, NUM_FACTS + 1, dtype=torch.bool)
+            u = torch.zeros(B, dtype=torch.float64)
+            if G:
+                p = torch.softmax(o["cat"].clamp(-60, 60), dim=3)
+                pm = p.mean(0)
+                var = (p * p).mean(0) - pm * pm
+                u += (var * self.table_valid).sum((1, 2)).double()
+                cls = pm.argmax(2)
+                nxt[torch.arange(B)[:, None], self.decode[torch.arange(G)[None], cls]] = True
+            q = torch.sigmoid(torch.cat([o["bits"], o["success"].unsqueeze(-1)], -1).clamp(-60, 60))
+            qm = q.mean(0)
+            u += 2 * ((q * q).mean(0) - qm * qm).sum(1).double()
+            nxt[:, self.bits] = qm[:, :-1] > 0.5
+            ps = qm[:, -1]
+            nf = x + (o["mean"] * self.ds + self.dm).mean(0)
+            return Prediction(nxt[:, :NUM_FACTS].numpy(), nf.numpy(), ps.double().numpy(),
+                              u.clamp_min(0).numpy())
+
+
+def _fast_states(facts: np.ndarray, features: np.ndarray) -> list[State]:
+    """States from validated arrays without re-checking every row (the planner's hot path)."""
+    keys = np.packbits(facts, axis=1)
+    facts.setflags(write=False)
+    features.setflags(write=False)
+    out = []
+    new = object.__new__
+    setattr_ = object.__setattr__
+    for i in range(facts.shape[0]):
+        s = new(State)
+        setattr_(s, "facts", facts[i])
+        setattr_(s, "features", features[i])
+        setattr_(s, "_key", keys[i].tobytes())
+        out.append(s)
+    return out
+
+
+class EnsembleWorldModel:
+    """The planner's ``WorldModel`` over kitchen :class:`State` objects.
+
+    ``step(states, actions) -> (next_states, p_success, u_wm)``; next states are built from the
+    predicted facts (argmax per group, threshold 0.5 per free fact) and predicted features.
+    """
+
+    def __init__(self, ensemble: NumpyEnsemble | TorchEnsemble):
+        self.ensemble = ensemble
+        self.num_actions = NUM_ACTIONS
+        self.source = getattr(ensemble, "source", "unknown")
+
+    @classmethod
+    def load(cls, path=None, backend: str = "numpy") -> "EnsembleWorldModel":
+        ckpt = load_checkpoint(path)
+        if backend == "numpy":
+            return cls(NumpyEnsemble(ckpt))
+        if backend == "torch":
+            return cls(TorchEnsemble(ckpt))
+        from uamcts.errors import UnknownNameError
+
+        raise UnknownNameError("world-model backend", backend, ("numpy", "torch"))
+
+    def predict_states(self, states: Sequence[State], actions) -> Prediction:
+        n = len(states)
+        if n and all(s is states[0] for s in states):
+            facts = np.broadcast_to(states[0].facts, (n, NUM_FACTS))
+            feats = np.broadcast_to(states[0].features, (n, NUM_FEATURES))
+        else:
+            facts = np.stack([s.facts for s in states]) if n else np.zeros((0, NUM_FACTS), bool)
+            feats = np.stack([s.features for s in states]) if n else np.zeros((0, NUM_FEATURES), np.float32)
+        return self.ensemble.predict(facts, feats, np.asarray(actions, dtype=np.int64))
+
+    def step(self, states: Sequence[State], actions) -> tuple[list[State], np.ndarray, np.ndarray]:
+        actions = np.asarray(actions, dtype=np.int64).reshape(-1)
+        if len(states) != actions.shape[0]:
+            raise ConfigError(f"step: {len(states)} states but {actions.shape[0]} actions")
+        if len(actions) and (actions.min() < 0 or actions.max() >= NUM_ACTIONS):
+            raise ConfigError(f"step: action indices must be in [0, {NUM_ACTIONS})")
+        if not len(states):
+            return [], np.zeros(0), np.zeros(0)
+        pred = self.predict_states(states, actions)
+        nxt = _fast_states(np.ascontiguousarray(pred.next_facts), np.ascontiguousarray(pred.next_features))
+        return nxt, pred.p_success, pred.u_wm
+
+
+def load_world_model(path=None, backend: str = "numpy") -> EnsembleWorldModel:
+    """The planner adapter for a checkpoint (the shipped default when ``path`` is None)."""
+    return EnsembleWorldModel.load(path, backend)
+
+
+__all__ = ["EnsembleWorldModel", "NumpyEnsemble", "Prediction", "TorchEnsemble", "load_world_model"]
