@@ -26,6 +26,9 @@ TOP_THICKNESS = 0.04
 SURFACE_REGION_HALF_HEIGHT = 0.12
 # The robot's arm base stands this far in front of a module (wheeled base front 0.15 m ahead).
 STATION_STANDOFF = 0.32
+# Objects are placed (initially, and by Put) in the front part of a region, at most this deep
+# from its front face: the back of a fridge shelf is out of an arm's reach from the aisle.
+PLACEMENT_DEPTH = 0.26
 
 
 @dataclass(frozen=True)
@@ -208,7 +211,7 @@ def drawer_unit(style: Style) -> Fixture:
     tray.box("right", (tw, td, 0.75), (0.008, td - 0.01, 0.05), style.wood)
     tray.box("rear", (0, 2 * td - 0.01, 0.75), (tw, 0.008, 0.05), style.wood)
     _handle_bar(tray, 0.0, 0.0, 0.79, vertical=False, style=style)
-    tray.region("drawer", (0, td, 0.76), (tw - 0.02, td - 0.03, 0.06))
+    tray.region("drawer", (0, 0.17, 0.76), (tw - 0.02, 0.13, 0.06))
     fx.add(tray)
     fx.articulations.append(
         ArticulationSpec(tray.name, tray.joint, "drawer.joint", f"{tray.name}_handle")
@@ -220,7 +223,7 @@ def drawer_unit(style: Style) -> Fixture:
 def sink(style: Style) -> Fixture:
     fx = Fixture("sink", width=0.8, depth=COUNTER_DEPTH)
     w, d = fx.width, COUNTER_DEPTH
-    bx0, bx1, by0, by1, bz = -0.35, 0.05, 0.08, 0.48, 0.72
+    bx0, bx1, by0, by1, bz = -0.35, 0.05, 0.06, 0.42, 0.72
     p = Part("sink_carcass")
     p.box("block", (0, d / 2, 0.35), (w / 2, d / 2, 0.35), style.carcass)
     zt = COUNTER_HEIGHT - 0.02
@@ -237,29 +240,33 @@ def sink(style: Style) -> Fixture:
     p.box("basin_f", (cx, by0 + 0.005, zc), ((bx1 - bx0) / 2, 0.005, hz), style.metal)
     p.box("basin_b", (cx, by1 - 0.005, zc), ((bx1 - bx0) / 2, 0.005, hz), style.metal)
     p.region("sink_basin", (cx, cy, bz + 0.09), ((bx1 - bx0) / 2 - 0.015, (by1 - by0) / 2 - 0.015, 0.09))
-    _surface_region(p, "counter_sink", 0.225, 0.28, 0.16, 0.22, COUNTER_HEIGHT)
+    _surface_region(p, "counter_sink", 0.275, 0.28, 0.11, 0.2, COUNTER_HEIGHT)
     # faucet column and spout; the water is a visual cylinder whose alpha shows faucet on/off
-    fxp, fyp = cx, 0.54
+    # on the right rim, half way back: the lever tip is 0.55 m from the robot's arm
+    fxp, fyp = bx1 + 0.045, cy + 0.06
     p.cylinder("faucet_column", (fxp, fyp, COUNTER_HEIGHT + 0.12), 0.018, 0.12, style.metal)
-    p.box("faucet_spout", (fxp, fyp - 0.08, COUNTER_HEIGHT + 0.23), (0.012, 0.08, 0.012), style.metal)
-    p.cylinder("water", (fxp, fyp - 0.15, (COUNTER_HEIGHT + 0.23 + bz) / 2), 0.008,
+    # a short spout: a long one overhangs the basin where the wrist has to go
+    p.box("faucet_spout", (fxp - 0.045, fyp, COUNTER_HEIGHT + 0.23), (0.045, 0.011, 0.011), style.metal)
+    p.cylinder("water", (fxp - 0.08, fyp, (COUNTER_HEIGHT + 0.23 + bz) / 2), 0.008,
                (COUNTER_HEIGHT + 0.23 - bz) / 2, (0.3, 0.55, 0.95, 0.0), visual_only=True)
     fx.add(p)
     fx.indicators["faucet"] = "sink_carcass_water"
 
     lever = Part("faucet_lever", density=300)
+    # turning on swings the tip over the basin (axis -z), never over the counter beside it
     lever.joint = JointSpec(
-        role="hinge", kind="hinge", axis=(0, 0, 1), pos=(0, 0, 0), range=(0.0, 0.9),
+        role="hinge", kind="hinge", axis=(0, 0, -1), pos=(0, 0, 0), range=(0.0, 0.9),
         open_value=0.9, damping=0.5, frictionloss=0.2,
     )
-    lever.cylinder("hub", (0, 0, 0), 0.02, 0.015, style.metal)
+    lever.cylinder("hub", (0, 0, 0), 0.02, 0.012, style.metal)
     lever.box("arm", (0, -0.06, 0.0), (0.01, 0.06, 0.01), style.metal)
     lever.site("tip", (0, -0.11, 0.0))
-    fx.add(lever, (fxp, fyp, COUNTER_HEIGHT + 0.26))
+    fx.add(lever, (fxp, fyp, COUNTER_HEIGHT + 0.255))
     fx.articulations.append(
         ArticulationSpec(lever.name, lever.joint, "faucet.control", f"{lever.name}_tip")
     )
-    fx.station = (-0.1, -STATION_STANDOFF - 0.05, math.pi / 2)
+    # closer than elsewhere: the basin floor is low and the arm reaches down into it
+    fx.station = (-0.1, -STATION_STANDOFF + 0.07, math.pi / 2)
     return fx
 
 
@@ -267,20 +274,21 @@ def stove(style: Style) -> Fixture:
     fx = Fixture("stove", width=0.8, depth=COUNTER_DEPTH)
     p = _base_cabinet(fx, style, solid_to=COUNTER_HEIGHT - TOP_THICKNESS)
     for side, x in (("left", -0.2), ("right", 0.2)):
-        p.cylinder(f"{side}_ring", (x, 0.3, COUNTER_HEIGHT + 0.002), 0.1, 0.002, (0.1, 0.1, 0.1, 1), visual_only=True)
-        p.cylinder(f"{side}_glow", (x, 0.3, COUNTER_HEIGHT + 0.004), 0.08, 0.002, (0.95, 0.25, 0.05, 0.0), visual_only=True)
-        _surface_region(p, f"burner_{side}", x, 0.3, 0.14, 0.14, COUNTER_HEIGHT)
+        p.cylinder(f"{side}_ring", (x, 0.33, COUNTER_HEIGHT + 0.002), 0.1, 0.002, (0.1, 0.1, 0.1, 1), visual_only=True)
+        p.cylinder(f"{side}_glow", (x, 0.33, COUNTER_HEIGHT + 0.004), 0.08, 0.002, (0.95, 0.25, 0.05, 0.0), visual_only=True)
+        _surface_region(p, f"burner_{side}", x, 0.33, 0.14, 0.14, COUNTER_HEIGHT)
         fx.indicators[f"burner_{side}"] = f"stove_carcass_{side}_glow"
         knob = Part(f"knob_{side}", density=300)
+        # cooktop knobs on the counter's front strip, turning about the vertical: a top-down
+        # grasp turns them with the wrist alone
         knob.joint = JointSpec(
-            role="hinge", kind="hinge", axis=(0, -1, 0), pos=(0, 0, 0), range=(0.0, 1.6),
+            role="hinge", kind="hinge", axis=(0, 0, 1), pos=(0, 0, 0), range=(0.0, 1.6),
             open_value=1.6, damping=0.2, frictionloss=0.05,
         )
-        # a cylinder facing the robot (axis along -y) with a fin to grip and to show the angle
-        knob.cylinder("dial", (0, -0.01, 0), 0.025, 0.01, style.handle, quat=(0.7071068, 0.7071068, 0, 0))
-        knob.box("fin", (0, -0.03, 0), (0.006, 0.012, 0.022), style.metal)
-        knob.site("grip", (0, -0.03, 0))
-        fx.add(knob, (x, 0.0, 0.8))
+        knob.cylinder("dial", (0, 0, 0.008), 0.028, 0.008, style.handle)
+        knob.box("fin", (0, 0, 0.03), (0.022, 0.006, 0.014), style.metal)
+        knob.site("grip", (0, 0, 0.032))
+        fx.add(knob, (x, 0.07, COUNTER_HEIGHT))
         fx.articulations.append(
             ArticulationSpec(knob.name, knob.joint, f"burner_{side}.control", f"{knob.name}_grip")
         )
@@ -290,7 +298,8 @@ def stove(style: Style) -> Fixture:
 def microwave(style: Style) -> Fixture:
     fx = Fixture("microwave", width=0.8, depth=COUNTER_DEPTH)
     _base_cabinet(fx, style, solid_to=COUNTER_HEIGHT - TOP_THICKNESS)
-    z0, z1 = COUNTER_HEIGHT, COUNTER_HEIGHT + 0.3
+    # tall enough inside (0.36 m) for a top-down grasp: the hand stands ~0.2 m above its grip
+    z0, z1 = COUNTER_HEIGHT, COUNTER_HEIGHT + 0.4
     shell, _ = _hinged_box(
         fx, style, "microwave", -0.38, 0.0, 0.12, 0.52, z0, z1, 0.02,
         style.appliance, (0.2, 0.2, 0.22, 1.0), max_angle=1.75,
@@ -306,7 +315,7 @@ def microwave(style: Style) -> Fixture:
     )
     button.box("cap", (0, -0.008, 0), (0.022, 0.008, 0.018), (0.3, 0.6, 0.3, 1.0))
     button.site("face", (0, -0.016, 0))
-    fx.add(button, (0.045, 0.12, z0 + 0.12))
+    fx.add(button, (0.045, 0.12, z0 + 0.15))
     fx.articulations.append(
         ArticulationSpec(button.name, button.joint, "microwave.control", f"{button.name}_face")
     )
@@ -314,6 +323,8 @@ def microwave(style: Style) -> Fixture:
     top.box("marker", (0.25, 0.3, COUNTER_HEIGHT + 0.0005), (0.14, 0.22, 0.0005), style.top, visual_only=True)
     _surface_region(top, "counter_microwave", 0.25, 0.28, 0.14, 0.22, COUNTER_HEIGHT)
     fx.add(top)
+    # right of centre: the door swings open to the left, the arm reaches in from the right
+    fx.station = (0.12, -STATION_STANDOFF, math.pi / 2)
     return fx
 
 
@@ -321,13 +332,14 @@ def cabinet(style: Style) -> Fixture:
     fx = Fixture("cabinet", width=0.8, depth=COUNTER_DEPTH)
     _base_cabinet(fx, style, solid_to=COUNTER_HEIGHT - TOP_THICKNESS)
     _hinged_box(
-        fx, style, "cabinet", -0.38, 0.06, 0.1, 0.55, COUNTER_HEIGHT, COUNTER_HEIGHT + 0.36, 0.02,
+        fx, style, "cabinet", -0.38, 0.06, 0.1, 0.55, COUNTER_HEIGHT, COUNTER_HEIGHT + 0.42, 0.02,
         style.wood, style.wood, max_angle=1.75,
     )
     top = Part("cabinet_counter")
     top.box("marker", (0.24, 0.3, COUNTER_HEIGHT + 0.0005), (0.13, 0.22, 0.0005), style.top, visual_only=True)
     _surface_region(top, "counter_cabinet", 0.24, 0.28, 0.14, 0.22, COUNTER_HEIGHT)
     fx.add(top)
+    fx.station = (0.12, -STATION_STANDOFF, math.pi / 2)  # as for the microwave
     return fx
 
 

@@ -30,7 +30,7 @@ from robosuite.models import MujocoWorldBase
 from robosuite.utils.mjcf_utils import new_element, new_geom
 
 from uamcts.errors import SceneError
-from uamcts.scenes.fixtures import Style, sample_style
+from uamcts.scenes.fixtures import PLACEMENT_DEPTH, Style, sample_style
 from uamcts.scenes.geometry import Pose2D, yaw_quat
 from uamcts.scenes.layouts import DEFAULT_LAYOUT, Layout, resolve_layout
 from uamcts.scenes.object_states import ObjectStates
@@ -134,6 +134,7 @@ class KitchenModel:
     fixture_geoms: np.ndarray
     indicators: dict[str, int]  # appliance / "mug_dirt" / "<obj>_cut" -> geom id
     colour_groups: dict[str, np.ndarray]  # style slot -> geom ids
+    grasp_welds: dict[str, int]  # part or object name -> inactive weld equality id
     build_seconds: float = 0.0
     xml: str = field(default="", repr=False)
 
@@ -191,7 +192,30 @@ def _world_xml(layout: Layout, robot_name: str, rng: np.random.Generator) -> tup
 
     robot = build_robot_model(robot_name)
     world.merge(robot)
+    # "assisted" grasps: one weld per graspable body (objects, handles, knobs, the faucet lever),
+    # inactive until a skill verifies a two-pad grasp and switches it on
+    hand = _hand_body_name(world)
+    equality = world.root.find("equality")
+    grasp_bodies = [f"{o.name}_root" for o in OBJECTS] + [
+        f"{p.name}_root"
+        for placed in layout.fixtures.values()
+        for p, _, _ in placed.fixture.parts
+        if p.joint is not None
+    ]
+    for body in grasp_bodies:
+        equality.append(new_element("weld", f"grasp_{body[:-5]}", body1=hand, body2=body,
+                                    active="false", solref="0.01 1", solimp="0.95 0.99 0.001"))
     return world.get_xml(), {"parts": parts_meta, "geometries": geometries}
+
+
+def _hand_body_name(world) -> str:
+    """The gripper body that carries the grip site (robosuite names differ between grippers)."""
+    for body in world.worldbody.iter("body"):
+        for site in body.findall("site"):
+            name = site.get("name", "")
+            if name.startswith("gripper0") and name.endswith("grip_site"):
+                return body.get("name")
+    raise SceneError("the robot model has no gripper grip site")
 
 
 def _geoms_of_body_tree(model: mujoco.MjModel, root: int) -> np.ndarray:
@@ -316,11 +340,14 @@ def _cached_build(layout_name: str, robot_name: str) -> KitchenModel:
     for o in ("bread", "tomato"):
         indicators[f"{o}_cut"] = model.geom(f"{o}_cut_vis").id
 
+    grasp_welds = {
+        model.eq(e).name[len("grasp_"):]: e for e in range(model.neq) if model.eq(e).name.startswith("grasp_")
+    }
     colour_groups = _colour_groups(model)
     robot = _index_robot(model, robot_name)
     km = KitchenModel(
         layout_name, robot_name, model, objects, regions, joints, robot, fixture_bodies,
-        fixture_geoms, indicators, colour_groups, time.perf_counter() - t0, xml,
+        fixture_geoms, indicators, colour_groups, grasp_welds, time.perf_counter() - t0, xml,
     )
     return km
 
@@ -390,6 +417,9 @@ class Kitchen:
         self.placement: Placement | None = None
         # the object welded to the hand in "assisted" grasp mode (set by the skills), else None
         self.grasped: str | None = None
+        # robosuite gives the Omron base joints 250 N of friction, tuned for its own controller;
+        # our velocity servo tapers its command near the goal and would stall against it
+        self.model.dof_frictionloss[self.km.robot.base_dof] = 0.0
         yaw_joint = self.model.jnt_qposadr.tolist().index(int(self.km.robot.base_qpos[2]))
         self._yaw_pivot = self.model.jnt_pos[yaw_joint][:2].copy()
         self.servo = JointServo(self)
@@ -526,8 +556,10 @@ class Kitchen:
         hx, hy = half[0] - margin, half[1] - margin
         if hx <= 0 or hy <= 0:
             hx, hy = max(hx, 0.0), max(hy, 0.0)
+        # the region's local -y faces the robot (regions live in module frames)
+        y_hi = min(hy, -hy + PLACEMENT_DEPTH)
         for _ in range(40):
-            local = np.array([rng.uniform(-hx, hx), rng.uniform(-hy, hy), 0.0])
+            local = np.array([rng.uniform(-hx, hx), rng.uniform(-hy, max(-hy, y_hi)), 0.0])
             world = centre + R @ local
             if all(np.linalg.norm(world[:2] - p[:2]) > geo.footprint_radius + r for p, r in taken):
                 # container regions start at the interior floor, surface regions at the support
@@ -653,8 +685,11 @@ class JointServo:
     """Holds the robot at target joint values: arm PD + gravity compensation, base velocity
     servo, torso PD + bias, gripper position actuators. Skills move the targets."""
 
-    ARM_KP = np.array([400.0, 400.0, 400.0, 300.0, 150.0, 100.0, 60.0])
-    ARM_KD = np.array([40.0, 40.0, 40.0, 30.0, 12.0, 8.0, 4.0])
+    # robosuite gives the arm heavy rotor armature (0.7-5 kg m^2): the gains are set for a damping
+    # ratio of about 0.6 on each joint; the wrist joints are torque-limited to 12 N m, so their
+    # feasible speed is about ctrl_limit / kd
+    ARM_KP = np.array([600.0, 600.0, 500.0, 400.0, 200.0, 120.0, 100.0])
+    ARM_KD = np.array([70.0, 50.0, 40.0, 30.0, 18.0, 12.0, 10.0])
     BASE_GAIN = 6.0  # commanded base velocity per metre (radian) of error
 
     def __init__(self, kitchen: Kitchen):
@@ -664,6 +699,7 @@ class JointServo:
         self.kp = np.resize(self.ARM_KP, n)
         self.kd = np.resize(self.ARM_KD, n)
         self.arm_target = np.zeros(n)
+        self.arm_velocity = np.zeros(n)  # feed-forward: the target's rate of change
         self.base_target = np.zeros(3)
         self.torso_target = 0.0
         self.gripper_closed = False
@@ -671,6 +707,7 @@ class JointServo:
     def hold_current(self) -> None:
         d, r = self.k.data, self.k.km.robot
         self.arm_target = d.qpos[r.arm_qpos].copy()
+        self.arm_velocity = np.zeros_like(self.arm_target)
         self.base_target = d.qpos[r.base_qpos].copy()
         self.torso_target = float(d.qpos[r.torso_qpos])
 
@@ -678,7 +715,7 @@ class JointServo:
         d, r = self.k.data, self.k.km.robot
         q = d.qpos[r.arm_qpos]
         qd = d.qvel[r.arm_dof]
-        tau = self.kp * (self.arm_target - q) - self.kd * qd + d.qfrc_bias[r.arm_dof]
+        tau = self.kp * (self.arm_target - q) + self.kd * (self.arm_velocity - qd) + d.qfrc_bias[r.arm_dof]
         lo = self.k.model.actuator_ctrlrange[r.arm_actuators, 0]
         hi = self.k.model.actuator_ctrlrange[r.arm_actuators, 1]
         d.ctrl[r.arm_actuators] = np.clip(tau, lo, hi)

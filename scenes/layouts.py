@@ -8,6 +8,7 @@ fixture footprint (the navigation skill drives exactly those paths).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -145,13 +146,15 @@ def _shrink(corners: np.ndarray, by: float = 0.001) -> np.ndarray:
     return centre + d - by * np.sign(d)
 
 
-def _validate(layout: Layout) -> None:
+def _validate(layout: Layout, paths: bool = True) -> None:
     placed = list(layout.fixtures.values())
     for i, a in enumerate(placed):
         for b in placed[i + 1 :]:
             # modules in a row share an edge: shrink by 1 mm so touching is not overlapping
             if _rect_overlap(_shrink(a.footprint()), _shrink(b.footprint())):
                 raise SceneError(f"layout {layout.name}: {a.fixture.name} overlaps {b.fixture.name}")
+    if not paths:
+        return
     names = list(layout.fixtures)
     for s in names:
         for g in names:
@@ -202,5 +205,28 @@ def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | N
     if missing:  # pragma: no cover - guarded by tests
         raise SceneError(f"layout {name} lacks fixtures {sorted(missing)}")
     layout = Layout(spec, fixtures)
-    _validate(layout)
+    if jitter is None:
+        _validate_nominal(name)
+    else:
+        # a jittered layout moves modules by centimetres: check overlaps, and trust the nominal
+        # layout's path clearance (about 10 cm everywhere) for the paths
+        _validate(layout, paths=False)
     return layout
+
+
+@functools.lru_cache(maxsize=None)
+def _validate_nominal(name: str) -> None:
+    spec = LAYOUTS[name]
+    style = Style()
+    fixtures = {}
+    for (ox, oy, oyaw), modules in spec.rows:
+        row = Pose2D(ox, oy, oyaw)
+        offset = 0.0
+        for mod in modules:
+            fx = FIXTURE_BUILDERS[mod](style)
+            centre = row.apply((offset + fx.width / 2, 0.0, 0.0))
+            fixtures[mod] = PlacedFixture(fx, Pose2D(centre[0], centre[1], oyaw))
+            offset += fx.width
+    for mod, (x, y, yaw) in spec.freestanding:
+        fixtures[mod] = PlacedFixture(FIXTURE_BUILDERS[mod](style), Pose2D(x, y, yaw))
+    _validate(Layout(spec, fixtures))

@@ -25,6 +25,28 @@ CONTROL_ON = 0.5
 BUTTON_PRESSED = 0.6
 
 
+_CHANGEABLE = tuple(o for o in OBJECTS if o.cleanable or o.heatable or o.coolable)
+
+
+def _members(kitchen, receptacles: list[str]) -> dict[str, str]:
+    """Which changeable objects lie inside which of ``receptacles`` (region boxes only: an
+    object in the basin or on a burner needs no support check for these rules)."""
+    import numpy as np
+
+    from uamcts.scenes.geometry import points_in_box
+
+    names = [o.name for o in _CHANGEABLE]
+    bodies = [kitchen.km.objects[n].body for n in names]
+    pos = kitchen.data.xpos[bodies]
+    out: dict[str, str] = {}
+    for r in receptacles:
+        c, R, half = kitchen.region_frame(r)
+        for n, inside in zip(names, points_in_box(pos, c, R, half)):
+            if inside and n not in out:
+                out[n] = r
+    return out
+
+
 @dataclass
 class ObjectStates:
     clean: dict[str, bool] = field(default_factory=dict)
@@ -46,7 +68,8 @@ class ObjectStates:
         return kitchen.joint_normalised(f"{appliance}.control") > CONTROL_ON
 
     def update(self, kitchen) -> None:
-        from uamcts.scenes.predicates import OPEN_THRESHOLD, object_location
+        """Apply the rules once. Vectorised over objects: it runs every 10 physics steps."""
+        from uamcts.scenes.predicates import OPEN_THRESHOLD
 
         door_open = kitchen.joint_normalised("microwave.joint") > OPEN_THRESHOLD
         pressed = kitchen.joint_normalised("microwave.control") > BUTTON_PRESSED
@@ -58,24 +81,31 @@ class ObjectStates:
         faucet = self.appliance_on(kitchen, "faucet")
         fridge_closed = kitchen.joint_normalised("fridge.joint") <= OPEN_THRESHOLD
         burners = {b: self.appliance_on(kitchen, b) for b in ("burner_left", "burner_right")}
-        for o in OBJECTS:
-            if not (o.cleanable or o.heatable or o.coolable):
-                continue
-            where = object_location(kitchen, o.name)
-            if where is None:
-                continue
-            if o.cleanable and faucet and where == "sink_basin":
-                self.clean[o.name] = True
-            if o.heatable and (
-                (where == "microwave" and self.microwave_on) or (where in burners and burners[where])
-            ):
-                self.hot[o.name] = True
-                if o.coolable:
-                    self.cold[o.name] = False
-            if o.coolable and where == "fridge" and fridge_closed:
-                self.cold[o.name] = True
-                if o.heatable:
-                    self.hot[o.name] = False
+        active = {
+            "sink_basin": faucet,
+            "microwave": self.microwave_on,
+            "fridge": fridge_closed,
+            **burners,
+        }
+        if any(active.values()):
+            inside = _members(kitchen, [r for r, on in active.items() if on])
+            held = getattr(kitchen, "grasped", None)
+            for o in _CHANGEABLE:
+                if o.name == held:
+                    continue
+                where = inside.get(o.name)
+                if where is None:
+                    continue
+                if o.cleanable and where == "sink_basin":
+                    self.clean[o.name] = True
+                if o.heatable and where in ("microwave", "burner_left", "burner_right"):
+                    self.hot[o.name] = True
+                    if o.coolable:
+                        self.cold[o.name] = False
+                if o.coolable and where == "fridge":
+                    self.cold[o.name] = True
+                    if o.heatable:
+                        self.hot[o.name] = False
         self._show(kitchen, faucet, burners)
 
     def _show(self, kitchen, faucet: bool, burners: dict[str, bool]) -> None:

@@ -15,6 +15,7 @@ from uamcts.errors import ConfigError, UnknownNameError
 
 CAMERAS: dict[str, str] = {
     "overview": "overview",
+    "follow": "",  # a free camera behind the robot's shoulder, looking at its workspace
     "topdown": "topdown",
     "robotview": "robot0_robotview",
     "eye_in_hand": "robot0_eye_in_hand",
@@ -26,7 +27,23 @@ MAX_SIZE = 2048
 def camera_id(model: mujoco.MjModel, camera: str) -> int:
     if camera not in CAMERAS:
         raise UnknownNameError("camera", camera, CAMERAS)
+    if not CAMERAS[camera]:
+        return -1
     return model.camera(CAMERAS[camera]).id
+
+
+def follow_camera(kitchen) -> mujoco.MjvCamera:
+    import math
+
+    base = kitchen.base_pose()
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    ahead = 0.45
+    cam.lookat[:] = (base.x + ahead * math.cos(base.yaw), base.y + ahead * math.sin(base.yaw), 1.0)
+    cam.distance = 2.0
+    cam.azimuth = math.degrees(base.yaw) - 35  # the camera looks along the robot, from behind
+    cam.elevation = -28
+    return cam
 
 
 class KitchenRenderer:
@@ -49,6 +66,8 @@ class KitchenRenderer:
 
     def render(self, camera: str = DEFAULT_CAMERA) -> np.ndarray:
         cam = camera_id(self.kitchen.model, camera)
+        if cam < 0:
+            cam = follow_camera(self.kitchen)
         self._renderer.update_scene(self.kitchen.data, camera=cam, scene_option=self._option)
         scn = self._renderer.scene
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows

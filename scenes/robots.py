@@ -26,12 +26,21 @@ class RobotSpec:
     gripper: str  # robosuite gripper class
     home: tuple[float, ...]  # arm joint configuration at rest (hand up, in front)
     torso_height: float = 0.2  # Omron torso lift, 0..0.34 m
+    # IK seeds for frontal (horizontal-approach) grasps; the executor also tries home and the
+    # current configuration
+    front_seeds: tuple[tuple[float, ...], ...] = ()
 
 
 ROBOTS: dict[str, RobotSpec] = {
     "Panda": RobotSpec(
         "Panda", "Panda", "PandaGripper",
         home=(0.0, -1.0, 0.0, -2.6, 0.0, 1.7, 0.785),  # tucked: hand 0.27 m ahead, 1.35 m up
+        front_seeds=(
+            (0.0, 0.0, 0.0, -1.8, 0.0, 0.3, -0.785),
+            (0.0, -0.2, 0.0, -1.75, 0.0, 0.1, 0.785),
+            (0.0, -0.3, 0.0, -2.2, 0.0, 0.4, 2.356),
+            (0.0, 0.3, 0.0, -2.0, 0.0, 2.2, 0.785),
+        ),
     ),
     "UR5e": RobotSpec(
         "UR5e", "UR5e", "Robotiq85Gripper",

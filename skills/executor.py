@@ -1,0 +1,128 @@
+"""Execute one discrete action in physics and report an Outcome; never raise.
+
+Order of business for every action:
+
+1. **Preconditions** are checked on the facts *read from physics* with the symbolic rules (hand
+   not empty, container closed, not at the station, ...). A failure is a ``precondition``
+   violation and nothing moves.
+2. **The motion** runs (``uamcts.skills.primitives``) under the monitors: robot-fixture contact
+   outside the target is a ``collision``, a lost grasp a ``drop``, an IK residual above
+   tolerance ``unreachable``, a motion that does not converge ``timeout``, NaN or MuJoCo's
+   bad-acceleration warning ``sim_unstable`` (the world is then restored to where it was before
+   the action, so it stays physically consistent).
+3. **The effect** is checked: the facts the symbolic rules say the action changes must have
+   changed in physics. A motion that completed without its effect (a door that swung back, a
+   knob that slipped) is a ``timeout``: it did not achieve its effect within its budget.
+
+The Outcome counts the physics steps and the wall time of the whole action.
+"""
+
+from __future__ import annotations
+
+import time
+
+import mink
+import numpy as np
+
+from uamcts.errors import ConfigError
+from uamcts.scenes.domain import apply as symbolic_apply
+from uamcts.scenes.domain import precondition_failure
+from uamcts.scenes.outcome import Outcome, Violation
+from uamcts.scenes.predicates import held_object, read_facts
+from uamcts.scenes.vocabulary import ACTIONS, FACTS, NUM_ACTIONS, Action, Verb
+from uamcts.skills import grasp as g
+from uamcts.skills import primitives as P
+from uamcts.skills.config import SkillConfig
+from uamcts.skills.motion import Motion, MotionFailure
+
+PRIMITIVES = {
+    Verb.NAVIGATE: P.navigate,
+    Verb.PICKUP: P.pickup,
+    Verb.PUT: P.put,
+    Verb.OPEN: P.open_fixture,
+    Verb.CLOSE: P.close_fixture,
+    Verb.TOGGLE_ON: P.toggle_on,
+    Verb.TOGGLE_OFF: P.toggle_off,
+    Verb.SLICE: P.slice_object,
+}
+
+
+def resolve_action(action: Action | int | str) -> Action:
+    if isinstance(action, Action):
+        return action
+    if isinstance(action, (int, np.integer)):
+        if not 0 <= int(action) < NUM_ACTIONS:
+            raise ConfigError(f"action index {int(action)} out of range; valid: 0..{NUM_ACTIONS - 1}")
+        return ACTIONS[int(action)]
+    from uamcts.scenes.vocabulary import action as by_name
+
+    return by_name(str(action))
+
+
+class Executor:
+    """Runs actions on one Kitchen. Keep one per Kitchen (it holds the IK model)."""
+
+    def __init__(self, kitchen, config: SkillConfig | None = None):
+        self.kitchen = kitchen
+        self.config = config or SkillConfig()
+        self.motion = Motion(kitchen, self.config)
+        self.last_predicted: np.ndarray | None = None  # the symbolic prediction of the last action
+
+    def execute(self, action: Action | int | str) -> Outcome:
+        a = resolve_action(action)
+        k, mo = self.kitchen, self.motion
+        t0 = time.perf_counter()
+        mo.steps = 0
+        facts = read_facts(k)
+        predicted, _, _ = symbolic_apply(facts, a)
+        self.last_predicted = predicted
+        why = precondition_failure(facts, a)
+        if why:
+            return Outcome(False, Violation.PRECONDITION, why, 0, time.perf_counter() - t0)
+        snap = k.snapshot()
+        mo.carrying = held_object(k)
+        mo.allowed_geoms = set()
+        try:
+            fail = PRIMITIVES[a.verb](mo, a.target)
+        except (FloatingPointError, np.linalg.LinAlgError, mink.MinkError) as err:
+            fail = MotionFailure(Violation.SIM_UNSTABLE, f"numerical failure: {err}")
+        mo.allowed_geoms = set()
+        if fail is not None and fail.violation is Violation.SIM_UNSTABLE:
+            k.restore(snap)
+        if fail is not None:
+            self._recover()
+        steps = mo.steps
+        wall = time.perf_counter() - t0
+        if fail is not None:
+            return Outcome(False, fail.violation, fail.detail, steps, wall)
+        after = read_facts(k)
+        changed = np.flatnonzero(predicted != facts)
+        missing = [FACTS[i].key for i in changed if after[i] != predicted[i]]
+        if missing:
+            return Outcome(False, Violation.TIMEOUT, "effect not achieved: " + ", ".join(missing), steps, wall)
+        return Outcome(True, None, "", steps, wall)
+
+    def _recover(self) -> None:
+        """After a failure: let go of any fixture part, keep a held object, stand still."""
+        k = self.kitchen
+        held = k.grasped
+        for name, eq in k.km.grasp_welds.items():
+            if name != held:
+                k.data.eq_active[eq] = 0
+        if held is None and k.servo.gripper_closed:
+            k.servo.gripper_closed = False
+        k.servo.hold_current()
+        self.motion.carrying = held
+        self.motion._step(50)
+
+
+def execute(kitchen, action, config: SkillConfig | None = None) -> Outcome:
+    """One-shot convenience: build an Executor for ``kitchen`` (cached on it) and run ``action``."""
+    ex = getattr(kitchen, "_executor", None)
+    if ex is None or (config is not None and ex.config != config):
+        ex = Executor(kitchen, config)
+        kitchen._executor = ex
+    return ex.execute(action)
+
+
+__all__ = ["Executor", "PRIMITIVES", "execute", "resolve_action", "g"]

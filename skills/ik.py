@@ -1,0 +1,141 @@
+"""Arm inverse kinematics with mink on a robot-only copy of the model.
+
+The IK model holds just the robot (arm, mobile base, torso, gripper): its solve does not depend
+on how many objects the kitchen holds. Arm-only IK: a DampingTask with a large cost freezes the
+base, torso and gripper dofs, so once navigation is done only the arm moves (whole-body IK drives
+the base into counters). The base and torso values are copied from the simulation before each
+solve, so targets are world-frame poses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mink
+import numpy as np
+
+import uamcts.scenes._robosuite  # noqa: F401
+from robosuite.models import MujocoWorldBase
+
+from uamcts.scenes.robots import build_robot_model
+
+
+@dataclass
+class IKResult:
+    q: np.ndarray  # arm joint values
+    position_error: float
+    orientation_error: float
+    iterations: int
+
+
+class ArmIK:
+    def __init__(self, kitchen, solver: str = "quadprog"):
+        self.kitchen = kitchen
+        world = MujocoWorldBase()
+        world.merge(build_robot_model(kitchen.config.robot))
+        self.model = world.get_model(mode="mujoco")
+        m = self.model
+        self.config = mink.Configuration(m)
+        names = [m.joint(j).name for j in range(m.njnt)]
+        self.arm = np.array([m.jnt_qposadr[j] for j, n in enumerate(names) if n.startswith("robot0_joint")])
+        self.arm_dof = np.array([m.jnt_dofadr[j] for j, n in enumerate(names) if n.startswith("robot0_joint")])
+        self.base = np.array([m.jnt_qposadr[names.index(f"mobilebase0_joint_mobile_{k}")] for k in ("forward", "side", "yaw")])
+        self.torso = m.jnt_qposadr[names.index("mobilebase0_joint_torso_height")]
+        site_names = [m.site(s).name for s in range(m.nsite)]
+        self.site = next(n for n in site_names if n.startswith("gripper0") and n.endswith("grip_site"))
+        self.task = mink.FrameTask(self.site, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
+        cost = np.full(m.nv, 1e4)
+        cost[self.arm_dof] = 0.0
+        self.damping = mink.DampingTask(m, cost)
+        self.posture = mink.PostureTask(m, cost=1e-3)
+        self.limits = [mink.ConfigurationLimit(m)]
+        self.solver = solver
+        self.closing_axis_site = self._closing_axis()
+
+    def _closing_axis(self) -> np.ndarray:
+        """Unit vector, in the grip-site frame, along which the finger pads close."""
+        import mujoco
+
+        m = self.model
+        d = mujoco.MjData(m)
+        fingers = [m.joint(j).name for j in range(m.njnt) if m.joint(j).name.startswith("gripper0")]
+        for j in fingers:
+            lo, hi = m.jnt_range[m.joint(j).id]
+            d.qpos[m.jnt_qposadr[m.joint(j).id]] = hi if abs(hi) > abs(lo) else lo
+        mujoco.mj_kinematics(m, d)
+        bodies = [m.body(b).name for b in range(m.nbody)]
+        pads = [b for b in bodies if b.startswith("gripper0") and "finger" in b and "tip" not in b]
+        if len(pads) < 2:
+            return np.array([0.0, 1.0, 0.0])
+        p1 = d.xpos[m.body(pads[0]).id]
+        p2 = d.xpos[m.body(pads[-1]).id]
+        sid = m.site(self.site).id
+        R = d.site_xmat[sid].reshape(3, 3)
+        v = R.T @ (p1 - p2)
+        v[2] = 0.0
+        n = np.linalg.norm(v)
+        return v / n if n > 1e-6 else np.array([0.0, 1.0, 0.0])
+
+    def sync(self, arm_q: np.ndarray | None = None) -> None:
+        """Copy base, torso and (unless given) arm values from the simulation."""
+        k = self.kitchen
+        r = k.km.robot
+        q = self.config.q.copy()
+        q[self.base] = k.data.qpos[r.base_qpos]
+        q[self.torso] = k.data.qpos[r.torso_qpos]
+        q[self.arm] = k.data.qpos[r.arm_qpos] if arm_q is None else arm_q
+        self.config.update(q)
+        self.posture.set_target(q)
+
+    def solve(self, position, rotation: np.ndarray, max_iters: int = 40,
+              pos_tol: float = 1e-3, rot_tol: float = 1e-2, dt: float = 0.1) -> IKResult:
+        target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rotation), np.asarray(position))
+        self.task.set_target(target)
+        it = 0
+        err = self.task.compute_error(self.config)
+        while it < max_iters and (np.linalg.norm(err[:3]) > pos_tol or np.linalg.norm(err[3:]) > rot_tol):
+            v = mink.solve_ik(self.config, [self.task, self.damping, self.posture], dt, self.solver,
+                              1e-3, limits=self.limits)
+            self.config.integrate_inplace(v, dt)
+            err = self.task.compute_error(self.config)
+            it += 1
+        return IKResult(self.config.q[self.arm].copy(), float(np.linalg.norm(err[:3])),
+                        float(np.linalg.norm(err[3:])), it)
+
+    def solve_from_seeds(self, position, rotation, seeds, max_iters: int = 60,
+                         pos_tol: float = 1e-3, rot_tol: float = 1e-2) -> IKResult:
+        """Solve from every seed; of the converged solutions, the one nearest the first seed (the
+        current configuration) wins. Free-space moves use this: a warm start alone can land in a
+        flipped solution (shoulder turned half a revolution) or stall in a joint limit."""
+        best: IKResult | None = None
+        best_cost = np.inf
+        start = np.asarray(seeds[0], float)
+        for seed in seeds:
+            self.sync(np.asarray(seed, float))
+            r = self.solve(position, rotation, max_iters, pos_tol, rot_tol)
+            converged = r.position_error <= 5 * pos_tol and r.orientation_error <= 5 * rot_tol
+            # converged solutions are ranked by joint distance; unconverged ones only by error
+            cost = float(np.abs(r.q - start).sum()) if converged else 1e3 + r.position_error + 0.1 * r.orientation_error
+            if cost < best_cost:
+                best, best_cost = r, cost
+        return best
+
+    def forward(self, arm_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Grip-site position and rotation for arm joints ``arm_q`` at the current base pose."""
+        self.sync(arm_q)
+        T = self.config.get_transform_frame_to_world(self.site, "site")
+        return T.translation(), T.rotation().as_matrix()
+
+    def grasp_rotation(self, approach, closing) -> np.ndarray:
+        """Rotation of the grip site with its approach (z) along ``approach`` and the fingers
+        closing along ``closing`` (made orthogonal to the approach)."""
+        a = np.asarray(approach, float)
+        a = a / np.linalg.norm(a)
+        u = np.asarray(closing, float)
+        u = u - a * (u @ a)
+        u = u / np.linalg.norm(u)
+        w = np.cross(a, u)
+        cx, cy = self.closing_axis_site[0], self.closing_axis_site[1]
+        e1 = cx * u - cy * w
+        e2 = cy * u + cx * w
+        return np.column_stack([e1, e2, a])

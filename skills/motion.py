@@ -1,0 +1,304 @@
+"""The lean control loop: Cartesian paths through IK, base paths, gripper, and the monitors.
+
+A motion never raises: it returns ``None`` when it completed, or a :class:`MotionFailure` naming
+the violation (collision, drop, unreachable, timeout, sim_unstable). Paths are solved by IK
+*before* the robot moves (an unreachable waypoint fails the motion without moving), then
+executed by interpolating joint targets at every physics step; the servo (PD + gravity
+compensation) tracks them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from uamcts.scenes.geometry import Pose2D, wrap_angle
+from uamcts.scenes.kitchen import TIMESTEP
+from uamcts.scenes.outcome import Violation
+from uamcts.skills.config import SkillConfig
+from uamcts.skills.ik import ArmIK
+
+
+@dataclass(frozen=True)
+class MotionFailure:
+    violation: Violation
+    detail: str
+
+
+def _rot_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
+    return float(math.acos(max(-1.0, min(1.0, c))))
+
+
+def _slerp_matrix(Ra: np.ndarray, Rb: np.ndarray, t: float) -> np.ndarray:
+    """Rotation a fraction t of the way from Ra to Rb (axis-angle interpolation)."""
+    Rrel = Ra.T @ Rb
+    angle = _rot_angle(np.eye(3), Rrel)
+    if angle < 1e-6:
+        return Ra.copy()
+    axis = np.array([Rrel[2, 1] - Rrel[1, 2], Rrel[0, 2] - Rrel[2, 0], Rrel[1, 0] - Rrel[0, 1]])
+    n = np.linalg.norm(axis)
+    if n < 1e-9:  # angle ~ pi: pick any perpendicular axis from the symmetric part
+        w, v = np.linalg.eigh(Rrel + Rrel.T)
+        axis = v[:, np.argmax(w)]
+    else:
+        axis = axis / n
+    a = t * angle
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return Ra @ (np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K)
+
+
+class Motion:
+    """Motion primitives over one Kitchen. ``allowed_geoms`` are fixture geoms the robot may
+    touch in the current primitive (the handle it grasps, the button it presses)."""
+
+    def __init__(self, kitchen, config: SkillConfig):
+        self.k = kitchen
+        self.cfg = config
+        self.ik = ArmIK(kitchen)
+        self.allowed_geoms: set[int] = set()
+        self.steps = 0  # physics steps taken in the current primitive
+        self._robot = np.zeros(kitchen.model.ngeom, dtype=bool)
+        self._robot[kitchen.km.robot.robot_geoms] = True
+        self._fixture = np.zeros(kitchen.model.ngeom, dtype=bool)
+        self._fixture[kitchen.km.fixture_geoms] = True
+        self.carrying: str | None = None  # object that must stay in the hand (drop monitor)
+        self.physics_seconds = 0.0  # wall time spent inside mj_step (for the overhead figure)
+        # joint speeds the servo can follow: torque limit over damping gain, with a margin
+        lim = kitchen.model.actuator_ctrlrange[kitchen.km.robot.arm_actuators, 1]
+        self.joint_speed = np.minimum(1.5, 0.6 * lim / kitchen.servo.kd)
+
+    # -- monitors --------------------------------------------------------------------------
+    def _check(self) -> MotionFailure | None:
+        d = self.k.data
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(d.qacc).all():
+            return MotionFailure(Violation.SIM_UNSTABLE, "simulation became unstable")
+        n = d.ncon
+        if n:
+            g1 = d.contact.geom1[:n]
+            g2 = d.contact.geom2[:n]
+            dist = d.contact.dist[:n]
+            hit = (self._robot[g1] & self._fixture[g2]) | (self._robot[g2] & self._fixture[g1])
+            if hit.any():
+                force = np.zeros(6)
+                for i in np.flatnonzero(hit):
+                    fixture_geom = int(g2[i] if self._fixture[g2[i]] else g1[i])
+                    if fixture_geom in self.allowed_geoms:
+                        continue
+                    # MuJoCo's soft contacts barely penetrate: judge a collision by its force
+                    mujoco.mj_contactForce(self.k.model, d, int(i), force)
+                    if force[0] > self.cfg.collision_force or dist[i] < -self.cfg.collision_depth:
+                        m = self.k.model
+                        return MotionFailure(
+                            Violation.COLLISION,
+                            f"{m.geom(int(g1[i])).name} hit {m.geom(int(g2[i])).name} ({force[0]:.0f} N)",
+                        )
+        if self.carrying is not None:
+            from uamcts.scenes.predicates import held_object
+
+            if held_object(self.k) != self.carrying:
+                return MotionFailure(Violation.DROP, f"lost the grasp on the {self.carrying}")
+        return None
+
+    def _step(self, n: int) -> MotionFailure | None:
+        import time
+
+        every = self.cfg.monitor_every
+        for i in range(n):
+            t0 = time.perf_counter()
+            self.k.servo.apply()
+            mujoco.mj_step(self.k.model, self.k.data)
+            self.physics_seconds += time.perf_counter() - t0
+            self.steps += 1
+            if self.steps % 10 == 0:
+                self.k.states.update(self.k)
+            if (i % every) == every - 1:
+                fail = self._check()
+                if fail:
+                    return fail
+            if self.steps * TIMESTEP > self.cfg.max_primitive_seconds:
+                return MotionFailure(Violation.TIMEOUT, "primitive exceeded its time budget")
+        return None
+
+    def wait(self, seconds: float) -> MotionFailure | None:
+        return self._step(max(1, int(seconds / TIMESTEP)))
+
+    # -- the hand --------------------------------------------------------------------------
+    def hand_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        d, sid = self.k.data, self.k.km.robot.grip_site
+        return d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy()
+
+    def plan_path(self, waypoints: list[tuple[np.ndarray, np.ndarray]],
+                  start_q: np.ndarray | None = None) -> list[np.ndarray] | MotionFailure:
+        """Joint waypoints for straight Cartesian segments through ``waypoints`` (pos, R),
+        starting from ``start_q`` (default: the arm's present target)."""
+        cfg = self.cfg
+        start = self.k.servo.arm_target if start_q is None else np.asarray(start_q, float)
+        pos, rot = self.ik.forward(start)
+        self.ik.sync(start)
+        qs: list[np.ndarray] = []
+        for target_pos, target_rot in waypoints:
+            dist = float(np.linalg.norm(target_pos - pos))
+            ang = _rot_angle(rot, target_rot)
+            n = max(1, int(math.ceil(max(dist / cfg.ik_step, ang / 0.15))))
+            for i in range(1, n + 1):
+                t = i / n
+                p = pos + t * (target_pos - pos)
+                R = _slerp_matrix(rot, target_rot, t)
+                final = i == n
+                res = self.ik.solve(p, R, max_iters=cfg.ik_max_iters if final else 8)
+                if final and (res.position_error > cfg.ik_position_tol or res.orientation_error > cfg.ik_orientation_tol):
+                    return MotionFailure(
+                        Violation.UNREACHABLE,
+                        f"IK residual {res.position_error * 100:.1f} cm / {res.orientation_error:.2f} rad "
+                        f"at {np.round(target_pos, 3).tolist()}",
+                    )
+                qs.append(res.q)
+            pos, rot = target_pos, target_rot
+        return qs
+
+    def follow(self, qs: list[np.ndarray], speed: float | None = None) -> MotionFailure | None:
+        """Track joint waypoints; the duration of each piece follows the hand speed."""
+        speed = speed or self.cfg.hand_speed
+        servo = self.k.servo
+        seconds_per_piece = self.cfg.ik_step / speed
+        steps = max(2, int(seconds_per_piece / TIMESTEP))
+        start = servo.arm_target.copy()
+        for q in qs:
+            # joint-space speed limit too, so large wrist turns are not whipped
+            n = max(steps, int(np.max(np.abs(q - start) / self.joint_speed) / TIMESTEP))
+            servo.arm_velocity = (q - start) / (n * TIMESTEP)
+            for j in range(1, n + 1):
+                servo.arm_target = start + (j / n) * (q - start)
+                fail = self._step(1)
+                if fail:
+                    servo.arm_velocity[:] = 0
+                    return fail
+            start = q
+        servo.arm_velocity[:] = 0
+        return None
+
+    def settle(self, target_pos: np.ndarray | None = None) -> MotionFailure | None:  # noqa: C901
+        """Wait for the arm to reach its target (tracking lag), up to ``settle_timeout``."""
+        cfg = self.cfg
+        limit = int(cfg.settle_timeout / TIMESTEP)
+        r = self.k.km.robot
+        for i in range(0, limit, 10):
+            fail = self._step(10)
+            if fail:
+                return fail
+            err = np.abs(self.k.data.qpos[r.arm_qpos] - self.k.servo.arm_target).max()
+            if err < 0.03:  # ~1 cm at the hand: PD tracking leaves a small steady error
+                return None
+        if target_pos is not None:
+            pos, _ = self.hand_pose()
+            if np.linalg.norm(pos - target_pos) <= cfg.settle_position_tol:
+                return None
+        return MotionFailure(Violation.TIMEOUT, "arm did not reach its target")
+
+    def move_hand(self, waypoints, speed: float | None = None) -> MotionFailure | None:
+        qs = self.plan_path(waypoints)
+        if isinstance(qs, MotionFailure):
+            return qs
+        fail = self.follow(qs, speed)
+        if fail:
+            return fail
+        return self.settle(waypoints[-1][0])
+
+    def move_joints(self, q_target: np.ndarray, seconds: float = 1.2) -> MotionFailure | None:
+        servo = self.k.servo
+        start = servo.arm_target.copy()
+        delta = np.asarray(q_target) - start
+        # smoothstep peaks at 1.5x the mean speed: keep every joint under its feasible speed
+        seconds = max(seconds, 1.5 * float(np.max(np.abs(delta) / self.joint_speed)))
+        n = max(2, int(seconds / TIMESTEP))
+        for j in range(1, n + 1):
+            s = j / n
+            servo.arm_velocity = delta * (6 * s * (1 - s)) / (n * TIMESTEP)
+            s = s * s * (3 - 2 * s)  # smoothstep: gentle start and stop
+            servo.arm_target = start + s * delta
+            fail = self._step(1)
+            if fail:
+                servo.arm_velocity[:] = 0
+                return fail
+        servo.arm_velocity[:] = 0
+        return self.settle()
+
+    def seeds(self) -> list[np.ndarray]:
+        """IK seeds: where the arm is, home, and frontal postures with the wrist at four rolls."""
+        home = np.array(self.k.robot_spec.home, float)
+        out = [self.k.servo.arm_target.copy(), home]
+        for front in self.k.robot_spec.front_seeds:
+            out.append(np.array(front, float))
+        return out
+
+    def solve_pose(self, pos, R) -> np.ndarray | MotionFailure:
+        res = self.ik.solve_from_seeds(pos, R, self.seeds(), max_iters=self.cfg.ik_max_iters)
+        if res.position_error > self.cfg.ik_position_tol or res.orientation_error > self.cfg.ik_orientation_tol:
+            return MotionFailure(
+                Violation.UNREACHABLE,
+                f"IK residual {res.position_error * 100:.1f} cm / {res.orientation_error:.2f} rad "
+                f"at {np.round(pos, 3).tolist()}",
+            )
+        return res.q
+
+    def move_to_pose(self, pos, R, seconds: float | None = None, q=None) -> MotionFailure | None:
+        """Free-space move: IK from several seeds (or the given solution ``q``), then a smooth
+        joint-space motion."""
+        if q is None:
+            q = self.solve_pose(pos, R)
+            if isinstance(q, MotionFailure):
+                return q
+
+        class _R:  # keep the code below unchanged
+            pass
+
+        res = _R()
+        res.q = q
+        return self.move_joints(res.q, seconds or 0.6)
+
+    def home(self) -> MotionFailure | None:
+        return self.move_joints(np.array(self.k.robot_spec.home), seconds=1.0)
+
+    # -- the gripper -----------------------------------------------------------------------
+    def gripper(self, closed: bool, seconds: float = 0.35) -> MotionFailure | None:
+        self.k.servo.gripper_closed = closed
+        return self.wait(seconds)
+
+    # -- the base --------------------------------------------------------------------------
+    def move_base(self, path: list[Pose2D]) -> MotionFailure | None:
+        """Drive the base through planar poses (straight segments, turning on the way)."""
+        k, cfg = self.k, self.cfg
+        current = k.base_pose()
+        for goal in path:
+            dist = math.hypot(goal.x - current.x, goal.y - current.y)
+            dyaw = wrap_angle(goal.yaw - current.yaw)
+            seconds = max(dist / cfg.base_speed, abs(dyaw) / cfg.base_turn_speed, 0.05)
+            n = max(2, int(seconds / TIMESTEP))
+            for j in range(1, n + 1):
+                s = j / n
+                s = s * s * (3 - 2 * s)
+                pose = Pose2D(current.x + s * (goal.x - current.x), current.y + s * (goal.y - current.y),
+                              current.yaw + s * dyaw)
+                k.servo.base_target = k.pose_to_base_qpos(pose)
+                fail = self._step(1)
+                if fail:
+                    return fail
+            current = goal
+        # converge on the final pose
+        for _ in range(0, int(1.0 / TIMESTEP), 10):
+            fail = self._step(10)
+            if fail:
+                return fail
+            b = k.base_pose()
+            g = path[-1]
+            if math.hypot(b.x - g.x, b.y - g.y) < cfg.base_settle_tol / 3 and abs(wrap_angle(b.yaw - g.yaw)) < cfg.base_settle_tol:
+                return None
+        b = k.base_pose()
+        g = path[-1]
+        if math.hypot(b.x - g.x, b.y - g.y) < cfg.base_settle_tol and abs(wrap_angle(b.yaw - g.yaw)) < 3 * cfg.base_settle_tol:
+            return None
+        return MotionFailure(Violation.TIMEOUT, "base did not reach the station")

@@ -1,0 +1,618 @@
+"""The discrete primitives as motions in physics.
+
+Each primitive is a function ``(ctx, target) -> MotionFailure | None`` that moves the robot
+through the kitchen. Preconditions are checked by the executor before a primitive runs; the
+primitives themselves fail only physically (collision, drop, unreachable, timeout, unstable).
+
+Frames used below: at a station the robot faces ``f`` (the base's forward direction) with
+``left`` to its left. Grasps are top-down (approach -z) for objects and levers, and frontal
+(approach along the fixture's inward normal) for door and drawer handles, knobs and buttons.
+
+Work offsets: some fixtures are too close to the arm at the station for the motion they need (a
+door handle swinging towards the robot, a drawer pulled out, a knob on the front panel); there
+the base backs off by ``WORK_BACKOFF`` metres for the primitive and returns to the station after.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from uamcts.scenes.fixtures import PLACEMENT_DEPTH
+from uamcts.scenes.geometry import Pose2D
+from uamcts.scenes.outcome import Violation
+from uamcts.scenes.predicates import held_object, object_location
+from uamcts.scenes.vocabulary import ReceptacleKind, receptacle_spec
+from uamcts.skills import grasp as g
+from uamcts.skills.motion import Motion, MotionFailure
+
+# (back, left) metres the base moves away from its station while working at these targets;
+# chosen by checking that IK reaches every waypoint of the door arcs and the drawer pull
+WORK_BACKOFF: dict[str, tuple[float, float]] = {
+    "fridge_door": (0.40, 0.10),
+    "microwave_door": (0.20, 0.10),
+    "cabinet_door": (0.30, 0.10),
+    "drawer_tray": (0.20, -0.10),
+    "drawer": (0.16, 0.0),  # reaching into the pulled-out drawer
+}
+NO_BACKOFF = (0.0, 0.0)
+# roofed containers: a hand enters them horizontally below the roof
+ROOFED = {"fridge", "microwave", "cabinet"}
+HAND_HEIGHT = 0.21  # grip site to the top of the wrist, for roof clearance
+# Frontal grasps (handles, the button) come in tilted this far below the horizontal: a Panda
+# cannot hold its hand level at counter height within half a metre of its base (the wrist pitch
+# joint would pass its limit), a 45-degree approach it reaches everywhere here.
+FRONTAL_TILT = math.radians(45)
+OPEN_TARGET = {"fridge": 1.6, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32}  # doors swung flat aside
+CLOSED_TARGET = 0.0
+KNOB_TURN = 1.35  # radians turned for on / off
+LEVER_TURN = 0.75
+
+
+def _tilted(inward: np.ndarray) -> np.ndarray:
+    h = np.array([inward[0], inward[1], 0.0])
+    h /= np.linalg.norm(h)
+    a = h * math.cos(FRONTAL_TILT) - np.array([0, 0, 1.0]) * math.sin(FRONTAL_TILT)
+    return a / np.linalg.norm(a)
+
+
+def _via(ctx: Motion, waypoints, speed: float | None = None) -> MotionFailure | None:
+    """Free-space move to the first waypoint, then straight Cartesian segments through the rest."""
+    fail = ctx.move_to_pose(*waypoints[0])
+    if fail or len(waypoints) == 1:
+        return fail
+    return ctx.move_hand(waypoints[1:], speed)
+
+
+def _f(ctx: Motion) -> tuple[np.ndarray, np.ndarray]:
+    yaw = ctx.k.base_pose().yaw
+    return np.array([math.cos(yaw), math.sin(yaw), 0.0]), np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+
+
+def _down_rotation(ctx: Motion, closing) -> np.ndarray:
+    return _rotation(ctx, (0, 0, -1), closing)
+
+
+def _rotation(ctx: Motion, approach, closing) -> np.ndarray:
+    """Grasp rotation; of the two finger orders (a parallel gripper is symmetric) the one with
+    less wrist roll from the hand's present orientation."""
+    closing = np.asarray(closing, float)
+    _, now = ctx.hand_pose()
+    a = ctx.ik.grasp_rotation(approach, closing)
+    b = ctx.ik.grasp_rotation(approach, -closing)
+    return a if np.trace(now.T @ a) >= np.trace(now.T @ b) else b
+
+
+def _backoff(ctx: Motion, offset: tuple[float, float]) -> MotionFailure | None:
+    back, left = offset
+    if back == 0 and left == 0:
+        return None
+    b = ctx.k.base_pose()
+    c, s = math.cos(b.yaw), math.sin(b.yaw)
+    return ctx.move_base([Pose2D(b.x - back * c - left * s, b.y - back * s + left * c, b.yaw)])
+
+
+def _return_to_station(ctx: Motion, station: str) -> MotionFailure | None:
+    return ctx.move_base([ctx.k.layout.station(station)])
+
+
+def _roof_z(ctx: Motion, receptacle: str) -> float | None:
+    if receptacle not in ROOFED:
+        return None
+    c, R, half = ctx.k.region_frame(receptacle)
+    return float(c[2] + half[2])
+
+
+def _entry_point(ctx: Motion, receptacle: str, point: np.ndarray, height: float, out: float = 0.10) -> np.ndarray:
+    """``out`` metres outside the front of a roofed container, in line with ``point``, at ``height``."""
+    c, R, half = ctx.k.region_frame(receptacle)
+    f, _ = _f(ctx)
+    # the region's front face along the robot's forward direction
+    depth = abs(R.T @ f) @ half
+    front = c - f * (depth + out)
+    lateral = point - c
+    lateral -= f * (lateral @ f)
+    out = front + lateral
+    out[2] = height
+    return out
+
+
+def _reach(ctx: Motion, receptacle: str | None, point: np.ndarray, R: np.ndarray, hover: float):
+    """Waypoints to ``point`` inside/on ``receptacle``: down from above, or in below a roof."""
+    roof = _roof_z(ctx, receptacle) if receptacle else None
+    if roof is None:
+        above = point + np.array([0, 0, hover])
+        return [(above, R), (point, R)]
+    h = min(point[2] + hover, roof - HAND_HEIGHT)
+    h = max(h, point[2])
+    # the free-space move ends well outside, so the arm never swings through the roof's edge
+    outside = _entry_point(ctx, receptacle, point, h, out=0.18)
+    entry = _entry_point(ctx, receptacle, point, h)
+    above = point.copy()
+    above[2] = h
+    return [(outside, R), (entry, R), (above, R), (point, R)]
+
+
+def _leave(ctx: Motion, receptacle: str | None, R: np.ndarray, lift: float) -> MotionFailure | None:
+    """Lift (or slide out below the roof) and go home."""
+    pos, _ = ctx.hand_pose()
+    roof = _roof_z(ctx, receptacle) if receptacle else None
+    if roof is None:
+        up = pos + np.array([0, 0, lift])
+        fail = ctx.move_hand([(up, R)])
+    else:
+        h = min(pos[2] + 0.03, roof - HAND_HEIGHT)
+        h = max(h, pos[2])
+        up = pos.copy()
+        up[2] = h
+        out = _entry_point(ctx, receptacle, pos, h)
+        outside = _entry_point(ctx, receptacle, pos, h, out=0.18)
+        fail = ctx.move_hand([(up, R), (out, R), (outside, R)])
+    if fail:
+        return fail
+    return ctx.home()
+
+
+def _object_closing_axis(ctx: Motion, obj: str) -> np.ndarray:
+    """Fingers close across the long axis of elongated objects (and across the mug's handle
+    direction, so a finger never lands on the handle), else across the reach."""
+    _, left = _f(ctx)
+    if obj in ("knife", "pan", "bread", "mug"):  # the mug: fingers either side of its handle
+        R = ctx.k.data.xmat[ctx.k.km.objects[obj].body].reshape(3, 3)
+        long_axis = R[:, 0].copy()
+        long_axis[2] = 0
+        across = np.array([-long_axis[1], long_axis[0], 0.0])
+        return across / (np.linalg.norm(across) + 1e-9)
+    return left
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def navigate(ctx: Motion, station: str) -> MotionFailure | None:
+    from uamcts.scenes.predicates import current_station
+
+    here = current_station(ctx.k)
+    if here == station:
+        return None
+    fail = ctx.home()
+    if fail:
+        return fail
+    path = ctx.k.layout.path(here, station, start_pose=None if here else ctx.k.base_pose())
+    return ctx.move_base(path)
+
+
+def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
+    k = ctx.k
+    where = object_location(k, obj)
+    station = receptacle_spec(where).station if where else None
+    oi = k.km.objects[obj]
+    fail = _backoff(ctx, WORK_BACKOFF.get(where, NO_BACKOFF))
+    if fail:
+        return fail
+    closing = _object_closing_axis(ctx, obj)
+    R = _down_rotation(ctx, closing)
+    grasp_point = k.data.site_xpos[oi.grasp_site].copy()
+    support = _support_height(ctx, where)
+    if support is not None:  # fingertips stay clear of the support under the object
+        grasp_point[2] = max(grasp_point[2], support + 0.018)
+    ctx.allowed_geoms = set()
+    fail = ctx.gripper(False, 0.15) or _via(ctx, _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height))
+    if fail:
+        return fail
+    fail = ctx.gripper(True, 0.45)
+    if fail:
+        return fail
+    if not g.both_pads_touch(k, oi.body):
+        ctx.gripper(False, 0.2)
+        _leave(ctx, where, R, 0.08)
+        return MotionFailure(Violation.UNREACHABLE, f"fingers did not close on the {obj}")
+    g.attach(k, obj, oi.body, ctx.cfg.grasp_mode)
+    k.grasped = obj if ctx.cfg.grasp_mode.value == "assisted" else None
+    ctx.carrying = obj
+    fail = _leave(ctx, where, R, ctx.cfg.lift_height + 0.06)
+    if fail:
+        return fail
+    if station and WORK_BACKOFF.get(where, NO_BACKOFF) != NO_BACKOFF:
+        return _return_to_station(ctx, station)
+    return None
+
+
+def _support_height(ctx: Motion, receptacle: str | None) -> float | None:
+    if receptacle is None:
+        return None
+    c, R, half = ctx.k.region_frame(receptacle)
+    return float(c[2] - half[2])
+
+
+def _free_spot(ctx: Motion, receptacle: str, obj: str) -> np.ndarray | None:
+    """A point in the region, clear of the objects already there, nearest the robot first."""
+    k = ctx.k
+    c, R, half = k.region_frame(receptacle)
+    geo = k.km.objects[obj].geometry
+    others = [
+        (k.object_position(o), k.km.objects[o].geometry.footprint_radius)
+        for o in k.km.objects
+        if o != obj and object_location(k, o) == receptacle
+    ]
+    base = k.base_pose()
+    best, best_d = None, 1e9
+    margin = geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
+    hx, hy = max(half[0] - margin, 0.0), max(half[1] - margin, 0.0)
+    y_hi = max(-hy, min(hy, -hy + PLACEMENT_DEPTH))
+    for u in np.linspace(-1, 1, 7):
+        for v in np.linspace(-hy, y_hi, 5):
+            p = c + R @ np.array([u * hx, v, 0.0])
+            if all(np.linalg.norm(p[:2] - q[:2]) > r + geo.footprint_radius for q, r in others):
+                d = math.hypot(p[0] - base.x, p[1] - base.y)
+                # prefer the middle band of reach: 0.5 m ahead
+                score = abs(d - 0.55)
+                if score < best_d:
+                    best, best_d = p, score
+    if best is None:
+        return None
+    best = best.copy()
+    best[2] = c[2] - half[2] + geo.bottom_offset + 0.012
+    return best
+
+
+def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
+    k = ctx.k
+    obj = held_object(k)
+    spec = receptacle_spec(receptacle)
+    fail = _backoff(ctx, WORK_BACKOFF.get(receptacle, NO_BACKOFF))
+    if fail:
+        return fail
+    spot = _free_spot(ctx, receptacle, obj)
+    if spot is None:
+        return MotionFailure(Violation.PRECONDITION, f"no room for the {obj} in {receptacle}")
+    hand, R = ctx.hand_pose()
+    offset = hand - k.object_position(obj)
+    if receptacle == "trash_can":  # drop it in from above the opening
+        c, _, half = k.region_frame(receptacle)
+        spot = c.copy()
+        spot[2] = c[2] + half[2] + 0.12
+        waypoints = [(spot + offset + np.array([0, 0, 0.08]), R), (spot + offset, R)]
+    else:
+        waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
+    fail = _via(ctx, waypoints, speed=ctx.cfg.hand_speed * 0.8)
+    if fail:
+        return fail
+    g.detach_all(k)
+    k.grasped = None
+    ctx.carrying = None
+    fail = ctx.gripper(False, 0.35)
+    if fail:
+        return fail
+    fail = _leave(ctx, receptacle, R, 0.1)
+    if fail:
+        return fail
+    fail = ctx.wait(0.2)
+    if fail:
+        return fail
+    if object_location(k, obj) != receptacle:
+        where = object_location(k, obj)
+        return MotionFailure(Violation.DROP, f"the {obj} ended up {'in ' + where if where else 'elsewhere'}, not in {receptacle}")
+    if WORK_BACKOFF.get(receptacle, NO_BACKOFF) != NO_BACKOFF:
+        return _return_to_station(ctx, spec.station)
+    return None
+
+
+# -- articulated fixtures ---------------------------------------------------------------------
+
+
+def _part_of(feature: str) -> str:
+    return {
+        "fridge.joint": "fridge_door",
+        "microwave.joint": "microwave_door",
+        "cabinet.joint": "cabinet_door",
+        "drawer.joint": "drawer_tray",
+        "faucet.control": "faucet_lever",
+        "burner_left.control": "knob_left",
+        "burner_right.control": "knob_right",
+        "microwave.control": "microwave_button",
+    }[feature]
+
+
+def _part_geoms(ctx: Motion, part: str) -> set[int]:
+    m = ctx.k.model
+    body = m.body(f"{part}_root").id
+    return {gid for gid in range(m.ngeom) if m.geom_bodyid[gid] == body}
+
+
+def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc):
+    """Choose the finger order for which the grasp AND the motion after it (``arc(R) ->
+    waypoints``) are reachable; returns (R, q_grasp, joint path) or the failure of the last try.
+    A handle turned through a right angle can run the wrist into its roll limit one way round
+    and not the other, which the grasp alone cannot tell."""
+    fail = None
+    first = _rotation(ctx, approach, closing)
+    other = ctx.ik.grasp_rotation(approach, -np.asarray(closing, float))
+    if np.allclose(first, other):
+        other = ctx.ik.grasp_rotation(approach, np.asarray(closing, float))
+    for R in (first, other):
+        q = ctx.solve_pose(grasp_point, R)
+        if isinstance(q, MotionFailure):
+            fail = q
+            continue
+        qs = ctx.plan_path(arc(R), start_q=q)
+        if isinstance(qs, MotionFailure):
+            fail = qs
+            continue
+        return R, q, qs
+    return fail
+
+
+def _grasp_part(ctx: Motion, part: str, site: int, approach, closing, standoff=0.10, R=None,
+                q_grasp=None) -> MotionFailure | None:
+    k = ctx.k
+    if R is None:
+        R = _rotation(ctx, approach, closing)
+    p = k.data.site_xpos[site].copy()
+    a = np.asarray(approach, float)
+    ctx.allowed_geoms = _part_geoms(ctx, part)
+    fail = ctx.gripper(False, 0.1) or ctx.move_to_pose(p - a * standoff, R)
+    if fail:
+        return fail
+    if q_grasp is not None:
+        qs = ctx.plan_path([(p, R)])
+        if isinstance(qs, MotionFailure):
+            return qs
+        fail = ctx.follow(qs, ctx.cfg.hand_speed * 0.7) or ctx.settle(p)
+    else:
+        fail = ctx.move_hand([(p, R)], speed=ctx.cfg.hand_speed * 0.7)
+    if fail:
+        return fail
+    fail = ctx.gripper(True, 0.4)
+    if fail:
+        return fail
+    body = k.model.body(f"{part}_root").id
+    if not g.both_pads_touch(k, body):
+        ctx.gripper(False, 0.2)
+        return MotionFailure(Violation.UNREACHABLE, f"fingers did not close on the {part.replace('_', ' ')}")
+    g.attach(k, part, body, ctx.cfg.grasp_mode)
+    return None
+
+
+def _release_part(ctx: Motion, approach) -> MotionFailure | None:
+    k = ctx.k
+    g.detach_all(k)
+    fail = ctx.gripper(False, 0.3)
+    if fail:
+        return fail
+    pos, R = ctx.hand_pose()
+    fail = ctx.move_hand([(pos - np.asarray(approach) * 0.10, R)])
+    ctx.allowed_geoms = set()
+    return fail or ctx.home()
+
+
+def _hinge_arc(ctx: Motion, feature: str, target: float, handle_site: int, R0: np.ndarray, axis_sign: float,
+               backoff: float):
+    """Hand waypoints (and base poses) that carry a hinged part from its angle to ``target``."""
+    k = ctx.k
+    j = k.km.joints[feature]
+    m = k.model
+    body = m.jnt_bodyid[j.joint]
+    pivot = k.data.xpos[body].copy()  # the hinge axis passes through the part's origin
+    q0 = float(k.data.qpos[j.qpos])
+    handle = k.data.site_xpos[handle_site].copy()
+    n = max(2, int(abs(target - q0) / 0.08))
+    out = []
+    for i in range(1, n + 1):
+        dq = (target - q0) * i / n
+        ang = axis_sign * dq
+        c, s = math.cos(ang), math.sin(ang)
+        Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        out.append((pivot + Rz @ (handle - pivot), Rz @ R0))
+    return out
+
+
+def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | None:
+    """Open or close a door or the drawer: grasp its handle, carry it along its joint, release."""
+    k = ctx.k
+    feature = f"{receptacle}.joint"
+    part = _part_of(feature)
+    j = k.km.joints[feature]
+    station = receptacle_spec(receptacle).station
+    backoff = WORK_BACKOFF.get(part, NO_BACKOFF)
+    fail = ctx.home() or _backoff(ctx, backoff)
+    if fail:
+        return fail
+    m = k.model
+    part_R = k.data.xmat[m.jnt_bodyid[j.joint]].reshape(3, 3)
+    inward = part_R @ np.array([0.0, 1.0, 0.0])  # into the fixture, through its front face
+    approach = _tilted(inward)
+    bar = part_R @ np.array([1.0, 0.0, 0.0])
+    if receptacle == "drawer":
+        closing = np.cross(approach, bar)  # across a horizontal bar
+    else:
+        closing = bar  # across a vertical bar
+    handle = k.data.site_xpos[j.handle_site].copy()
+
+    def arc(R0):
+        if receptacle == "drawer":
+            q0 = float(k.data.qpos[j.qpos])
+            pull = -(target - q0) * inward  # opening moves the tray towards the robot
+            pull[2] = 0.0
+            return [(handle + pull, R0)]
+        # joint axis is -z in the door frame: a positive angle turns the door clockwise from above
+        axis_sign = float(-(part_R @ np.array([0, 0, 1.0]))[2])
+        return _hinge_arc(ctx, feature, target, j.handle_site, R0, axis_sign, backoff)
+
+    plan = _plan_manipulation(ctx, handle, approach, closing, arc)
+    if isinstance(plan, MotionFailure):
+        return plan
+    R0, q_grasp, _ = plan
+    fail = _grasp_part(ctx, part, j.handle_site, approach, closing, R=R0, q_grasp=q_grasp)
+    if fail:
+        return fail
+    waypoints = arc(R0)
+    fail = ctx.move_hand(waypoints, speed=ctx.cfg.hand_speed * 0.6)
+    if fail:
+        g.detach_all(k)
+        ctx.gripper(False, 0.2)
+        return fail
+    _, Rend = ctx.hand_pose()
+    fail = _release_part(ctx, Rend[:, 2])
+    if fail:
+        return fail
+    if backoff != NO_BACKOFF:
+        return _return_to_station(ctx, station)
+    return None
+
+
+def open_fixture(ctx: Motion, receptacle: str) -> MotionFailure | None:
+    j = ctx.k.km.joints[f"{receptacle}.joint"]
+    return _articulate(ctx, receptacle, OPEN_TARGET[receptacle] if receptacle != "drawer" else j.open_value * 0.94)
+
+
+def close_fixture(ctx: Motion, receptacle: str) -> MotionFailure | None:
+    return _articulate(ctx, receptacle, -0.02)
+
+
+def _turn(ctx: Motion, appliance: str, on: bool) -> MotionFailure | None:
+    k = ctx.k
+    feature = f"{appliance}.control"
+    j = k.km.joints[feature]
+    part = _part_of(feature)
+    m = k.model
+    part_R = k.data.xmat[m.jnt_bodyid[j.joint]].reshape(3, 3)
+    if appliance == "microwave":  # press the button with closed fingers
+        inward = part_R @ np.array([0.0, 1.0, 0.0])
+        R = _rotation(ctx, _tilted(inward), part_R @ np.array([1.0, 0.0, 0.0]))
+        face = k.data.site_xpos[j.handle_site].copy()
+        ctx.allowed_geoms = _part_geoms(ctx, part)
+        fail = ctx.gripper(True, 0.15) or _via(ctx, [(face - inward * 0.08, R), (face - inward * 0.01, R)])
+        if fail:
+            return fail
+        fail = ctx.move_hand([(face + inward * 0.014, R)], speed=0.05)
+        if fail and fail.violation is not Violation.TIMEOUT:  # pressing against the stop is fine
+            return fail
+        fail = ctx.wait(0.1) or ctx.move_hand([(face - inward * 0.08, R)])
+        ctx.allowed_geoms = set()
+        return fail or ctx.home()
+    backoff = WORK_BACKOFF.get(part, NO_BACKOFF)
+    fail = ctx.home() or _backoff(ctx, backoff)
+    if fail:
+        return fail
+    target = KNOB_TURN if appliance.startswith("burner") else LEVER_TURN
+    target = target if on else -0.02
+    if appliance.startswith("burner"):
+        # grasp the fin from above, then turn the wrist about the knob's vertical axis
+        fin_across = part_R @ np.array([0.0, 1.0, 0.0])
+        R = _down_rotation(ctx, fin_across)
+        grip = k.data.site_xpos[j.handle_site].copy()
+        ctx.allowed_geoms = _part_geoms(ctx, part)
+        fail = ctx.gripper(False, 0.1) or _via(ctx, [(grip + np.array([0, 0, 0.08]), R), (grip, R)], speed=0.2)
+        if fail:
+            return fail
+        fail = ctx.gripper(True, 0.4)
+        if fail:
+            return fail
+        body = m.body(f"{part}_root").id
+        if not g.both_pads_touch(k, body):
+            ctx.gripper(False, 0.2)
+            return MotionFailure(Violation.UNREACHABLE, f"fingers did not close on the {part.replace('_', ' ')}")
+        g.attach(k, part, body, ctx.cfg.grasp_mode)
+        pos, R0 = ctx.hand_pose()
+        q0 = float(k.data.qpos[j.qpos])
+        n = max(2, int(abs(target - q0) / 0.1))
+        waypoints = [(pos, _axis_rotation((0, 0, 1), (target - q0) * i / n) @ R0) for i in range(1, n + 1)]
+        fail = ctx.move_hand(waypoints, speed=ctx.cfg.hand_speed * 0.6)
+        if fail:
+            g.detach_all(k)
+            ctx.gripper(False, 0.2)
+            return fail
+        g.detach_all(k)
+        fail = ctx.gripper(False, 0.3)
+        if fail:
+            return fail
+        pos, Rn = ctx.hand_pose()
+        fail = ctx.move_hand([(pos + np.array([0, 0, 0.08]), Rn)])
+        ctx.allowed_geoms = set()
+        fail = fail or ctx.home()
+    else:
+        # the faucet lever: grasp its tip from above and swing it about the column
+        lever_dir = part_R @ np.array([0.0, -1.0, 0.0])
+        tip = k.data.site_xpos[j.handle_site].copy()
+        across = np.array([-lever_dir[1], lever_dir[0], 0.0])
+        R = _down_rotation(ctx, across)
+        ctx.allowed_geoms = _part_geoms(ctx, part)
+        fail = ctx.gripper(False, 0.1) or _via(ctx, [(tip + np.array([0, 0, 0.08]), R), (tip, R)], speed=0.2)
+        if fail:
+            return fail
+        fail = ctx.gripper(True, 0.4)
+        if fail:
+            return fail
+        body = m.body(f"{part}_root").id
+        if not g.both_pads_touch(k, body):
+            ctx.gripper(False, 0.2)
+            return MotionFailure(Violation.UNREACHABLE, "fingers did not close on the faucet lever")
+        g.attach(k, part, body, ctx.cfg.grasp_mode)
+        axis_sign = float((part_R @ np.array([0, 0, -1.0]))[2])  # the lever's joint axis is -z
+        waypoints = _hinge_arc(ctx, feature, target, j.handle_site, R, axis_sign, 0.0)
+        fail = ctx.move_hand(waypoints, speed=0.2)
+        if fail:
+            g.detach_all(k)
+            ctx.gripper(False, 0.2)
+            return fail
+        g.detach_all(k)
+        fail = ctx.gripper(False, 0.3)
+        if fail:
+            return fail
+        pos, Rn = ctx.hand_pose()
+        fail = ctx.move_hand([(pos + np.array([0, 0, 0.08]), Rn)])
+        ctx.allowed_geoms = set()
+        fail = fail or ctx.home()
+    if fail:
+        return fail
+    if backoff != NO_BACKOFF:
+        return _return_to_station(ctx, next(a.station for a in _appliances() if a.name == appliance))
+    return None
+
+
+def _appliances():
+    from uamcts.scenes.vocabulary import APPLIANCES
+
+    return APPLIANCES
+
+
+def _axis_rotation(axis, angle: float) -> np.ndarray:
+    a = np.asarray(axis, float)
+    a = a / np.linalg.norm(a)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+
+def toggle_on(ctx: Motion, appliance: str) -> MotionFailure | None:
+    return _turn(ctx, appliance, True)
+
+
+def toggle_off(ctx: Motion, appliance: str) -> MotionFailure | None:
+    return _turn(ctx, appliance, False)
+
+
+def slice_object(ctx: Motion, loaf: str) -> MotionFailure | None:
+    """Bring the held knife's blade over the loaf, cut down until it meets it, and slice."""
+    k = ctx.k
+    knife = held_object(k)
+    kb = k.km.objects[knife].body
+    hand, R = ctx.hand_pose()
+    kR = k.data.xmat[kb].reshape(3, 3)
+    blade_centre = k.data.xpos[kb] + kR @ np.array([0.055, 0.0, 0.0])
+    offset = hand - blade_centre
+    top = k.object_position(loaf) + np.array([0, 0, k.km.objects[loaf].geometry.height / 2])
+    above = top + np.array([0, 0, 0.08]) + offset
+    fail = ctx.move_hand([(above, R)])
+    if fail:
+        return fail
+    # disable knife-loaf contact for the cut: the blade goes through instead of pushing it
+    cut_to = top + np.array([0, 0, -0.02]) + offset
+    fail = ctx.move_hand([(cut_to, R)], speed=0.1)
+    if fail and fail.violation is not Violation.TIMEOUT:
+        return fail
+    if not k.slice(loaf):
+        return MotionFailure(Violation.PRECONDITION, f"the {loaf} cannot be sliced where it is")
+    fail = ctx.move_hand([(above, R)])
+    return fail or ctx.home()
