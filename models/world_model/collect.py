@@ -169,7 +169,6 @@ def run_episode(source, task, layout: str, env_seed: int, rng, policy: PolicyCon
     """One episode into ``buf`` (at most ``budget`` transitions); returns its metadata."""
     from uamcts.scenes.search import search
 
-    t0 = time.perf_counter()
     state = source.reset(task, layout, env_seed)
     if expert_only:
         plan = [a.index for a in search(state.facts, task.goal).plan]
@@ -193,8 +192,7 @@ def run_episode(source, task, layout: str, env_seed: int, rng, policy: PolicyCon
             break
     meta = {"id": episode, "subset": subset, "task": task.id, "triple": list(task.triple), "layout": layout,
             "seed": env_seed, "steps": steps, "goal_reached": bool(task.is_success(state)),
-            "expert_steps": steps if pol is None else pol.expert_steps,
-            "wall_s": round(time.perf_counter() - t0, 4)}
+            "expert_steps": steps if pol is None else pol.expert_steps}
     buf.episodes.append(meta)
     return meta
 
@@ -223,10 +221,13 @@ def generate(job: Job):
 
 def run_job(job: Job, out: str) -> dict:
     """Run one job and write its shard; returns the shard's manifest entry."""
+    t0 = time.perf_counter()
     data = generate(job)
+    wall = time.perf_counter() - t0
     entry = write_shard(Path(out) / job.file, data,
                         {"key": job.key, "subset": job.subset, "source": job.source, "seed": job.seed})
     entry["subset"] = job.subset
+    entry["wall_s"] = round(wall, 2)
     return entry
 
 
@@ -311,7 +312,9 @@ def collect(out, transitions: int, *, workers: int = 1, source: str = "symbolic"
         manifest = {"kind": KIND, "schema_version": SCHEMA_VERSION, "vocabulary_hash": vocabulary_hash(),
                     "source": source, "config": config, "commands": [], "shards": [], "complete": False}
     manifest["commands"] = manifest.get("commands", []) + [command]
-    done = {s["key"]: s for s in manifest["shards"]}
+    sizes = {j.key: j.transitions for j in jobs}
+    # a shard recorded with another size (the last, partial shard of a smaller collection) is redone
+    done = {s["key"]: s for s in manifest["shards"] if sizes.get(s["key"], s["transitions"]) == s["transitions"]}
     # adopt shards written before a kill but not yet recorded
     for job in jobs:
         p = out / job.file

@@ -177,11 +177,13 @@ def write_shard(path: Path, data: Transitions, meta: dict) -> dict:
         "step": data.step.astype(np.int32),
     }
     header = dict(meta, schema_version=SCHEMA_VERSION, vocabulary_hash=vocabulary_hash(),
-                  num_facts=NUM_FACTS, transitions=len(data))
+                  num_facts=NUM_FACTS, transitions=len(data), episodes=data.episodes)
     path = Path(path)
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    save_file(tensors, str(tmp), metadata={"uamcts": json.dumps(header),
-                                           "episodes": json.dumps(data.episodes)})
+    # one metadata key: safetensors writes several in a per-process random order, and the shard's
+    # bytes (hence its sha256) must not depend on the process that wrote it
+    save_file(tensors, str(tmp), metadata={"uamcts": json.dumps(header)})
+    os.chmod(tmp, 0o644)
     os.replace(tmp, path)
     c = data.counts()
     return {"file": path.name, "key": meta.get("key"), "transitions": len(data),
@@ -209,7 +211,7 @@ def read_shard(path: Path) -> Transitions:
             md = f.metadata() or {}
             t = {k: f.get_tensor(k) for k in f.keys()}
         header = json.loads(md["uamcts"])
-        episodes = json.loads(md.get("episodes", "[]"))
+        episodes = header.get("episodes", [])
     except Exception as err:  # noqa: BLE001
         raise DatasetError(f"dataset shard {path} is damaged ({err})") from None
     if header.get("vocabulary_hash") != vocabulary_hash():

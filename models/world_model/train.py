@@ -197,8 +197,8 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
 
         bar = tqdm(total=planned, desc="train-wm", unit="step", dynamic_ncols=True)
     total_steps = planned
-    timed = False
-    t_loop = time.perf_counter()
+    prep_s = time.perf_counter() - t_start
+    t_mark, step_mark = time.perf_counter(), 0
     step = 0
     running, parts_acc, n_acc = 0.0, {}, 0
 
@@ -241,18 +241,19 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
         step += 1
         if bar:
             bar.update(1)
-        if not timed and step == 30:
-            # size the schedule to the time budget from the measured speed
-            per_step = (time.perf_counter() - t_loop) / step
-            elapsed = time.perf_counter() - t_start
-            val_cost = 1.15  # validation passes and bookkeeping
-            afford = int((tc.time_budget_s - elapsed) / (per_step * val_cost))
-            if afford < total_steps:
-                total_steps = max(step + 1, afford)
+        if step == 20:
+            t_mark, step_mark = time.perf_counter(), step  # speed measured after the warm-up
+        if step > 20 and (step == 80 or step % tc.eval_every == 0):
+            # fit the schedule to the time budget from the measured speed (validation included)
+            per_step = (time.perf_counter() - t_mark) / (step - step_mark)
+            remaining = tc.time_budget_s - (time.perf_counter() - t_start) - 2.0
+            afford = step + max(1, int(remaining / per_step))
+            new_total = min(planned, afford)
+            if new_total != total_steps:
+                total_steps = max(step + 1, new_total)
                 if bar:
                     bar.total = total_steps
                     bar.refresh()
-            timed = True
         if step % 50 == 0 or step == total_steps:
             curves["step"].append(step)
             curves["train_loss"].append(running / max(n_acc, 1))
@@ -270,13 +271,14 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
         "dataset": dataset_meta or {},
         "training": {"steps": step, "planned_steps": planned, "batch_size": B, "members": K,
                      "train_transitions": int(len(tr_idx)), "val_transitions": int(len(va_idx)),
-                     "wall_time_s": round(train_s, 1), "torch_threads": torch.get_num_threads(),
+                     "wall_time_s": round(train_s, 1), "prep_s": round(prep_s, 1), "torch_threads": torch.get_num_threads(),
                      "best_step": best.get("step"), "group_conflicts": T.conflicts,
                      "train_config": asdict(tc), "command": command},
     }
     path = save_checkpoint(out, Checkpoint(config, norm, tensors, source, meta))
     metrics = {
         "checkpoint": str(path), "source": source, "train_wall_time_s": round(train_s, 1),
+        "prep_s": round(prep_s, 1),
         "steps": step, "epochs": round(step * B / max(len(tr_idx), 1), 2),
         "train_transitions": int(len(tr_idx)), "val_transitions": int(len(va_idx)),
         "final_train_loss": curves["train_loss"][-1] if curves["train_loss"] else None,
