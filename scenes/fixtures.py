@@ -29,6 +29,9 @@ STATION_STANDOFF = 0.32
 # Objects are placed (initially, and by Put) in the front part of a region, at most this deep
 # from its front face: the back of a fridge shelf is out of an arm's reach from the aisle.
 PLACEMENT_DEPTH = 0.26
+# In walled receptacles a hand comes down from above between the walls: objects are placed at
+# least this far from them (the open Panda hand spans 0.22 m along its fingers).
+PLACEMENT_WALL_MARGIN = {"sink_basin": 0.095, "drawer": 0.06, "microwave": 0.1, "cabinet": 0.1, "fridge": 0.1}
 
 
 @dataclass(frozen=True)
@@ -223,7 +226,8 @@ def drawer_unit(style: Style) -> Fixture:
 def sink(style: Style) -> Fixture:
     fx = Fixture("sink", width=0.8, depth=COUNTER_DEPTH)
     w, d = fx.width, COUNTER_DEPTH
-    bx0, bx1, by0, by1, bz = -0.35, 0.05, 0.06, 0.42, 0.72
+    # a shallow basin (12 cm): the forearm must pass over the front strip while the hand is down in it
+    bx0, bx1, by0, by1, bz = -0.35, 0.05, 0.06, 0.42, 0.78
     p = Part("sink_carcass")
     p.box("block", (0, d / 2, 0.35), (w / 2, d / 2, 0.35), style.carcass)
     zt = COUNTER_HEIGHT - 0.02
@@ -253,9 +257,10 @@ def sink(style: Style) -> Fixture:
     fx.indicators["faucet"] = "sink_carcass_water"
 
     lever = Part("faucet_lever", density=300)
-    # turning on swings the tip over the basin (axis -z), never over the counter beside it
+    # a single-handle mixer: lifting the lever (about a horizontal axis) turns the water on; it
+    # never swings over the basin or the counter where a hand may be working
     lever.joint = JointSpec(
-        role="hinge", kind="hinge", axis=(0, 0, -1), pos=(0, 0, 0), range=(0.0, 0.9),
+        role="hinge", kind="hinge", axis=(-1, 0, 0), pos=(0, 0, 0), range=(0.0, 0.9),
         open_value=0.9, damping=0.5, frictionloss=0.2,
     )
     lever.cylinder("hub", (0, 0, 0), 0.02, 0.012, style.metal)
@@ -266,7 +271,7 @@ def sink(style: Style) -> Fixture:
         ArticulationSpec(lever.name, lever.joint, "faucet.control", f"{lever.name}_tip")
     )
     # closer than elsewhere: the basin floor is low and the arm reaches down into it
-    fx.station = (-0.1, -STATION_STANDOFF + 0.07, math.pi / 2)
+    fx.station = (-0.1, -STATION_STANDOFF + 0.02, math.pi / 2)
     return fx
 
 
@@ -332,7 +337,7 @@ def cabinet(style: Style) -> Fixture:
     fx = Fixture("cabinet", width=0.8, depth=COUNTER_DEPTH)
     _base_cabinet(fx, style, solid_to=COUNTER_HEIGHT - TOP_THICKNESS)
     _hinged_box(
-        fx, style, "cabinet", -0.38, 0.06, 0.1, 0.55, COUNTER_HEIGHT, COUNTER_HEIGHT + 0.42, 0.02,
+        fx, style, "cabinet", -0.38, 0.0, 0.12, 0.52, COUNTER_HEIGHT, COUNTER_HEIGHT + 0.42, 0.02,
         style.wood, style.wood, max_angle=1.75,
     )
     top = Part("cabinet_counter")

@@ -30,7 +30,7 @@ from robosuite.models import MujocoWorldBase
 from robosuite.utils.mjcf_utils import new_element, new_geom
 
 from uamcts.errors import SceneError
-from uamcts.scenes.fixtures import PLACEMENT_DEPTH, Style, sample_style
+from uamcts.scenes.fixtures import PLACEMENT_DEPTH, PLACEMENT_WALL_MARGIN, Style, sample_style
 from uamcts.scenes.geometry import Pose2D, yaw_quat
 from uamcts.scenes.layouts import DEFAULT_LAYOUT, Layout, resolve_layout
 from uamcts.scenes.object_states import ObjectStates
@@ -523,9 +523,13 @@ class Kitchen:
             if pos is None:
                 return False, f"{o.name} does not fit in {rec}"
             yaw = float(rng.uniform(-math.pi, math.pi))
-            if o.name in ("knife", "pan"):  # handle towards the robot side, within +-40 degrees
+            if o.name in ("knife", "pan", "mug"):
+                # the pan's and knife's handles towards the robot, the mug's away from it (a hand
+                # reaching into a cupboard closes across the mug's body, not on its handle);
+                # within +-40 degrees
                 station = self.layout.station(self.receptacle_station(rec))
-                yaw = station.yaw + math.pi + float(rng.uniform(-0.7, 0.7))
+                towards = {"pan": math.pi, "knife": 0.0, "mug": 0.0}[o.name]
+                yaw = station.yaw + towards + float(rng.uniform(-0.7, 0.7))
             self._set_object_pose(o.name, pos, yaw)
         mujoco.mj_forward(m, d)
         self.servo.hold_current()
@@ -553,6 +557,7 @@ class Kitchen:
         centre, R, half = self.region_frame(rec)
         geo = self.km.objects[obj].geometry
         margin = geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
+        margin = max(margin, PLACEMENT_WALL_MARGIN.get(rec, 0.0))
         hx, hy = half[0] - margin, half[1] - margin
         if hx <= 0 or hy <= 0:
             hx, hy = max(hx, 0.0), max(hy, 0.0)

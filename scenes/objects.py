@@ -26,7 +26,7 @@ def _mug(rgba) -> Part:
     # Collision is one solid cylinder plus the handle: nothing is ever put inside the mug, and a
     # ring of wall boxes costs ~40 contacts at rest. The rim and the dirt are visual.
     p = Part("mug", density=250)
-    r, h = 0.036, 0.045
+    r, h = 0.031, 0.045  # 6.2 cm across: 9 mm to spare each side in the 8 cm Panda grip
     p.cylinder("body", (0, 0, 0), r, h, rgba)
     p.cylinder("inside", (0, 0, h - 0.004), r - 0.006, 0.0045, (0.12, 0.12, 0.12, 1), visual_only=True)
     p.box("handle", (r + 0.012, 0, 0), (0.012, 0.006, 0.025), rgba)
@@ -47,11 +47,11 @@ def build_object_part(name: str, rng: np.random.Generator) -> tuple[Part, Object
         return _mug(col((0.85, 0.85, 0.88))), ObjectGeometry(0.05, 0.045, 0.09)
     p = Part(name, density=500)
     if name == "bread":
-        p.box("loaf", (0, 0, 0), (0.09, 0.036, 0.035), col((0.78, 0.55, 0.28)))
+        p.box("loaf", (0, 0, 0), (0.09, 0.031, 0.035), col((0.78, 0.55, 0.28)))
         p.box("cut", (-0.091, 0, 0), (0.001, 0.03, 0.03), (0.95, 0.88, 0.7, 0.0), visual_only=True)
         geo = ObjectGeometry(0.1, 0.035, 0.07)
     elif name == "bread_slice":
-        p.box("slice", (0, 0, 0), (0.03, 0.036, 0.033), col((0.93, 0.82, 0.6)))
+        p.box("slice", (0, 0, 0), (0.03, 0.031, 0.033), col((0.93, 0.82, 0.6)))
         geo = ObjectGeometry(0.05, 0.033, 0.066)
     elif name == "knife":
         p.box("handle", (-0.045, 0, 0), (0.045, 0.012, 0.012), col((0.15, 0.1, 0.08)))
@@ -60,7 +60,7 @@ def build_object_part(name: str, rng: np.random.Generator) -> tuple[Part, Object
         p.density = 700
         geo = ObjectGeometry(0.11, 0.012, 0.024)
     elif name == "apple":
-        p.sphere("fruit", (0, 0, 0), 0.034, col((0.75, 0.1, 0.08)))
+        p.sphere("fruit", (0, 0, 0), 0.032, col((0.75, 0.1, 0.08)))
         p.cylinder("stem", (0, 0, 0.036), 0.003, 0.006, (0.3, 0.2, 0.1, 1.0), visual_only=True)
         geo = ObjectGeometry(0.045, 0.034, 0.068)
     elif name == "pan":
@@ -72,11 +72,11 @@ def build_object_part(name: str, rng: np.random.Generator) -> tuple[Part, Object
         p.density = 400
         geo = ObjectGeometry(0.13, 0.02, 0.04)
     elif name == "bowl":
-        p.cylinder("body", (0, 0, 0.0), 0.036, 0.028, col((0.3, 0.5, 0.8)))
-        p.cylinder("inside", (0, 0, 0.0285), 0.03, 0.0005, (0.9, 0.9, 0.9, 1.0), visual_only=True)
+        p.cylinder("body", (0, 0, 0.0), 0.032, 0.028, col((0.3, 0.5, 0.8)))
+        p.cylinder("inside", (0, 0, 0.0285), 0.027, 0.0005, (0.9, 0.9, 0.9, 1.0), visual_only=True)
         geo = ObjectGeometry(0.05, 0.028, 0.056)
     elif name == "cup":
-        p.cylinder("body", (0, 0, 0), 0.032, 0.045, col((0.2, 0.7, 0.4)))
+        p.cylinder("body", (0, 0, 0), 0.029, 0.045, col((0.2, 0.7, 0.4)))
         geo = ObjectGeometry(0.045, 0.045, 0.09)
     elif name == "tomato":
         p.sphere("fruit", (0, 0, 0), 0.03, col((0.9, 0.2, 0.1)))

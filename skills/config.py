@@ -32,7 +32,7 @@ class SkillConfig:
     # IK: spacing of solved waypoints along a Cartesian path, and the residual that counts as
     # "unreachable"
     ik_step: float = 0.025  # m between solved waypoints
-    ik_position_tol: float = 0.008  # m
+    ik_position_tol: float = 0.012  # m
     ik_orientation_tol: float = 0.08  # rad
     ik_max_iters: int = 40
     # tracking: a motion has converged when the hand is this close to its final target
@@ -48,7 +48,7 @@ class SkillConfig:
     # the grasp: approach and lift distances
     approach_height: float = 0.10  # m above a grasp or place point
     lift_height: float = 0.06  # m lifted after a pick / above the support when carrying
-    max_primitive_seconds: float = 20.0  # simulated time budget of one primitive
+    max_primitive_seconds: float = 40.0  # simulated time budget of one primitive
 
     def __post_init__(self) -> None:
         if not isinstance(self.grasp_mode, GraspMode):

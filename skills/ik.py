@@ -103,12 +103,12 @@ class ArmIK:
                         float(np.linalg.norm(err[3:])), it)
 
     def solve_from_seeds(self, position, rotation, seeds, max_iters: int = 60,
-                         pos_tol: float = 1e-3, rot_tol: float = 1e-2) -> IKResult:
+                         pos_tol: float = 1e-3, rot_tol: float = 1e-2, accept=None) -> IKResult:
         """Solve from every seed; of the converged solutions, the one nearest the first seed (the
-        current configuration) wins. Free-space moves use this: a warm start alone can land in a
-        flipped solution (shoulder turned half a revolution) or stall in a joint limit."""
-        best: IKResult | None = None
-        best_cost = np.inf
+        current configuration) that ``accept(q)`` allows (a collision check) wins. Free-space
+        moves use this: a warm start alone can land in a flipped solution (shoulder turned half a
+        revolution), stall in a joint limit, or swing the forearm through an open door."""
+        results: list[tuple[float, IKResult]] = []
         start = np.asarray(seeds[0], float)
         for seed in seeds:
             self.sync(np.asarray(seed, float))
@@ -116,9 +116,27 @@ class ArmIK:
             converged = r.position_error <= 5 * pos_tol and r.orientation_error <= 5 * rot_tol
             # converged solutions are ranked by joint distance; unconverged ones only by error
             cost = float(np.abs(r.q - start).sum()) if converged else 1e3 + r.position_error + 0.1 * r.orientation_error
-            if cost < best_cost:
-                best, best_cost = r, cost
-        return best
+            results.append((cost, r))
+        results.sort(key=lambda t: t[0])
+        if accept is not None:
+            for cost, r in results:
+                if cost < 1e3 and accept(r.q):
+                    return r
+        return results[0][1]
+
+    def solve_all(self, position, rotation, seeds, max_iters: int = 60, pos_tol: float = 1e-3,
+                  rot_tol: float = 1e-2) -> list[IKResult]:
+        """Every distinct converged solution over the seeds, nearest the first seed first."""
+        start = np.asarray(seeds[0], float)
+        out: list[IKResult] = []
+        for seed in seeds:
+            self.sync(np.asarray(seed, float))
+            r = self.solve(position, rotation, max_iters, pos_tol, rot_tol)
+            if r.position_error <= 5 * pos_tol and r.orientation_error <= 5 * rot_tol:
+                if all(np.abs(r.q - o.q).max() > 0.05 for o in out):
+                    out.append(r)
+        out.sort(key=lambda r: float(np.abs(r.q - start).sum()))
+        return out
 
     def forward(self, arm_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Grip-site position and rotation for arm joints ``arm_q`` at the current base pose."""

@@ -9,6 +9,7 @@ compensation) tracks them.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -52,6 +53,8 @@ def _slerp_matrix(Ra: np.ndarray, Rb: np.ndarray, t: float) -> np.ndarray:
 
 
 class Motion:
+    PLAN_CLEARANCE = 0.006  # metres a planned pose keeps from fixtures (see _check_model)
+
     """Motion primitives over one Kitchen. ``allowed_geoms`` are fixture geoms the robot may
     touch in the current primitive (the handle it grasps, the button it presses)."""
 
@@ -66,10 +69,17 @@ class Motion:
         self._fixture = np.zeros(kitchen.model.ngeom, dtype=bool)
         self._fixture[kitchen.km.fixture_geoms] = True
         self.carrying: str | None = None  # object that must stay in the hand (drop monitor)
+        # collision checks of planned poses run on a copy of the model whose robot geoms carry a
+        # margin: a plan must clear every fixture by PLAN_CLEARANCE, since tracking is never exact
+        # and a grazing contact under a stiff servo already pushes with hundreds of newtons
+        self._check_model = copy.deepcopy(kitchen.model)
+        self._check_model.geom_margin[kitchen.km.robot.robot_geoms] = self.PLAN_CLEARANCE + 0.01
+        self._scratch = mujoco.MjData(self._check_model)
         self.physics_seconds = 0.0  # wall time spent inside mj_step (for the overhead figure)
-        # joint speeds the servo can follow: torque limit over damping gain, with a margin
+        # joint speeds the servo follows with its velocity feed-forward (the 12 N m wrist joints
+        # are the slowest)
         lim = kitchen.model.actuator_ctrlrange[kitchen.km.robot.arm_actuators, 1]
-        self.joint_speed = np.minimum(1.5, 0.6 * lim / kitchen.servo.kd)
+        self.joint_speed = np.where(lim > 20, 1.6, 1.3)
 
     # -- monitors --------------------------------------------------------------------------
     def _check(self) -> MotionFailure | None:
@@ -132,7 +142,7 @@ class Motion:
         return d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy()
 
     def plan_path(self, waypoints: list[tuple[np.ndarray, np.ndarray]],
-                  start_q: np.ndarray | None = None) -> list[np.ndarray] | MotionFailure:
+                  start_q: np.ndarray | None = None, check: bool = False) -> list[np.ndarray] | MotionFailure:
         """Joint waypoints for straight Cartesian segments through ``waypoints`` (pos, R),
         starting from ``start_q`` (default: the arm's present target)."""
         cfg = self.cfg
@@ -156,6 +166,8 @@ class Motion:
                         f"IK residual {res.position_error * 100:.1f} cm / {res.orientation_error:.2f} rad "
                         f"at {np.round(target_pos, 3).tolist()}",
                     )
+                if check and self.pose_collides(res.q):
+                    return MotionFailure(Violation.COLLISION, f"planned path at {np.round(p, 3).tolist()} meets a fixture")
                 qs.append(res.q)
             pos, rot = target_pos, target_rot
         return qs
@@ -228,15 +240,47 @@ class Motion:
         return self.settle()
 
     def seeds(self) -> list[np.ndarray]:
-        """IK seeds: where the arm is, home, and frontal postures with the wrist at four rolls."""
+        """IK seeds: where the arm is, home, frontal postures, and home with the shoulder turned
+        either way (elbow out to one side or the other)."""
         home = np.array(self.k.robot_spec.home, float)
         out = [self.k.servo.arm_target.copy(), home]
         for front in self.k.robot_spec.front_seeds:
             out.append(np.array(front, float))
+        for turn in (-0.6, 0.6):
+            q = home.copy()
+            q[0] += turn
+            if len(q) > 2:
+                q[2] -= turn
+            out.append(q)
         return out
 
-    def solve_pose(self, pos, R) -> np.ndarray | MotionFailure:
-        res = self.ik.solve_from_seeds(pos, R, self.seeds(), max_iters=self.cfg.ik_max_iters)
+    # -- collision checks on a scratch copy of the state -----------------------------------
+    def pose_collides(self, q: np.ndarray) -> bool:
+        """Would the arm at ``q`` (the rest of the world as it is now) press into a fixture?"""
+        m, s = self._check_model, self._scratch
+        s.qpos[:] = self.k.data.qpos
+        s.qpos[self.k.km.robot.arm_qpos] = q
+        mujoco.mj_kinematics(m, s)
+        mujoco.mj_collision(m, s)
+        n = s.ncon
+        if not n:
+            return False
+        g1, g2, dist = s.contact.geom1[:n], s.contact.geom2[:n], s.contact.dist[:n]
+        hit = ((self._robot[g1] & self._fixture[g2]) | (self._robot[g2] & self._fixture[g1])) & (dist < self.PLAN_CLEARANCE)
+        for i in np.flatnonzero(hit):
+            fixture_geom = int(g2[i] if self._fixture[g2[i]] else g1[i])
+            if fixture_geom not in self.allowed_geoms:
+                return True
+        return False
+
+    def joint_path_collides(self, q_from, q_to, samples: int = 20) -> bool:
+        q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)
+        return any(self.pose_collides(q_from + t * (q_to - q_from)) for t in np.linspace(0, 1, samples)[1:])
+
+    def solve_pose(self, pos, R, check_path: bool = True) -> np.ndarray | MotionFailure:
+        start = self.k.servo.arm_target.copy()
+        accept = (lambda q: not self.joint_path_collides(start, q)) if check_path else None
+        res = self.ik.solve_from_seeds(pos, R, self.seeds(), max_iters=self.cfg.ik_max_iters, accept=accept)
         if res.position_error > self.cfg.ik_position_tol or res.orientation_error > self.cfg.ik_orientation_tol:
             return MotionFailure(
                 Violation.UNREACHABLE,
@@ -261,7 +305,23 @@ class Motion:
         return self.move_joints(res.q, seconds or 0.6)
 
     def home(self) -> MotionFailure | None:
-        return self.move_joints(np.array(self.k.robot_spec.home), seconds=1.0)
+        """Back to the tucked home posture. If the straight joint-space way there would sweep
+        through a fixture (an open door swings away at a touch, so force alone would not tell),
+        the hand first backs out towards the robot and up."""
+        q_home = np.array(self.k.robot_spec.home, float)
+        if self.joint_path_collides(self.k.servo.arm_target, q_home, samples=10):
+            pos, R = self.hand_pose()
+            yaw = self.k.base_pose().yaw
+            back = -np.array([math.cos(yaw), math.sin(yaw), 0.0])
+            for dist, up in ((0.15, 0.05), (0.3, 0.1), (0.25, 0.2)):
+                qs = self.plan_path([(pos + back * dist + np.array([0, 0, up]), R)])
+                if isinstance(qs, MotionFailure) or self.joint_path_collides(qs[-1], q_home, samples=10):
+                    continue
+                fail = self.follow(qs)
+                if fail:
+                    return fail
+                break
+        return self.move_joints(q_home, seconds=1.0)
 
     # -- the gripper -----------------------------------------------------------------------
     def gripper(self, closed: bool, seconds: float = 0.35) -> MotionFailure | None:

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from uamcts.scenes.fixtures import PLACEMENT_DEPTH
+from uamcts.scenes.fixtures import PLACEMENT_DEPTH, PLACEMENT_WALL_MARGIN
 from uamcts.scenes.geometry import Pose2D
 from uamcts.scenes.outcome import Violation
 from uamcts.scenes.predicates import held_object, object_location
@@ -32,29 +32,71 @@ from uamcts.skills.motion import Motion, MotionFailure
 WORK_BACKOFF: dict[str, tuple[float, float]] = {
     "fridge_door": (0.40, 0.10),
     "microwave_door": (0.20, 0.10),
-    "cabinet_door": (0.30, 0.10),
+    "cabinet_door": (0.20, 0.10),
     "drawer_tray": (0.20, -0.10),
     "drawer": (0.16, 0.0),  # reaching into the pulled-out drawer
+    # in front of the cupboard opening (the station is right of it, clear of the door's swing)
+    "microwave": (0.0, 0.12),
+    "cabinet": (0.0, 0.12),
 }
 NO_BACKOFF = (0.0, 0.0)
 # roofed containers: a hand enters them horizontally below the roof
 ROOFED = {"fridge", "microwave", "cabinet"}
-HAND_HEIGHT = 0.21  # grip site to the top of the wrist, for roof clearance
+HAND_HEIGHT = 0.21  # grip site to the top of the wrist (top-down hand), for roof clearance
+HAND_HEIGHT_TILTED = 0.30  # the same for a hand pitched 60 degrees down (measured with the planner's check)
+
+
+def _hand_height(R: np.ndarray) -> float:
+    return HAND_HEIGHT if R[2, 2] < -0.9 else HAND_HEIGHT_TILTED
 # Frontal grasps (handles, the button) come in tilted this far below the horizontal: a Panda
 # cannot hold its hand level at counter height within half a metre of its base (the wrist pitch
 # joint would pass its limit), a 45-degree approach it reaches everywhere here.
 FRONTAL_TILT = math.radians(45)
+# Inside roofed containers objects are taken with the hand pitched 60 degrees down: the wrist
+# stays under the roof and the arm in a relaxed posture (45 degrees drives it into joint limits).
+ROOFED_TILT = math.radians(60)
 OPEN_TARGET = {"fridge": 1.6, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32}  # doors swung flat aside
 CLOSED_TARGET = 0.0
 KNOB_TURN = 1.35  # radians turned for on / off
 LEVER_TURN = 0.75
 
 
-def _tilted(inward: np.ndarray) -> np.ndarray:
+def _tilted(inward: np.ndarray, tilt: float = FRONTAL_TILT) -> np.ndarray:
     h = np.array([inward[0], inward[1], 0.0])
     h /= np.linalg.norm(h)
-    a = h * math.cos(FRONTAL_TILT) - np.array([0, 0, 1.0]) * math.sin(FRONTAL_TILT)
+    a = h * math.cos(tilt) - np.array([0, 0, 1.0]) * math.sin(tilt)
     return a / np.linalg.norm(a)
+
+
+def _plan_via(ctx: Motion, waypoints):
+    """Plan (without moving) a free-space move to the first waypoint and straight segments
+    through the rest, every pose checked against the fixtures: (q_first, path) or a failure."""
+    start = ctx.k.servo.arm_target.copy()
+    candidates = ctx.ik.solve_all(*waypoints[0], ctx.seeds(), max_iters=ctx.cfg.ik_max_iters)
+    if not candidates:
+        q = ctx.solve_pose(*waypoints[0], check_path=False)
+        return q if isinstance(q, MotionFailure) else MotionFailure(Violation.UNREACHABLE, "no IK solution")
+    fail: MotionFailure | None = None
+    # each IK branch in turn (nearest first): the branch fixes where the elbow goes
+    for cand in candidates:
+        q = cand.q
+        if ctx.joint_path_collides(start, q):
+            fail = MotionFailure(Violation.COLLISION, "the way to the approach pose meets a fixture")
+            continue
+        qs = ctx.plan_path(waypoints[1:], start_q=q, check=True) if len(waypoints) > 1 else []
+        if isinstance(qs, MotionFailure):
+            fail = qs
+            continue
+        return q, qs
+    return fail
+
+
+def _run_via(ctx: Motion, plan, final_pos, speed: float | None = None) -> MotionFailure | None:
+    q, qs = plan
+    fail = ctx.move_joints(q, 0.6)
+    if fail or not qs:
+        return fail
+    return ctx.follow(qs, speed) or ctx.settle(final_pos)
 
 
 def _via(ctx: Motion, waypoints, speed: float | None = None) -> MotionFailure | None:
@@ -124,7 +166,7 @@ def _reach(ctx: Motion, receptacle: str | None, point: np.ndarray, R: np.ndarray
     if roof is None:
         above = point + np.array([0, 0, hover])
         return [(above, R), (point, R)]
-    h = min(point[2] + hover, roof - HAND_HEIGHT)
+    h = min(point[2] + hover, roof - _hand_height(R))
     h = max(h, point[2])
     # the free-space move ends well outside, so the arm never swings through the roof's edge
     outside = _entry_point(ctx, receptacle, point, h, out=0.18)
@@ -142,7 +184,7 @@ def _leave(ctx: Motion, receptacle: str | None, R: np.ndarray, lift: float) -> M
         up = pos + np.array([0, 0, lift])
         fail = ctx.move_hand([(up, R)])
     else:
-        h = min(pos[2] + 0.03, roof - HAND_HEIGHT)
+        h = min(pos[2] + 0.03, roof - _hand_height(R))
         h = max(h, pos[2])
         up = pos.copy()
         up[2] = h
@@ -152,6 +194,34 @@ def _leave(ctx: Motion, receptacle: str | None, R: np.ndarray, lift: float) -> M
     if fail:
         return fail
     return ctx.home()
+
+
+HAND_HALF_SPAN = 0.11  # the open hand's half length along its closing axis
+HAND_HALF_WIDTH = 0.035
+
+
+def _roomiest_closing(ctx: Motion, receptacle: str, point: np.ndarray, avoid=None) -> np.ndarray:
+    """In a walled receptacle (basin, drawer, bin), the closing direction whose open-hand
+    footprint stays furthest inside the walls (and, given ``avoid``, at least 50 degrees from
+    that direction: a mug's handle)."""
+    c, R, half = ctx.k.region_frame(receptacle)
+    best, best_margin = None, -np.inf
+    for ang in np.linspace(0, np.pi, 12, endpoint=False):
+        u = np.array([math.cos(ang), math.sin(ang), 0.0])
+        if avoid is not None:
+            a = np.array([avoid[0], avoid[1], 0.0])
+            if abs(u @ a) / (np.linalg.norm(a) + 1e-9) > math.cos(math.radians(50)):
+                continue
+        w = np.array([-u[1], u[0], 0.0])
+        margin = np.inf
+        for su in (-1, 1):
+            for sw in (-1, 1):
+                corner = point + su * HAND_HALF_SPAN * u + sw * HAND_HALF_WIDTH * w
+                local = R.T @ (corner - c)
+                margin = min(margin, half[0] - abs(local[0]), half[1] - abs(local[1]))
+        if margin > best_margin:
+            best, best_margin = u, margin
+    return best
 
 
 def _object_closing_axis(ctx: Motion, obj: str) -> np.ndarray:
@@ -192,13 +262,28 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
     if fail:
         return fail
     closing = _object_closing_axis(ctx, obj)
-    R = _down_rotation(ctx, closing)
+    if where in ("sink_basin", "drawer", "trash_can") and obj not in ("knife", "pan", "bread"):
+        avoid = None
+        if obj == "mug":  # not along the handle
+            avoid = k.data.xmat[oi.body].reshape(3, 3)[:, 0].copy()
+        closing = _roomiest_closing(ctx, where, k.data.site_xpos[oi.grasp_site], avoid)
+    if where in ROOFED:
+        # below a roof the forearm cannot stand above a top-down hand: come in tilted, with the
+        # fingers closing horizontally
+        f, left = _f(ctx)
+        R = _rotation(ctx, _tilted(f, ROOFED_TILT), left)
+    else:
+        R = _down_rotation(ctx, closing)
     grasp_point = k.data.site_xpos[oi.grasp_site].copy()
     support = _support_height(ctx, where)
     if support is not None:  # fingertips stay clear of the support under the object
         grasp_point[2] = max(grasp_point[2], support + 0.018)
     ctx.allowed_geoms = set()
-    fail = ctx.gripper(False, 0.15) or _via(ctx, _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height))
+    waypoints = _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height)
+    plan = _plan_via(ctx, waypoints)
+    if isinstance(plan, MotionFailure):
+        return plan
+    fail = ctx.gripper(False, 0.15) or _run_via(ctx, plan, grasp_point)
     if fail:
         return fail
     fail = ctx.gripper(True, 0.45)
@@ -226,8 +311,9 @@ def _support_height(ctx: Motion, receptacle: str | None) -> float | None:
     return float(c[2] - half[2])
 
 
-def _free_spot(ctx: Motion, receptacle: str, obj: str) -> np.ndarray | None:
-    """A point in the region, clear of the objects already there, nearest the robot first."""
+def _free_spots(ctx: Motion, receptacle: str, obj: str) -> list[np.ndarray]:
+    """Points in the region clear of the objects already there, best first (the middle of the
+    arm's reach)."""
     k = ctx.k
     c, R, half = k.region_frame(receptacle)
     geo = k.km.objects[obj].geometry
@@ -237,8 +323,9 @@ def _free_spot(ctx: Motion, receptacle: str, obj: str) -> np.ndarray | None:
         if o != obj and object_location(k, o) == receptacle
     ]
     base = k.base_pose()
-    best, best_d = None, 1e9
+    found: list[tuple[float, np.ndarray]] = []
     margin = geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
+    margin = max(margin, PLACEMENT_WALL_MARGIN.get(receptacle, 0.0))
     hx, hy = max(half[0] - margin, 0.0), max(half[1] - margin, 0.0)
     y_hi = max(-hy, min(hy, -hy + PLACEMENT_DEPTH))
     for u in np.linspace(-1, 1, 7):
@@ -246,15 +333,12 @@ def _free_spot(ctx: Motion, receptacle: str, obj: str) -> np.ndarray | None:
             p = c + R @ np.array([u * hx, v, 0.0])
             if all(np.linalg.norm(p[:2] - q[:2]) > r + geo.footprint_radius for q, r in others):
                 d = math.hypot(p[0] - base.x, p[1] - base.y)
-                # prefer the middle band of reach: 0.5 m ahead
-                score = abs(d - 0.55)
-                if score < best_d:
-                    best, best_d = p, score
-    if best is None:
-        return None
-    best = best.copy()
-    best[2] = c[2] - half[2] + geo.bottom_offset + 0.012
-    return best
+                # prefer the middle band of reach: 0.55 m ahead
+                q = p.copy()
+                q[2] = c[2] - half[2] + geo.bottom_offset + 0.012
+                found.append((abs(d - 0.55), q))
+    found.sort(key=lambda t: t[0])
+    return [q for _, q in found]
 
 
 def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
@@ -264,19 +348,36 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
     fail = _backoff(ctx, WORK_BACKOFF.get(receptacle, NO_BACKOFF))
     if fail:
         return fail
-    spot = _free_spot(ctx, receptacle, obj)
-    if spot is None:
+    spots = _free_spots(ctx, receptacle, obj)
+    if not spots:
         return MotionFailure(Violation.PRECONDITION, f"no room for the {obj} in {receptacle}")
     hand, R = ctx.hand_pose()
     offset = hand - k.object_position(obj)
+    if receptacle in ROOFED and R[2, 2] < -0.9:
+        # a top-down hold does not fit under the roof: tilt the hand (and what it holds) to the
+        # frontal approach; the object's offset from the hand turns with it
+        f, _ = _f(ctx)
+        R_new = _rotation(ctx, _tilted(f, ROOFED_TILT), R[:, 0] if abs(R[:, 0] @ f) < 0.5 else R[:, 1])
+        offset = R_new @ R.T @ offset
+        R = R_new
     if receptacle == "trash_can":  # drop it in from above the opening
         c, _, half = k.region_frame(receptacle)
         spot = c.copy()
         spot[2] = c[2] + half[2] + 0.12
-        waypoints = [(spot + offset + np.array([0, 0, 0.08]), R), (spot + offset, R)]
-    else:
-        waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
-    fail = _via(ctx, waypoints, speed=ctx.cfg.hand_speed * 0.8)
+        spots = [spot]
+    plan, last = None, None
+    for spot in spots[:8]:  # the first spot whose whole approach is clear of the fixtures
+        if receptacle == "trash_can":
+            waypoints = [(spot + offset + np.array([0, 0, 0.08]), R), (spot + offset, R)]
+        else:
+            waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
+        plan = _plan_via(ctx, waypoints)
+        if not isinstance(plan, MotionFailure):
+            break
+        last, plan = plan, None
+    if plan is None:
+        return last
+    fail = _run_via(ctx, plan, waypoints[-1][0], speed=ctx.cfg.hand_speed * 0.8)
     if fail:
         return fail
     g.detach_all(k)
@@ -321,27 +422,82 @@ def _part_geoms(ctx: Motion, part: str) -> set[int]:
     return {gid for gid in range(m.ngeom) if m.geom_bodyid[gid] == body}
 
 
-def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc):
+def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc, clearance=None):
     """Choose the finger order for which the grasp AND the motion after it (``arc(R) ->
-    waypoints``) are reachable; returns (R, q_grasp, joint path) or the failure of the last try.
-    A handle turned through a right angle can run the wrist into its roll limit one way round
-    and not the other, which the grasp alone cannot tell."""
+    waypoints``) are reachable, and (given ``clearance(R, qs) -> metres``) which keeps the arm
+    furthest from the part it moves; returns (R, q_grasp, joint path) or a failure. A handle
+    turned through a right angle can run the wrist into its roll limit one way round and not
+    the other, or wrap the forearm round the door, which the grasp alone cannot tell."""
     fail = None
     first = _rotation(ctx, approach, closing)
     other = ctx.ik.grasp_rotation(approach, -np.asarray(closing, float))
     if np.allclose(first, other):
         other = ctx.ik.grasp_rotation(approach, np.asarray(closing, float))
+    best, best_clear = None, -np.inf
+    start = ctx.k.servo.arm_target.copy()
     for R in (first, other):
-        q = ctx.solve_pose(grasp_point, R)
-        if isinstance(q, MotionFailure):
-            fail = q
-            continue
-        qs = ctx.plan_path(arc(R), start_q=q)
-        if isinstance(qs, MotionFailure):
-            fail = qs
-            continue
-        return R, q, qs
-    return fail
+        candidates = ctx.ik.solve_all(grasp_point, R, ctx.seeds(), max_iters=ctx.cfg.ik_max_iters)
+        if not candidates:
+            fail = MotionFailure(Violation.UNREACHABLE, f"no IK solution at {np.round(grasp_point, 3).tolist()}")
+        for cand in candidates:
+            q = cand.q
+            if ctx.joint_path_collides(start, q):
+                fail = MotionFailure(Violation.COLLISION, "every way to the handle passes through a fixture")
+                continue
+            qs = ctx.plan_path(arc(R), start_q=q)
+            if isinstance(qs, MotionFailure):
+                fail = qs
+                continue
+            c = clearance(R, [q] + qs) if clearance else 1.0
+            if c > best_clear:
+                best, best_clear = (R, q, qs), c
+            if c >= 2 * ARM_DOOR_CLEARANCE:
+                break
+    if best is None:
+        return fail
+    if best_clear < ARM_DOOR_CLEARANCE:
+        return MotionFailure(Violation.UNREACHABLE, f"no grasp keeps the arm clear of the door ({best_clear * 100:.0f} cm)")
+    return best
+
+
+ARM_DOOR_CLEARANCE = 0.05  # metres between the arm axis (elbow, forearm) and a swinging door
+ARM_LINKS = ("robot0_link3", "robot0_link4", "robot0_link5")  # elbow and forearm: the wrist is at the handle by design
+
+
+def _door_clearance(ctx: Motion, feature: str, target: float, axis_sign: float):
+    """Clearance of the arm from the door's plane along a planned arc (link origins by FK)."""
+    k = ctx.k
+    j = k.km.joints[feature]
+    body = k.model.jnt_bodyid[j.joint]
+    pivot = k.data.xpos[body].copy()
+    R_door0 = k.data.xmat[body].reshape(3, 3).copy()
+    q0 = float(k.data.qpos[j.qpos])
+    # the panel reaches from the hinge to just past its handle
+    width = float((k.data.site_xpos[j.handle_site] - pivot) @ R_door0[:, 0]) + 0.06
+    ik = ctx.ik
+    link_ids = [ik.model.body(n).id for n in ARM_LINKS if n in [ik.model.body(b).name for b in range(ik.model.nbody)]]
+
+    def clearance(R, qs) -> float:
+        worst = np.inf
+        n = len(qs)
+        for i, q in enumerate(qs):
+            frac = i / max(n - 1, 1)
+            Rd = _axis_rotation(k.data.xaxis[j.joint], (target - q0) * frac) @ R_door0
+            outward = -Rd[:, 1]  # the handle side of the door
+            along = Rd[:, 0]  # hinge to free edge
+            ik.sync(q)
+            pts = ik.config.data.xpos[link_ids]
+            # points along the arm's segments (the forearm is 0.4 m long: origins alone miss it)
+            samples = [pts[a] + t * (pts[a + 1] - pts[a]) for a in range(len(pts) - 1) for t in (0, 0.25, 0.5, 0.75)]
+            samples.append(pts[-1])
+            for point in samples:
+                p = point - pivot
+                x = p @ along
+                if -0.05 <= x <= width:  # beside the panel, not beyond its free edge
+                    worst = min(worst, p @ outward)
+        return float(worst)
+
+    return clearance
 
 
 def _grasp_part(ctx: Motion, part: str, site: int, approach, closing, standoff=0.10, R=None,
@@ -352,15 +508,21 @@ def _grasp_part(ctx: Motion, part: str, site: int, approach, closing, standoff=0
     p = k.data.site_xpos[site].copy()
     a = np.asarray(approach, float)
     ctx.allowed_geoms = _part_geoms(ctx, part)
-    fail = ctx.gripper(False, 0.1) or ctx.move_to_pose(p - a * standoff, R)
-    if fail:
-        return fail
     if q_grasp is not None:
+        # the pre-grasp in the same IK branch as the planned grasp (warm start from it)
+        ctx.ik.sync(q_grasp)
+        pre = ctx.ik.solve(p - a * standoff, R, max_iters=ctx.cfg.ik_max_iters)
+        fail = ctx.gripper(False, 0.1) or ctx.move_joints(pre.q, 0.6)
+        if fail:
+            return fail
         qs = ctx.plan_path([(p, R)])
         if isinstance(qs, MotionFailure):
             return qs
         fail = ctx.follow(qs, ctx.cfg.hand_speed * 0.7) or ctx.settle(p)
     else:
+        fail = ctx.gripper(False, 0.1) or ctx.move_to_pose(p - a * standoff, R)
+        if fail:
+            return fail
         fail = ctx.move_hand([(p, R)], speed=ctx.cfg.hand_speed * 0.7)
     if fail:
         return fail
@@ -387,24 +549,20 @@ def _release_part(ctx: Motion, approach) -> MotionFailure | None:
     return fail or ctx.home()
 
 
-def _hinge_arc(ctx: Motion, feature: str, target: float, handle_site: int, R0: np.ndarray, axis_sign: float,
-               backoff: float):
-    """Hand waypoints (and base poses) that carry a hinged part from its angle to ``target``."""
+def _hinge_arc(ctx: Motion, feature: str, target: float, handle_site: int, R0: np.ndarray, *_unused):
+    """Hand waypoints that carry a hinged part (door, lever) from its angle to ``target``: the
+    hand turns with the part about the joint's own axis, through the joint's anchor."""
     k = ctx.k
     j = k.km.joints[feature]
-    m = k.model
-    body = m.jnt_bodyid[j.joint]
-    pivot = k.data.xpos[body].copy()  # the hinge axis passes through the part's origin
+    pivot = k.data.xanchor[j.joint].copy()
+    axis = k.data.xaxis[j.joint].copy()
     q0 = float(k.data.qpos[j.qpos])
     handle = k.data.site_xpos[handle_site].copy()
     n = max(2, int(abs(target - q0) / 0.08))
     out = []
     for i in range(1, n + 1):
-        dq = (target - q0) * i / n
-        ang = axis_sign * dq
-        c, s = math.cos(ang), math.sin(ang)
-        Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        out.append((pivot + Rz @ (handle - pivot), Rz @ R0))
+        Rq = _axis_rotation(axis, (target - q0) * i / n)
+        out.append((pivot + Rq @ (handle - pivot), Rq @ R0))
     return out
 
 
@@ -440,15 +598,20 @@ def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | 
         axis_sign = float(-(part_R @ np.array([0, 0, 1.0]))[2])
         return _hinge_arc(ctx, feature, target, j.handle_site, R0, axis_sign, backoff)
 
-    plan = _plan_manipulation(ctx, handle, approach, closing, arc)
+    ctx.allowed_geoms = _part_geoms(ctx, part)  # the hand is meant to touch the handle
+    clearance = None
+    if receptacle != "drawer":
+        clearance = _door_clearance(ctx, feature, target, float(-(part_R @ np.array([0, 0, 1.0]))[2]))
+    plan = _plan_manipulation(ctx, handle, approach, closing, arc, clearance)
     if isinstance(plan, MotionFailure):
         return plan
-    R0, q_grasp, _ = plan
+    R0, q_grasp, arc_path = plan
     fail = _grasp_part(ctx, part, j.handle_site, approach, closing, R=R0, q_grasp=q_grasp)
     if fail:
         return fail
     waypoints = arc(R0)
-    fail = ctx.move_hand(waypoints, speed=ctx.cfg.hand_speed * 0.6)
+    # follow the joint path planned (and checked) above, from where the grasp really ended
+    fail = ctx.follow(arc_path, speed=ctx.cfg.hand_speed * 0.6) or ctx.settle(waypoints[-1][0])
     if fail:
         g.detach_all(k)
         ctx.gripper(False, 0.2)
