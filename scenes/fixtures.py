@@ -213,7 +213,9 @@ def drawer_unit(style: Style) -> Fixture:
     tray.box("left", (-tw, td, 0.75), (0.008, td - 0.01, 0.05), style.wood)
     tray.box("right", (tw, td, 0.75), (0.008, td - 0.01, 0.05), style.wood)
     tray.box("rear", (0, 2 * td - 0.01, 0.75), (tw, 0.008, 0.05), style.wood)
-    _handle_bar(tray, 0.0, 0.0, 0.79, vertical=False, style=style)
+    # a vertical pull: the fingers close sideways, so the hand spreads along the counter's edge
+    # instead of up into it
+    _handle_bar(tray, 0.0, 0.0, 0.765, vertical=True, style=style)
     tray.region("drawer", (0, 0.17, 0.76), (tw - 0.02, 0.13, 0.06))
     fx.add(tray)
     fx.articulations.append(

@@ -694,7 +694,7 @@ class JointServo:
     # ratio of about 0.6 on each joint; the wrist joints are torque-limited to 12 N m, so their
     # feasible speed is about ctrl_limit / kd
     ARM_KP = np.array([600.0, 600.0, 500.0, 400.0, 200.0, 120.0, 100.0])
-    ARM_KD = np.array([70.0, 50.0, 40.0, 30.0, 18.0, 12.0, 10.0])
+    ARM_KD = np.array([70.0, 50.0, 40.0, 30.0, 25.0, 15.0, 14.0])
     BASE_GAIN = 6.0  # commanded base velocity per metre (radian) of error
 
     def __init__(self, kitchen: Kitchen):

@@ -37,7 +37,7 @@ class SkillConfig:
     ik_max_iters: int = 40
     # tracking: a motion has converged when the hand is this close to its final target
     settle_position_tol: float = 0.012  # m
-    settle_timeout: float = 1.0  # s allowed after a path to converge, else "timeout"
+    settle_timeout: float = 1.5  # s allowed after a path to converge, else "timeout"
     base_settle_tol: float = 0.03  # m (and 3x that in radians)
     # collision: a robot-fixture contact outside the target fixture pressing harder than this
     # (newtons), or penetrating deeper than collision_depth (metres)

@@ -69,6 +69,8 @@ class Motion:
         self._fixture = np.zeros(kitchen.model.ngeom, dtype=bool)
         self._fixture[kitchen.km.fixture_geoms] = True
         self.carrying: str | None = None  # object that must stay in the hand (drop monitor)
+        rng = kitchen.model.jnt_range[kitchen.km.robot.arm_joints]
+        self._q_lo, self._q_hi = rng[:, 0] + 0.02, rng[:, 1] - 0.02
         # collision checks of planned poses run on a copy of the model whose robot geoms carry a
         # margin: a plan must clear every fixture by PLAN_CLEARANCE, since tracking is never exact
         # and a grazing contact under a stiff servo already pushes with hundreds of newtons
@@ -180,6 +182,7 @@ class Motion:
         steps = max(2, int(seconds_per_piece / TIMESTEP))
         start = servo.arm_target.copy()
         for q in qs:
+            q = self._clip(q)
             # joint-space speed limit too, so large wrist turns are not whipped
             n = max(steps, int(np.max(np.abs(q - start) / self.joint_speed) / TIMESTEP))
             servo.arm_velocity = (q - start) / (n * TIMESTEP)
@@ -220,10 +223,15 @@ class Motion:
             return fail
         return self.settle(waypoints[-1][0])
 
+    def _clip(self, q: np.ndarray) -> np.ndarray:
+        """Joint targets kept 2 cm-rad inside the limits: MuJoCo's limits are soft, a target on
+        the limit is never reached and the settle check would wait for ever."""
+        return np.clip(q, self._q_lo, self._q_hi)
+
     def move_joints(self, q_target: np.ndarray, seconds: float = 1.2) -> MotionFailure | None:
         servo = self.k.servo
         start = servo.arm_target.copy()
-        delta = np.asarray(q_target) - start
+        delta = self._clip(np.asarray(q_target, float)) - start
         # smoothstep peaks at 1.5x the mean speed: keep every joint under its feasible speed
         seconds = max(seconds, 1.5 * float(np.max(np.abs(delta) / self.joint_speed)))
         n = max(2, int(seconds / TIMESTEP))

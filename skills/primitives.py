@@ -33,7 +33,7 @@ WORK_BACKOFF: dict[str, tuple[float, float]] = {
     "fridge_door": (0.40, 0.10),
     "microwave_door": (0.20, 0.10),
     "cabinet_door": (0.20, 0.10),
-    "drawer_tray": (0.20, -0.10),
+    "drawer_tray": (0.32, -0.10),
     "drawer": (0.16, 0.0),  # reaching into the pulled-out drawer
     # in front of the cupboard opening (the station is right of it, clear of the door's swing)
     "microwave": (0.0, 0.12),
@@ -55,6 +55,7 @@ FRONTAL_TILT = math.radians(45)
 # Inside roofed containers objects are taken with the hand pitched 60 degrees down: the wrist
 # stays under the roof and the arm in a relaxed posture (45 degrees drives it into joint limits).
 ROOFED_TILT = math.radians(60)
+DRAWER_TILT = math.radians(45)
 OPEN_TARGET = {"fridge": 1.6, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32}  # doors swung flat aside
 CLOSED_TARGET = 0.0
 KNOB_TURN = 1.35  # radians turned for on / off
@@ -439,9 +440,13 @@ def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc, clearan
         candidates = ctx.ik.solve_all(grasp_point, R, ctx.seeds(), max_iters=ctx.cfg.ik_max_iters)
         if not candidates:
             fail = MotionFailure(Violation.UNREACHABLE, f"no IK solution at {np.round(grasp_point, 3).tolist()}")
+        a = R[:, 2]
         for cand in candidates:
             q = cand.q
-            if ctx.joint_path_collides(start, q):
+            # the way there: a joint-space move to the pre-grasp, then straight in (as executed)
+            ctx.ik.sync(q)
+            pre = ctx.ik.solve(grasp_point - a * PRE_GRASP, R, max_iters=ctx.cfg.ik_max_iters)
+            if ctx.joint_path_collides(start, pre.q) or ctx.pose_collides(pre.q):
                 fail = MotionFailure(Violation.COLLISION, "every way to the handle passes through a fixture")
                 continue
             qs = ctx.plan_path(arc(R), start_q=q)
@@ -500,7 +505,10 @@ def _door_clearance(ctx: Motion, feature: str, target: float, axis_sign: float):
     return clearance
 
 
-def _grasp_part(ctx: Motion, part: str, site: int, approach, closing, standoff=0.10, R=None,
+PRE_GRASP = 0.10  # metres before a handle along the approach
+
+
+def _grasp_part(ctx: Motion, part: str, site: int, approach, closing, standoff=PRE_GRASP, R=None,
                 q_grasp=None) -> MotionFailure | None:
     k = ctx.k
     if R is None:
@@ -544,7 +552,11 @@ def _release_part(ctx: Motion, approach) -> MotionFailure | None:
     if fail:
         return fail
     pos, R = ctx.hand_pose()
-    fail = ctx.move_hand([(pos - np.asarray(approach) * 0.10, R)])
+    # back off towards the robot (not along the hand: after a door's swing it points sideways)
+    b = ctx.k.base_pose()
+    towards = np.array([b.x - pos[0], b.y - pos[1], 0.0])
+    towards /= np.linalg.norm(towards) + 1e-9
+    fail = ctx.move_hand([(pos + towards * 0.08 + np.array([0, 0, 0.03]), R)])
     ctx.allowed_geoms = set()
     return fail or ctx.home()
 
@@ -580,12 +592,9 @@ def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | 
     m = k.model
     part_R = k.data.xmat[m.jnt_bodyid[j.joint]].reshape(3, 3)
     inward = part_R @ np.array([0.0, 1.0, 0.0])  # into the fixture, through its front face
-    approach = _tilted(inward)
+    approach = _tilted(inward, DRAWER_TILT if receptacle == "drawer" else FRONTAL_TILT)
     bar = part_R @ np.array([1.0, 0.0, 0.0])
-    if receptacle == "drawer":
-        closing = np.cross(approach, bar)  # across a horizontal bar
-    else:
-        closing = bar  # across a vertical bar
+    closing = bar  # across a vertical bar (doors and the drawer's pull)
     handle = k.data.site_xpos[j.handle_site].copy()
 
     def arc(R0):
@@ -616,13 +625,45 @@ def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | 
         g.detach_all(k)
         ctx.gripper(False, 0.2)
         return fail
-    _, Rend = ctx.hand_pose()
-    fail = _release_part(ctx, Rend[:, 2])
+    if receptacle == "drawer":
+        _, Rend = ctx.hand_pose()
+        fail = _release_part(ctx, Rend[:, 2])
+    else:
+        fail = _release_door(ctx, feature)
     if fail:
         return fail
     if backoff != NO_BACKOFF:
         return _return_to_station(ctx, station)
     return None
+
+
+def _release_door(ctx: Motion, feature: str) -> MotionFailure | None:
+    """Let go of a door handle and come away round the door's free edge: once a door has swung
+    past a right angle the hand is on its far side, and straight back would go through it."""
+    k = ctx.k
+    g.detach_all(k)
+    fail = ctx.gripper(False, 0.3)
+    if fail:
+        return fail
+    j = k.km.joints[feature]
+    body = k.model.jnt_bodyid[j.joint]
+    Rd = k.data.xmat[body].reshape(3, 3)
+    outward, along = -Rd[:, 1], Rd[:, 0]  # off the handle face; hinge towards free edge
+    pos, R = ctx.hand_pose()
+    qs = ctx.plan_path([(pos + outward * 0.07, R)])
+    if not isinstance(qs, MotionFailure):  # off the handle if the arm can; else straight back
+        fail = ctx.follow(qs)
+        if fail:
+            return fail
+    # the hand slides past the free edge as the whole robot backs away, arm held still
+    pivot = k.data.xanchor[j.joint]
+    width = float((k.data.site_xpos[j.handle_site] - pivot) @ along)
+    rest = max(0.0, width - float((pos - pivot) @ along)) + 0.15
+    b = k.base_pose()
+    c, s = math.cos(b.yaw), math.sin(b.yaw)
+    fail = ctx.move_base([Pose2D(b.x - rest * c, b.y - rest * s, b.yaw)])
+    ctx.allowed_geoms = set()
+    return fail or ctx.home()
 
 
 def open_fixture(ctx: Motion, receptacle: str) -> MotionFailure | None:
