@@ -44,6 +44,8 @@ class TrainConfig:
     max_val: int = 20_000  # validation transitions used per pass
     time_budget_s: float = 840.0
     bootstrap: bool = True
+    feature_noise: float = 0.5  # share of samples whose input features get Gaussian noise
+    noise_scale: tuple[float, float] = (0.02, 1.0)  # log-uniform range of that noise (delta stds)
     threads: int = 0  # torch threads (0: torch's default)
     seed: int = 0
 
@@ -71,15 +73,28 @@ class _Tensors:
         self.success = torch.from_numpy(data.success.astype(np.float32))
         delta = (data.next_features - data.features - norm.delta_mean) / norm.delta_std
         self.delta = torch.from_numpy(delta.astype(np.float32))
+        # a feature shift of e delta-stds is e * this in standardised input units
+        self.delta_to_feat = torch.from_numpy((norm.delta_std / norm.feat_std).astype(np.float32))
 
 
-def _batch(T: _Tensors, idx, eye, W, torch):
-    """idx [K, B] -> network inputs and targets."""
+def _batch(T: _Tensors, idx, eye, W, torch, noise=None):
+    """idx [K, B] -> network inputs and targets.
+
+    ``noise`` [K, B, D] is a perturbation of the input features in units of each feature's delta
+    standard deviation (the size of a one-step prediction error); the delta target is then taken
+    from the perturbed input, so the model learns to pull drifted features back (what the open
+    loop needs: its own predicted features are its next input).
+    """
     f = T.facts[idx].float()
-    x = torch.cat([f, T.feats[idx], eye[T.actions[idx]]], dim=-1)
+    feats = T.feats[idx]
+    delta = T.delta[idx]
+    if noise is not None:
+        feats = feats + noise * T.delta_to_feat
+        delta = delta - noise
+    x = torch.cat([f, feats, eye[T.actions[idx]]], dim=-1)
     G = T.cur_cls.shape[1]
     cur = torch.nn.functional.one_hot(T.cur_cls[idx], W).float() if G else torch.zeros(*idx.shape, 0, W)
-    return x, cur, T.cur_bits[idx], (T.nxt_cls[idx], T.nxt_bits[idx], T.success[idx], T.delta[idx])
+    return x, cur, T.cur_bits[idx], (T.nxt_cls[idx], T.nxt_bits[idx], T.success[idx], delta)
 
 
 def member_losses(out, targets, cfg: TrainConfig, torch):
@@ -95,10 +110,13 @@ def member_losses(out, targets, cfg: TrainConfig, torch):
     bce = F.binary_cross_entropy_with_logits(out["bits"], bits, reduction="none").sum(2).mean(1)
     sl = F.binary_cross_entropy_with_logits(out["success"], succ, reduction="none").mean(1)
     lv = out["logvar"]
-    nll = (0.5 * ((out["mean"] - delta) ** 2 * torch.exp(-lv) + lv)).mean((1, 2))
-    total = ce + bce + cfg.success_weight * sl + cfg.feature_weight * nll
+    # the mean by squared error (the open loop feeds it back), the variance by the Gaussian NLL
+    # of the detached mean (so that a large predicted variance cannot excuse a bad mean)
+    mse = ((out["mean"] - delta) ** 2).mean((1, 2))
+    nll = (0.5 * ((out["mean"].detach() - delta) ** 2 * torch.exp(-lv) + lv)).mean((1, 2))
+    total = ce + bce + cfg.success_weight * sl + cfg.feature_weight * (mse + 0.1 * nll)
     return total, {"facts": float((ce + bce).mean().detach()), "success": float(sl.mean().detach()),
-                   "features": float(nll.mean().detach())}
+                   "features": float(mse.mean().detach())}
 
 
 def _validate(net, T: _Tensors, idx: np.ndarray, cfg: TrainConfig, eye, torch) -> dict:
@@ -203,7 +221,7 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
     running, parts_acc, n_acc = 0.0, {}, 0
 
     def set_lr(s: int) -> None:
-        warm = min(1.0, (s + 1) / 200)
+        warm = min(1.0, (s + 1) / max(1, min(200, total_steps // 20)))
         lr = tc.lr * warm * 0.5 * (1 + math.cos(math.pi * min(1.0, s / max(total_steps, 1))))
         for g in opt.param_groups:
             g["lr"] = max(lr, tc.lr * 0.01)
@@ -227,7 +245,12 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
         idx = np.stack([boots[k][perms[k][cursor:cursor + B]] for k in range(K)])
         cursor += B
         set_lr(step)
-        x, cur, cb, tg = _batch(T, torch.from_numpy(idx), eye, W, torch)
+        noise = None
+        if tc.feature_noise > 0:
+            lo, hi = np.log(tc.noise_scale[0]), np.log(tc.noise_scale[1])
+            scale = np.exp(rng.uniform(lo, hi, (K, B, 1))) * (rng.random((K, B, 1)) < tc.feature_noise)
+            noise = torch.from_numpy(scale.astype(np.float32)) * torch.randn(K, B, T.feats.shape[1])
+        x, cur, cb, tg = _batch(T, torch.from_numpy(idx), eye, W, torch, noise)
         o = net(x, cur, cb)
         loss_k, parts = member_losses(o, tg, tc, torch)
         loss = loss_k.mean()

@@ -29,7 +29,7 @@ def tiny_ckpt(tiny_data, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("wm") / "tiny"
     metrics = train(tiny_data, out, config=WMConfig(members=3, hidden=(32, 32)),
-                    train_config=TrainConfig(epochs=8, batch_size=128, eval_every=100, time_budget_s=120,
+                    train_config=TrainConfig(epochs=15, batch_size=128, eval_every=100, time_budget_s=120,
                                              threads=1),
                     progress=False, command="test")
     assert (out / "model.safetensors").is_file()

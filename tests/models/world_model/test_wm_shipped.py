@@ -1,0 +1,35 @@
+"""The shipped default checkpoint: present, small, labelled with its source, and usable."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uamcts.models.world_model.checkpoint import CHECKPOINT_DIR, default_checkpoint, load_checkpoint
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    try:
+        return load_checkpoint(default_checkpoint())
+    except Exception as err:  # noqa: BLE001
+        pytest.skip(f"no shipped world-model checkpoint: {err}")
+
+
+def test_shipped_checkpoint_is_small_and_labelled(shipped):
+    assert shipped.path.stat().st_size < 8 * 1024 * 1024
+    assert shipped.source in ("symbolic", "physics")
+    assert shipped.path.parent.name == f"wm_{shipped.source}"
+    assert shipped.path.is_relative_to(CHECKPOINT_DIR)
+    readme = shipped.path.parent / "README.md"
+    assert readme.is_file() and shipped.source in readme.read_text()
+
+
+def test_shipped_checkpoint_predicts_the_symbolic_domain(shipped, tiny_eval):
+    from uamcts.models.world_model.inference import NumpyEnsemble
+
+    if shipped.source != "symbolic":
+        pytest.skip("physics checkpoint: measured by eval-wm on physics data")
+    d = tiny_eval["unseen_seeds"]
+    p = NumpyEnsemble(shipped).predict(d.facts, d.features, d.actions)
+    assert (p.next_facts == d.next_facts).all(axis=1).mean() > 0.9
