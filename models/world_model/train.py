@@ -238,6 +238,7 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
         if bar:
             bar.set_postfix(val_loss=f"{m['val_loss']:.4f}", exact=f"{m['val_one_step_exact_match']:.4f}")
 
+    evaluate_now(0)  # the untrained ensemble: where the curves start
     while step < total_steps:
         if cursor + B > len(tr_idx):
             perms = [rng.permutation(len(b)) for b in boots]
