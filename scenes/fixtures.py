@@ -31,7 +31,7 @@ STATION_STANDOFF = 0.32
 PLACEMENT_DEPTH = 0.26
 # In walled receptacles a hand comes down from above between the walls: objects are placed at
 # least this far from them (the open Panda hand spans 0.22 m along its fingers).
-PLACEMENT_WALL_MARGIN = {"sink_basin": 0.095, "drawer": 0.06, "microwave": 0.1, "cabinet": 0.1, "fridge": 0.1}
+PLACEMENT_WALL_MARGIN = {"sink_basin": 0.095, "drawer": 0.06, "microwave": 0.1, "cabinet": 0.1, "fridge": 0.15}
 
 
 @dataclass(frozen=True)

@@ -35,9 +35,11 @@ WORK_BACKOFF: dict[str, tuple[float, float]] = {
     "cabinet_door": (0.20, 0.10),
     "drawer_tray": (0.32, -0.10),
     "drawer": (0.16, 0.0),  # reaching into the pulled-out drawer
-    # in front of the cupboard opening (the station is right of it, clear of the door's swing)
+    # square in front of a cupboard's opening, just clear of its open door (the station itself
+    # is off to the right, out of the door's swing)
     "microwave": (0.0, 0.12),
     "cabinet": (0.0, 0.12),
+    "fridge": (0.0, 0.20),
 }
 NO_BACKOFF = (0.0, 0.0)
 # roofed containers: a hand enters them horizontally below the roof
@@ -279,7 +281,8 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
     support = _support_height(ctx, where)
     if support is not None:  # fingertips stay clear of the support under the object
         grasp_point[2] = max(grasp_point[2], support + 0.018)
-    ctx.allowed_geoms = set()
+    # fingertips may brush the surface the object rests on
+    ctx.allowed_geoms = _support_geoms(ctx, where)
     waypoints = _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height)
     plan = _plan_via(ctx, waypoints)
     if isinstance(plan, MotionFailure):
@@ -303,6 +306,23 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
     if station and WORK_BACKOFF.get(where, NO_BACKOFF) != NO_BACKOFF:
         return _return_to_station(ctx, station)
     return None
+
+
+def _support_geoms(ctx: Motion, receptacle: str | None) -> set[int]:
+    """Geoms of the part that carries ``receptacle``'s region (its floor or top), except walls
+    and roofs: only the support itself may be touched."""
+    if receptacle is None:
+        return set()
+    m = ctx.k.model
+    body = m.site_bodyid[ctx.k.km.regions[receptacle].site]
+    names = ("floor", "top", "bottom", "block", "basin_floor")
+    out = set()
+    for gid in range(m.ngeom):
+        if m.geom_bodyid[gid] == body:
+            n = m.geom(gid).name
+            if any(n.endswith("_" + x) for x in names):
+                out.add(gid)
+    return out
 
 
 def _support_height(ctx: Motion, receptacle: str | None) -> float | None:
@@ -366,6 +386,7 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
         spot = c.copy()
         spot[2] = c[2] + half[2] + 0.12
         spots = [spot]
+    ctx.allowed_geoms = _support_geoms(ctx, receptacle)
     plan, last = None, None
     for spot in spots[:8]:  # the first spot whose whole approach is clear of the fixtures
         if receptacle == "trash_can":
@@ -650,15 +671,27 @@ def _release_door(ctx: Motion, feature: str) -> MotionFailure | None:
     Rd = k.data.xmat[body].reshape(3, 3)
     outward, along = -Rd[:, 1], Rd[:, 0]  # off the handle face; hinge towards free edge
     pos, R = ctx.hand_pose()
-    qs = ctx.plan_path([(pos + outward * 0.07, R)])
-    if not isinstance(qs, MotionFailure):  # off the handle if the arm can; else straight back
+    # planning the way out, only the handle the fingers are still around may be touched
+    m = k.model
+    ctx.allowed_geoms = {gid for gid in ctx.allowed_geoms if "handle" in m.geom(gid).name}
+    pivot = k.data.xanchor[j.joint]
+    width = float((k.data.site_xpos[j.handle_site] - pivot) @ along)
+    rest = max(0.0, width - float((pos - pivot) @ along)) + 0.12
+    out = pos + outward * 0.07
+    # straight back off the handle, or along the face past the free edge, if the arm reaches...
+    for way in ([(pos - R[:, 2] * 0.10, R)], [(out, R), (out + along * rest, R)]):
+        qs = ctx.plan_path(way, check=True)
+        if not isinstance(qs, MotionFailure):
+            fail = ctx.follow(qs)
+            ctx.allowed_geoms = set()
+            return fail or ctx.home()
+    # ...else off the handle and the whole robot backs away, arm held still, the hand sliding
+    # along the face past the edge
+    qs = ctx.plan_path([(out, R)])
+    if not isinstance(qs, MotionFailure):
         fail = ctx.follow(qs)
         if fail:
             return fail
-    # the hand slides past the free edge as the whole robot backs away, arm held still
-    pivot = k.data.xanchor[j.joint]
-    width = float((k.data.site_xpos[j.handle_site] - pivot) @ along)
-    rest = max(0.0, width - float((pos - pivot) @ along)) + 0.15
     b = k.base_pose()
     c, s = math.cos(b.yaw), math.sin(b.yaw)
     fail = ctx.move_base([Pose2D(b.x - rest * c, b.y - rest * s, b.yaw)])
