@@ -32,7 +32,7 @@ import numpy as np
 from uamcts.errors import CheckpointError
 from uamcts.scenes.vocabulary import vocabulary_hash
 
-from .network import INPUT_DIM, Normaliser, WMConfig, output_layout, structure_for
+from .network import Normaliser, WMConfig, output_layout, structure_for, tower_dims
 
 FORMAT = "uamcts-world-model"
 FORMAT_VERSION = 1
@@ -164,12 +164,12 @@ def load_checkpoint(path=None) -> Checkpoint:
 
 def _check_shapes(p: Path, cfg: WMConfig, tensors: dict[str, np.ndarray]) -> None:
     out = output_layout(structure_for(cfg))
-    dims = [INPUT_DIM, *cfg.hidden, out.size]
     K = cfg.members
     want = {}
-    for i, (a, b) in enumerate(zip(dims[:-1], dims[1:])):
-        want[f"weights.{i}"] = (K, a, b)
-        want[f"biases.{i}"] = (K, 1, b)
+    for prefix, dims in tower_dims(cfg, out).items():
+        for i, (a, b) in enumerate(zip(dims[:-1], dims[1:])):
+            want[f"{prefix}weights.{i}"] = (K, a, b)
+            want[f"{prefix}biases.{i}"] = (K, 1, b)
     want.update({"gain_cat": (K, 1, 1), "gain_bit": (K, 1, 1)})
     for name, shape in want.items():
         if name not in tensors:

@@ -78,31 +78,44 @@ class NumpyEnsemble:
         self.G, self.W, self.Nb = G, W, Nb
         GW = self.GW = G * W
         NP = self.NP = GW + Nb + 1  # the probability block: categorical | free facts | success
-        w0 = t["weights.0"].astype(np.float64)  # [K, F+D+A, H0]
-        b0 = t["biases.0"].astype(np.float64)[:, 0, :]  # [K, H0]
-        wf, wd, wa = w0[:, :F], w0[:, F:F + D], w0[:, F + D:]
-        # features enter raw: (f - m) / s folded into the weights and the bias
-        wd_raw = wd / norm.feat_std[None, :, None]
-        b0 = b0 - np.einsum("d,kdh->kh", norm.feat_mean / norm.feat_std, wd)
-        H0 = self.H0 = w0.shape[2]
-        self.w_fact = np.ascontiguousarray(wf.transpose(1, 0, 2).reshape(F, K * H0), dtype=np.float32)
-        self.w_feat = np.ascontiguousarray(wd_raw.transpose(1, 0, 2).reshape(D, K * H0), dtype=np.float32)
-        self.act_table = np.ascontiguousarray((wa + b0[:, None, :]).transpose(1, 0, 2).reshape(A, K * H0),
-                                              dtype=np.float32)
-        self.hidden_w = [t[f"weights.{i}"].astype(np.float32) for i in range(1, n)]
-        self.hidden_b = [t[f"biases.{i}"].astype(np.float32) for i in range(1, n)]
-        # the last layer: keep cat | bits | success | mean (drop the log-variance), fold the
-        # padding mask into the categorical biases and the delta de-standardisation into the means
-        keep = out.success + 1 + out.D
-        wl = self.hidden_w[-1][:, :, :keep].astype(np.float64)
-        bl = self.hidden_b[-1][:, :, :keep].astype(np.float64)
-        ms = out.mean
-        wl[:, :, ms] *= norm.delta_std
-        bl[:, :, ms] = bl[:, :, ms] * norm.delta_std + norm.delta_mean
-        bl[:, :, out.cat] += np.where(st.valid, 0.0, -1e4).reshape(-1)
-        self.hidden_w[-1] = wl.astype(np.float32)
-        self.hidden_b[-1] = bl.astype(np.float32)
-        assert out.success == out.bits.stop and out.mean.start == NP
+        fd = cfg.features_to_facts
+        self.towers = []  # per tower: (H0, later weights, later biases)
+        wf_all, wd_all, wa_all = [], [], []
+        for prefix in ("", "f"):
+            n = sum(1 for k in t if k.startswith(prefix + "weights."))
+            w0 = t[prefix + "weights.0"].astype(np.float64)  # [K, in, H0]
+            b0 = t[prefix + "biases.0"].astype(np.float64)[:, 0, :]  # [K, H0]
+            H0 = w0.shape[2]
+            if prefix == "f" or fd:
+                wf, wd, wa = w0[:, :F], w0[:, F:F + D], w0[:, F + D:]
+                # features enter raw: (f - m) / s folded into the weights and the bias
+                b0 = b0 - np.einsum("d,kdh->kh", norm.feat_mean / norm.feat_std, wd)
+                wd = wd / norm.feat_std[None, :, None]
+            else:
+                wf, wa = w0[:, :F], w0[:, F:]
+                wd = np.zeros((K, D, H0))
+            flat = lambda w: w.transpose(1, 0, 2).reshape(w.shape[1], K * H0)  # noqa: E731
+            wf_all.append(flat(wf))
+            wd_all.append(flat(wd))
+            wa_all.append(flat(wa + b0[:, None, :]))
+            ws = [t[f"{prefix}weights.{i}"].astype(np.float64) for i in range(1, n)]
+            bs = [t[f"{prefix}biases.{i}"].astype(np.float64) for i in range(1, n)]
+            if prefix == "":
+                # fold the padding mask into the categorical biases
+                bs[-1] = bs[-1].copy()
+                bs[-1][:, :, out.cat] += np.where(st.valid, 0.0, -1e4).reshape(-1)
+            else:
+                # keep the means (drop the log-variance), fold the delta de-standardisation in
+                ws[-1] = ws[-1][:, :, :D] * norm.delta_std
+                bs[-1] = bs[-1][:, :, :D] * norm.delta_std + norm.delta_mean
+            self.towers.append((H0, [w.astype(np.float32) for w in ws], [b.astype(np.float32) for b in bs]))
+        self.Hd, self.Hc = self.towers[0][0], self.towers[1][0]
+        self.w_fact = np.ascontiguousarray(np.concatenate(wf_all, 1), dtype=np.float32)
+        # the features only reach the feature tower unless features_to_facts
+        self.feat_cols = slice(0, K * (self.Hd + self.Hc)) if fd else slice(K * self.Hd, K * (self.Hd + self.Hc))
+        self.w_feat = np.ascontiguousarray(np.concatenate(wd_all, 1)[:, self.feat_cols], dtype=np.float32)
+        self.act_table = np.ascontiguousarray(np.concatenate(wa_all, 1), dtype=np.float32)
+        self.H1 = K * (self.Hd + self.Hc)
         # the residual skip, linear in the facts: cat gain_k * onehot(current class) with the none
         # class = 1 - (facts of the group); free facts gain_k * (2 x - 1); success 0
         self.residual = bool(cfg.residual)
@@ -126,6 +139,7 @@ class NumpyEnsemble:
         # small batches gather the rows of the true facts once for layer 1 and the skip
         self.w_sparse = np.ascontiguousarray(
             np.concatenate([self.w_fact, skip.reshape(F, K * NP).astype(np.float32)], axis=1))
+        assert self.towers[0][1][-1].shape[2] == NP
         self.gain_cat = gc.astype(np.float32).reshape(K, 1, 1, 1)
         self.gain_bit = gb.astype(np.float32).reshape(K, 1, 1)
         self._table_safe = np.where(st.table >= 0, st.table, 0).reshape(-1)
@@ -144,42 +158,47 @@ class NumpyEnsemble:
     def num_actions(self) -> int:
         return NUM_ACTIONS
 
+    @staticmethod
+    def _tower(h, K, B, H0, ws, bs):
+        h = h.reshape(B, K, H0).transpose(1, 0, 2)  # [K, B, H0]
+        last = len(ws) - 1
+        for i, (w, b) in enumerate(zip(ws, bs)):
+            h = np.matmul(h, w)
+            h += b
+            if i < last:
+                np.maximum(h, 0, out=h)
+        return h
+
     def _forward(self, facts: np.ndarray, features: np.ndarray, actions: np.ndarray):
-        """(out [K, B, O'], probability-block logits with the residual [K, B, NP])."""
-        B, K, H0, NP = facts.shape[0], self.K, self.H0, self.NP
+        """(feature-delta means [K, B, D], probability-block logits with the residual [K, B, NP])."""
+        B, K, NP, H1 = facts.shape[0], self.K, self.NP, self.H1
         small = B <= self.SMALL
         if small:  # a few sparse fact rows: gather the weight rows of the true facts
             r = np.empty((B, self.w_sparse.shape[1]), dtype=np.float32)
             for i in range(B):
                 np.add.reduce(self.w_sparse[facts[i]], axis=0, out=r[i])
-            h = features @ self.w_feat
-            h += r[:, :K * H0]
+            h = r[:, :H1] + self.act_table[actions]
         else:
             h = facts.astype(np.float32) @ self.w_fact
-            h += features @ self.w_feat
-        h += self.act_table[actions]
+            h += self.act_table[actions]
+        h[:, self.feat_cols] += features @ self.w_feat
         np.maximum(h, 0, out=h)
-        h = h.reshape(B, K, H0).transpose(1, 0, 2)  # [K, B, H0]
-        last = len(self.hidden_w) - 1
-        for i, (w, b) in enumerate(zip(self.hidden_w, self.hidden_b)):
-            h = np.matmul(h, w)
-            h += b
-            if i < last:
-                np.maximum(h, 0, out=h)
+        (Hd, wd, bd), (Hc, wc, bc) = self.towers
+        z = self._tower(h[:, :K * Hd], K, B, Hd, wd, bd)  # [K, B, NP]
+        mean = self._tower(h[:, K * Hd:], K, B, Hc, wc, bc)  # [K, B, D]
         if not self.residual:
-            return h, h[:, :, :NP].copy()
+            return mean, z
         if small:
-            z = r[:, K * H0:].reshape(B, K, NP).transpose(1, 0, 2) + self.skip_const[:, None, :]
-            z += h[:, :, :NP]
-            return h, z
-        z = h[:, :, :NP].copy()
+            z += r[:, H1:].reshape(B, K, NP).transpose(1, 0, 2)
+            z += self.skip_const[:, None, :]
+            return mean, z
         G, W, GW = self.G, self.W, self.GW
         cur = facts[:, self._table_safe].reshape(B, G, W)
         cur &= self._table_real
         cur[:, :, 0] = ~cur.any(axis=2)
         z[:, :, :GW].reshape(K, B, G, W)[...] += self.gain_cat * cur
         z[:, :, GW:-1] += self.gain_bit * (2.0 * facts[:, self._bits] - 1.0)
-        return h, z
+        return mean, z
 
     def predict(self, facts: np.ndarray, features: np.ndarray, actions: np.ndarray,
                 details: bool = False) -> Prediction:
@@ -191,7 +210,7 @@ class NumpyEnsemble:
         actions = np.asarray(actions, dtype=np.int64).reshape(-1)
         if actions.shape[0] != B:
             raise ConfigError(f"predict: {B} states but {actions.shape[0]} actions")
-        h, z = self._forward(facts, features, actions)
+        mean, z = self._forward(facts, features, actions)
         # z becomes the members' probabilities in place: softmax per group, sigmoid per free fact
         np.clip(z, -60.0, 60.0, out=z)  # exp can neither overflow nor empty a whole group
         np.exp(z, out=z)
@@ -211,9 +230,7 @@ class NumpyEnsemble:
             pmc = pm[:, :GW].reshape(B, G, W)
             nxt[np.arange(B)[:, None], self._decode[self._garange, pmc.argmax(axis=2)]] = True
         nxt[:, self._bits] = pm[:, GW:-1] > 0.5
-        mean = h[:, :, self.NP:]
-        next_features = (self._onesK @ mean.reshape(K, -1)).reshape(B, NUM_FEATURES) if B > 1 else \
-            self._onesK @ mean[:, 0, :]
+        next_features = (self._onesK @ mean.reshape(K, -1)).reshape(B, NUM_FEATURES)
         next_features += features
         fact_probs = member_success = None
         if details:

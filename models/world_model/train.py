@@ -201,7 +201,7 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
     va_eval = va_idx if len(va_idx) <= tc.max_val else np.sort(rng.choice(va_idx, tc.max_val, replace=False))
     decay, no_decay = [], []
     for name, p in net.named_parameters():
-        (decay if name.startswith("weights") else no_decay).append(p)
+        (decay if name.split(".")[0] in ("weights", "fweights") else no_decay).append(p)
     opt = torch.optim.Adam([{"params": decay, "weight_decay": tc.weight_decay},
                             {"params": no_decay, "weight_decay": 0.0}], lr=tc.lr)
     curves = {"step": [], "train_loss": [], "val_step": [], "val_loss": [], "val_exact": []}
