@@ -90,7 +90,7 @@ def run_expert(task="T1", seed: int = 0, layout: str = "galley", robot: str = "P
     )
 
 
-def _install_frame_hook(env, callback, every: int = 25) -> None:
+def _install_frame_hook(env, callback, every: int = 50) -> None:
     """Call ``callback(kitchen)`` every ``every`` physics steps of the executor."""
     from uamcts.skills.executor import Executor
 
