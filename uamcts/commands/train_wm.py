@@ -16,7 +16,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", required=True, metavar="DIR", help="dataset directory (uamcts collect)")
     parser.add_argument("--out", required=True, metavar="DIR", help="checkpoint directory, e.g. models/checkpoints/NAME")
     parser.add_argument("--members", type=int, default=5, help="ensemble size K (default 5)")
-    parser.add_argument("--hidden", default="128,128", help="hidden layer sizes (default 128,128)")
+    parser.add_argument("--hidden", default="128,128",
+                        help="hidden sizes of the discrete (facts, p_success) tower (default 128,128)")
+    parser.add_argument("--feature-hidden", default="64,64",
+                        help="hidden sizes of the feature-delta tower (default 64,64)")
+    parser.add_argument("--features-to-facts", action="store_true",
+                        help="let the discrete tower read the features too")
     parser.add_argument("--heads", default="structured", choices=("structured", "bernoulli"),
                         help="structured (categorical fact groups, default) or bernoulli (every fact)")
     parser.add_argument("--no-residual", action="store_true", help="no residual (fact-flip) skip")
@@ -39,12 +44,16 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.models.world_model.network import WMConfig
     from uamcts.models.world_model.train import TrainConfig, train
 
-    try:
-        hidden = tuple(int(h) for h in str(args.hidden).split(",") if h.strip())
-    except ValueError:
-        raise ConfigError(f"--hidden must be comma-separated integers, got {args.hidden!r}") from None
-    cfg = WMConfig(members=args.members, hidden=hidden, heads=args.heads, residual=not args.no_residual,
-                   seed=args.seed)
+    def sizes(text: str, flag: str) -> tuple[int, ...]:
+        try:
+            return tuple(int(h) for h in str(text).split(",") if h.strip())
+        except ValueError:
+            raise ConfigError(f"{flag} must be comma-separated integers, got {text!r}") from None
+
+    cfg = WMConfig(members=args.members, hidden=sizes(args.hidden, "--hidden"),
+                   feature_hidden=sizes(args.feature_hidden, "--feature-hidden"),
+                   features_to_facts=args.features_to_facts, heads=args.heads,
+                   residual=not args.no_residual, seed=args.seed)
     tc = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                      time_budget_s=args.time_budget, threads=args.threads, seed=args.seed)
     data, manifest = load_dataset(args.data)

@@ -78,3 +78,21 @@ def test_disagreement_is_higher_out_of_distribution(model, tiny_data):
     ood = model.predict(ood_facts, ood_feats, tiny_data.actions[:n]).u_wm
     assert np.median(ood) > 2 * np.median(ind)
     assert ood.mean() > ind.mean()
+
+
+@pytest.mark.parametrize("kw", [dict(features_to_facts=True), dict(heads="bernoulli"), dict(residual=False)])
+def test_variants_agree_between_numpy_and_torch(kw, tiny_data, tmp_path):
+    from uamcts.models.world_model.inference import TorchEnsemble
+    from uamcts.models.world_model.network import WMConfig
+    from uamcts.models.world_model.train import TrainConfig, train
+
+    d = tiny_data.subset(np.arange(600))
+    train(d, tmp_path / "v", config=WMConfig(members=2, hidden=(16,), feature_hidden=(8,), **kw),
+          train_config=TrainConfig(epochs=1, batch_size=64, threads=1), progress=False)
+    ck = load_checkpoint(tmp_path / "v")
+    a = NumpyEnsemble(ck).predict(d.facts[:50], d.features[:50], d.actions[:50])
+    b = TorchEnsemble(ck).predict(d.facts[:50], d.features[:50], d.actions[:50])
+    one = NumpyEnsemble(ck).predict(d.facts[7], d.features[7], d.actions[7:8])
+    assert np.array_equal(a.next_facts, b.next_facts) and np.array_equal(one.next_facts[0], a.next_facts[7])
+    assert np.allclose(a.u_wm, b.u_wm, atol=1e-5) and np.allclose(one.u_wm[0], a.u_wm[7], atol=1e-5)
+    assert np.allclose(a.next_features, b.next_features, atol=1e-4)
