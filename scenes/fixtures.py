@@ -29,9 +29,16 @@ STATION_STANDOFF = 0.32
 # Objects are placed (initially, and by Put) in the front part of a region, at most this deep
 # from its front face: the back of a fridge shelf is out of an arm's reach from the aisle.
 PLACEMENT_DEPTH = 0.26
-# In walled receptacles a hand comes down from above between the walls: objects are placed at
-# least this far from them (the open Panda hand spans 0.22 m along its fingers).
-PLACEMENT_WALL_MARGIN = {"sink_basin": 0.095, "drawer": 0.06, "microwave": 0.1, "cabinet": 0.1, "fridge": 0.15}
+# In walled receptacles a hand comes down between the walls: objects are placed at least this far
+# from them, (across, in depth) metres (the open Panda hand spans 0.22 m along its fingers, which
+# close across the reach inside cupboards).
+PLACEMENT_WALL_MARGIN = {
+    "sink_basin": (0.095, 0.095),
+    "drawer": (0.06, 0.06),
+    "microwave": (0.13, 0.05),
+    "cabinet": (0.13, 0.05),
+    "fridge": (0.16, 0.05),
+}
 
 
 @dataclass(frozen=True)

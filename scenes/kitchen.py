@@ -525,11 +525,12 @@ class Kitchen:
             yaw = float(rng.uniform(-math.pi, math.pi))
             if o.name in ("knife", "pan", "mug"):
                 # the pan's and knife's handles towards the robot, the mug's away from it (a hand
-                # reaching into a cupboard closes across the mug's body, not on its handle);
-                # within +-40 degrees
+                # reaching into a cupboard closes across the mug's body, not on its handle)
                 station = self.layout.station(self.receptacle_station(rec))
                 towards = {"pan": math.pi, "knife": 0.0, "mug": 0.0}[o.name]
-                yaw = station.yaw + towards + float(rng.uniform(-0.7, 0.7))
+                # within +-17 degrees: a handle turned further sideways puts the hand's span
+                # into a cupboard's wall
+                yaw = station.yaw + towards + float(rng.uniform(-0.3, 0.3))
             self._set_object_pose(o.name, pos, yaw)
         mujoco.mj_forward(m, d)
         self.servo.hold_current()
@@ -557,8 +558,8 @@ class Kitchen:
         centre, R, half = self.region_frame(rec)
         geo = self.km.objects[obj].geometry
         margin = geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
-        margin = max(margin, PLACEMENT_WALL_MARGIN.get(rec, 0.0))
-        hx, hy = half[0] - margin, half[1] - margin
+        wall_x, wall_y = PLACEMENT_WALL_MARGIN.get(rec, (0.0, 0.0))
+        hx, hy = half[0] - max(margin, wall_x), half[1] - max(margin, wall_y)
         if hx <= 0 or hy <= 0:
             hx, hy = max(hx, 0.0), max(hy, 0.0)
         # the region's local -y faces the robot (regions live in module frames)

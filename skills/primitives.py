@@ -346,8 +346,8 @@ def _free_spots(ctx: Motion, receptacle: str, obj: str) -> list[np.ndarray]:
     base = k.base_pose()
     found: list[tuple[float, np.ndarray]] = []
     margin = geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
-    margin = max(margin, PLACEMENT_WALL_MARGIN.get(receptacle, 0.0))
-    hx, hy = max(half[0] - margin, 0.0), max(half[1] - margin, 0.0)
+    wall_x, wall_y = PLACEMENT_WALL_MARGIN.get(receptacle, (0.0, 0.0))
+    hx, hy = max(half[0] - max(margin, wall_x), 0.0), max(half[1] - max(margin, wall_y), 0.0)
     y_hi = max(-hy, min(hy, -hy + PLACEMENT_DEPTH))
     for u in np.linspace(-1, 1, 7):
         for v in np.linspace(-hy, y_hi, 5):
