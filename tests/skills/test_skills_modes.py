@@ -1,0 +1,121 @@
+"""Grasp modes, determinism, every action on a fresh task episode (never an exception), and the
+scripted expert."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uamcts.scenes import predicates
+from uamcts.scenes.kitchen import Kitchen, KitchenConfig, Placement
+from uamcts.scenes.outcome import Outcome, Violation
+from uamcts.scenes.predicates import held_object, read_state
+from uamcts.scenes.tasks import get_task
+from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS
+from uamcts.skills.config import GraspMode, SkillConfig
+from uamcts.skills.executor import Executor
+
+TABLE = Placement("dining_table", {"apple": "dining_table", "knife": "dining_table", "bread": "dining_table"})
+
+
+@pytest.fixture(scope="module")
+def kitchen():
+    return Kitchen(KitchenConfig())
+
+
+def _welds_active(kitchen) -> bool:
+    return bool(kitchen.data.eq_active[list(kitchen.km.grasp_welds.values())].any())
+
+
+def test_default_grasp_mode_is_assisted():
+    assert SkillConfig().grasp_mode is GraspMode.ASSISTED
+    assert SkillConfig(grasp_mode="physical").grasp_mode is GraspMode.PHYSICAL
+
+
+def test_assisted_pickup_welds_after_contact(kitchen):
+    kitchen.reset(TABLE, seed=0)
+    kitchen.servo.gripper_closed = False
+    o = Executor(kitchen).execute("pickup(apple)")
+    assert o.success, o.detail
+    assert kitchen.grasped == "apple" and _welds_active(kitchen)
+    assert read_state(kitchen).holds("holding", "apple")
+
+
+@pytest.mark.parametrize("obj", ["apple", "knife"])
+def test_physical_pickup_never_raises_and_holds_by_finger_contact(kitchen, obj):
+    kitchen.reset(TABLE, seed=0)
+    kitchen.servo.gripper_closed = False
+    ex = Executor(kitchen, SkillConfig(grasp_mode="physical"))
+    o = ex.execute(f"pickup({obj})")
+    assert isinstance(o, Outcome)
+    assert o.success or isinstance(o.violation, Violation)
+    # physical: no weld, ever, and nothing recorded as welded
+    assert kitchen.grasped is None and not _welds_active(kitchen)
+    left, right = predicates._finger_contacts(kitchen)
+    held = held_object(kitchen)
+    # holding() is exactly "both finger pads touch the object"
+    assert (held == obj) == (obj in left and obj in right)
+    assert read_state(kitchen).holds("holding", obj) == (held == obj)
+    if o.success:
+        assert held == obj
+        # let go: with no weld, holding() follows the fingers at once
+        kitchen.servo.gripper_closed = False
+        kitchen.step(300)
+        assert held_object(kitchen) is None
+        assert not read_state(kitchen).holds("holding", obj)
+
+
+def _run(placement, seed, actions):
+    k = Kitchen(KitchenConfig())
+    k.reset(placement, seed=seed)
+    ex = Executor(k)
+    outcomes = [ex.execute(a) for a in actions]
+    return read_state(k), outcomes
+
+
+def test_same_seed_and_actions_give_the_same_state():
+    actions = ["pickup(apple)", "navigate(sink)"]
+    s1, o1 = _run(TABLE, 3, actions)
+    s2, o2 = _run(TABLE, 3, actions)
+    assert [(o.success, o.violation, o.physics_steps) for o in o1] == [(o.success, o.violation, o.physics_steps) for o in o2]
+    assert np.array_equal(s1.facts, s2.facts)
+    np.testing.assert_allclose(s1.features, s2.features, atol=1e-6)
+    assert s1.holds("holding", "apple") and s1.holds("at", "sink")
+
+
+def _restore(kitchen, snap, eq_active):
+    kitchen.restore(snap)
+    # KitchenSnapshot does not carry data.eq_active (reported bug): without this, an object picked
+    # up after the snapshot stays welded to the hand
+    kitchen.data.eq_active[:] = eq_active
+
+
+@pytest.mark.slow
+def test_every_action_on_a_fresh_t1_episode_gives_an_outcome(kitchen):
+    kitchen.reset_task(get_task("T1"), 0)
+    ex = Executor(kitchen)
+    snap, eq = kitchen.snapshot(), kitchen.data.eq_active.copy()
+    start = read_state(kitchen)
+    seen: dict[str, int] = {}
+    for i in range(NUM_ACTIONS):
+        _restore(kitchen, snap, eq)
+        assert np.array_equal(read_state(kitchen).facts, start.facts)
+        o = ex.execute(i)
+        assert isinstance(o, Outcome), ACTIONS[i].name
+        assert o.success == (o.violation is None)
+        if o.violation is Violation.PRECONDITION:
+            assert o.physics_steps == 0 and o.detail
+        kind = "success" if o.success else o.violation.value
+        seen[kind] = seen.get(kind, 0) + 1
+    assert seen.get("success", 0) >= 6  # at least the navigations to the other stations
+    assert seen.get("precondition", 0) >= NUM_ACTIONS // 2
+
+
+@pytest.mark.slow
+def test_expert_t1_seed0_galley_succeeds():
+    from uamcts.skills.expert import run_expert
+
+    r = run_expert("T1", 0, "galley", "Panda")
+    assert r.success, (r.stopped_at, r.trace[-1] if r.trace else None)
+    assert r.violations == 0 and r.steps == r.plan_length
+    assert r.facts_match_steps == r.steps
