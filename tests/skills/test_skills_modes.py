@@ -92,7 +92,9 @@ def _restore(kitchen, snap, eq_active):
 
 @pytest.mark.slow
 def test_every_action_on_a_fresh_t1_episode_gives_an_outcome(kitchen):
-    kitchen.reset_task(get_task("T1"), 0)
+    # seed 1: the robot starts at the drawer, so a pickup and an open are feasible as well as
+    # the navigations
+    kitchen.reset_task(get_task("T1"), 1)
     ex = Executor(kitchen)
     snap, eq = kitchen.snapshot(), kitchen.data.eq_active.copy()
     start = read_state(kitchen)
@@ -107,7 +109,7 @@ def test_every_action_on_a_fresh_t1_episode_gives_an_outcome(kitchen):
             assert o.physics_steps == 0 and o.detail
         kind = "success" if o.success else o.violation.value
         seen[kind] = seen.get(kind, 0) + 1
-    assert seen.get("success", 0) >= 6  # at least the navigations to the other stations
+    assert seen.get("success", 0) >= 8  # the navigations to the other stations, and more
     assert seen.get("precondition", 0) >= NUM_ACTIONS // 2
 
 

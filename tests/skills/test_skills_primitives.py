@@ -84,7 +84,6 @@ def test_slice_bread_with_the_knife_in_hand(kitchen, ex):
     assert o.violation is Violation.PRECONDITION and o.physics_steps == 0
 
 
-@pytest.mark.slow
 def test_open_and_close_the_microwave(kitchen, ex):
     start(kitchen, MICROWAVE)
     ok(ex.execute("open(microwave)"))
