@@ -238,11 +238,13 @@ def _collision(model, geoms) -> np.ndarray:
 def _index_robot(model: mujoco.MjModel, robot_name: str) -> RobotIndex:
     spec = robot_spec(robot_name)
     names = [model.joint(j).name for j in range(model.njnt)]
-    arm = [j for j, n in enumerate(names) if n.startswith("robot0_joint")]
+    # every joint of the arm is "robot0_*" (base joints are "mobilebase0_*", fingers "gripper0_*")
+    arm = [j for j, n in enumerate(names) if n.startswith("robot0_")]
     if len(arm) != len(spec.home):
         raise SceneError(f"robot {robot_name}: {len(arm)} arm joints, home has {len(spec.home)}")
     act_names = [model.actuator(a).name for a in range(model.nu)]
-    arm_act = [act_names.index(f"robot0_torq_j{i + 1}") for i in range(len(arm))]
+    arm_act = [a for j in arm for a in range(model.nu)
+               if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] == j]
     base_j = [names.index(f"mobilebase0_joint_mobile_{k}") for k in ("forward", "side", "yaw")]
     base_a = [act_names.index(f"mobilebase0_actuator_mobile_{k}") for k in ("forward", "side", "yaw")]
     torso_j = names.index("mobilebase0_joint_torso_height")
@@ -489,6 +491,7 @@ class Kitchen:
         mujoco.mj_resetData(m, d)
         self.states = ObjectStates()
         self.grasped = None
+        self.servo.gripper_closed = False
         # robot at its start station, arm at home
         st = self.layout.station(placement.robot_station)
         self.set_base_pose(st)
@@ -637,8 +640,10 @@ class Kitchen:
     # -- snapshots: imagined states are rendered and replayed from these -------------------
     def snapshot(self) -> "KitchenSnapshot":
         d = self.data
+        welds = np.array(list(self.km.grasp_welds.values()), dtype=int)
         return KitchenSnapshot(
             d.time, d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy(),
+            d.eq_active.copy(), self.model.eq_data[welds].copy(),
             self.states.copy(), getattr(self, "grasped", None),
             (self.servo.arm_target.copy(), self.servo.base_target.copy(), self.servo.torso_target,
              self.servo.gripper_closed),
@@ -651,6 +656,8 @@ class Kitchen:
         d.qvel[:] = snap.qvel
         d.act[:] = snap.act
         d.ctrl[:] = snap.ctrl
+        d.eq_active[:] = snap.eq_active
+        self.model.eq_data[np.array(list(self.km.grasp_welds.values()), dtype=int)] = snap.weld_data
         self.states = snap.states.copy()
         self.grasped = snap.grasped
         a, b, t, g = snap.servo
@@ -682,6 +689,8 @@ class KitchenSnapshot:
     qvel: np.ndarray
     act: np.ndarray
     ctrl: np.ndarray
+    eq_active: np.ndarray  # grasp welds switched on
+    weld_data: np.ndarray  # their relative poses
     states: ObjectStates
     grasped: str | None
     servo: tuple

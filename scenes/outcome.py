@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from enum import Enum
 
 
@@ -23,7 +23,8 @@ class Outcome:
     violation: Violation | None = None
     detail: str = ""  # one human-readable reason, e.g. "microwave is closed"
     physics_steps: int = 0
-    wall_time_s: float = 0.0
+    # wall time is a measurement, not part of what happened: equal outcomes compare equal
+    wall_time_s: float = field(default=0.0, compare=False)
 
     def __post_init__(self) -> None:
         if self.success and self.violation is not None:

@@ -37,8 +37,8 @@ class ArmIK:
         m = self.model
         self.config = mink.Configuration(m)
         names = [m.joint(j).name for j in range(m.njnt)]
-        self.arm = np.array([m.jnt_qposadr[j] for j, n in enumerate(names) if n.startswith("robot0_joint")])
-        self.arm_dof = np.array([m.jnt_dofadr[j] for j, n in enumerate(names) if n.startswith("robot0_joint")])
+        self.arm = np.array([m.jnt_qposadr[j] for j, n in enumerate(names) if n.startswith("robot0_")])
+        self.arm_dof = np.array([m.jnt_dofadr[j] for j, n in enumerate(names) if n.startswith("robot0_")])
         self.base = np.array([m.jnt_qposadr[names.index(f"mobilebase0_joint_mobile_{k}")] for k in ("forward", "side", "yaw")])
         self.torso = m.jnt_qposadr[names.index("mobilebase0_joint_torso_height")]
         site_names = [m.site(s).name for s in range(m.nsite)]

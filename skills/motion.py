@@ -127,7 +127,8 @@ class Motion:
             self.steps += 1
             if self.steps % 10 == 0:
                 self.k.states.update(self.k)
-            if (i % every) == every - 1:
+            # counted on the primitive's step total: motions call _step(1) once per step
+            if self.steps % every == 0:
                 fail = self._check()
                 if fail:
                     return fail

@@ -111,25 +111,14 @@ def test_action_text():
     assert KitchenEnv.action_text(ACTIONS[0].index) == ACTIONS[0].text
 
 
-class _NoWallTime(gym.Wrapper):
-    """The outcome's wall time zeroed: the one step-info entry that is not deterministic."""
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info = dict(info, outcome=dataclasses.replace(info["outcome"], wall_time_s=0.0))
-        return obs, reward, terminated, truncated, info
-
-
 def test_gymnasium_check_env():
-    """gymnasium's checker passes, but for the step-info determinism check: ``info["outcome"]``
-    carries ``Outcome.wall_time_s`` (wall-clock seconds), which differs between two runs of the
-    same seeded step, and ``Outcome.__eq__`` compares it (reported: ``wall_time_s`` wants
-    ``field(compare=False)`` in ``scenes/outcome.py``)."""
+    """gymnasium's checker passes on the bare environment (step-info determinism included:
+    ``Outcome`` equality ignores its wall time)."""
     e = KitchenEnv("T1")
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the unbounded Box features, the wrapper
-            check_env(_NoWallTime(e), skip_render_check=True)
+            warnings.simplefilter("ignore")  # the unbounded Box features
+            check_env(e, skip_render_check=True)
     finally:
         e.close()
 
@@ -137,5 +126,4 @@ def test_gymnasium_check_env():
 def test_outcome_equality_ignores_wall_time():
     a = Outcome(True, None, "", 10, 1.0)
     b = dataclasses.replace(a, wall_time_s=2.0)
-    if a != b:
-        pytest.xfail("Outcome.__eq__ compares wall_time_s, so check_env(KitchenEnv) fails its step-determinism check")
+    assert a == b  # wall time is a measurement, not part of the outcome

@@ -164,5 +164,4 @@ def test_reset_opens_the_gripper(kitchen, ex):
     s = read_state(kitchen)
     assert held_object(kitchen) is None and s.holds("on", "apple", "dining_table")
     assert not kitchen.data.eq_active[list(kitchen.km.grasp_welds.values())].any()
-    if kitchen.servo.gripper_closed:  # the servo target survives the reset (reported bug)
-        pytest.xfail("Kitchen.reset leaves servo.gripper_closed as the last episode left it")
+    assert not kitchen.servo.gripper_closed  # a new episode starts with the hand open
