@@ -43,6 +43,9 @@ class TrainConfig:
     eval_every: int = 500  # steps between validation passes
     max_val: int = 20_000  # validation transitions used per pass
     time_budget_s: float = 840.0
+    # "wall": the budget is wall time; "cpu": process CPU time / torch threads, i.e. the wall time
+    # the run would take on that many dedicated cores (a fair clock on a shared machine)
+    budget_clock: str = "wall"
     bootstrap: bool = True
     feature_noise: float = 0.5  # share of samples whose input features get Gaussian noise
     noise_scale: tuple[float, float] = (0.02, 1.0)  # log-uniform range of that noise (delta stds)
@@ -52,6 +55,8 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.epochs <= 0 or self.lr <= 0:
             raise ConfigError("batch_size, epochs and lr must be positive")
+        if self.budget_clock not in ("wall", "cpu"):
+            raise ConfigError(f"budget_clock must be 'wall' or 'cpu', got {self.budget_clock!r}")
         if not 0.0 < self.val_fraction < 0.5:
             raise ConfigError(f"val_fraction must be in (0, 0.5), got {self.val_fraction}")
 
@@ -179,7 +184,14 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
     if tc.threads:
         torch.set_num_threads(tc.threads)
     torch.manual_seed(tc.seed)
+    threads = torch.get_num_threads()
+    if tc.budget_clock == "cpu":
+        clock = lambda: time.process_time() / threads  # noqa: E731
+    else:
+        clock = time.perf_counter
     t_start = time.perf_counter()
+    c_start = clock()
+    cpu_start = time.process_time()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tr_idx, va_idx = split_episodes(data, tc.val_fraction, tc.seed)
@@ -216,7 +228,7 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
         bar = tqdm(total=planned, desc="train-wm", unit="step", dynamic_ncols=True)
     total_steps = planned
     prep_s = time.perf_counter() - t_start
-    t_mark, step_mark = time.perf_counter(), 0
+    t_mark, step_mark = clock(), 0
     step = 0
     running, parts_acc, n_acc = 0.0, {}, 0
 
@@ -266,11 +278,11 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
         if bar:
             bar.update(1)
         if step == 20:
-            t_mark, step_mark = time.perf_counter(), step  # speed measured after the warm-up
+            t_mark, step_mark = clock(), step  # speed measured after the warm-up
         if step > 20 and (step == 80 or step % tc.eval_every == 0):
             # fit the schedule to the time budget from the measured speed (validation included)
-            per_step = (time.perf_counter() - t_mark) / (step - step_mark)
-            remaining = tc.time_budget_s - (time.perf_counter() - t_start) - 2.0
+            per_step = (clock() - t_mark) / (step - step_mark)
+            remaining = tc.time_budget_s - (clock() - c_start) - 2.0
             afford = step + max(1, int(remaining / per_step))
             new_total = min(planned, afford)
             if new_total != total_steps:
@@ -289,19 +301,21 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
     if best_state is not None:
         net.load_state_dict(best_state)
     train_s = time.perf_counter() - t_start
+    cpu_s = time.process_time() - cpu_start
     tensors = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()
                if k != "mask"}
     meta = {
         "dataset": dataset_meta or {},
         "training": {"steps": step, "planned_steps": planned, "batch_size": B, "members": K,
                      "train_transitions": int(len(tr_idx)), "val_transitions": int(len(va_idx)),
-                     "wall_time_s": round(train_s, 1), "prep_s": round(prep_s, 1), "torch_threads": torch.get_num_threads(),
+                     "wall_time_s": round(train_s, 1), "cpu_time_s": round(cpu_s, 1), "prep_s": round(prep_s, 1), "torch_threads": torch.get_num_threads(),
                      "best_step": best.get("step"), "group_conflicts": T.conflicts,
                      "train_config": asdict(tc), "command": command},
     }
     path = save_checkpoint(out, Checkpoint(config, norm, tensors, source, meta))
     metrics = {
         "checkpoint": str(path), "source": source, "train_wall_time_s": round(train_s, 1),
+        "train_cpu_time_s": round(cpu_s, 1), "budget_clock": tc.budget_clock,
         "prep_s": round(prep_s, 1),
         "steps": step, "epochs": round(step * B / max(len(tr_idx), 1), 2),
         "train_transitions": int(len(tr_idx)), "val_transitions": int(len(va_idx)),

@@ -30,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lr", type=float, default=2e-3, help="learning rate (default 2e-3)")
     parser.add_argument("--time-budget", type=float, default=840.0, metavar="S",
                         help="wall-time budget in seconds; the schedule is fitted to it (default 840)")
+    parser.add_argument("--budget-clock", default="wall", choices=("wall", "cpu"),
+                        help="wall time, or process CPU time / threads (the time on dedicated cores; "
+                             "fair on a shared machine); default wall")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's choice)")
     parser.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     parser.add_argument("--max-transitions", type=int, default=0, metavar="N",
@@ -55,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
                    features_to_facts=args.features_to_facts, heads=args.heads,
                    residual=not args.no_residual, seed=args.seed)
     tc = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
-                     time_budget_s=args.time_budget, threads=args.threads, seed=args.seed)
+                     time_budget_s=args.time_budget, budget_clock=args.budget_clock, threads=args.threads,
+                     seed=args.seed)
     data, manifest = load_dataset(args.data)
     if args.max_transitions:
         import numpy as np
