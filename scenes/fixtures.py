@@ -161,7 +161,8 @@ def _hinged_box(
         range=(0.0, max_angle),
         open_value=max_angle,
         damping=2.0,
-        frictionloss=0.3,
+        # a stiff hinge, as on real appliances: a door stays where it is left when brushed
+        frictionloss=2.0,
     )
     door.box("panel", (door_w / 2, -t / 2, 0), (door_w / 2, t / 2, (z1 - z0) / 2), door_colour)
     _handle_bar(door, door_w - 0.05, -t, 0.0, vertical=True, style=style)

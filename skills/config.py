@@ -42,6 +42,7 @@ class SkillConfig:
     # collision: a robot-fixture contact outside the target fixture pressing harder than this
     # (newtons), or penetrating deeper than collision_depth (metres)
     collision_force: float = 25.0
+    target_force_factor: float = 6.0  # contacts with the action's own fixture count above 6x that
     collision_depth: float = 0.006
     # monitors run every this many physics steps (contacts, drops, NaN)
     monitor_every: int = 4

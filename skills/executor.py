@@ -82,6 +82,7 @@ class Executor:
         snap = k.snapshot()
         mo.carrying = held_object(k)
         mo.allowed_geoms = set()
+        mo.target_geoms = _target_geoms(k, a)
         try:
             fail = PRIMITIVES[a.verb](mo, a.target)
         except (FloatingPointError, np.linalg.LinAlgError, mink.MinkError) as err:
@@ -114,6 +115,29 @@ class Executor:
         k.servo.hold_current()
         self.motion.carrying = held
         self.motion._step(50)
+
+
+def _target_geoms(kitchen, a: Action) -> set[int]:
+    """Collision geoms of the fixture the action works on (its station's module for open, close,
+    put, pickup and toggle; none for navigate)."""
+    from uamcts.scenes.vocabulary import APPLIANCES, RECEPTACLES
+
+    if a.verb is Verb.NAVIGATE:
+        return set()
+    if a.verb in (Verb.TOGGLE_ON, Verb.TOGGLE_OFF):
+        station = next(x.station for x in APPLIANCES if x.name == a.target)
+    elif a.verb in (Verb.OPEN, Verb.CLOSE, Verb.PUT):
+        station = next(r.station for r in RECEPTACLES if r.name == a.target)
+    else:
+        from uamcts.scenes.predicates import object_location
+
+        where = object_location(kitchen, a.target)
+        if where is None:
+            return set()
+        station = next(r.station for r in RECEPTACLES if r.name == where)
+    m = kitchen.model
+    bodies = {b for b, _, _ in kitchen.km.fixture_bodies[station]}
+    return {g for g in kitchen.km.fixture_geoms.tolist() if m.geom_bodyid[g] in bodies}
 
 
 def execute(kitchen, action, config: SkillConfig | None = None) -> Outcome:

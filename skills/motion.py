@@ -62,7 +62,8 @@ class Motion:
         self.k = kitchen
         self.cfg = config
         self.ik = ArmIK(kitchen)
-        self.allowed_geoms: set[int] = set()
+        self.allowed_geoms: set[int] = set()  # may be touched freely (the handle being grasped)
+        self.target_geoms: set[int] = set()  # the action's own fixture: brushing is not a collision
         self.steps = 0  # physics steps taken in the current primitive
         self._robot = np.zeros(kitchen.model.ngeom, dtype=bool)
         self._robot[kitchen.km.robot.robot_geoms] = True
@@ -100,9 +101,14 @@ class Motion:
                     fixture_geom = int(g2[i] if self._fixture[g2[i]] else g1[i])
                     if fixture_geom in self.allowed_geoms:
                         continue
-                    # MuJoCo's soft contacts barely penetrate: judge a collision by its force
+                    # MuJoCo's soft contacts barely penetrate: judge a collision by its force;
+                    # the action's own fixture (the fridge while opening the fridge) may be
+                    # brushed, only a hard knock counts
+                    limit = self.cfg.collision_force
+                    if fixture_geom in self.target_geoms:
+                        limit *= self.cfg.target_force_factor
                     mujoco.mj_contactForce(self.k.model, d, int(i), force)
-                    if force[0] > self.cfg.collision_force or dist[i] < -self.cfg.collision_depth:
+                    if force[0] > limit or dist[i] < -self.cfg.collision_depth:
                         m = self.k.model
                         return MotionFailure(
                             Violation.COLLISION,
@@ -322,7 +328,7 @@ class Motion:
             pos, R = self.hand_pose()
             yaw = self.k.base_pose().yaw
             back = -np.array([math.cos(yaw), math.sin(yaw), 0.0])
-            for dist, up in ((0.15, 0.05), (0.3, 0.1), (0.25, 0.2)):
+            for dist, up in ((0.15, 0.05), (0.3, 0.1), (0.25, 0.2), (0.0, 0.3), (0.1, 0.4)):
                 qs = self.plan_path([(pos + back * dist + np.array([0, 0, up]), R)])
                 if isinstance(qs, MotionFailure) or self.joint_path_collides(qs[-1], q_home, samples=10):
                     continue

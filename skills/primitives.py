@@ -58,7 +58,7 @@ FRONTAL_TILT = math.radians(45)
 # stays under the roof and the arm in a relaxed posture (45 degrees drives it into joint limits).
 ROOFED_TILT = math.radians(60)
 DRAWER_TILT = math.radians(45)
-OPEN_TARGET = {"fridge": 1.6, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32}  # doors swung flat aside
+OPEN_TARGET = {"fridge": 1.35, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32}  # doors swung flat aside
 CLOSED_TARGET = 0.0
 KNOB_TURN = 1.35  # radians turned for on / off
 LEVER_TURN = 0.75
@@ -679,7 +679,10 @@ def _release_door(ctx: Motion, feature: str) -> MotionFailure | None:
     rest = max(0.0, width - float((pos - pivot) @ along)) + 0.12
     out = pos + outward * 0.07
     # straight back off the handle, or along the face past the free edge, if the arm reaches...
-    for way in ([(pos - R[:, 2] * 0.10, R)], [(out, R), (out + along * rest, R)]):
+    back = pos - R[:, 2] * 0.10
+    for way in ([(out, R), (out + along * rest, R)],
+                [(back, R), (back - R[:, 2] * 0.08 + np.array([0, 0, 0.06]), R)],
+                [(pos - R[:, 2] * 0.10, R)]):
         qs = ctx.plan_path(way, check=True)
         if not isinstance(qs, MotionFailure):
             fail = ctx.follow(qs)
