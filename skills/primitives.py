@@ -680,9 +680,9 @@ def _release_door(ctx: Motion, feature: str) -> MotionFailure | None:
     out = pos + outward * 0.07
     # straight back off the handle, or along the face past the free edge, if the arm reaches...
     back = pos - R[:, 2] * 0.10
-    for way in ([(out, R), (out + along * rest, R)],
-                [(back, R), (back - R[:, 2] * 0.08 + np.array([0, 0, 0.06]), R)],
-                [(pos - R[:, 2] * 0.10, R)]):
+    for way in ([(back, R), (back - R[:, 2] * 0.08 + np.array([0, 0, 0.06]), R)],
+                [(pos - R[:, 2] * 0.10, R)],
+                [(out, R), (out + along * rest, R)]):
         qs = ctx.plan_path(way, check=True)
         if not isinstance(qs, MotionFailure):
             fail = ctx.follow(qs)
