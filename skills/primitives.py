@@ -49,7 +49,8 @@ HAND_HEIGHT_TILTED = 0.30  # the same for a hand pitched 60 degrees down (measur
 
 
 def _hand_height(R: np.ndarray) -> float:
-    return HAND_HEIGHT if R[2, 2] < -0.9 else HAND_HEIGHT_TILTED
+    """Grip site to wrist top, by the hand's pitch (measured: 0.21 m top-down, 0.30 m at 60 deg)."""
+    return HAND_HEIGHT if R[2, 2] < -0.97 else HAND_HEIGHT_TILTED
 # Frontal grasps (handles, the button) come in tilted this far below the horizontal: a Panda
 # cannot hold its hand level at counter height within half a metre of its base (the wrist pitch
 # joint would pass its limit), a 45-degree approach it reaches everywhere here.
@@ -58,6 +59,7 @@ FRONTAL_TILT = math.radians(45)
 # stays under the roof and the arm in a relaxed posture (45 degrees drives it into joint limits).
 ROOFED_TILT = math.radians(60)
 DRAWER_TILT = math.radians(45)
+ROOFED_PITCHES = (60, 50, 70, 80)  # degrees below the horizontal, tried in this order
 OPEN_TARGET = {"fridge": 1.35, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32}  # doors swung flat aside
 CLOSED_TARGET = 0.0
 KNOB_TURN = 1.35  # radians turned for on / off
@@ -271,20 +273,24 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
             avoid = k.data.xmat[oi.body].reshape(3, 3)[:, 0].copy()
         closing = _roomiest_closing(ctx, where, k.data.site_xpos[oi.grasp_site], avoid)
     if where in ROOFED:
-        # below a roof the forearm cannot stand above a top-down hand: come in tilted, with the
-        # fingers closing horizontally
+        # below a roof the forearm cannot stand above a top-down hand: come in pitched down,
+        # with the fingers closing horizontally; several pitches are tried, the first whose whole
+        # approach plans clear of the cupboard wins
         f, left = _f(ctx)
-        R = _rotation(ctx, _tilted(f, ROOFED_TILT), left)
+        rotations = [_rotation(ctx, _tilted(f, math.radians(t)), left) for t in ROOFED_PITCHES]
     else:
-        R = _down_rotation(ctx, closing)
+        rotations = [_down_rotation(ctx, closing)]
     grasp_point = k.data.site_xpos[oi.grasp_site].copy()
     support = _support_height(ctx, where)
     if support is not None:  # fingertips stay clear of the support under the object
         grasp_point[2] = max(grasp_point[2], support + 0.018)
     # fingertips may brush the surface the object rests on
     ctx.allowed_geoms = _support_geoms(ctx, where)
-    waypoints = _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height)
-    plan = _plan_via(ctx, waypoints)
+    plan = None
+    for R in rotations:
+        plan = _plan_via(ctx, _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height))
+        if not isinstance(plan, MotionFailure):
+            break
     if isinstance(plan, MotionFailure):
         return plan
     fail = ctx.gripper(False, 0.15) or _run_via(ctx, plan, grasp_point)
