@@ -116,6 +116,22 @@ class NumpyEnsemble:
         self.w_feat = np.ascontiguousarray(np.concatenate(wd_all, 1)[:, self.feat_cols], dtype=np.float32)
         self.act_table = np.ascontiguousarray(np.concatenate(wa_all, 1), dtype=np.float32)
         self.H1 = K * (self.Hd + self.Hc)
+        # small batches run both towers as one block-diagonal network per member (half the calls;
+        # at batch 1 numpy's per-call overhead, not arithmetic, is what costs)
+        (Hd, wd_, bd_), (Hc, wc_, bc_) = self.towers
+        self.fused = None
+        if len(wd_) == len(wc_):
+            perm = np.concatenate([np.concatenate([np.arange(k * Hd, (k + 1) * Hd),
+                                                   K * Hd + np.arange(k * Hc, (k + 1) * Hc)]) for k in range(K)])
+            layers = []
+            for wa_, ba_, wb_, bb_ in zip(wd_, bd_, wc_, bc_):
+                a_in, a_out = wa_.shape[1:]
+                b_in, b_out = wb_.shape[1:]
+                w = np.zeros((K, a_in + b_in, a_out + b_out), np.float32)
+                w[:, :a_in, :a_out] = wa_
+                w[:, a_in:, a_out:] = wb_
+                layers.append((w, np.concatenate([ba_, bb_], axis=2)))
+            self.fused = (perm, layers)
         # the residual skip, linear in the facts: cat gain_k * onehot(current class) with the none
         # class = 1 - (facts of the group); free facts gain_k * (2 x - 1); success 0
         self.residual = bool(cfg.residual)
@@ -184,8 +200,19 @@ class NumpyEnsemble:
         h[:, self.feat_cols] += features @ self.w_feat
         np.maximum(h, 0, out=h)
         (Hd, wd, bd), (Hc, wc, bc) = self.towers
-        z = self._tower(h[:, :K * Hd], K, B, Hd, wd, bd)  # [K, B, NP]
-        mean = self._tower(h[:, K * Hd:], K, B, Hc, wc, bc)  # [K, B, D]
+        if small and self.fused is not None:
+            perm, layers = self.fused
+            hh = h[:, perm].reshape(B, K, Hd + Hc).transpose(1, 0, 2)
+            last = len(layers) - 1
+            for i, (w, b) in enumerate(layers):
+                hh = np.matmul(hh, w)
+                hh += b
+                if i < last:
+                    np.maximum(hh, 0, out=hh)
+            z, mean = hh[:, :, :NP], hh[:, :, NP:]
+        else:
+            z = self._tower(h[:, :K * Hd], K, B, Hd, wd, bd)  # [K, B, NP]
+            mean = self._tower(h[:, K * Hd:], K, B, Hc, wc, bc)  # [K, B, D]
         if not self.residual:
             return mean, z
         if small:
