@@ -178,8 +178,6 @@ def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | N
     if name not in LAYOUTS:
         raise UnknownNameError("layout", name, LAYOUT_NAMES)
     spec = LAYOUTS[name]
-    style = style or Style()
-    fixtures: dict[str, PlacedFixture] = {}
     k = 0
 
     def nudge(pose: Pose2D) -> Pose2D:
@@ -190,17 +188,7 @@ def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | N
         k += 1
         return Pose2D(pose.x + dx, pose.y + dy, pose.yaw + dyaw)
 
-    for (ox, oy, oyaw), modules in spec.rows:
-        row = Pose2D(ox, oy, oyaw)
-        offset = 0.0
-        for mod in modules:
-            fx = FIXTURE_BUILDERS[mod](style)
-            centre = row.apply((offset + fx.width / 2, 0.0, 0.0))
-            fixtures[mod] = PlacedFixture(fx, nudge(Pose2D(centre[0], centre[1], oyaw)))
-            offset += fx.width
-    for mod, (x, y, yaw) in spec.freestanding:
-        fx = FIXTURE_BUILDERS[mod](style)
-        fixtures[mod] = PlacedFixture(fx, nudge(Pose2D(x, y, yaw)))
+    fixtures = _place_modules(spec, style or Style(), nudge)
     missing = set(FIXTURE_BUILDERS) - set(fixtures)
     if missing:  # pragma: no cover - guarded by tests
         raise SceneError(f"layout {name} lacks fixtures {sorted(missing)}")
@@ -214,19 +202,23 @@ def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | N
     return layout
 
 
-@functools.lru_cache(maxsize=None)
-def _validate_nominal(name: str) -> None:
-    spec = LAYOUTS[name]
-    style = Style()
-    fixtures = {}
+def _place_modules(spec: LayoutSpec, style: Style, nudge=lambda pose: pose) -> dict[str, PlacedFixture]:
+    """Every fixture of ``spec``: modules side by side along each row, then the free-standing ones."""
+    fixtures: dict[str, PlacedFixture] = {}
     for (ox, oy, oyaw), modules in spec.rows:
         row = Pose2D(ox, oy, oyaw)
         offset = 0.0
         for mod in modules:
             fx = FIXTURE_BUILDERS[mod](style)
             centre = row.apply((offset + fx.width / 2, 0.0, 0.0))
-            fixtures[mod] = PlacedFixture(fx, Pose2D(centre[0], centre[1], oyaw))
+            fixtures[mod] = PlacedFixture(fx, nudge(Pose2D(centre[0], centre[1], oyaw)))
             offset += fx.width
     for mod, (x, y, yaw) in spec.freestanding:
-        fixtures[mod] = PlacedFixture(FIXTURE_BUILDERS[mod](style), Pose2D(x, y, yaw))
-    _validate(Layout(spec, fixtures))
+        fixtures[mod] = PlacedFixture(FIXTURE_BUILDERS[mod](style), nudge(Pose2D(x, y, yaw)))
+    return fixtures
+
+
+@functools.lru_cache(maxsize=None)
+def _validate_nominal(name: str) -> None:
+    spec = LAYOUTS[name]
+    _validate(Layout(spec, _place_modules(spec, Style())))

@@ -745,77 +745,61 @@ def _turn(ctx: Motion, appliance: str, on: bool) -> MotionFailure | None:
     target = KNOB_TURN if appliance.startswith("burner") else LEVER_TURN
     target = target if on else -0.02
     if appliance.startswith("burner"):
-        # grasp the fin from above, then turn the wrist about the knob's vertical axis
-        fin_across = part_R @ np.array([0.0, 1.0, 0.0])
-        R = _down_rotation(ctx, fin_across)
-        grip = k.data.site_xpos[j.handle_site].copy()
-        ctx.allowed_geoms = _part_geoms(ctx, part)
-        fail = ctx.gripper(False, 0.1) or _via(ctx, [(grip + np.array([0, 0, 0.08]), R), (grip, R)], speed=0.2)
-        if fail:
-            return fail
-        fail = ctx.gripper(True, 0.4)
-        if fail:
-            return fail
-        body = m.body(f"{part}_root").id
-        if not g.both_pads_touch(k, body):
-            ctx.gripper(False, 0.2)
-            return MotionFailure(Violation.UNREACHABLE, f"fingers did not close on the {part.replace('_', ' ')}")
-        g.attach(k, part, body, ctx.cfg.grasp_mode)
-        pos, R0 = ctx.hand_pose()
+        # the knob: grasp the fin from above, turn the wrist about the knob's vertical axis
+        R = _down_rotation(ctx, part_R @ np.array([0.0, 1.0, 0.0]))
         q0 = float(k.data.qpos[j.qpos])
-        n = max(2, int(abs(target - q0) / 0.1))
-        waypoints = [(pos, _axis_rotation((0, 0, 1), (target - q0) * i / n) @ R0) for i in range(1, n + 1)]
-        fail = ctx.move_hand(waypoints, speed=ctx.cfg.hand_speed * 0.6)
-        if fail:
-            g.detach_all(k)
-            ctx.gripper(False, 0.2)
-            return fail
-        g.detach_all(k)
-        fail = ctx.gripper(False, 0.3)
-        if fail:
-            return fail
-        pos, Rn = ctx.hand_pose()
-        fail = ctx.move_hand([(pos + np.array([0, 0, 0.08]), Rn)])
-        ctx.allowed_geoms = set()
-        fail = fail or ctx.home()
+
+        def turn(pos, R0):
+            n = max(2, int(abs(target - q0) / 0.1))
+            return [(pos, _axis_rotation((0, 0, 1), (target - q0) * i / n) @ R0) for i in range(1, n + 1)]
+
+        fail = _grasp_turn_release(ctx, part, j.handle_site, R, turn, ctx.cfg.hand_speed * 0.6)
     else:
-        # the faucet lever: grasp its tip from above and swing it about the column
+        # the faucet lever: grasp its tip from above and lift it about its hinge
         lever_dir = part_R @ np.array([0.0, -1.0, 0.0])
-        tip = k.data.site_xpos[j.handle_site].copy()
-        across = np.array([-lever_dir[1], lever_dir[0], 0.0])
-        R = _down_rotation(ctx, across)
-        ctx.allowed_geoms = _part_geoms(ctx, part)
-        fail = ctx.gripper(False, 0.1) or _via(ctx, [(tip + np.array([0, 0, 0.08]), R), (tip, R)], speed=0.2)
-        if fail:
-            return fail
-        fail = ctx.gripper(True, 0.4)
-        if fail:
-            return fail
-        body = m.body(f"{part}_root").id
-        if not g.both_pads_touch(k, body):
-            ctx.gripper(False, 0.2)
-            return MotionFailure(Violation.UNREACHABLE, "fingers did not close on the faucet lever")
-        g.attach(k, part, body, ctx.cfg.grasp_mode)
-        axis_sign = float((part_R @ np.array([0, 0, -1.0]))[2])  # the lever's joint axis is -z
-        waypoints = _hinge_arc(ctx, feature, target, j.handle_site, R, axis_sign, 0.0)
-        fail = ctx.move_hand(waypoints, speed=0.2)
-        if fail:
-            g.detach_all(k)
-            ctx.gripper(False, 0.2)
-            return fail
-        g.detach_all(k)
-        fail = ctx.gripper(False, 0.3)
-        if fail:
-            return fail
-        pos, Rn = ctx.hand_pose()
-        fail = ctx.move_hand([(pos + np.array([0, 0, 0.08]), Rn)])
-        ctx.allowed_geoms = set()
-        fail = fail or ctx.home()
+        R = _down_rotation(ctx, np.array([-lever_dir[1], lever_dir[0], 0.0]))
+
+        def turn(pos, R0):
+            return _hinge_arc(ctx, feature, target, j.handle_site, R0)
+
+        fail = _grasp_turn_release(ctx, part, j.handle_site, R, turn, 0.2)
     if fail:
         return fail
     if backoff != NO_BACKOFF:
         return _return_to_station(ctx, next(a.station for a in _appliances() if a.name == appliance))
     return None
+
+
+def _grasp_turn_release(ctx: Motion, part: str, site: int, R, turn, speed) -> MotionFailure | None:
+    """Grasp a control from above at ``site``, move it through ``turn(pos, R) -> waypoints``,
+    let go and lift off: the knobs and the faucet lever."""
+    k = ctx.k
+    tip = k.data.site_xpos[site].copy()
+    ctx.allowed_geoms = _part_geoms(ctx, part)
+    fail = ctx.gripper(False, 0.1) or _via(ctx, [(tip + np.array([0, 0, 0.08]), R), (tip, R)], speed=0.2)
+    if fail:
+        return fail
+    fail = ctx.gripper(True, 0.4)
+    if fail:
+        return fail
+    body = k.model.body(f"{part}_root").id
+    if not g.both_pads_touch(k, body):
+        ctx.gripper(False, 0.2)
+        return MotionFailure(Violation.UNREACHABLE, f"fingers did not close on the {part.replace('_', ' ')}")
+    g.attach(k, part, body, ctx.cfg.grasp_mode)
+    pos, R0 = ctx.hand_pose()
+    fail = ctx.move_hand(turn(pos, R0), speed=speed)
+    g.detach_all(k)
+    if fail:
+        ctx.gripper(False, 0.2)
+        return fail
+    fail = ctx.gripper(False, 0.3)
+    if fail:
+        return fail
+    pos, Rn = ctx.hand_pose()
+    fail = ctx.move_hand([(pos + np.array([0, 0, 0.08]), Rn)])
+    ctx.allowed_geoms = set()
+    return fail or ctx.home()
 
 
 def _appliances():
