@@ -526,11 +526,12 @@ class Kitchen:
             if pos is None:
                 return False, f"{o.name} does not fit in {rec}"
             yaw = float(rng.uniform(-math.pi, math.pi))
-            if o.name in ("knife", "pan", "mug"):
+            if o.name in ("knife", "pan", "mug", "bread"):
                 # the pan's and knife's handles towards the robot, the mug's away from it (a hand
                 # reaching into a cupboard closes across the mug's body, not on its handle)
                 station = self.layout.station(self.receptacle_station(rec))
-                towards = {"pan": math.pi, "knife": 0.0, "mug": 0.0}[o.name]
+                # the loaf lies pointing at the robot: fingers closing sideways span its width
+                towards = {"pan": math.pi, "knife": 0.0, "mug": 0.0, "bread": 0.0}[o.name]
                 # within +-17 degrees: a handle turned further sideways puts the hand's span
                 # into a cupboard's wall
                 yaw = station.yaw + towards + float(rng.uniform(-0.3, 0.3))
@@ -634,6 +635,10 @@ class Kitchen:
             pos = self.object_position(loaf) + np.array([0, 0, 0.08])
         self._set_object_pose(piece, pos, float(rng.uniform(-math.pi, math.pi)))
         self.states.sliced[loaf] = True
+        # the slice has the loaf's temperature (a slice of cold bread is cold)
+        for temp in (self.states.hot, self.states.cold):
+            if piece in temp:
+                temp[piece] = temp.get(loaf, False)
         mujoco.mj_forward(self.model, self.data)
         return True
 

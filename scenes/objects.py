@@ -58,7 +58,7 @@ def build_object_part(name: str, rng: np.random.Generator) -> tuple[Part, Object
         p.box("blade", (0.055, 0, -0.002), (0.055, 0.002, 0.01), (0.8, 0.8, 0.82, 1.0))
         p.site("grasp", (-0.045, 0, 0))
         p.density = 700
-        geo = ObjectGeometry(0.11, 0.012, 0.024)
+        geo = ObjectGeometry(0.08, 0.012, 0.024)  # long but thin: a smaller keep-out than its length
     elif name == "apple":
         p.sphere("fruit", (0, 0, 0), 0.032, col((0.75, 0.1, 0.08)))
         p.cylinder("stem", (0, 0, 0.036), 0.003, 0.006, (0.3, 0.2, 0.1, 1.0), visual_only=True)

@@ -39,7 +39,7 @@ WORK_BACKOFF: dict[str, tuple[float, float]] = {
     # is off to the right, out of the door's swing)
     "microwave": (0.0, 0.12),
     "cabinet": (0.0, 0.12),
-    "fridge": (0.0, 0.20),
+    "fridge": (0.12, 0.10),
 }
 NO_BACKOFF = (0.0, 0.0)
 # roofed containers: a hand enters them horizontally below the roof
@@ -60,7 +60,7 @@ FRONTAL_TILT = math.radians(45)
 ROOFED_TILT = math.radians(60)
 DRAWER_TILT = math.radians(45)
 ROOFED_PITCHES = (60, 50, 70, 80)  # degrees below the horizontal, tried in this order
-OPEN_TARGET = {"fridge": 1.35, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32}  # doors swung flat aside
+OPEN_TARGET = {"fridge": 1.1, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32}  # doors swung flat aside
 CLOSED_TARGET = 0.0
 KNOB_TURN = 1.35  # radians turned for on / off
 LEVER_TURN = 0.75
@@ -355,8 +355,8 @@ def _free_spots(ctx: Motion, receptacle: str, obj: str) -> list[np.ndarray]:
     wall_x, wall_y = PLACEMENT_WALL_MARGIN.get(receptacle, (0.0, 0.0))
     hx, hy = max(half[0] - max(margin, wall_x), 0.0), max(half[1] - max(margin, wall_y), 0.0)
     y_hi = max(-hy, min(hy, -hy + PLACEMENT_DEPTH))
-    for u in np.linspace(-1, 1, 7):
-        for v in np.linspace(-hy, y_hi, 5):
+    for u in np.linspace(-1, 1, 9):
+        for v in np.linspace(-hy, y_hi, 7):
             p = c + R @ np.array([u * hx, v, 0.0])
             if all(np.linalg.norm(p[:2] - q[:2]) > r + geo.footprint_radius for q, r in others):
                 d = math.hypot(p[0] - base.x, p[1] - base.y)
@@ -394,7 +394,7 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
         spots = [spot]
     ctx.allowed_geoms = _support_geoms(ctx, receptacle)
     plan, last = None, None
-    for spot in spots[:8]:  # the first spot whose whole approach is clear of the fixtures
+    for spot in spots[:20]:  # the first spot whose whole approach is clear of the fixtures
         if receptacle == "trash_can":
             waypoints = [(spot + offset + np.array([0, 0, 0.08]), R), (spot + offset, R)]
         else:
