@@ -101,6 +101,7 @@ def save_checkpoint(path, ckpt: Checkpoint) -> Path:
     })
     tmp = p.with_name(p.name + f".tmp{os.getpid()}")
     save_file(tensors, str(tmp), metadata={"uamcts": json.dumps(header)})
+    os.chmod(tmp, 0o644)
     os.replace(tmp, p)
     return p
 
