@@ -276,12 +276,29 @@ class Motion:
         s.qpos[:] = self.k.data.qpos
         s.qpos[self.k.km.robot.arm_qpos] = q
         mujoco.mj_kinematics(m, s)
+        moving = self._robot
+        held = self.k.grasped
+        if held is not None:
+            # a welded object travels with the hand: put it where the weld holds it, and check it too
+            eq = self.k.km.grasp_welds[held]
+            hand = int(m.eq_obj1id[eq])
+            oi = self.k.km.objects[held]
+            rel_pos, rel_quat = m.eq_data[eq, 3:6], m.eq_data[eq, 6:10]
+            pos = np.zeros(3)
+            mujoco.mju_rotVecQuat(pos, rel_pos, s.xquat[hand])
+            quat = np.zeros(4)
+            mujoco.mju_mulQuat(quat, s.xquat[hand], rel_quat)
+            s.qpos[oi.qpos : oi.qpos + 3] = s.xpos[hand] + pos
+            s.qpos[oi.qpos + 3 : oi.qpos + 7] = quat
+            mujoco.mj_kinematics(m, s)
+            moving = self._robot.copy()
+            moving[oi.geoms] = True
         mujoco.mj_collision(m, s)
         n = s.ncon
         if not n:
             return False
         g1, g2, dist = s.contact.geom1[:n], s.contact.geom2[:n], s.contact.dist[:n]
-        hit = ((self._robot[g1] & self._fixture[g2]) | (self._robot[g2] & self._fixture[g1])) & (dist < self.PLAN_CLEARANCE)
+        hit = ((moving[g1] & self._fixture[g2]) | (moving[g2] & self._fixture[g1])) & (dist < self.PLAN_CLEARANCE)
         for i in np.flatnonzero(hit):
             fixture_geom = int(g2[i] if self._fixture[g2[i]] else g1[i])
             if fixture_geom not in self.allowed_geoms:
