@@ -54,9 +54,11 @@ class Prediction:
     member_success: np.ndarray | None = None  # [K, B]
 
 
-def _entropy_bernoulli(p):
-    p = np.clip(p, _EPS, 1 - _EPS)
-    return -(p * np.log(p) + (1 - p) * np.log1p(-p))
+def _flush(a: np.ndarray) -> np.ndarray:
+    """Subnormal weights (weight decay leaves some) to zero: they slow BLAS down a hundredfold."""
+    a = np.ascontiguousarray(a, dtype=np.float32)
+    a[np.abs(a) < 1e-30] = 0.0
+    return a
 
 
 class NumpyEnsemble:
@@ -116,6 +118,8 @@ class NumpyEnsemble:
         self.w_feat = np.ascontiguousarray(np.concatenate(wd_all, 1)[:, self.feat_cols], dtype=np.float32)
         self.act_table = np.ascontiguousarray(np.concatenate(wa_all, 1), dtype=np.float32)
         self.H1 = K * (self.Hd + self.Hc)
+        self.w_fact, self.w_feat, self.act_table = (_flush(a) for a in (self.w_fact, self.w_feat, self.act_table))
+        self.towers = [(H, [_flush(w) for w in ws], [_flush(b) for b in bs]) for H, ws, bs in self.towers]
         # small batches run both towers as one block-diagonal network per member (half the calls;
         # at batch 1 numpy's per-call overhead, not arithmetic, is what costs)
         (Hd, wd_, bd_), (Hc, wc_, bc_) = self.towers
@@ -176,7 +180,8 @@ class NumpyEnsemble:
 
     @staticmethod
     def _tower(h, K, B, H0, ws, bs):
-        h = h.reshape(B, K, H0).transpose(1, 0, 2)  # [K, B, H0]
+        # a contiguous [K, B, H0] copy: numpy's stacked matmul leaves BLAS for strided operands
+        h = np.ascontiguousarray(h.reshape(B, K, H0).transpose(1, 0, 2))
         last = len(ws) - 1
         for i, (w, b) in enumerate(zip(ws, bs)):
             h = np.matmul(h, w)
@@ -202,7 +207,7 @@ class NumpyEnsemble:
         (Hd, wd, bd), (Hc, wc, bc) = self.towers
         if small and self.fused is not None:
             perm, layers = self.fused
-            hh = h[:, perm].reshape(B, K, Hd + Hc).transpose(1, 0, 2)
+            hh = np.ascontiguousarray(h[:, perm].reshape(B, K, Hd + Hc).transpose(1, 0, 2))
             last = len(layers) - 1
             for i, (w, b) in enumerate(layers):
                 hh = np.matmul(hh, w)
@@ -239,7 +244,10 @@ class NumpyEnsemble:
             raise ConfigError(f"predict: {B} states but {actions.shape[0]} actions")
         mean, z = self._forward(facts, features, actions)
         # z becomes the members' probabilities in place: softmax per group, sigmoid per free fact
-        np.clip(z, -60.0, 60.0, out=z)  # exp can neither overflow nor empty a whole group
+        # exp can neither overflow nor empty a group, and no probability becomes subnormal (x86
+        # arithmetic on subnormal floats is a hundred times slower): [-30, 50] keeps every
+        # probability above e^-80, and the floor below keeps its square above 1e-36
+        np.clip(z, -30.0, 50.0, out=z)
         np.exp(z, out=z)
         if G:
             zc = z[:, :, :GW].reshape(K, B, G, W)
@@ -247,6 +255,7 @@ class NumpyEnsemble:
             zc /= s[..., None]
         zb = z[:, :, GW:]
         zb /= zb + 1.0
+        np.maximum(z, 1e-18, out=z)
         pm = (self._onesK @ z.reshape(K, -1)).reshape(B, self.NP)  # mean over members
         z *= z
         sq = (self._onesK @ z.reshape(K, -1)).reshape(B, self.NP)
@@ -282,7 +291,8 @@ class TorchEnsemble:
         self.torch = torch
         self.config = ckpt.config
         self.net = build_network(ckpt.config)
-        state = {k: torch.from_numpy(np.array(v)) for k, v in ckpt.tensors.items()}
+        # subnormal weights to zero, as the numpy path does (they slow CPU arithmetic down)
+        state = {k: torch.from_numpy(_flush(np.array(v))) for k, v in ckpt.tensors.items()}
         state["mask"] = self.net.mask
         self.net.load_state_dict(state, strict=True)
         self.net.eval()
@@ -321,13 +331,13 @@ class TorchEnsemble:
             nxt = torch.zeros(B, NUM_FACTS + 1, dtype=torch.bool)
             u = torch.zeros(B, dtype=torch.float64)
             if G:
-                p = torch.softmax(o["cat"].clamp(-60, 60), dim=3)
+                p = torch.softmax(o["cat"].clamp(-30, 50), dim=3).clamp_min(1e-18)
                 pm = p.mean(0)
                 var = (p * p).mean(0) - pm * pm
                 u += (var * self.table_valid).sum((1, 2)).double()
                 cls = pm.argmax(2)
                 nxt[torch.arange(B)[:, None], self.decode[torch.arange(G)[None], cls]] = True
-            q = torch.sigmoid(torch.cat([o["bits"], o["success"].unsqueeze(-1)], -1).clamp(-60, 60))
+            q = torch.sigmoid(torch.cat([o["bits"], o["success"].unsqueeze(-1)], -1).clamp(-30, 50)).clamp_min(1e-18)
             qm = q.mean(0)
             u += 2 * ((q * q).mean(0) - qm * qm).sum(1).double()
             nxt[:, self.bits] = qm[:, :-1] > 0.5

@@ -174,7 +174,7 @@ def split_episodes(data: Transitions, val_fraction: float, seed: int) -> tuple[n
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)
 
 
-def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config: TrainConfig = TrainConfig(),
+def _train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config: TrainConfig = TrainConfig(),
           source: str = "symbolic", dataset_meta: dict | None = None, progress: bool = True,
           command: str | None = None) -> dict:
     """Train on ``data``, write the checkpoint directory ``out``; returns the metrics dict."""
@@ -332,6 +332,22 @@ def train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_config
                                                  "source": source}, indent=2) + "\n")
     plot_curves(curves, out / "loss_curves.png")
     return metrics
+
+
+def train(data: Transitions, out, **kwargs) -> dict:
+    """Train on ``data``, write the checkpoint directory ``out``; returns the metrics dict.
+
+    Keyword arguments: ``config`` (WMConfig), ``train_config`` (TrainConfig), ``source``,
+    ``dataset_meta``, ``progress``, ``command``. Subnormal floats are flushed to zero while it
+    runs (they slow CPU arithmetic down a hundredfold; weight decay produces them).
+    """
+    import torch
+
+    torch.set_flush_denormal(True)
+    try:
+        return _train(data, out, **kwargs)
+    finally:
+        torch.set_flush_denormal(False)
 
 
 def _num_actions() -> int:
