@@ -23,7 +23,8 @@ Priors (``Prior.distribution`` over the full action vocabulary at every non-fina
 * ``latency_ms``: the mean wall time per ``distribution`` call.
 
 The report also gives the reference values of the uniform prior (1/A) and the VOC of the true
-checklist progress itself (a step function, so below 1: the ceiling for any scorer).
+checklist progress itself (a step function with ties, so below 1; not a ceiling: a strictly
+increasing guess scores 1).
 """
 
 from __future__ import annotations
@@ -226,8 +227,8 @@ def evaluate_models(
             "uniform_expert_mass": 1.0 / len(ACTIONS),
             "uniform_top1": 1.0 / len(ACTIONS),
             "checklist_voc": _mean([voc(t.progress) for t in trajectories]),
-            "note": "checklist_voc: the VOC of the true checklist progress (a step function, so "
-                    "below 1): the ceiling of any scorer's VOC on these trajectories",
+            "note": "checklist_voc: the VOC of the true checklist progress itself (a step function "
+                    "with ties, so below 1; a reference, not a ceiling)",
         },
         "config": {
             "tasks": sorted({t.task.id for t in trajectories}),
@@ -254,7 +255,7 @@ def summary_lines(result: Mapping[str, Any]) -> list[str]:
     lines = [
         f"trajectories: {result['trajectories']}: {cfg['trajectories']} ({', '.join(cfg['tasks'])} x seeds "
         f"{cfg['seeds']}, layout {cfg['layout']}), {cfg['states']} states, {cfg['decisions']} decisions",
-        f"checklist progress VOC (ceiling): {result['reference']['checklist_voc']:.3f}",
+        f"checklist progress VOC (reference): {result['reference']['checklist_voc']:.3f}",
         "",
         f"{'scorer':<24}{'VOC':>8}{'MAE':>8}{'VOC cal':>9}{'MAE cal':>9}",
     ]
