@@ -212,8 +212,10 @@ class Motion:
             fail = self._step(10)
             if fail:
                 return fail
-            err = np.abs(self.k.data.qpos[r.arm_qpos] - self.k.servo.arm_target).max()
-            if err < 0.03:  # ~1 cm at the hand: PD tracking leaves a small steady error
+            err = np.abs(self.k.data.qpos[r.arm_qpos] - self.k.servo.arm_target)
+            # ~1 cm at the hand: PD tracking leaves a small steady error; the torque-limited wrist
+            # joints sag further under a held object's weight (not in the gravity compensation)
+            if err[:4].max() < 0.03 and err[4:].max() < (0.1 if self.k.grasped else 0.03):
                 return None
         if target_pos is not None:
             pos, _ = self.hand_pose()

@@ -44,8 +44,15 @@ from uamcts.scenes.vocabulary import OBJECT_INDEX, OBJECTS, OPENABLES
 #: The published VOC the default noise is set to match (GVL, Gemini-2.5-Pro, Open X-Embodiment).
 TARGET_VOC = 0.54
 #: Noise sd at which the mean VOC on :func:`synthetic_trajectories` is about TARGET_VOC
-#: (bisection over 2000 trajectories gave 0.453; provisional, see the module docstring).
-DEFAULT_NOISE = 0.45
+#: (bisection over 2000 trajectories gave 0.453).
+SYNTHETIC_NOISE = 0.45
+#: The default: the noise at which the VOC along the T1-T5 expert trajectories (symbolic expert
+#: plans, seeds 0-4, galley) is about TARGET_VOC, measured with
+#: ``uamcts eval-models --seeds 0-4 --scorer-options '{"oracle": {"noise": X}}'``:
+#: 0.20 -> 0.636, 0.25 -> 0.535, 0.30 -> 0.465. Real kitchen states hide objects behind doors,
+#: which the hidden-object gain makes noisier, so less base noise is needed than on synthetic
+#: trajectories.
+DEFAULT_NOISE = 0.25
 DEFAULT_HIDDEN_GAIN = 1.0
 
 _OPENABLE_NAMES = tuple(r.name for r in OPENABLES)

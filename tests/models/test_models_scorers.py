@@ -11,6 +11,7 @@ from uamcts.models.scorers import SCORER_NAMES, TrajectoryCalibrator, calibrate_
 from uamcts.models.scorers.openai_scorer import parse_lenient, parse_strict
 from uamcts.models.scorers.oracle import (
     DEFAULT_NOISE,
+    SYNTHETIC_NOISE,
     TARGET_VOC,
     calibrate_noise,
     hidden_objects,
@@ -129,19 +130,19 @@ def test_default_strength_gives_a_vlm_like_voc(make_task):
         states = _states_along(p)
         table = {st.key: v for st, v in zip(states, p)}
         t = make_task(f"synthetic task {j}", progress=lambda st, table=table: table[st.key], relevant=())
-        phi, _ = make_scorer("oracle").score(states, t)
+        phi, _ = make_scorer("oracle", noise=SYNTHETIC_NOISE).score(states, t)
         vocs.append(voc(phi))
     measured = float(np.mean(vocs))
     assert 0.4 <= measured <= 0.7, measured
     # a clean oracle is perfectly ordered up to ties; a stronger noise orders worse
     assert simulated_voc(0.0, synthetic_trajectories(50)) > 0.9
-    assert simulated_voc(1.0, synthetic_trajectories(200)) < simulated_voc(DEFAULT_NOISE, synthetic_trajectories(200))
+    assert simulated_voc(1.0, synthetic_trajectories(200)) < simulated_voc(SYNTHETIC_NOISE, synthetic_trajectories(200))
 
 
 def test_calibrate_noise_recovers_the_target():
     trs = synthetic_trajectories(300)
     sd = calibrate_noise(trs, TARGET_VOC, iters=12)
-    assert abs(sd - DEFAULT_NOISE) < 0.08
+    assert abs(sd - SYNTHETIC_NOISE) < 0.08
     assert abs(simulated_voc(sd, trs) - TARGET_VOC) < 0.03
 
 
@@ -283,3 +284,12 @@ def test_openai_scorer_unparsable_refused_and_down(fake_openai, dead_url, state,
     assert phi[0] == 0.0 and u[0] == 0.25 and d.stats["fallback_reasons"] == {"connection": 1}
     with pytest.raises(ConfigError):
         make_scorer("openai", model="m")
+
+
+def test_default_noise_is_vlm_like_on_the_expert_trajectories():
+    """The default oracle's VOC along T1-T5 expert trajectories lies in 0.4-0.7 (GVL: 0.54)."""
+    from uamcts.models.evaluate import evaluate_models
+
+    report = evaluate_models(priors=["uniform"], scorers=["oracle"], seeds=[0, 1, 2], layout="galley")
+    assert DEFAULT_NOISE < SYNTHETIC_NOISE
+    assert 0.4 <= report["scorers"]["oracle"]["voc"] <= 0.7
