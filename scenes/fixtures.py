@@ -29,6 +29,12 @@ STATION_STANDOFF = 0.32
 # Objects are placed (initially, and by Put) in the front part of a region, at most this deep
 # from its front face: the back of a fridge shelf is out of an arm's reach from the aisle.
 PLACEMENT_DEPTH = 0.26
+# ...and shallower in roofed cupboards, where the forearm has to stay under the roof
+PLACEMENT_DEPTH_ROOFED = {"cabinet": 0.17, "microwave": 0.18, "fridge": 0.22}
+
+
+def placement_depth(receptacle: str) -> float:
+    return PLACEMENT_DEPTH_ROOFED.get(receptacle, PLACEMENT_DEPTH)
 # In walled receptacles a hand comes down between the walls: objects are placed at least this far
 # from them, (across, in depth) metres (the open Panda hand spans 0.22 m along its fingers, which
 # close across the reach inside cupboards).

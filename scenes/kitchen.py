@@ -30,7 +30,7 @@ from robosuite.models import MujocoWorldBase
 from robosuite.utils.mjcf_utils import new_element, new_geom
 
 from uamcts.errors import SceneError
-from uamcts.scenes.fixtures import PLACEMENT_DEPTH, PLACEMENT_WALL_MARGIN, Style, sample_style
+from uamcts.scenes.fixtures import PLACEMENT_WALL_MARGIN, Style, placement_depth, sample_style
 from uamcts.scenes.geometry import Pose2D, yaw_quat
 from uamcts.scenes.layouts import DEFAULT_LAYOUT, Layout, resolve_layout
 from uamcts.scenes.object_states import ObjectStates
@@ -567,7 +567,7 @@ class Kitchen:
         if hx <= 0 or hy <= 0:
             hx, hy = max(hx, 0.0), max(hy, 0.0)
         # the region's local -y faces the robot (regions live in module frames)
-        y_hi = min(hy, -hy + PLACEMENT_DEPTH)
+        y_hi = min(hy, -hy + placement_depth(rec))
         for _ in range(40):
             local = np.array([rng.uniform(-hx, hx), rng.uniform(-hy, max(-hy, y_hi)), 0.0])
             world = centre + R @ local

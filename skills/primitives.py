@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from uamcts.scenes.fixtures import PLACEMENT_DEPTH, PLACEMENT_WALL_MARGIN
+from uamcts.scenes.fixtures import PLACEMENT_WALL_MARGIN, placement_depth
 from uamcts.scenes.geometry import Pose2D
 from uamcts.scenes.outcome import Violation
 from uamcts.scenes.predicates import held_object, object_location
@@ -354,7 +354,7 @@ def _free_spots(ctx: Motion, receptacle: str, obj: str) -> list[np.ndarray]:
     margin = geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
     wall_x, wall_y = PLACEMENT_WALL_MARGIN.get(receptacle, (0.0, 0.0))
     hx, hy = max(half[0] - max(margin, wall_x), 0.0), max(half[1] - max(margin, wall_y), 0.0)
-    y_hi = max(-hy, min(hy, -hy + PLACEMENT_DEPTH))
+    y_hi = max(-hy, min(hy, -hy + placement_depth(receptacle)))
     for u in np.linspace(-1, 1, 9):
         for v in np.linspace(-hy, y_hi, 7):
             p = c + R @ np.array([u * hx, v, 0.0])
