@@ -52,8 +52,12 @@ def run(args: argparse.Namespace) -> int:
                 renderer["r"] = KitchenRenderer(kitchen, 480, 320)
             frames.append(renderer["r"].render(args.camera))
 
-    result = run_expert(args.task, args.seed, args.layout, args.robot, config,
-                        stop_on_failure=not args.keep_going, frame_callback=callback)
+    try:
+        result = run_expert(args.task, args.seed, args.layout, args.robot, config,
+                            stop_on_failure=not args.keep_going, frame_callback=callback)
+    finally:
+        if "r" in renderer:  # free the GL context before the interpreter tears EGL down
+            renderer["r"].close()
     if args.video and frames:
         import imageio.v2 as imageio
 
