@@ -281,6 +281,11 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
     else:
         rotations = [_down_rotation(ctx, closing)]
     grasp_point = k.data.site_xpos[oi.grasp_site].copy()
+    if obj == "bread" and where in ROOFED:
+        # the loaf points at the robot: a pitched hand takes it near its end, or the palm lands
+        # on the loaf's near half
+        f, _ = _f(ctx)
+        grasp_point -= f * 0.055
     support = _support_height(ctx, where)
     if support is not None:  # fingertips stay clear of the support under the object
         grasp_point[2] = max(grasp_point[2], support + 0.018)
