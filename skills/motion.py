@@ -330,13 +330,7 @@ class Motion:
             q = self.solve_pose(pos, R)
             if isinstance(q, MotionFailure):
                 return q
-
-        class _R:  # keep the code below unchanged
-            pass
-
-        res = _R()
-        res.q = q
-        return self.move_joints(res.q, seconds or 0.6)
+        return self.move_joints(q, seconds or 0.6)
 
     def home(self) -> MotionFailure | None:
         """Back to the tucked home posture. If the straight joint-space way there would sweep

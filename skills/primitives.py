@@ -501,7 +501,7 @@ ARM_DOOR_CLEARANCE = 0.05  # metres between the arm axis (elbow, forearm) and a 
 ARM_LINKS = ("robot0_link3", "robot0_link4", "robot0_link5")  # elbow and forearm: the wrist is at the handle by design
 
 
-def _door_clearance(ctx: Motion, feature: str, target: float, axis_sign: float):
+def _door_clearance(ctx: Motion, feature: str, target: float):
     """Clearance of the arm from the door's plane along a planned arc (link origins by FK)."""
     k = ctx.k
     j = k.km.joints[feature]
@@ -564,8 +564,12 @@ def _grasp_part(ctx: Motion, part: str, site: int, approach, closing, standoff=P
         if fail:
             return fail
         fail = ctx.move_hand([(p, R)], speed=ctx.cfg.hand_speed * 0.7)
-    if fail:
-        return fail
+    return fail or _close_on_part(ctx, part)
+
+
+def _close_on_part(ctx: Motion, part: str) -> MotionFailure | None:
+    """Close the fingers on a fixture part, verify both pads touch it, then (assisted) weld."""
+    k = ctx.k
     fail = ctx.gripper(True, 0.4)
     if fail:
         return fail
@@ -593,7 +597,7 @@ def _release_part(ctx: Motion, approach) -> MotionFailure | None:
     return fail or ctx.home()
 
 
-def _hinge_arc(ctx: Motion, feature: str, target: float, handle_site: int, R0: np.ndarray, *_unused):
+def _hinge_arc(ctx: Motion, feature: str, target: float, handle_site: int, R0: np.ndarray):
     """Hand waypoints that carry a hinged part (door, lever) from its angle to ``target``: the
     hand turns with the part about the joint's own axis, through the joint's anchor."""
     k = ctx.k
@@ -635,14 +639,12 @@ def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | 
             pull = -(target - q0) * inward  # opening moves the tray towards the robot
             pull[2] = 0.0
             return [(handle + pull, R0)]
-        # joint axis is -z in the door frame: a positive angle turns the door clockwise from above
-        axis_sign = float(-(part_R @ np.array([0, 0, 1.0]))[2])
-        return _hinge_arc(ctx, feature, target, j.handle_site, R0, axis_sign, backoff)
+        return _hinge_arc(ctx, feature, target, j.handle_site, R0)
 
     ctx.allowed_geoms = _part_geoms(ctx, part)  # the hand is meant to touch the handle
     clearance = None
     if receptacle != "drawer":
-        clearance = _door_clearance(ctx, feature, target, float(-(part_R @ np.array([0, 0, 1.0]))[2]))
+        clearance = _door_clearance(ctx, feature, target)
     plan = _plan_manipulation(ctx, handle, approach, closing, arc, clearance)
     if isinstance(plan, MotionFailure):
         return plan
@@ -782,16 +784,9 @@ def _grasp_turn_release(ctx: Motion, part: str, site: int, R, turn, speed) -> Mo
     tip = k.data.site_xpos[site].copy()
     ctx.allowed_geoms = _part_geoms(ctx, part)
     fail = ctx.gripper(False, 0.1) or _via(ctx, [(tip + np.array([0, 0, 0.08]), R), (tip, R)], speed=0.2)
+    fail = fail or _close_on_part(ctx, part)
     if fail:
         return fail
-    fail = ctx.gripper(True, 0.4)
-    if fail:
-        return fail
-    body = k.model.body(f"{part}_root").id
-    if not g.both_pads_touch(k, body):
-        ctx.gripper(False, 0.2)
-        return MotionFailure(Violation.UNREACHABLE, f"fingers did not close on the {part.replace('_', ' ')}")
-    g.attach(k, part, body, ctx.cfg.grasp_mode)
     pos, R0 = ctx.hand_pose()
     fail = ctx.move_hand(turn(pos, R0), speed=speed)
     g.detach_all(k)

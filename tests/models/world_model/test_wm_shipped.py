@@ -10,10 +10,8 @@ from uamcts.models.world_model.checkpoint import CHECKPOINT_DIR, default_checkpo
 
 @pytest.fixture(scope="module")
 def shipped():
-    try:
-        return load_checkpoint(default_checkpoint())
-    except Exception as err:  # noqa: BLE001
-        pytest.skip(f"no shipped world-model checkpoint: {err}")
+    # the default checkpoint is a deliverable: a missing or unloadable one fails, never skips
+    return load_checkpoint(default_checkpoint())
 
 
 def test_shipped_checkpoint_is_small_and_labelled(shipped):
