@@ -1,0 +1,104 @@
+"""Bindings from the kitchen and the models to the planner's protocols.
+
+The planner (:mod:`uamcts.planner`) is task-agnostic: it calls ``scorer.score(states)``,
+``prior.distribution(state)`` and ``task.reward / is_terminal``. The models of
+:mod:`uamcts.models` take an observation *and* the task. These small adapters bind one task (its
+instruction possibly reworded by the user) to each model for one episode.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from uamcts.scenes.state import State
+from uamcts.scenes.tasks import Task
+from uamcts.scenes.vocabulary import ACTIONS
+
+
+@dataclass(frozen=True)
+class TaskView:
+    """What the models are told about the task: its instruction and nothing privileged.
+
+    ``task`` is kept for scorers that are *named* privileged (the oracle reads its checklist);
+    every other backend only reads ``instruction``. ``--instruction`` rewords the text while
+    success is still judged by ``task``.
+    """
+
+    task: Task
+    instruction: str
+
+    def checklist_progress(self, state) -> float:  # the oracle's privileged channel
+        return self.task.checklist_progress(state)
+
+    @property
+    def id(self) -> str:
+        return self.task.id
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name == "task":
+            raise AttributeError(name)
+        # relevant-object lookups of the oracle's noise model (goal literals, scenario) go to the
+        # task; nothing here is used by non-privileged backends.
+        return getattr(self.task, name)
+
+
+def task_view(task: Task, instruction: str | None = None) -> TaskView:
+    return TaskView(task, instruction if instruction else task.instruction)
+
+
+class KitchenTaskModel:
+    """The planner's ``TaskModel``: reward 1 on the transition that reaches the goal, terminal there.
+
+    The goal test is the task's own success check on the (imagined) facts: the reward the paper's
+    MCTS maximises. Progress shaping comes from the scorer, not from here.
+    """
+
+    def __init__(self, task: Task):
+        self.task = task
+
+    def _goal(self, states: Sequence[State]) -> np.ndarray:
+        return np.fromiter((self.task.is_success(s) for s in states), dtype=bool, count=len(states))
+
+    def reward(self, states, actions, next_states) -> np.ndarray:
+        before = self._goal(states)
+        after = self._goal(next_states)
+        return (after & ~before).astype(np.float64)
+
+    def is_terminal(self, states) -> np.ndarray:
+        return self._goal(states)
+
+    def is_goal(self, states) -> np.ndarray:
+        return self._goal(states)
+
+
+class BoundScorer:
+    """``ProgressScorer`` protocol over a :class:`uamcts.models.ProgressScorer` and one task."""
+
+    def __init__(self, scorer, view: TaskView):
+        self.scorer = scorer
+        self.view = view
+
+    def score(self, states: Sequence[State]) -> tuple[np.ndarray, np.ndarray]:
+        from uamcts.models.observation import Observation
+
+        return self.scorer.score([Observation(s) for s in states], self.view)
+
+
+class BoundPrior:
+    """``Prior`` protocol over a :class:`uamcts.models.Prior` and one task, over all actions."""
+
+    def __init__(self, prior, view: TaskView):
+        self.prior = prior
+        self.view = view
+
+    def distribution(self, state: State) -> tuple[np.ndarray, float]:
+        from uamcts.models.observation import Observation
+
+        return self.prior.distribution(Observation(state), self.view, ACTIONS)
+
+
+__all__ = ["BoundPrior", "BoundScorer", "KitchenTaskModel", "TaskView", "task_view"]

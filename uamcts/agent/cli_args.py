@@ -1,0 +1,58 @@
+"""Arguments shared by `uamcts plan`, `eval` and `demo`, and the AgentConfig they build."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from uamcts.agent.config import AgentConfig
+from uamcts.errors import ConfigError
+
+_DEFAULT = AgentConfig.__dataclass_fields__
+
+
+def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True) -> None:
+    d = AgentConfig()
+    if method:
+        parser.add_argument("--method", default=d.method,
+                            help="wm, wm+vlm, wm+llm or full (default: full)")
+    parser.add_argument("--layout", default=d.layout, help="kitchen layout (default: galley)")
+    parser.add_argument("--robot", default=d.robot, help="robot arm (default: Panda)")
+    parser.add_argument("--world", default=d.world,
+                        help="where actions run: physics (default) or symbolic (no physics)")
+    parser.add_argument("--scorer", default=d.scorer,
+                        help=f"progress scorer backend (default: {d.scorer})")
+    parser.add_argument("--prior", default=d.prior, help=f"action prior backend (default: {d.prior})")
+    parser.add_argument("--world-model", default=None, metavar="PATH",
+                        help="world-model checkpoint (default: the shipped one)")
+    parser.add_argument("--simulations", type=int, default=d.num_simulations,
+                        help=f"simulation budget per decision (default: {d.num_simulations})")
+    parser.add_argument("--max-steps", type=int, default=None,
+                        help="primitives per episode (default: 2 x optimal plan + 10)")
+    parser.add_argument("--planner", default=None, metavar="JSON",
+                        help='planner config overrides, e.g. \'{"horizon": 3}\'')
+
+
+def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentConfig:
+    planner = {}
+    if args.planner:
+        try:
+            planner = json.loads(args.planner)
+        except json.JSONDecodeError as err:
+            raise ConfigError(f"--planner must be a JSON object: {err}") from None
+        if not isinstance(planner, dict):
+            raise ConfigError("--planner must be a JSON object of planner config fields")
+    return AgentConfig(
+        method=method or getattr(args, "method", "full"), num_simulations=args.simulations,
+        max_steps=args.max_steps, world=args.world, layout=args.layout, robot=args.robot,
+        scorer=args.scorer, prior=args.prior, world_model=args.world_model, planner=planner)
+
+
+def check_world_model(path: str | None) -> None:
+    """A missing or damaged checkpoint is a clear error before any episode starts."""
+    from uamcts.models.world_model.checkpoint import load_checkpoint
+
+    load_checkpoint(path)
+
+
+__all__ = ["add_agent_arguments", "agent_config", "check_world_model"]

@@ -1,0 +1,116 @@
+"""`AgentConfig`: one object with everything an episode depends on (hashed into results).
+
+The four methods of Table I are the planner presets of :mod:`uamcts.planner.config`; the agent
+adds what is the same for every method (:data:`AGENT_PLANNER_DEFAULTS`), so the methods differ
+only where the paper's ablations differ: the prior, the shaping and their uncertainties.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from uamcts.errors import ConfigError, UnknownNameError
+from uamcts.planner.config import PRESETS, PlannerConfig, preset
+
+METHODS: tuple[str, ...] = tuple(PRESETS)
+
+#: Planner settings the agent uses for every method (the same stopping rule for all, so that
+#: "simulations per successful episode" compares like with like):
+#: - reuse_subtree: keep the tree when the observed state is the imagined child (the paper's loop
+#:   replans every step; reuse only saves work);
+#: - adaptive_stop: stop a decision when its best action can no longer be overtaken;
+#: - cache: prior and scorer calls are memoised by state;
+#: - violation_penalty: an imagined infeasible action costs this much (weighted by 1 - p_success):
+#:   without it, an action the model believes infeasible is as good as any other action that shows
+#:   no progress, and the agent would try it in physics.
+AGENT_PLANNER_DEFAULTS: dict[str, Any] = dict(
+    reuse_subtree=True, adaptive_stop=True, cache=True, violation_penalty=0.5)
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """An episode's configuration.
+
+    method          ``wm``, ``wm+vlm``, ``wm+llm`` or ``full`` (Table I)
+    num_simulations the simulation budget B per decision
+    max_steps       executed primitives before the episode is cut (None: 2 x the optimal plan
+                    length of the task + 10)
+    world           ``physics`` (the real world of the evaluation) or ``symbolic`` (no physics)
+    layout, robot   the kitchen
+    scorer          progress scorer backend (:func:`uamcts.models.make_scorer`); ``oracle`` is
+                    privileged and labelled so in every result
+    prior           action prior backend (:func:`uamcts.models.make_prior`)
+    world_model     checkpoint directory or file (None: the shipped default)
+    retry_limit     how often the agent may try an action again after it failed in physics from
+                    the same observed facts (0: never again in that state)
+    planner         overrides of the method's planner config (field -> value)
+    """
+
+    method: str = "full"
+    num_simulations: int = 64
+    max_steps: int | None = None
+    world: str = "physics"
+    layout: str = "galley"
+    robot: str = "Panda"
+    scorer: str = "oracle"
+    prior: str = "embedding"
+    world_model: str | None = None
+    retry_limit: int = 1
+    planner: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        from uamcts.agent.worlds import WORLDS
+        from uamcts.models import PRIOR_NAMES, SCORER_NAMES
+        from uamcts.scenes.layouts import LAYOUT_NAMES
+        from uamcts.scenes.robots import robot_spec
+
+        if self.method not in METHODS:
+            raise UnknownNameError("method", self.method, METHODS)
+        if self.world not in WORLDS:
+            raise UnknownNameError("world", self.world, WORLDS)
+        if self.layout not in LAYOUT_NAMES:
+            raise UnknownNameError("layout", self.layout, LAYOUT_NAMES)
+        robot_spec(self.robot)
+        if self.scorer not in SCORER_NAMES:
+            raise UnknownNameError("scorer", self.scorer, SCORER_NAMES)
+        if self.prior not in PRIOR_NAMES:
+            raise UnknownNameError("prior", self.prior, PRIOR_NAMES)
+        if int(self.num_simulations) < 1:
+            raise ConfigError(f"num_simulations must be >= 1, got {self.num_simulations}")
+        if self.max_steps is not None and int(self.max_steps) < 1:
+            raise ConfigError(f"max_steps must be >= 1, got {self.max_steps}")
+        if int(self.retry_limit) < 0:
+            raise ConfigError(f"retry_limit must be >= 0, got {self.retry_limit}")
+        self.planner_config()  # validates the overrides
+
+    def planner_config(self) -> PlannerConfig:
+        return preset(self.method, num_simulations=int(self.num_simulations),
+                      **{**AGENT_PLANNER_DEFAULTS, **self.planner})
+
+    @property
+    def uses_scorer(self) -> bool:
+        return self.planner_config().beta > 0 or self.planner_config().lambda_vlm > 0
+
+    @property
+    def uses_prior(self) -> bool:
+        return self.planner_config().use_prior
+
+    def replace(self, **changes: Any) -> "AgentConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["planner_resolved"] = self.planner_config().to_dict()
+        return d
+
+    def config_hash(self) -> str:
+        """A short hash of everything that changes an episode's result."""
+        blob = json.dumps(self.to_dict(), sort_keys=True, default=str)
+        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+__all__ = ["AGENT_PLANNER_DEFAULTS", "AgentConfig", "METHODS"]

@@ -1,0 +1,280 @@
+"""The closed loop of Algorithm 1 / Fig. 1: observe in the world, plan in imagination, execute the
+root action, replan.
+
+:class:`Agent` holds what lives across episodes (the loaded world model, scorer and prior
+backends); :meth:`Agent.run_episode` plays one seeded episode and returns an
+:class:`EpisodeResult` with one :class:`StepRecord` per executed primitive.
+
+An episode ends on success, at ``max_steps``, or in an unrecoverable state. "Unrecoverable" is
+decided by the evaluation's REFEREE, not by the agent: the symbolic domain proves from the facts
+read in physics that no action sequence reaches the goal any more (say the apple fell behind the
+trash can where nothing can reach it), or the simulation became unstable. The agent itself only
+sees the observed State and its models.
+
+Real failures are remembered: an action that failed in the world from some observed facts is not
+chosen again from the same facts more than ``retry_limit`` times (the planner's root mask); the
+world model is not told, as the paper's agent is not retrained online.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from uamcts.agent.bindings import BoundPrior, BoundScorer, KitchenTaskModel, task_view
+from uamcts.agent.config import AgentConfig
+from uamcts.agent.worlds import make_world
+from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS
+
+#: Violation kinds that count as feasibility violations in Table I (timeouts and simulator
+#: instability are failures of the executor, counted separately).
+FEASIBILITY_KINDS = ("collision", "drop", "precondition", "unreachable")
+
+
+@dataclass
+class StepRecord:
+    step: int
+    action: int
+    action_name: str
+    success: bool
+    violation: str | None
+    detail: str
+    simulations: int
+    stop_reason: str
+    phi: float | None          # the scorer's Phi(s) at the root (None: method without a scorer)
+    u_wm: float                # the world model's disagreement on the chosen action
+    u_vlm: float | None        # the scorer's uncertainty at the root
+    u_pi: float | None         # the prior's entropy at the root
+    prior: float | None        # P(chosen action | root)
+    p_success: float           # the world model's belief that the action succeeds
+    q: float | None            # Q(root, chosen action)
+    visits: int                # N(root, chosen action)
+    progress: float            # checklist progress after the step (REFEREE: read from physics)
+    plan_wall_s: float
+    exec_wall_s: float
+    physics_steps: int
+    imagined_match: bool       # the observed next facts equal the world model's prediction
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class EpisodeResult:
+    task: str
+    method: str
+    seed: int
+    success: bool
+    steps: int
+    simulations: int
+    violations: int
+    feasibility_violations: int
+    violation_kinds: dict[str, int]
+    end_reason: str            # success | step_limit | unrecoverable
+    wall_time_s: float
+    plan_wall_s: float
+    exec_wall_s: float
+    sim_time_s: float
+    world: str
+    layout: str
+    robot: str
+    instruction: str
+    backends: dict[str, Any]
+    config_hash: str
+    trace: list[StepRecord] = field(default_factory=list)
+
+    def to_dict(self, trace: bool = True) -> dict[str, Any]:
+        d = asdict(self)
+        if not trace:
+            d.pop("trace")
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "EpisodeResult":
+        d = dict(d)
+        d["trace"] = [StepRecord(**s) for s in d.get("trace", [])]
+        return cls(**d)
+
+
+StepCallback = Callable[[StepRecord, Any], None]
+
+
+class Agent:
+    """The uncertainty-aware MCTS agent of the paper over one configuration.
+
+    ``Agent(config)`` loads the world model and builds the scorer and prior backends once; they
+    are bound to each episode's task in :meth:`run_episode`.
+    """
+
+    def __init__(self, config: AgentConfig | None = None):
+        from uamcts.models import make_prior, make_scorer
+        from uamcts.models.world_model import load_world_model
+
+        self.config = config or AgentConfig()
+        cfg = self.config
+        self.world_model = load_world_model(cfg.world_model)
+        self.scorer = make_scorer(cfg.scorer) if cfg.uses_scorer else None
+        self.prior = make_prior(cfg.prior, entropy_unit="normalized") if cfg.uses_prior else None
+        self._world = None
+
+    def backends(self) -> dict[str, Any]:
+        """What results record about the models (labels say what is privileged)."""
+        out: dict[str, Any] = {"world_model": self.world_model.source,
+                               "world": self.config.world}
+        if self.scorer is not None:
+            out["scorer"] = self.scorer.label
+        if self.prior is not None:
+            out["prior"] = self.prior.name
+        out["referee"] = "symbolic domain on facts read from physics (privileged, evaluation only)"
+        return out
+
+    def world(self):
+        if self._world is None:
+            c = self.config
+            self._world = make_world(c.world, c.layout, c.robot)
+        return self._world
+
+    def close(self) -> None:
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+        for m in (self.scorer, self.prior):
+            close = getattr(m, "close", None)
+            if close:
+                close()
+
+    # ------------------------------------------------------------------------------------------
+    def run_episode(self, task, seed: int, *, instruction: str | None = None,
+                    on_step: StepCallback | None = None, keep_trees: bool = False) -> EpisodeResult:
+        """Play one episode of ``task`` (a Task or an id) from ``seed``; never raises for a failed
+        primitive (every failure is a recorded outcome)."""
+        from uamcts.planner import Planner
+        from uamcts.scenes.tasks import get_task
+
+        task = get_task(task) if isinstance(task, str) else task
+        cfg = self.config
+        pcfg = cfg.planner_config()
+        view = task_view(task, instruction)
+        task_model = KitchenTaskModel(task)
+        scorer = BoundScorer(self.scorer, view) if self.scorer is not None else None
+        prior = BoundPrior(self.prior, view) if self.prior is not None else None
+        max_steps = cfg.max_steps or (2 * _optimal_length(task, cfg.layout, seed) + 10)
+        planner = Planner(pcfg)
+        rng = np.random.default_rng([int(seed), 104729])
+        world = self.world()
+        t_start = time.perf_counter()
+        state = world.reset(task, int(seed))
+        failed: dict[bytes, dict[int, int]] = defaultdict(dict)
+        trace: list[StepRecord] = []
+        self.trees = []
+        end_reason = "step_limit"
+        plan_s = exec_s = 0.0
+        sim_steps = 0
+        if task.is_success(state):
+            end_reason = "success"
+        for step in range(max_steps if end_reason != "success" else 0):
+            legal = np.ones(NUM_ACTIONS, dtype=bool)
+            for a, n in failed[state.key].items():
+                if n > cfg.retry_limit:
+                    legal[a] = False
+            if not legal.any():
+                end_reason = "unrecoverable"
+                break
+            t0 = time.perf_counter()
+            result = planner.search(state, self.world_model, scorer, prior, task=task_model,
+                                    rng=rng, legal=legal)
+            a = int(result.action)
+            imagined, p_succ, u_wm = self.world_model.step([state], np.array([a]))
+            phi = u_vlm = u_pi = p_a = None
+            if scorer is not None:
+                ph, uv = scorer.score([state])
+                phi, u_vlm = float(ph[0]), float(uv[0])
+            if prior is not None:
+                probs, up = prior.distribution(state)
+                u_pi, p_a = float(up), float(probs[a])
+            t1 = time.perf_counter()
+            if keep_trees:
+                self.trees.append(result.tree)
+            next_state, outcome = world.step(a)
+            t2 = time.perf_counter()
+            plan_s += t1 - t0
+            exec_s += t2 - t1
+            sim_steps += int(outcome.physics_steps)
+            kind = outcome.violation.value if outcome.violation is not None else None
+            if not outcome.success:
+                failed[state.key][a] = failed[state.key].get(a, 0) + 1
+                # the world surprised the model: its tree (which may hold the unchanged state as
+                # an imagined child, and knows nothing of the root mask) is not reused
+                planner.reset()
+            q = result.q[a]
+            rec = StepRecord(
+                step=step, action=a, action_name=ACTIONS[a].name, success=bool(outcome.success),
+                violation=kind, detail=outcome.detail, simulations=int(result.simulations_used),
+                stop_reason=result.stop_reason, phi=phi, u_wm=float(u_wm[0]), u_vlm=u_vlm,
+                u_pi=u_pi, prior=p_a, p_success=float(p_succ[0]),
+                q=None if not np.isfinite(q) else float(q), visits=int(result.visits[a]),
+                progress=float(task.checklist_progress(next_state)), plan_wall_s=t1 - t0,
+                exec_wall_s=t2 - t1, physics_steps=int(outcome.physics_steps),
+                imagined_match=bool(np.array_equal(imagined[0].facts, next_state.facts)))
+            trace.append(rec)
+            if on_step is not None:
+                on_step(rec, world)
+            state = next_state
+            if task.is_success(state):
+                end_reason = "success"
+                break
+            if kind == "sim_unstable" or (not outcome.success and not _goal_reachable(state, task)):
+                end_reason = "unrecoverable"
+                break
+        kinds: dict[str, int] = {}
+        for r in trace:
+            if r.violation:
+                kinds[r.violation] = kinds.get(r.violation, 0) + 1
+        from uamcts.skills.config import SkillConfig
+
+        return EpisodeResult(
+            task=task.id, method=cfg.method, seed=int(seed), success=end_reason == "success",
+            steps=len(trace), simulations=sum(r.simulations for r in trace),
+            violations=sum(kinds.values()),
+            feasibility_violations=sum(n for k, n in kinds.items() if k in FEASIBILITY_KINDS),
+            violation_kinds=kinds, end_reason=end_reason,
+            wall_time_s=time.perf_counter() - t_start, plan_wall_s=plan_s, exec_wall_s=exec_s,
+            sim_time_s=sim_steps * _timestep(world), world=world.name, layout=cfg.layout,
+            robot=cfg.robot, instruction=view.instruction, backends=self.backends(),
+            config_hash=cfg.config_hash(), trace=trace)
+
+
+def _timestep(world) -> float:
+    kitchen = getattr(world, "kitchen", None)
+    return float(kitchen.model.opt.timestep) if kitchen is not None else 0.0
+
+
+def _optimal_length(task, layout: str, seed: int) -> int:
+    from uamcts.scenes.initial import sample_initial
+    from uamcts.scenes.search import search
+
+    facts = sample_initial(task, layout, np.random.default_rng(int(seed))).facts()
+    try:
+        return search(facts, task).length
+    except Exception:  # noqa: BLE001 - a limit falls back to the generic cap
+        return 25
+
+
+def _goal_reachable(state, task) -> bool:
+    """REFEREE (privileged, evaluation only): can any action sequence still reach the goal?"""
+    from uamcts.scenes.search import NoPlanError, SearchLimitError, search
+
+    try:
+        search(state.facts, task, max_nodes=50_000)
+    except NoPlanError:
+        return False
+    except SearchLimitError:
+        return True
+    return True
+
+
+__all__ = ["Agent", "EpisodeResult", "FEASIBILITY_KINDS", "StepRecord"]

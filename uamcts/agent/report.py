@@ -1,0 +1,133 @@
+"""The report of a sweep: ``table.md`` (Table I's layout), ``table.csv`` and PNG plots."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from uamcts.agent.metrics import table
+
+#: Table I of the paper (AI2-THOR), averaged over its tasks: success rate, simulations per
+#: successful episode, feasibility violations. Shown beside ours, never mixed with it.
+PAPER_TABLE_I = {
+    "wm": {"success_rate": None, "simulations_per_success": 2400, "violation_rate": None},
+    "full": {"success_rate": 0.49, "simulations_per_success": 900, "violation_rate": 0.06},
+}
+
+
+def _pct(x: float) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f}%"
+
+
+def _num(x: float) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.0f}"
+
+
+def render_table_md(rows: Sequence[dict[str, Any]], tasks: Sequence[str], methods: Sequence[str],
+                    header: str = "") -> str:
+    t = table(rows, tasks, methods)
+    cols = list(tasks) + ["avg"]
+    out = io.StringIO()
+    if header:
+        out.write(header.rstrip() + "\n\n")
+    out.write("Each cell: success rate [95% Wilson interval] / simulations per successful episode "
+              "/ feasibility violations per executed primitive.\n\n")
+    out.write("| method | " + " | ".join(c if c != "avg" else "average" for c in cols) + " |\n")
+    out.write("|---" * (len(cols) + 1) + "|\n")
+    for m in methods:
+        cells = []
+        for c in cols:
+            s = t[m][c]
+            if not s["episodes"]:
+                cells.append("-")
+                continue
+            lo, hi = s["success_ci95"]
+            ci = f" [{100 * lo:.0f}-{100 * hi:.0f}]" if c != "avg" else ""
+            cells.append(f"{_pct(s['success_rate'])}{ci} / {_num(s['simulations_per_success'])}"
+                         f" / {_pct(s['violation_rate'])}")
+        out.write(f"| {m} | " + " | ".join(cells) + " |\n")
+    out.write("\nEpisodes per cell: " + ", ".join(
+        f"{m} {sum(t[m][c]['episodes'] for c in tasks)}" for m in methods) + ".\n")
+    return out.getvalue()
+
+
+def render_table_csv(rows, tasks, methods) -> str:
+    t = table(rows, tasks, methods)
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["method", "task", "episodes", "successes", "success_rate", "success_ci95_low",
+                "success_ci95_high", "simulations_per_success", "violation_rate", "primitives",
+                "steps_mean", "wall_time_s_mean"])
+    for m in methods:
+        for c in list(tasks) + ["avg"]:
+            s = t[m][c]
+            w.writerow([m, c, s["episodes"], s["successes"], _f(s["success_rate"]),
+                        _f(s["success_ci95"][0]), _f(s["success_ci95"][1]),
+                        _f(s["simulations_per_success"]), _f(s["violation_rate"]), s["primitives"],
+                        _f(s["steps_mean"]), _f(s["wall_time_s_mean"])])
+    return buf.getvalue()
+
+
+def _f(x) -> str:
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.4f}"
+
+
+def plot_metrics(rows, tasks, methods, out_dir: Path) -> list[Path]:
+    """success.png (with Wilson intervals), efficiency.png, violations.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    t = table(rows, tasks, methods)
+    cols = list(tasks) + ["avg"]
+    x = np.arange(len(cols))
+    width = 0.8 / max(1, len(methods))
+    paths = []
+    specs = [("success.png", "success_rate", "task success rate", True),
+             ("efficiency.png", "simulations_per_success", "simulations per successful episode",
+              False),
+             ("violations.png", "violation_rate", "feasibility violations per primitive", True)]
+    for fname, key, label, frac in specs:
+        fig, ax = plt.subplots(figsize=(1.4 * len(cols) + 2, 3.2))
+        for i, m in enumerate(methods):
+            vals = [t[m][c][key] for c in cols]
+            vals = [0.0 if v is None or (isinstance(v, float) and math.isnan(v)) else v for v in vals]
+            kw = {}
+            if key == "success_rate":
+                lo = [t[m][c]["success_ci95"][0] for c in cols]
+                hi = [t[m][c]["success_ci95"][1] for c in cols]
+                kw["yerr"] = [np.maximum(0, np.subtract(vals, lo)), np.maximum(0, np.subtract(hi, vals))]
+                kw["capsize"] = 2
+            ax.bar(x + (i - (len(methods) - 1) / 2) * width, vals, width, label=m, **kw)
+        ax.set_xticks(x, [c if c != "avg" else "average" for c in cols])
+        ax.set_ylabel(label)
+        if frac:
+            ax.set_ylim(0, 1.05 if key == "success_rate" else None)
+        ax.legend(fontsize=7, ncol=len(methods))
+        fig.tight_layout()
+        p = out_dir / fname
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def write_report(rows, tasks, methods, out_dir, header: str = "") -> dict[str, Path]:
+    from uamcts.agent.evaluation import write_atomic
+
+    out_dir = Path(out_dir)
+    paths = {"table.md": out_dir / "table.md", "table.csv": out_dir / "table.csv"}
+    write_atomic(paths["table.md"], render_table_md(rows, tasks, methods, header))
+    write_atomic(paths["table.csv"], render_table_csv(rows, tasks, methods))
+    for p in plot_metrics(rows, tasks, methods, out_dir):
+        paths[p.name] = p
+    return paths
+
+
+__all__ = ["PAPER_TABLE_I", "plot_metrics", "render_table_csv", "render_table_md", "write_report"]
