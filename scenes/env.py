@@ -89,15 +89,45 @@ class KitchenEnv(gym.Env):
             "success": self.task.is_success(self.state),
         }
 
+    @property
+    def executor(self):
+        """The skill executor (built on first use)."""
+        from uamcts.skills.executor import Executor
+
+        if self._executor is None:
+            self._executor = Executor(self.kitchen, self.skill_config)
+        return self._executor
+
+    def set_frame_callback(self, callback, every: int = 50) -> None:
+        """Call ``callback(kitchen)`` every ``every`` physics steps while primitives execute (for
+        videos); ``None`` removes it. The physics is the same with or without it."""
+        if every < 1:
+            raise ConfigError(f"every must be >= 1, got {every}")
+        motion = self.executor.motion
+        inner = getattr(motion, "_unhooked_step", None) or motion._step
+        if callback is None:
+            motion._step = inner
+            return
+
+        def stepped(n, _inner=inner):
+            for _ in range(n):
+                fail = _inner(1)
+                if motion.steps % every == 0:
+                    callback(self.kitchen)
+                if fail:
+                    return fail
+            return None
+
+        motion._unhooked_step = inner
+        motion._step = stepped
+
     def step(self, action):
-        from uamcts.skills.executor import Executor, resolve_action
+        from uamcts.skills.executor import resolve_action
 
         if self.state is None:
             raise ConfigError("call reset() before step()")
         a = resolve_action(int(action) if isinstance(action, (int, np.integer)) else action)
-        if self._executor is None:
-            self._executor = Executor(self.kitchen, self.skill_config)
-        outcome = self._executor.execute(a)
+        outcome = self.executor.execute(a)
         self.steps += 1
         self.state = read_state(self.kitchen)
         success = bool(self.task.is_success(self.state))

@@ -120,6 +120,9 @@ class Agent:
         self.scorer = make_scorer(cfg.scorer) if cfg.uses_scorer else None
         self.prior = make_prior(cfg.prior, entropy_unit="normalized") if cfg.uses_prior else None
         self._world = None
+        self.initial_state = None
+        self.first_search = None
+        self.trees: list = []
 
     def backends(self) -> dict[str, Any]:
         """What results record about the models (labels say what is privileged)."""
@@ -168,6 +171,8 @@ class Agent:
         world = self.world()
         t_start = time.perf_counter()
         state = world.reset(task, int(seed))
+        self.initial_state = state
+        self.first_search = None
         failed: dict[bytes, dict[int, int]] = defaultdict(dict)
         trace: list[StepRecord] = []
         self.trees = []
@@ -188,6 +193,8 @@ class Agent:
             result = planner.search(state, self.world_model, scorer, prior, task=task_model,
                                     rng=rng, legal=legal)
             a = int(result.action)
+            if self.first_search is None:
+                self.first_search = result
             imagined, p_succ, u_wm = self.world_model.step([state], np.array([a]))
             phi = u_vlm = u_pi = p_a = None
             if scorer is not None:

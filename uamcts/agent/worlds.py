@@ -37,6 +37,10 @@ class PhysicsWorld:
         _obs, _r, _term, _trunc, info = self.env.step(int(action))
         return info["state"], info["outcome"]
 
+    def set_frame_callback(self, callback, every: int = 50) -> None:
+        """``callback(world)`` every ``every`` physics steps of execution (videos)."""
+        self.env.set_frame_callback(None if callback is None else (lambda _k: callback(self)), every)
+
     def frame(self, camera: str = "overview", width: int = 320, height: int = 240):
         from uamcts.scenes.render import KitchenRenderer
 
@@ -73,6 +77,9 @@ class SymbolicWorld:
     def step(self, action: int) -> tuple[State, Outcome]:
         state, outcome, _ = self.source.step(int(action))
         return state, outcome
+
+    def set_frame_callback(self, callback, every: int = 50) -> None:
+        pass  # nothing moves: there are no frames
 
     def frame(self, camera: str = "overview", width: int = 320, height: int = 240):
         return None

@@ -24,7 +24,7 @@ PhiSpec = Union[float, str]
 
 PHI_MODES = ("node", "adaptive")
 FEASIBILITY_MODES = ("expected", "sample", "ignore")
-ROLLOUT_POLICIES = ("uniform", "prior")
+ROLLOUT_POLICIES = ("uniform", "prior", "feasible")
 TERMINAL_POTENTIALS = ("score", "zero")
 
 
@@ -53,10 +53,16 @@ class PlannerConfig:
                          (rollouts draw success ~ Bernoulli(p); tree edges use the expectation),
                          ``"ignore"`` (p treated as 1; for ablations)
         violation_penalty   cost of an imagined infeasible action (>= 0)
-        rollout_policy   ``"uniform"`` or ``"prior"`` (sample the prior at every rollout state)
+        rollout_policy   ``"uniform"``, ``"prior"`` (sample the prior at every rollout state) or
+                         ``"feasible"`` (uniform over the actions the world model believes
+                         feasible, p_success >= max(prune_below, 0.5): one batched world-model
+                         call of all A actions per rollout step)
         terminal_potential  Phi of terminal states: ``"score"`` (the scorer's value, as in the
                          paper) or ``"zero"`` (Ng et al.'s condition for exact policy invariance)
         q_init           Q of an unvisited edge
+        prune_below      actions whose imagined p_success is below this are not expanded (they
+                         become illegal at that node, unless no action would remain); 0 = off.
+                         An affordance filter from the world model itself, not from the simulator
         max_depth        deepest tree node that is expanded (deeper leaves: bootstrap only)
         dirichlet_alpha, dirichlet_fraction   AlphaZero root noise (off with fraction 0)
 
@@ -94,6 +100,7 @@ class PlannerConfig:
     rollout_policy: str = "uniform"
     terminal_potential: str = "score"
     q_init: float = 0.0
+    prune_below: float = 0.0
     max_depth: int = 64
     dirichlet_alpha: float = 0.3
     dirichlet_fraction: float = 0.0
@@ -134,7 +141,7 @@ class PlannerConfig:
         da = _num(self, "dirichlet_alpha")
         if da <= 0:
             raise ConfigError(f"dirichlet_alpha must be > 0, got {da}")
-        for name in ("dirichlet_fraction", "stop_goal_confidence"):
+        for name in ("dirichlet_fraction", "stop_goal_confidence", "prune_below"):
             v = _num(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {v}")

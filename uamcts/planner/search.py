@@ -428,6 +428,15 @@ class _Search:
         st["wm_transitions"] += A
         st["expansions"] += 1
         rs, codes = self.outcomes(sb, self.arange, ns)
+        thr = self.cfg.prune_below
+        legal_row = None
+        if thr > 0.0:
+            keep = [p >= thr for p in ps]
+            if any(keep) and not all(keep):
+                legal_row = keep
+                tot = sum(v for v, ok in zip(P, keep) if ok)
+                c = sum(keep)
+                P = [(v / tot if tot > 0 else 1.0 / c) if ok else 0.0 for v, ok in zip(P, keep)]
         if self.use_scorer:
             phs, uvs = self.score(ns)
             beta, gamma = self.beta, self.gamma
@@ -453,11 +462,17 @@ class _Search:
             e_u = [lw * x for x in uw]
         else:
             e_u = self.zeros_float
+        if legal_row is not None:
+            e_u = [u if ok else 0.0 for u, ok in zip(e_u, legal_row)]
         cpp = self.uniform_x if P is self.uniform else [self.cp * v for v in P]
         e = Edges(ns, ps, [lw * v for v in uw] if self.split else e_u, phs, uvs, rs, rs_, codes,
-                  e_u, None, P, cpp)
+                  e_u, legal_row, P, cpp)
         t.edges[n] = e
         t.u_pi[n] = upi
+        if legal_row is not None:
+            phi = self.phi_fixed if self.phi_mode == "fixed" else self.node_phi(t, n)
+            self.set_bias(t, n, phi)
+            return
         if self.phi_mode == "fixed":
             phi = self.phi_fixed
         elif self.phi_mode == "node":
@@ -522,6 +537,7 @@ class _Search:
         fixed = self.phi_mode == "fixed"
         split = self.split
         use_scorer = self.use_scorer
+        prune = cfg.prune_below
         self.stats["expansions"] += nb
         off = 0
         for i, n in enumerate(nodes):
@@ -546,6 +562,14 @@ class _Search:
                         ns[sl], ps[sl], uw[sl], phs[sl], uvs[sl], rs[sl], codes[sl])
                 legal_row = None
             off += c
+            if prune > 0.0:
+                base = legal_row if legal_row is not None else [True] * A
+                keep = [ok and p >= prune for ok, p in zip(base, e_p)]
+                if any(keep) and keep != base:
+                    tot = sum(v for v, ok in zip(P, keep) if ok)
+                    c = sum(keep)
+                    P = [(v / tot if tot > 0 else 1.0 / c) if ok else 0.0 for v, ok in zip(P, keep)]
+                    legal_row = keep
             if beta != 0.0 and use_scorer:
                 ph = t.phi[n]
                 if zero_term:
@@ -604,6 +628,7 @@ class _Search:
         g = [0.0] * k
         need_phi_each = self.use_scorer and beta != 0.0
         sample_prior = cfg.rollout_policy == "prior" and self.use_prior
+        feasible = cfg.rollout_policy == "feasible"
         for step in range(H):
             m = len(alive)
             if sample_prior:
@@ -611,6 +636,8 @@ class _Search:
                 u01 = rng.random(m)
                 acts = np.array([min(int(np.searchsorted(np.cumsum(P), u01[j], side="right")),
                                      A - 1) for j, (P, _) in enumerate(pri)], dtype=np.int64)
+            elif feasible:
+                acts = self.feasible_actions(states, rng)
             else:
                 acts = rng.integers(0, A, size=m)
             ns, ps, _ = self.step(states, acts)
@@ -650,6 +677,22 @@ class _Search:
             if not alive:
                 break
         return g
+
+    def feasible_actions(self, states: list, rng: np.random.Generator) -> np.ndarray:
+        """One action per state, uniform over those the world model believes feasible."""
+        A, m = self.A, len(states)
+        thr = max(self.cfg.prune_below, 0.5)
+        sb = [s for s in states for _ in range(A)]
+        _, ps, _ = self.step(sb, np.tile(self.arange, m))
+        ps = np.asarray(ps, dtype=np.float64).reshape(m, A)
+        u01 = rng.random(m)
+        out = np.empty(m, dtype=np.int64)
+        for j in range(m):
+            ok = np.flatnonzero(ps[j] >= thr)
+            if ok.size == 0:
+                ok = np.arange(A)
+            out[j] = ok[min(int(u01[j] * ok.size), ok.size - 1)]
+        return out
 
     # -- the search -------------------------------------------------------------------------------
     def new_root(self) -> Tree:
