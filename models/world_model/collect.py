@@ -22,6 +22,17 @@ loses nothing); a kill loses only the shards in flight. Asking for more transiti
 Rerunning with a different source, seed, shard size, split or policy into the same directory is
 refused.
 
+**Action probes** (``PolicyConfig.probes``, ``uamcts collect --probes K``). The planner asks the
+model about every action at every state it visits, most of them infeasible there; the policy's
+own actions cover those pairs thinly. With ``probes = K`` each visited state also records the
+outcome of K extra actions drawn uniformly among all of them (without replacement), applied to
+the same state without moving on (rows with ``probe`` True, sharing the state's episode and
+step). A shard still holds exactly ``shard_size`` rows, probes included. Symbolic source only: the
+symbolic source answers a probe for free (:meth:`~.sources.SymbolicSource.probe`); in physics
+every probe is a whole primitive executed and rolled back, which multiplies the collection time
+by 1 + K and needs a snapshot of the skill executor as well as of the kitchen, so ``collect``
+refuses probes with the physics source.
+
 **Splits.** ``train``: subset ``train`` (the training layouts, the policy). ``eval``: subsets
 ``unseen_seeds`` (training layouts, the policy, new seeds), ``unseen_layout`` (the held-out
 layout, the policy) and ``t1_t5_expert`` (T1-T5 on every layout, their optimal plans from the
@@ -70,6 +81,7 @@ class PolicyConfig:
     p_full_plan: float = 0.33  # follow the whole plan instead
     episode_length: tuple[int, int] = (30, 60)  # steps per episode (inclusive)
     max_nodes: int = 20_000  # A* node cap per expert segment (a capped search means random)
+    probes: int = 0  # extra actions tried at every visited state without moving on (symbolic only)
 
     def __post_init__(self) -> None:
         for name in ("p_expert", "p_applicable", "p_full_plan"):
@@ -78,6 +90,8 @@ class PolicyConfig:
                 raise ConfigError(f"policy {name} must be in [0, 1], got {v}")
         if not 1 <= self.segment[0] <= self.segment[1]:
             raise ConfigError(f"policy segment range {self.segment} is not 1 <= lo <= hi")
+        if not 0 <= self.probes <= NUM_ACTIONS:
+            raise ConfigError(f"policy probes must be in [0, {NUM_ACTIONS}], got {self.probes}")
         if not 1 <= self.episode_length[0] <= self.episode_length[1]:
             raise ConfigError(f"policy episode_length range {self.episode_length} is not 1 <= lo <= hi")
 
@@ -179,12 +193,24 @@ def run_episode(source, task, layout: str, env_seed: int, rng, policy: PolicyCon
         length = int(rng.integers(lo, hi + 1))
         pol = ExplorationPolicy(task, rng, policy)
     n = min(length, budget)
+    probes = 0 if pol is None else policy.probes
+    start = len(buf)
     steps = 0
     for k in range(n):
+        if len(buf) - start >= budget:
+            break
         a = plan[k] if pol is None else pol.act(state.facts)
+        if probes:
+            extra = rng.choice(NUM_ACTIONS, size=probes, replace=False)
         nxt, outcome, done = source.step(a)
         buf.add(state, a, nxt, outcome, episode, k)
         steps += 1
+        for b in (extra if probes else ()):
+            if len(buf) - start >= budget:
+                break
+            # the probe is answered from the state before the step, which the source no longer holds
+            pn, po = source.probe(int(b), state)
+            buf.add(state, int(b), pn, po, episode, k, probe=True)
         if pol is not None:
             pol.feedback(outcome.success)
         state = nxt
@@ -264,12 +290,14 @@ def _config(split, source, seed, shard_size, policy, layouts, heldout_layout) ->
 
 
 def _totals(shards: list[dict]) -> dict:
-    tot = {"transitions": 0, "episodes": 0, "successes": 0, "failures": 0, "violations": {}, "subsets": {}}
+    tot = {"transitions": 0, "episodes": 0, "successes": 0, "failures": 0, "probes": 0, "violations": {},
+           "subsets": {}}
     for s in shards:
         tot["transitions"] += s["transitions"]
         tot["episodes"] += s["episodes"]
         tot["successes"] += s["successes"]
         tot["failures"] += s["transitions"] - s["successes"]
+        tot["probes"] += s.get("probes", 0)
         for k, v in s["violations"].items():
             tot["violations"][k] = tot["violations"].get(k, 0) + v
         sub = tot["subsets"].setdefault(s.get("subset", "train"), {"transitions": 0, "episodes": 0})
@@ -294,6 +322,9 @@ def collect(out, transitions: int, *, workers: int = 1, source: str = "symbolic"
     if source == "physics":
         from .sources import PhysicsSource
 
+        if policy.probes:
+            raise ConfigError("action probes (--probes) need the symbolic source: in physics every probe "
+                              "would be a whole primitive executed and rolled back (see docs/world_model.md)")
         PhysicsSource()  # fail fast, with the clear message, before any worker starts
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -304,6 +335,10 @@ def collect(out, transitions: int, *, workers: int = 1, source: str = "symbolic"
 
     if (out / MANIFEST).exists():
         manifest = read_manifest(out)
+        if manifest.get("schema_version") != SCHEMA_VERSION:
+            raise DatasetError(
+                f"{out} holds a schema-{manifest.get('schema_version')} dataset (readable, but this "
+                f"uamcts writes schema {SCHEMA_VERSION}); collect into a new --out directory")
         if manifest.get("config") != config:
             raise DatasetError(
                 f"{out} holds a dataset collected with another configuration "
@@ -332,7 +367,8 @@ def collect(out, transitions: int, *, workers: int = 1, source: str = "symbolic"
                 c = data.counts()
                 done[job.key] = {"file": p.name, "key": job.key, "subset": job.subset,
                                  "transitions": len(data), "episodes": c["episodes"],
-                                 "successes": c["successes"], "violations": c["violations"],
+                                 "successes": c["successes"], "probes": c["probes"],
+                                 "violations": c["violations"],
                                  "sha256": _sha256(p)}
     for stale in out.glob("*.tmp*"):
         stale.unlink(missing_ok=True)

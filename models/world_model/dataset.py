@@ -12,6 +12,11 @@ so a shard written just before a kill and not yet in the manifest is recognised 
 the collection is resumed. Nothing is pickled: safetensors and JSON only.
 
 Violation codes: 0 = success (no violation), then ``1 + list(Violation).index(kind)``.
+
+Schema 2 adds the column ``probe``: True for an *action probe*, an extra action tried at a visited
+state without moving on (the episode goes on from the state before it; see :mod:`.collect`).
+Probes share the episode id and step of the trajectory transition taken at that state. Schema 1
+datasets (no probes) still load, with ``probe`` all False.
 """
 
 from __future__ import annotations
@@ -29,7 +34,8 @@ from uamcts.scenes.outcome import Violation
 from uamcts.scenes.state import NUM_FEATURES
 from uamcts.scenes.vocabulary import NUM_ACTIONS, NUM_FACTS, vocabulary_hash
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+READABLE_SCHEMAS = (1, 2)  # schema 1: no probe column (read as no probes)
 MANIFEST = "dataset.json"
 KIND = "uamcts-wm-transitions"
 VIOLATIONS: tuple[Violation, ...] = tuple(Violation)
@@ -58,6 +64,13 @@ class Transitions:
     episode: np.ndarray  # int64 [N]: episode id, unique within the collection
     step: np.ndarray  # int32 [N]: index of the transition in its episode
     episodes: list[dict] = field(default_factory=list)  # per-episode metadata (id, task, layout, ...)
+    probe: np.ndarray | None = None  # bool [N]: an action probe (off the trajectory); None = no probes
+
+    def __post_init__(self) -> None:
+        if self.probe is None:
+            self.probe = np.zeros(len(self.actions), bool)
+        else:
+            self.probe = np.asarray(self.probe, bool)
 
     def __len__(self) -> int:
         return int(self.actions.shape[0])
@@ -68,7 +81,7 @@ class Transitions:
         return Transitions(
             self.facts[idx], self.features[idx], self.actions[idx], self.next_facts[idx],
             self.next_features[idx], self.success[idx], self.violation[idx], self.episode[idx],
-            self.step[idx], [e for e in self.episodes if e["id"] in keep],
+            self.step[idx], [e for e in self.episodes if e["id"] in keep], self.probe[idx],
         )
 
     @staticmethod
@@ -79,7 +92,7 @@ class Transitions:
         return Transitions(
             cat("facts"), cat("features"), cat("actions"), cat("next_facts"), cat("next_features"),
             cat("success"), cat("violation"), cat("episode"), cat("step"),
-            [e for p in parts for e in p.episodes],
+            [e for p in parts for e in p.episodes], cat("probe"),
         )
 
     @staticmethod
@@ -92,8 +105,9 @@ class Transitions:
         )
 
     def episode_slices(self) -> list[np.ndarray]:
-        """Indices of each episode's transitions, in step order (episodes in order of first row)."""
+        """Indices of each episode's trajectory transitions (probes left out), in step order."""
         order = np.lexsort((self.step, self.episode))
+        order = order[~self.probe[order]]
         ep = self.episode[order]
         cuts = np.flatnonzero(np.diff(ep)) + 1
         return np.split(order, cuts) if len(order) else []
@@ -105,6 +119,7 @@ class Transitions:
             "episodes": int(len(np.unique(self.episode))),
             "successes": int(self.success.sum()),
             "failures": int((~self.success).sum()),
+            "probes": int(self.probe.sum()),
             "violations": {VIOLATION_NAMES[i]: int(v[i]) for i in range(1, len(VIOLATION_NAMES))},
         }
 
@@ -115,13 +130,13 @@ class TransitionBuffer:
     def __init__(self) -> None:
         self.rows: dict[str, list] = {k: [] for k in (
             "facts", "features", "actions", "next_facts", "next_features", "success", "violation",
-            "episode", "step")}
+            "episode", "step", "probe")}
         self.episodes: list[dict] = []
 
     def __len__(self) -> int:
         return len(self.rows["actions"])
 
-    def add(self, state, action: int, next_state, outcome, episode: int, step: int) -> None:
+    def add(self, state, action: int, next_state, outcome, episode: int, step: int, probe: bool = False) -> None:
         r = self.rows
         r["facts"].append(np.asarray(state.facts, bool))
         r["features"].append(np.asarray(state.features, np.float32))
@@ -132,6 +147,7 @@ class TransitionBuffer:
         r["violation"].append(violation_code(outcome.violation))
         r["episode"].append(int(episode))
         r["step"].append(int(step))
+        r["probe"].append(bool(probe))
 
     def freeze(self) -> Transitions:
         if not len(self):
@@ -144,7 +160,7 @@ class TransitionBuffer:
             np.asarray(r["actions"], np.int64), np.stack(r["next_facts"]),
             np.stack(r["next_features"]).astype(np.float32), np.asarray(r["success"], bool),
             np.asarray(r["violation"], np.int8), np.asarray(r["episode"], np.int64),
-            np.asarray(r["step"], np.int32), list(self.episodes),
+            np.asarray(r["step"], np.int32), list(self.episodes), np.asarray(r["probe"], bool),
         )
 
 
@@ -175,6 +191,7 @@ def write_shard(path: Path, data: Transitions, meta: dict) -> dict:
         "violation": data.violation.astype(np.int8),
         "episode": data.episode.astype(np.int64),
         "step": data.step.astype(np.int32),
+        "probe": data.probe.astype(np.uint8),
     }
     header = dict(meta, schema_version=SCHEMA_VERSION, vocabulary_hash=vocabulary_hash(),
                   num_facts=NUM_FACTS, transitions=len(data), episodes=data.episodes)
@@ -187,8 +204,8 @@ def write_shard(path: Path, data: Transitions, meta: dict) -> dict:
     os.replace(tmp, path)
     c = data.counts()
     return {"file": path.name, "key": meta.get("key"), "transitions": len(data),
-            "episodes": c["episodes"], "successes": c["successes"], "violations": c["violations"],
-            "sha256": _sha256(path)}
+            "episodes": c["episodes"], "successes": c["successes"], "probes": c["probes"],
+            "violations": c["violations"], "sha256": _sha256(path)}
 
 
 def read_shard_header(path: Path) -> dict:
@@ -227,6 +244,7 @@ def read_shard(path: Path) -> Transitions:
             t["next_features"].astype(np.float32), t["success"].astype(bool),
             t["violation"].astype(np.int8), t["episode"].astype(np.int64),
             t["step"].astype(np.int32), episodes,
+            t["probe"].astype(bool) if "probe" in t else None,  # schema 1: no probes
         )
     except KeyError as err:
         raise DatasetError(f"dataset shard {path} lacks the tensor {err}") from None
@@ -252,10 +270,10 @@ def read_manifest(directory: Path) -> dict:
         raise DatasetError(f"dataset manifest {path} is damaged ({err})") from None
     if m.get("kind") != KIND:
         raise DatasetError(f"{path} is not a world-model dataset manifest")
-    if int(m.get("schema_version", -1)) != SCHEMA_VERSION:
+    if m.get("schema_version") not in READABLE_SCHEMAS:
         raise DatasetError(
             f"dataset {directory} has schema version {m.get('schema_version')}, this uamcts reads "
-            f"{SCHEMA_VERSION}")
+            f"{', '.join(map(str, READABLE_SCHEMAS))}")
     if m.get("vocabulary_hash") != vocabulary_hash():
         raise DatasetError(
             f"dataset {directory} was made for scene vocabulary {m.get('vocabulary_hash')}, this "
@@ -295,6 +313,7 @@ def load_dataset(directory: Path, *, verify: bool = False, allow_incomplete: boo
 
 __all__ = [
     "MANIFEST",
+    "READABLE_SCHEMAS",
     "SCHEMA_VERSION",
     "TransitionBuffer",
     "Transitions",

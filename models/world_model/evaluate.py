@@ -26,6 +26,12 @@ Metrics, per subset:
 ``feature_mae``
     mean absolute error of the one-step next features (raw units).
 
+``all_actions`` (what the planner asks): at every state along the optimal plans of T1-T5 (the
+symbolic source, every layout, evaluation seeds), ALL actions, with the symbolic domain's answer
+as the truth: ``p_success_auroc``, ``p_success_accuracy`` (at 0.5), ``p_success_ece``,
+``feasible_exact_match`` (next facts of the feasible actions), ``infeasible_exact_match`` (an
+infeasible action leaves the facts unchanged), ``u_wm_error_auroc`` and the worst actions.
+
 The top-level keys of :func:`evaluate` are those of ``unseen_seeds`` (the issue's targets are set
 on unseen seeds), except ``u_wm_error_auroc`` which pools every subset (errors are rare on any one
 of them); each subset's own numbers are under ``subsets``.
@@ -97,6 +103,83 @@ def eval_sets(source: str = "symbolic", transitions: int = 6000, seed: int = 0, 
     jobs = plan_jobs(transitions * 3, split="eval", source=source, seed=seed,
                      shard_size=transitions, policy=PolicyConfig())
     return {j.subset: generate(j) for j in jobs}
+
+
+def all_action_set(seeds: int = 4, seed: int = 0, layouts=None) -> Transitions:
+    """Every action at every state along the optimal plans of T1-T5 (symbolic source).
+
+    ``seeds`` evaluation seeds (>= 2**30, as the evaluation split draws them) per (task, layout);
+    every row is a probe: the state's episode and its step along the plan; the state after the
+    last action (the goal) is included.
+    """
+    from uamcts.scenes.search import search
+    from uamcts.scenes.tasks import TASKS
+    from uamcts.scenes.vocabulary import NUM_ACTIONS
+
+    from .collect import HELDOUT_LAYOUT, TRAIN_LAYOUTS, TRAIN_SEED_LIMIT
+    from .dataset import TransitionBuffer
+    from .sources import SymbolicSource
+
+    layouts = tuple(layouts) if layouts else TRAIN_LAYOUTS + (HELDOUT_LAYOUT,)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 51]))
+    src = SymbolicSource()
+    buf = TransitionBuffer()
+    ep = 0
+    for task in TASKS:
+        for layout in layouts:
+            for _ in range(seeds):
+                env_seed = int(rng.integers(TRAIN_SEED_LIMIT, 2 * TRAIN_SEED_LIMIT))
+                state = src.reset(task, layout, env_seed)
+                plan = [a.index for a in search(state.facts, task.goal).plan]
+                for k in range(len(plan) + 1):
+                    for a in range(NUM_ACTIONS):
+                        nxt, out = src.probe(a, state)
+                        buf.add(state, a, nxt, out, ep, k, probe=True)
+                    if k < len(plan):
+                        state, out, _ = src.step(plan[k])
+                        assert out.success, "an optimal plan failed in the symbolic domain"
+                buf.episodes.append({"id": ep, "subset": "all_actions", "task": task.id, "layout": layout,
+                                     "seed": env_seed, "steps": len(plan) + 1})
+                ep += 1
+    return buf.freeze()
+
+
+def all_action_metrics(model, data: Transitions) -> dict:
+    """What the planner needs: p_success and next facts of every action at the visited states."""
+    from uamcts.scenes.vocabulary import ACTIONS
+
+    B = 4096
+    preds = [model.predict(data.facts[s:s + B], data.features[s:s + B], data.actions[s:s + B], details=True)
+             for s in range(0, len(data), B)]
+    nf = np.concatenate([p.next_facts for p in preds])
+    ps = np.concatenate([p.p_success for p in preds])
+    u = np.concatenate([p.u_wm for p in preds])
+    y = data.success
+    fact_ok = (nf == data.next_facts).all(axis=1)
+    succ_ok = (ps > 0.5) == y
+    feas = y
+    err = ~succ_ok | (feas & ~fact_ok)
+    per_action = {}
+    for a in np.unique(data.actions):
+        m = data.actions == a
+        per_action[ACTIONS[int(a)].name] = float(succ_ok[m].mean())
+    worst = dict(sorted(per_action.items(), key=lambda kv: kv[1])[:8])
+    return {
+        "states": int(len(data) // max(len(np.unique(data.actions)), 1)),
+        "queries": len(data),
+        "episodes": int(len(np.unique(data.episode))),
+        "feasible_rate": float(y.mean()) if len(data) else None,
+        "p_success_auroc": _auroc(ps, y),
+        "p_success_accuracy": float(succ_ok.mean()),
+        "p_success_ece": _ece(ps, y),
+        "false_success": int(((ps > 0.5) & ~y).sum()),
+        "false_failure": int(((ps <= 0.5) & y).sum()),
+        "feasible_exact_match": float(fact_ok[feas].mean()) if feas.any() else None,
+        "infeasible_exact_match": float(fact_ok[~feas].mean()) if (~feas).any() else None,
+        "u_wm_error_auroc": _auroc(u, err),
+        "errors": int(err.sum()),
+        "worst_actions_accuracy": {k: round(v, 4) for k, v in worst.items()},
+    }
 
 
 def rollout_match(model, data: Transitions, max_h: int = MAX_HORIZON) -> dict[int, tuple[int, int]]:
@@ -178,7 +261,8 @@ def subset_metrics(model, data: Transitions, max_h: int = MAX_HORIZON) -> tuple[
     return m, raw
 
 
-def evaluate(model, sets: dict[str, Transitions], *, plot: Path | None = None) -> dict:
+def evaluate(model, sets: dict[str, Transitions], *, plot: Path | None = None,
+             all_actions: Transitions | None = None) -> dict:
     subsets, raws = {}, {}
     for name, data in sets.items():
         subsets[name], raws[name] = subset_metrics(model, data)
@@ -204,6 +288,8 @@ def evaluate(model, sets: dict[str, Transitions], *, plot: Path | None = None) -
         "pooled": pooled,
         "subsets": subsets,
     }
+    if all_actions is not None and len(all_actions):
+        result["all_actions"] = all_action_metrics(model, all_actions)
     if plot is not None:
         calibration_plot(raws, Path(plot))
         result["calibration_plot"] = str(plot)
@@ -257,6 +343,12 @@ def summary_lines(result: dict) -> list[str]:
         f"p_success AUROC: {f(result['p_success_auroc'])}    u_WM error AUROC (pooled): "
         f"{f(result['u_wm_error_auroc'])}",
     ]
+    aa = result.get("all_actions")
+    if aa:
+        lines.append(
+            f"all actions at T1-T5 expert states ({aa['states']} states, {aa['queries']} queries): "
+            f"p_success AUROC {f(aa['p_success_auroc'])}  accuracy {f(aa['p_success_accuracy'])}  "
+            f"feasible exact match {f(aa['feasible_exact_match'])}  u_WM AUROC {f(aa['u_wm_error_auroc'])}")
     for name, m in result["subsets"].items():
         lines.append(
             f"  {name:<14} n={m['transitions']:<6} 1-step {f(m['one_step_exact_match'])}  "
@@ -266,5 +358,5 @@ def summary_lines(result: dict) -> list[str]:
     return lines
 
 
-__all__ = ["HORIZONS", "calibration_plot", "eval_sets", "evaluate", "rollout_match", "subset_metrics",
+__all__ = ["HORIZONS", "all_action_metrics", "all_action_set", "calibration_plot", "eval_sets", "evaluate", "rollout_match", "subset_metrics",
            "summary_lines"]

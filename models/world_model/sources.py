@@ -160,6 +160,17 @@ class SymbolicSource:
             self.facts = nxt
         return State(self.facts, self.features), Outcome(violation is None, violation, detail), False
 
+    def probe(self, action: int, state: State) -> tuple[State, Outcome]:
+        """The outcome of ``action`` from ``state`` (of the current episode), without moving on."""
+        if self.geom is None:
+            raise DatasetError("symbolic source: probe before reset")
+        facts = np.asarray(state.facts, bool)
+        nxt, violation, detail = D.apply(facts, int(action))
+        if violation is None:
+            feats = self._synthesise(D.to_compact(nxt), D.to_compact(facts), np.asarray(state.features))
+            return State(nxt, feats), Outcome(True, None, detail)
+        return State(facts, np.asarray(state.features, np.float32)), Outcome(False, violation, detail)
+
 
 class PhysicsSource:
     """The physics kitchen through ``uamcts.scenes.env.KitchenEnv`` (see the module docstring)."""

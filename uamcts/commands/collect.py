@@ -29,6 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="per-step probability of starting an expert segment (default 0.15)")
     parser.add_argument("--p-applicable", type=float, default=0.5,
                         help="share of random actions drawn among the applicable ones (default 0.5)")
+    parser.add_argument("--probes", type=int, default=0, metavar="K",
+                        help="action probes: at every visited state also record K extra actions drawn "
+                             "uniformly among all (applied to the same state, no move on; symbolic "
+                             "source only; default 0)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the manifest as JSON")
 
@@ -37,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.models.world_model.collect import PolicyConfig, collect
 
     shard = args.shard_size or (5000 if args.source == "symbolic" else 500)
-    policy = PolicyConfig(p_expert=args.p_expert, p_applicable=args.p_applicable)
+    policy = PolicyConfig(p_expert=args.p_expert, p_applicable=args.p_applicable,
+                          probes=args.probes)
     manifest = collect(args.out, args.transitions, workers=args.workers, source=args.source,
                        seed=args.seed, shard_size=shard, split=args.split, policy=policy,
                        progress=not args.no_progress)

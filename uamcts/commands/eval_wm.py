@@ -23,6 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--transitions", type=int, default=6000, metavar="N",
                         help="generated transitions per subset (default 6000)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the generated episodes (default 0)")
+    parser.add_argument("--all-action-seeds", type=int, default=4, metavar="N",
+                        help="the all_actions subset: every action at the states of the T1-T5 optimal "
+                             "plans (symbolic), N evaluation seeds per task and layout (default 4; 0: skip)")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="where eval.json and calibration.png go (default runs/eval-wm/<name>)")
     parser.add_argument("--backend", default="numpy", choices=("numpy", "torch"), help="inference path")
@@ -31,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uamcts.models.world_model.checkpoint import load_checkpoint
-    from uamcts.models.world_model.evaluate import eval_sets, evaluate, summary_lines
+    from uamcts.models.world_model.evaluate import all_action_set, eval_sets, evaluate, summary_lines
     from uamcts.models.world_model.inference import NumpyEnsemble, TorchEnsemble
 
     ckpt = load_checkpoint(args.checkpoint)
@@ -40,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
     sets = eval_sets(source, args.transitions, args.seed, args.data)
     out = Path(args.out) if args.out else Path("runs") / "eval-wm" / ckpt.path.parent.name
     out.mkdir(parents=True, exist_ok=True)
-    result = evaluate(model, sets, plot=out / "calibration.png")
+    every = all_action_set(args.all_action_seeds, args.seed) if args.all_action_seeds > 0 else None
+    result = evaluate(model, sets, plot=out / "calibration.png", all_actions=every)
     result = {"checkpoint": str(ckpt.path), "checkpoint_source": ckpt.source,
               "eval_source": source if args.data is None else f"dataset {args.data}", **result}
     (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")

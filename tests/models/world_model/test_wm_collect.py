@@ -24,7 +24,7 @@ def _collect(out, n=400, **kw):
 
 def test_manifest_and_counts(tmp_path):
     m = _collect(tmp_path / "d")
-    assert m["complete"] and m["source"] == "symbolic" and m["schema_version"] == 1
+    assert m["complete"] and m["source"] == "symbolic" and m["schema_version"] == 2
     assert m["vocabulary_hash"] == vocabulary_hash()
     assert m["commands"] == ["test"]
     assert m["counts"]["transitions"] == 400 and len(m["shards"]) == 3
