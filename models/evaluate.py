@@ -22,6 +22,9 @@ Priors (``Prior.distribution`` over the full action vocabulary at every non-fina
   so the uniform prior scores 1/A);
 * ``latency_ms``: the mean wall time per ``distribution`` call.
 
+Defaults: the scorers ``oracle`` and ``learned``, the priors ``uniform``, ``embedding`` and
+``learned`` (the learned models load the shipped checkpoints; they never trained on T1-T5).
+
 The report also gives the reference values of the uniform prior (1/A) and the VOC of the true
 checklist progress itself (a step function with ties, so below 1; not a ceiling: a strictly
 increasing guess scores 1).
@@ -40,8 +43,8 @@ import numpy as np
 from uamcts.errors import BackendError, ConfigError, UnknownNameError
 
 TRAJECTORY_LABEL = "symbolic expert plans (facts only)"
-DEFAULT_PRIORS = ("uniform", "embedding")
-DEFAULT_SCORERS = ("oracle",)
+DEFAULT_PRIORS = ("uniform", "embedding", "learned")
+DEFAULT_SCORERS = ("oracle", "learned")
 #: priors that are skipped with a note (not an error) when their package is missing
 OPTIONAL_PRIORS = ("embedding",)
 

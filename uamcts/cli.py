@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("uamcts.commands.evaluate", "reproduce Table I over tasks, methods and seeds"),
     "collect": ("uamcts.commands.collect", "collect world-model transitions in physics"),
     "train-wm": ("uamcts.commands.train_wm", "train the ensemble world model"),
+    "train-scorer": ("uamcts.commands.train_scorer", "train the learned progress scorer"),
+    "train-prior": ("uamcts.commands.train_prior", "train the learned action prior"),
     "eval-wm": ("uamcts.commands.eval_wm", "evaluate a world-model checkpoint"),
     "eval-models": ("uamcts.commands.eval_models", "quality report of scorers and priors"),
     "bench": ("uamcts.commands.bench", "measure speed (--json)"),

@@ -1,7 +1,8 @@
 """Action priors P(a | s, T): ``make_prior(name, **kw)`` with name in :data:`PRIOR_NAMES`.
 
 ``uniform``, ``embedding`` (all-MiniLM-L6-v2), ``openai`` (any OpenAI-compatible endpoint),
-``hf`` (SayCan-style scoring with a local causal LM), ``llamacpp`` (a local llama.cpp server).
+``hf`` (SayCan-style scoring with a local causal LM), ``llamacpp`` (a local llama.cpp server),
+``learned`` (a small network trained here on the task family: :mod:`.learned`).
 Backend modules load lazily: importing this package imports neither torch nor llama.cpp.
 """
 

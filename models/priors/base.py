@@ -222,6 +222,7 @@ _REGISTRY: dict[str, str] = {
     "openai": "uamcts.models.priors.openai_prior:OpenAIPrior",
     "hf": "uamcts.models.priors.hf_prior:HFPrior",
     "llamacpp": "uamcts.models.priors.llamacpp:LlamaCppPrior",
+    "learned": "uamcts.models.priors.learned:LearnedPrior",
 }
 
 PRIOR_NAMES: tuple[str, ...] = tuple(_REGISTRY)

@@ -1,7 +1,8 @@
 """Progress scorers Phi(s): ``make_scorer(name, **kw)`` with name in :data:`SCORER_NAMES`.
 
 ``oracle`` (PRIVILEGED checklist progress plus calibrated noise), ``openai`` (any
-OpenAI-compatible endpoint, image as a data URL), ``hf`` (a local transformers VLM directory);
+OpenAI-compatible endpoint, image as a data URL), ``hf`` (a local transformers VLM directory),
+``learned`` (a small ensemble trained here on the task family: :mod:`.learned`);
 per-trajectory isotonic calibration and the VOC metric in :mod:`.calibration`.
 """
 

@@ -193,6 +193,7 @@ _REGISTRY: dict[str, str] = {
     "oracle": "uamcts.models.scorers.oracle:OracleScorer",
     "openai": "uamcts.models.scorers.openai_scorer:OpenAIScorer",
     "hf": "uamcts.models.scorers.hf_scorer:HFScorer",
+    "learned": "uamcts.models.scorers.learned:LearnedScorer",
 }
 
 SCORER_NAMES: tuple[str, ...] = tuple(_REGISTRY)

@@ -22,7 +22,7 @@ def fast(**kw):
 
 
 def test_registry_names_and_unknown():
-    assert PRIOR_NAMES == ("uniform", "embedding", "openai", "hf", "llamacpp")
+    assert PRIOR_NAMES == ("uniform", "embedding", "openai", "hf", "llamacpp", "learned")
     with pytest.raises(UnknownNameError) as e:
         make_prior("gpt5")
     assert "uniform" in str(e.value)
