@@ -57,6 +57,8 @@ SECTIONS: dict[str, Section] = {
                 "primitives in physics: executor overhead, per-verb wall time, IK, expert episode"),
         Section("world_model", "uamcts.models.world_model.benchmark",
                 "ensemble world model: batched and single transitions"),
+        Section("agent", "uamcts.agent.benchmark",
+                "one decision of the agent with its real models (wm and full), a symbolic episode"),
     )
 }
 

@@ -101,4 +101,38 @@ class BoundPrior:
         return self.prior.distribution(Observation(state), self.view, ACTIONS)
 
 
-__all__ = ["BoundPrior", "BoundScorer", "KitchenTaskModel", "TaskView", "task_view"]
+class ExperiencedWorldModel:
+    """The world model, corrected by what the agent has seen fail in the world.
+
+    ``failed[state.key][action]`` counts real failures of ``action`` from those observed facts;
+    once it exceeds ``retry_limit`` the imagination agrees with experience: the action keeps the
+    state and succeeds with probability 0. Nothing is learned; the network is untouched. Without
+    this, a model that is confidently wrong (a full sink basin it believes empty) sends the agent
+    round the same loop: go away, come back, try the imagined shortcut again.
+    """
+
+    def __init__(self, world_model, failed: dict, retry_limit: int):
+        self.world_model = world_model
+        self.failed = failed
+        self.retry_limit = int(retry_limit)
+        self.num_actions = world_model.num_actions
+        self.source = getattr(world_model, "source", "unknown")
+
+    def step(self, states, actions):
+        nxt, p, u = self.world_model.step(states, actions)
+        if not self.failed:
+            return nxt, p, u
+        failed, limit = self.failed, self.retry_limit
+        acts = np.asarray(actions).reshape(-1)
+        p = np.array(p, dtype=np.float64, copy=True)
+        nxt = list(nxt)
+        for i, s in enumerate(states):
+            seen = failed.get(s.key)
+            if seen and seen.get(int(acts[i]), 0) > limit:
+                p[i] = 0.0
+                nxt[i] = s
+        return nxt, p, u
+
+
+__all__ = ["BoundPrior", "BoundScorer", "ExperiencedWorldModel", "KitchenTaskModel", "TaskView",
+           "task_view"]

@@ -18,17 +18,22 @@ from uamcts.planner.config import PRESETS, PlannerConfig, preset
 
 METHODS: tuple[str, ...] = tuple(PRESETS)
 
-#: Planner settings the agent uses for every method (the same stopping rule for all, so that
-#: "simulations per successful episode" compares like with like):
-#: - reuse_subtree: keep the tree when the observed state is the imagined child (the paper's loop
-#:   replans every step; reuse only saves work);
+#: Planner settings the agent uses for every method (the same search machinery and stopping rule
+#: for all, so that "simulations per successful episode" compares like with like; the methods
+#: still differ exactly where the paper's ablations differ):
+#: - prune_below: an action the world model believes infeasible (p_success < 0.1) is not expanded;
+#:   51 type-legal actions of which ~10 are feasible at any state would otherwise take most of a
+#:   64-simulation budget just to try each once;
+#: - rollout_policy "feasible", horizon 3: rollouts pick uniformly among the actions the world
+#:   model believes feasible (a uniform rollout over all 51 actions hits an infeasible one 4 times
+#:   in 5, and its penalty drowns every other signal);
+#: - violation_penalty: an imagined infeasible action costs this much (weighted by 1 - p_success);
+#: - reuse_subtree: keep the tree when the observed state is the imagined child;
 #: - adaptive_stop: stop a decision when its best action can no longer be overtaken;
-#: - cache: prior and scorer calls are memoised by state;
-#: - violation_penalty: an imagined infeasible action costs this much (weighted by 1 - p_success):
-#:   without it, an action the model believes infeasible is as good as any other action that shows
-#:   no progress, and the agent would try it in physics.
+#: - cache: prior and scorer calls are memoised by state.
 AGENT_PLANNER_DEFAULTS: dict[str, Any] = dict(
-    reuse_subtree=True, adaptive_stop=True, cache=True, violation_penalty=0.5)
+    prune_below=0.1, rollout_policy="feasible", horizon=3, violation_penalty=0.5,
+    reuse_subtree=True, adaptive_stop=True, cache=True)
 
 
 @dataclass(frozen=True)
@@ -41,9 +46,10 @@ class AgentConfig:
                     length of the task + 10)
     world           ``physics`` (the real world of the evaluation) or ``symbolic`` (no physics)
     layout, robot   the kitchen
-    scorer          progress scorer backend (:func:`uamcts.models.make_scorer`); ``oracle`` is
-                    privileged and labelled so in every result
-    prior           action prior backend (:func:`uamcts.models.make_prior`)
+    scorer          progress scorer backend (:func:`uamcts.models.make_scorer`); default the
+                    ``learned`` scorer (trained on the task family, never on T1-T5); ``oracle``
+                    is privileged and labelled so in every result
+    prior           action prior backend (:func:`uamcts.models.make_prior`); default ``learned``
     world_model     checkpoint directory or file (None: the shipped default)
     retry_limit     how often the agent may try an action again after it failed in physics from
                     the same observed facts (0: never again in that state)
@@ -56,8 +62,8 @@ class AgentConfig:
     world: str = "physics"
     layout: str = "galley"
     robot: str = "Panda"
-    scorer: str = "oracle"
-    prior: str = "embedding"
+    scorer: str = "learned"
+    prior: str = "learned"
     world_model: str | None = None
     retry_limit: int = 1
     planner: dict[str, Any] = field(default_factory=dict)

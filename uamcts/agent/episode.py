@@ -12,20 +12,21 @@ trash can where nothing can reach it), or the simulation became unstable. The ag
 sees the observed State and its models.
 
 Real failures are remembered: an action that failed in the world from some observed facts is not
-chosen again from the same facts more than ``retry_limit`` times (the planner's root mask); the
-world model is not told, as the paper's agent is not retrained online.
+chosen again from the same facts more than ``retry_limit`` times (the planner's root mask), and
+the imagination agrees (:class:`uamcts.agent.bindings.ExperiencedWorldModel`: from those facts the
+action is imagined to fail). The network itself is not retrained online.
 """
 
 from __future__ import annotations
 
 import time
-from collections import defaultdict
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
-from uamcts.agent.bindings import BoundPrior, BoundScorer, KitchenTaskModel, task_view
+from uamcts.agent.bindings import (BoundPrior, BoundScorer, ExperiencedWorldModel,
+                                   KitchenTaskModel, task_view)
 from uamcts.agent.config import AgentConfig
 from uamcts.agent.worlds import make_world
 from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS
@@ -173,7 +174,8 @@ class Agent:
         state = world.reset(task, int(seed))
         self.initial_state = state
         self.first_search = None
-        failed: dict[bytes, dict[int, int]] = defaultdict(dict)
+        failed: dict[bytes, dict[int, int]] = {}
+        imagination = ExperiencedWorldModel(self.world_model, failed, cfg.retry_limit)
         trace: list[StepRecord] = []
         self.trees = []
         end_reason = "step_limit"
@@ -183,14 +185,14 @@ class Agent:
             end_reason = "success"
         for step in range(max_steps if end_reason != "success" else 0):
             legal = np.ones(NUM_ACTIONS, dtype=bool)
-            for a, n in failed[state.key].items():
+            for a, n in failed.get(state.key, {}).items():
                 if n > cfg.retry_limit:
                     legal[a] = False
             if not legal.any():
                 end_reason = "unrecoverable"
                 break
             t0 = time.perf_counter()
-            result = planner.search(state, self.world_model, scorer, prior, task=task_model,
+            result = planner.search(state, imagination, scorer, prior, task=task_model,
                                     rng=rng, legal=legal)
             a = int(result.action)
             if self.first_search is None:
@@ -213,7 +215,8 @@ class Agent:
             sim_steps += int(outcome.physics_steps)
             kind = outcome.violation.value if outcome.violation is not None else None
             if not outcome.success:
-                failed[state.key][a] = failed[state.key].get(a, 0) + 1
+                seen = failed.setdefault(state.key, {})
+                seen[a] = seen.get(a, 0) + 1
                 # the world surprised the model: its tree (which may hold the unchanged state as
                 # an imagined child, and knows nothing of the root mask) is not reused
                 planner.reset()

@@ -136,6 +136,7 @@ class Planner:
         self._models: tuple | None = None
         self._prior_cache = _LRU(self.config.cache_size)
         self._score_cache = _LRU(self.config.cache_size)
+        self._feasible_cache = _LRU(self.config.cache_size)
 
     # ------------------------------------------------------------------------------------------
     def search(self, root: Any, world_model: Any, scorer: Any = None, prior: Any = None, *,
@@ -679,20 +680,31 @@ class _Search:
         return g
 
     def feasible_actions(self, states: list, rng: np.random.Generator) -> np.ndarray:
-        """One action per state, uniform over those the world model believes feasible."""
+        """One action per state, uniform over those the world model believes feasible.
+
+        With ``cache`` on, the feasible set of a state is memoised by its key (as prior and scorer
+        calls are): rollouts start again and again from the same few imagined states.
+        """
         A, m = self.A, len(states)
         thr = max(self.cfg.prune_below, 0.5)
-        sb = [s for s in states for _ in range(A)]
-        _, ps, _ = self.step(sb, np.tile(self.arange, m))
-        ps = np.asarray(ps, dtype=np.float64).reshape(m, A)
+        rows: list = [None] * m
+        cache = self.p._feasible_cache if self.caching else None
+        keys = [self.key(s) for s in states] if cache is not None else None
+        if cache is not None:
+            rows = [cache.get(k) for k in keys]
+        miss = [j for j in range(m) if rows[j] is None]
+        if miss:
+            sb = [states[j] for j in miss for _ in range(A)]
+            _, ps, _ = self.step(sb, np.tile(self.arange, len(miss)))
+            ps = np.asarray(ps, dtype=np.float64).reshape(len(miss), A)
+            for i, j in enumerate(miss):
+                ok = np.flatnonzero(ps[i] >= thr)
+                rows[j] = ok if ok.size else self.arange
+                if cache is not None:
+                    cache.put(keys[j], rows[j])
         u01 = rng.random(m)
-        out = np.empty(m, dtype=np.int64)
-        for j in range(m):
-            ok = np.flatnonzero(ps[j] >= thr)
-            if ok.size == 0:
-                ok = np.arange(A)
-            out[j] = ok[min(int(u01[j] * ok.size), ok.size - 1)]
-        return out
+        return np.array([r[min(int(u * r.size), r.size - 1)] for r, u in zip(rows, u01)],
+                        dtype=np.int64)
 
     # -- the search -------------------------------------------------------------------------------
     def new_root(self) -> Tree:
@@ -710,6 +722,8 @@ class _Search:
         old = self.p._tree
         if old is None or not self.cfg.reuse_subtree:
             return None
+        if self.legal is not None and not bool(np.all(self.legal)):
+            return None  # the old tree's root edges know nothing of this mask: search afresh
         key = self.key(self.root_state)
         if self.cfg.transpositions:
             n = old.table.get(key)
