@@ -194,15 +194,22 @@ class NumpyEnsemble:
         """(feature-delta means [K, B, D], probability-block logits with the residual [K, B, NP])."""
         B, K, NP, H1 = facts.shape[0], self.K, self.NP, self.H1
         small = B <= self.SMALL
+        same = B > 1 and facts.strides[0] == 0  # a broadcast view: every row the same state
         if small:  # a few sparse fact rows: gather the weight rows of the true facts
             r = np.empty((B, self.w_sparse.shape[1]), dtype=np.float32)
             for i in range(B):
                 np.add.reduce(self.w_sparse[facts[i]], axis=0, out=r[i])
             h = r[:, :H1] + self.act_table[actions]
+        elif same:  # one state, many actions (a planner expansion): the facts' product once
+            h = self.act_table[actions]
+            h += facts[:1].astype(np.float32) @ self.w_fact
         else:
             h = facts.astype(np.float32) @ self.w_fact
             h += self.act_table[actions]
-        h[:, self.feat_cols] += features @ self.w_feat
+        if features.strides[0] == 0 and B > 1:
+            h[:, self.feat_cols] += features[:1] @ self.w_feat
+        else:
+            h[:, self.feat_cols] += features @ self.w_feat
         np.maximum(h, 0, out=h)
         (Hd, wd, bd), (Hc, wc, bc) = self.towers
         if small and self.fused is not None:
@@ -225,11 +232,13 @@ class NumpyEnsemble:
             z += self.skip_const[:, None, :]
             return mean, z
         G, W, GW = self.G, self.W, self.GW
-        cur = facts[:, self._table_safe].reshape(B, G, W)
+        fr = facts[:1] if same else facts  # the skip of one state broadcasts over the actions
+        Br = fr.shape[0]
+        cur = fr[:, self._table_safe].reshape(Br, G, W)
         cur &= self._table_real
         cur[:, :, 0] = ~cur.any(axis=2)
         z[:, :, :GW].reshape(K, B, G, W)[...] += self.gain_cat * cur
-        z[:, :, GW:-1] += self.gain_bit * (2.0 * facts[:, self._bits] - 1.0)
+        z[:, :, GW:-1] += self.gain_bit * (2.0 * fr[:, self._bits] - 1.0)
         return mean, z
 
     def predict(self, facts: np.ndarray, features: np.ndarray, actions: np.ndarray,

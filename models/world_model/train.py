@@ -51,12 +51,17 @@ class TrainConfig:
     noise_scale: tuple[float, float] = (0.02, 1.0)  # log-uniform range of that noise (delta stds)
     threads: int = 0  # torch threads (0: torch's default)
     seed: int = 0
+    # share of action-probe rows in each member's sample (None: as they come in the data); the
+    # trajectory rows are bootstrapped in full, the probes resampled to this share
+    probe_fraction: float | None = None
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.epochs <= 0 or self.lr <= 0:
             raise ConfigError("batch_size, epochs and lr must be positive")
         if self.budget_clock not in ("wall", "cpu"):
             raise ConfigError(f"budget_clock must be 'wall' or 'cpu', got {self.budget_clock!r}")
+        if self.probe_fraction is not None and not 0.0 <= self.probe_fraction < 1.0:
+            raise ConfigError(f"probe_fraction must be in [0, 1), got {self.probe_fraction}")
         if not 0.0 < self.val_fraction < 0.5:
             raise ConfigError(f"val_fraction must be in (0, 0.5), got {self.val_fraction}")
 
@@ -205,8 +210,19 @@ def _train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_confi
     W = structure.width
     K = config.members
     rng = np.random.default_rng([tc.seed, 23])
-    boots = [rng.choice(tr_idx, size=len(tr_idx), replace=True) if tc.bootstrap else rng.permutation(tr_idx)
-             for _ in range(K)]
+    traj_idx, probe_idx = tr_idx[~data.probe[tr_idx]], tr_idx[data.probe[tr_idx]]
+    if tc.probe_fraction is not None and len(probe_idx) and len(traj_idx):
+        n_probe = int(round(len(traj_idx) * tc.probe_fraction / (1.0 - tc.probe_fraction)))
+
+        def sample():
+            t = rng.choice(traj_idx, size=len(traj_idx), replace=True) if tc.bootstrap else traj_idx
+            p = rng.choice(probe_idx, size=n_probe, replace=n_probe > len(probe_idx) or tc.bootstrap)
+            return rng.permutation(np.concatenate([t, p]))
+
+        boots = [sample() for _ in range(K)]
+    else:
+        boots = [rng.choice(tr_idx, size=len(tr_idx), replace=True) if tc.bootstrap else rng.permutation(tr_idx)
+                 for _ in range(K)]
     B = min(tc.batch_size, len(tr_idx))
     steps_per_epoch = max(1, len(tr_idx) // B)
     planned = max(1, int(math.ceil(tc.epochs * steps_per_epoch)))
@@ -252,7 +268,7 @@ def _train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_confi
 
     evaluate_now(0)  # the untrained ensemble: where the curves start
     while step < total_steps:
-        if cursor + B > len(tr_idx):
+        if cursor + B > len(boots[0]):
             perms = [rng.permutation(len(b)) for b in boots]
             cursor = 0
         idx = np.stack([boots[k][perms[k][cursor:cursor + B]] for k in range(K)])

@@ -34,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="wall time, or process CPU time / threads (the time on dedicated cores; "
                              "fair on a shared machine); default wall")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's choice)")
+    parser.add_argument("--probe-fraction", type=float, default=None, metavar="F",
+                        help="share of action-probe rows in each member's sample (default: as in the "
+                             "data); the trajectory rows are bootstrapped in full")
     parser.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     parser.add_argument("--max-transitions", type=int, default=0, metavar="N",
                         help="train on the first N transitions only (default: all)")
@@ -59,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
                    residual=not args.no_residual, seed=args.seed)
     tc = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                      time_budget_s=args.time_budget, budget_clock=args.budget_clock, threads=args.threads,
-                     seed=args.seed)
+                     seed=args.seed, probe_fraction=args.probe_fraction)
     data, manifest = load_dataset(args.data)
     if args.max_transitions:
         import numpy as np

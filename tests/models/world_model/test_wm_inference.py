@@ -29,6 +29,20 @@ def test_small_and_batched_paths_agree(model, tiny_data):
         assert np.allclose(one.fact_probs[0], full.fact_probs[i], atol=1e-6)
 
 
+def test_one_state_all_actions_broadcast_path_agrees(model, tiny_data):
+    acts = np.arange(NUM_ACTIONS)
+    for i in (0, 11, 29):
+        fb = np.broadcast_to(tiny_data.facts[i], (NUM_ACTIONS, tiny_data.facts.shape[1]))
+        xb = np.broadcast_to(tiny_data.features[i], (NUM_ACTIONS, tiny_data.features.shape[1]))
+        same = model.predict(fb, xb, acts, details=True)
+        full = model.predict(np.ascontiguousarray(fb), np.ascontiguousarray(xb), acts, details=True)
+        assert np.array_equal(same.next_facts, full.next_facts)
+        assert np.allclose(same.p_success, full.p_success, atol=1e-6)
+        assert np.allclose(same.u_wm, full.u_wm, atol=1e-6)
+        assert np.allclose(same.next_features, full.next_features, atol=1e-5)
+        assert np.allclose(same.fact_probs, full.fact_probs, atol=1e-6)
+
+
 def test_probabilities_and_disagreement_are_well_formed(model, tiny_data):
     p = model.predict(tiny_data.facts[:500], tiny_data.features[:500], tiny_data.actions[:500], details=True)
     assert ((p.p_success >= 0) & (p.p_success <= 1)).all()

@@ -103,3 +103,18 @@ def test_all_action_subset_and_metrics(tiny_ckpt):
     for k in ("p_success_auroc", "p_success_accuracy", "feasible_exact_match", "u_wm_error_auroc"):
         assert m[k] is None or 0.0 <= m[k] <= 1.0
     assert 0.0 < m["feasible_rate"] < 0.5
+
+
+def test_training_resamples_probes_to_a_share(tmp_path):
+    from uamcts.models.world_model.network import WMConfig
+    from uamcts.models.world_model.train import TrainConfig, train
+
+    data = C.generate(C.Job("train", 0, 1500, 0, "symbolic", C.PolicyConfig(probes=4)))
+    assert data.probe.mean() > 0.7
+    m = train(data, tmp_path / "ck", config=WMConfig(members=2, hidden=(16, 16), feature_hidden=(16, 16)),
+              train_config=TrainConfig(epochs=2, batch_size=64, eval_every=20, time_budget_s=60, threads=1,
+                                       probe_fraction=0.3),
+              progress=False, command="test")
+    assert m["steps"] > 0 and (tmp_path / "ck" / "model.safetensors").is_file()
+    with pytest.raises(ConfigError):
+        TrainConfig(probe_fraction=1.0)
