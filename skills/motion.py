@@ -295,7 +295,15 @@ class Motion:
             mujoco.mj_kinematics(m, s)
             moving = self._robot.copy()
             moving[oi.geoms] = True
-        mujoco.mj_collision(m, s)
+            # the held object keeps the same clearance as the robot's own geoms: it is carried
+            # as rigidly as the hand (the weld), and a swinging pan grazes a faucet just as a link
+            m.geom_margin[oi.geoms] = self.PLAN_CLEARANCE + 0.01
+            try:
+                mujoco.mj_collision(m, s)
+            finally:
+                m.geom_margin[oi.geoms] = 0.0
+        else:
+            mujoco.mj_collision(m, s)
         n = s.ncon
         if not n:
             return False

@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from uamcts.scenes.fixtures import PLACEMENT_WALL_MARGIN, placement_depth
-from uamcts.scenes.geometry import Pose2D
+from uamcts.scenes.geometry import Pose2D, wrap_angle
 from uamcts.scenes.outcome import Violation
 from uamcts.scenes.predicates import held_object, object_location
 from uamcts.scenes.vocabulary import ReceptacleKind, receptacle_spec
@@ -40,6 +40,9 @@ WORK_BACKOFF: dict[str, tuple[float, float]] = {
     "microwave": (0.0, 0.12),
     "cabinet": (0.0, 0.12),
     "fridge": (0.12, 0.10),
+    # the fridge's station stands in front of the fridge's right wall: the forearm reaching to
+    # the side counter's near half would cross that wall's edge
+    "counter_fridge": (0.0, -0.25),
 }
 NO_BACKOFF = (0.0, 0.0)
 # roofed containers: a hand enters them horizontally below the roof
@@ -59,7 +62,7 @@ FRONTAL_TILT = math.radians(45)
 # stays under the roof and the arm in a relaxed posture (45 degrees drives it into joint limits).
 ROOFED_TILT = math.radians(60)
 DRAWER_TILT = math.radians(45)
-ROOFED_PITCHES = (60, 50, 70, 80)  # degrees below the horizontal, tried in this order
+ROOFED_PITCHES = (80, 70, 60, 50)  # degrees below the horizontal, tried in this order
 OPEN_TARGET = {"fridge": 1.1, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32}  # doors swung flat aside
 CLOSED_TARGET = 0.0
 KNOB_TURN = 1.35  # radians turned for on / off
@@ -73,7 +76,7 @@ def _tilted(inward: np.ndarray, tilt: float = FRONTAL_TILT) -> np.ndarray:
     return a / np.linalg.norm(a)
 
 
-def _plan_via(ctx: Motion, waypoints):
+def _plan_via(ctx: Motion, waypoints, detour: bool = True):
     """Plan (without moving) a free-space move to the first waypoint and straight segments
     through the rest, every pose checked against the fixtures: (q_first, path) or a failure."""
     start = ctx.k.servo.arm_target.copy()
@@ -82,18 +85,46 @@ def _plan_via(ctx: Motion, waypoints):
         q = ctx.solve_pose(*waypoints[0], check_path=False)
         return q if isinstance(q, MotionFailure) else MotionFailure(Violation.UNREACHABLE, "no IK solution")
     fail: MotionFailure | None = None
+    blocked = []
     # each IK branch in turn (nearest first): the branch fixes where the elbow goes
     for cand in candidates:
         q = cand.q
         if ctx.joint_path_collides(start, q):
             fail = MotionFailure(Violation.COLLISION, "the way to the approach pose meets a fixture")
+            blocked.append(q)
             continue
         qs = ctx.plan_path(waypoints[1:], start_q=q, check=True) if len(waypoints) > 1 else []
         if isinstance(qs, MotionFailure):
             fail = qs
             continue
         return q, qs
+    if not detour:
+        return fail
+    # the joint-space way sweeps through a fixture (a faucet behind a basin): come to a pose
+    # higher above the first waypoint, in the same branch, and straight down to it
+    pos0, R0 = waypoints[0]
+    for q in blocked:
+        for lift in VIA_LIFTS:
+            ctx.ik.sync(q)
+            res = ctx.ik.solve(pos0 + np.array([0.0, 0.0, lift]), R0, max_iters=ctx.cfg.ik_max_iters)
+            if res.position_error > ctx.cfg.ik_position_tol or res.orientation_error > ctx.cfg.ik_orientation_tol:
+                continue
+            if ctx.pose_collides(res.q) or ctx.joint_path_collides(start, res.q):
+                continue
+            qs = ctx.plan_path(list(waypoints), start_q=res.q, check=True)
+            if isinstance(qs, MotionFailure):
+                fail = qs
+                continue
+            return res.q, qs
+    if blocked:
+        # ...or straight from where the hand is (a joint-space way bulges; a line does not)
+        qs = ctx.plan_path(list(waypoints), start_q=start, check=True)
+        if not isinstance(qs, MotionFailure):
+            return start, qs
     return fail
+
+
+VIA_LIFTS = (0.12, 0.22)  # metres above an approach pose the arm may come to first
 
 
 def _run_via(ctx: Motion, plan, final_pos, speed: float | None = None) -> MotionFailure | None:
@@ -196,11 +227,46 @@ def _leave(ctx: Motion, receptacle: str | None, R: np.ndarray, lift: float) -> M
         out = _entry_point(ctx, receptacle, pos, h)
         outside = _entry_point(ctx, receptacle, pos, h, out=0.18)
         fail = ctx.move_hand([(up, R), (out, R), (outside, R)])
+        if not fail:
+            # what the hand holds must be clear of the front too before the arm turns home (a
+            # pan's dish reaches 22 cm beyond its handle: turning with it still inside sweeps it
+            # into a wall); beyond the arm's reach the base backs away, the arm held still
+            f, _ = _f(ctx)
+            c, Rr, half = ctx.k.region_frame(receptacle)
+            front = float((c - ctx.hand_pose()[0]) @ f - abs(Rr.T @ f) @ half)  # hand to front face
+            inside = _held_reach(ctx, ctx.hand_pose()[0], f) - front
+            if inside > -0.05:
+                fail = _backoff(ctx, (inside + 0.08, 0.0))
     if fail:
         return fail
     return ctx.home()
 
 
+def _at_station_pose(ctx: Motion, station: str | None) -> MotionFailure | None:
+    """Back to the station's pose if a primitive moved the base off it."""
+    if station is None:
+        return None
+    b, s = ctx.k.base_pose(), ctx.k.layout.station(station)
+    if math.hypot(b.x - s.x, b.y - s.y) < 0.02 and abs(wrap_angle(b.yaw - s.yaw)) < 0.05:
+        return None
+    return _return_to_station(ctx, station)
+
+
+def _held_reach(ctx: Motion, pos: np.ndarray, direction: np.ndarray) -> float:
+    """How far the held object reaches beyond the hand position ``pos`` along ``direction``
+    (bounding spheres of its collision geoms; 0 with nothing in the hand)."""
+    k = ctx.k
+    held = ctx.carrying
+    if held is None:
+        return 0.0
+    geoms = k.km.objects[held].geoms
+    reach = (k.data.geom_xpos[geoms] - pos) @ direction + k.model.geom_rbound[geoms]
+    return float(max(0.0, reach.max()))
+
+
+# objects the fingers may close across in any horizontal direction (round, or square in plan
+# and narrower than the open fingers every way)
+ROUND_OBJECTS = ("apple", "tomato", "cup", "bowl", "bread_slice", "tomato_slice")
 HAND_HALF_SPAN = 0.11  # the open hand's half length along its closing axis
 HAND_HALF_WIDTH = 0.035
 
@@ -280,6 +346,11 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
         rotations = [_rotation(ctx, _tilted(f, math.radians(t)), left) for t in ROOFED_PITCHES]
     else:
         rotations = [_down_rotation(ctx, closing)]
+        if obj in ROUND_OBJECTS:
+            # as good a grasp turned by a right angle (or half of one): the open hand spans 22 cm
+            # along its closing axis, which may not fit beside a wall one way round
+            for turn in (math.pi / 2, math.pi / 4, -math.pi / 4):
+                rotations.append(_down_rotation(ctx, _axis_rotation((0, 0, 1), turn) @ closing))
     grasp_point = k.data.site_xpos[oi.grasp_site].copy()
     if obj == "bread" and where in ROOFED:
         # the loaf points at the robot: a pitched hand takes it near its end, or the palm lands
@@ -292,8 +363,11 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
     # fingertips may brush the surface the object rests on
     ctx.allowed_geoms = _support_geoms(ctx, where)
     plan = None
-    for R in rotations:
-        plan = _plan_via(ctx, _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height))
+    for detour in (False, True):  # every grasp the direct way first
+        for R in rotations:
+            plan = _plan_via(ctx, _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height), detour)
+            if not isinstance(plan, MotionFailure):
+                break
         if not isinstance(plan, MotionFailure):
             break
     if isinstance(plan, MotionFailure):
@@ -314,9 +388,7 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
     fail = _leave(ctx, where, R, ctx.cfg.lift_height + 0.06)
     if fail:
         return fail
-    if station and WORK_BACKOFF.get(where, NO_BACKOFF) != NO_BACKOFF:
-        return _return_to_station(ctx, station)
-    return None
+    return _at_station_pose(ctx, station)
 
 
 def _support_geoms(ctx: Motion, receptacle: str | None) -> set[int]:
@@ -343,9 +415,57 @@ def _support_height(ctx: Motion, receptacle: str | None) -> float | None:
     return float(c[2] - half[2])
 
 
-def _free_spots(ctx: Motion, receptacle: str, obj: str) -> list[np.ndarray]:
+def _footprint_circles(ctx: Motion, obj: str, turn: np.ndarray | None = None) -> list[tuple[np.ndarray, float]]:
+    """The object's footprint as it is held now (turned by ``turn`` about its origin): circles
+    (xy offset from its body origin, radius) covering its collision geoms seen from above; a
+    box is a row of circles along its longer side (a pan's handle is a thin bar, not a disc as
+    long as the pan)."""
+    import mujoco
+
+    k = ctx.k
+    m, d = k.model, k.data
+    oi = k.km.objects[obj]
+    origin = d.xpos[oi.body]
+    turn = np.eye(3) if turn is None else turn
+    out = []
+    for gid in np.asarray(oi.geoms).tolist():
+        centre = (turn @ (d.geom_xpos[gid] - origin))[:2]
+        size = m.geom_size[gid]
+        if m.geom_type[gid] == mujoco.mjtGeom.mjGEOM_BOX:
+            Rg = turn @ d.geom_xmat[gid].reshape(3, 3)
+            axes = sorted(((Rg[:, i], float(size[i])) for i in range(3)), key=lambda t: abs(t[0][2]))[:2]
+            (u, a), (_, b) = sorted(axes, key=lambda t: -t[1])
+            n = int(math.ceil((a - b) / max(b, 1e-3))) + 1
+            u2 = u[:2] / (np.linalg.norm(u[:2]) + 1e-9)
+            for t in np.linspace(-(a - b), a - b, n):
+                out.append((centre + t * u2, b * math.sqrt(2.0)))
+        elif m.geom_type[gid] in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE):
+            out.append((centre, float(size[0])))
+        else:
+            out.append((centre, float(m.geom_rbound[gid])))
+    return out
+
+
+LEVEL_TOLERANCE = math.radians(8)  # a held object tilted less than this is set down as it is
+
+
+def _levelling(ctx: Motion, obj: str) -> np.ndarray:
+    """The smallest rotation that stands the held object upright (its z axis up), or the
+    identity when it is within ``LEVEL_TOLERANCE`` of upright."""
+    z = ctx.k.data.xmat[ctx.k.km.objects[obj].body].reshape(3, 3)[:, 2]
+    tilt = math.acos(max(-1.0, min(1.0, float(z[2]))))
+    if tilt < LEVEL_TOLERANCE:
+        return np.eye(3)
+    axis = np.cross(z, np.array([0.0, 0.0, 1.0]))
+    return _axis_rotation(axis, tilt)
+
+
+def _free_spots(ctx: Motion, receptacle: str, obj: str, hand_offset: np.ndarray | None = None,
+                turn: np.ndarray | None = None) -> list[np.ndarray]:
     """Points in the region clear of the objects already there, best first (the middle of the
-    arm's reach)."""
+    arm's reach). ``hand_offset``: the hand's position relative to the object's; for an object
+    held well off its centre (a pan by its handle's end) in a walled receptacle it is the hand
+    that must keep the walls' margin, and the object's own footprint, as held, the region."""
     k = ctx.k
     c, R, half = k.region_frame(receptacle)
     geo = k.km.objects[obj].geometry
@@ -354,6 +474,9 @@ def _free_spots(ctx: Motion, receptacle: str, obj: str) -> list[np.ndarray]:
         for o in k.km.objects
         if o != obj and object_location(k, o) == receptacle
     ]
+    if (hand_offset is not None and np.linalg.norm(hand_offset[:2]) > 0.03
+            and receptacle in PLACEMENT_WALL_MARGIN):
+        return _free_spots_off_centre(ctx, receptacle, obj, hand_offset, others, turn)
     base = k.base_pose()
     found: list[tuple[float, np.ndarray]] = []
     margin = geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
@@ -370,7 +493,101 @@ def _free_spots(ctx: Motion, receptacle: str, obj: str) -> list[np.ndarray]:
                 q[2] = c[2] - half[2] + geo.bottom_offset + 0.012
                 found.append((abs(d - 0.55), q))
     found.sort(key=lambda t: t[0])
-    return [q for _, q in found]
+    if hand_offset is not None and np.linalg.norm(hand_offset[:2]) > 0.03:
+        # held off its centre (a knife by its handle), the object may also be set down turned
+        # about the hand: the open hand spans 22 cm along its closing axis, too wide to come down
+        # beside a fridge's wall one way round and not the other; the turn is the hand's
+        out = []
+        for yaw in SURFACE_YAWS:
+            Rz = _axis_rotation((0, 0, 1), yaw)
+            out += [(cost + 0.1 * abs(yaw), q, Rz) for cost, q in found]
+        out.sort(key=lambda t: t[0])
+        return [(q, Rz) for _, q, Rz in out]
+    return [(q, np.eye(3)) for _, q in found]
+
+
+SURFACE_YAWS = (0.0, math.pi / 2, -math.pi / 2)
+
+
+OFF_CENTRE_EDGE = 0.01  # metres an off-centre held object keeps inside a walled region's box
+# the hand's width beyond HAND_HALF_WIDTH that a later top-down pick needs from a wall: about
+# the planner's clearance (Motion.PLAN_CLEARANCE + its 1 cm geom margin); measured: a hand 5.9 cm
+# from the basin's front wall plans into it
+OFF_CENTRE_HAND_CLEARANCE = 0.02
+
+
+def _to_rectangle(p: np.ndarray, u: np.ndarray, w: np.ndarray, hu: float, hw: float) -> float:
+    """Distance from ``p`` to the rectangle centred at the origin with half sizes ``hu`` along
+    ``u`` and ``hw`` along ``w`` (unit vectors, the plane of the first two coordinates)."""
+    a, b = abs(float(p[:2] @ u[:2])) - hu, abs(float(p[:2] @ w[:2])) - hw
+    return math.hypot(max(a, 0.0), max(b, 0.0))
+
+
+# an object held off its centre may be set down turned about the vertical by these angles (the
+# hand turning with it) when it does not fit as it is held: a pan beside a cup in the basin
+OFF_CENTRE_YAWS = tuple(math.radians(a) for a in (0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90))
+
+
+def _free_spots_off_centre(ctx: Motion, receptacle: str, obj: str, hand_offset, others, turn=None) -> list:
+    turn = np.eye(3) if turn is None else turn
+    found = []
+    for yaw in OFF_CENTRE_YAWS:
+        Rz = _axis_rotation((0, 0, 1), yaw)
+        for cost, q in _off_centre_spots(ctx, receptacle, obj, Rz @ hand_offset, others, Rz @ turn):
+            found.append((cost + 0.1 * abs(yaw), q, Rz))
+    found.sort(key=lambda t: t[0])
+    return [(q, Rz) for _, q, Rz in found]
+
+
+def _off_centre_spots(ctx: Motion, receptacle: str, obj: str, hand_offset, others, turn) -> list:
+    k = ctx.k
+    c, R, half = k.region_frame(receptacle)
+    geo = k.km.objects[obj].geometry
+    circles = _footprint_circles(ctx, obj, turn)
+    wall_x, wall_y = PLACEMENT_WALL_MARGIN[receptacle]
+    depth = placement_depth(receptacle)
+    base = k.base_pose()
+    # the open hand seen from above, which must later come straight down on the object again
+    # with its fingers across the handle (no choice of direction, unlike a centred object): its
+    # span along the closing axis (the wall margin, measured for hands between these walls), its
+    # width across with the planner's clearance
+    hand_R = turn @ ctx.hand_pose()[1]
+    span = hand_R @ ctx.ik.closing_axis_site
+    span = R.T @ np.array([span[0], span[1], 0.0])
+    span /= np.linalg.norm(span) + 1e-9
+    across = np.array([-span[1], span[0], 0.0])
+    half_span = max(wall_x, wall_y)
+    width = HAND_HALF_WIDTH + OFF_CENTRE_HAND_CLEARANCE
+    need = [half_span * abs(span[i]) + width * abs(across[i]) for i in (0, 1)]
+    found: list[tuple[float, np.ndarray]] = []
+    for u in np.linspace(-1, 1, 25):
+        for v in np.linspace(-1, 1, 21):
+            p = c + R @ np.array([u * half[0], v * half[1], 0.0])
+            hand = p + hand_offset
+            lh = R.T @ (hand - c)
+            # the open hand between the walls, no deeper than the arm reaches
+            if abs(lh[0]) > half[0] - need[0] or abs(lh[1]) > half[1] - need[1] or lh[1] > -half[1] + depth:
+                continue
+            inside = True
+            for off, r in circles:
+                q = p[:2] + off
+                lq = R.T @ np.array([q[0] - c[0], q[1] - c[1], 0.0])
+                if abs(lq[0]) > half[0] - r - OFF_CENTRE_EDGE or abs(lq[1]) > half[1] - r - OFF_CENTRE_EDGE:
+                    inside = False
+                    break
+                if any(np.linalg.norm(q - o[:2]) <= r + ro for o, ro in others):
+                    inside = False
+                    break
+            if not inside:
+                continue
+            if any(_to_rectangle(R.T @ np.array([o[0] - hand[0], o[1] - hand[1], 0.0]), span, across,
+                                 HAND_HALF_SPAN, width) <= ro for o, ro in others):
+                continue
+            d = math.hypot(hand[0] - base.x, hand[1] - base.y)
+            q = p.copy()
+            q[2] = c[2] - half[2] + geo.bottom_offset + 0.012
+            found.append((abs(d - 0.55), q))
+    return found
 
 
 def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
@@ -380,34 +597,45 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
     fail = _backoff(ctx, WORK_BACKOFF.get(receptacle, NO_BACKOFF))
     if fail:
         return fail
-    spots = _free_spots(ctx, receptacle, obj)
-    if not spots:
-        return MotionFailure(Violation.PRECONDITION, f"no room for the {obj} in {receptacle}")
     hand, R = ctx.hand_pose()
     offset = hand - k.object_position(obj)
+    # an object taken with a pitched hand (from under a cupboard's roof) hangs tilted in the
+    # home posture's top-down hand: it is set down upright, the hand turning with it
+    turn = _levelling(ctx, obj)
+    R, offset = turn @ R, turn @ offset
     if receptacle in ROOFED and R[2, 2] < -0.9:
         # a top-down hold does not fit under the roof: tilt the hand (and what it holds) to the
         # frontal approach; the object's offset from the hand turns with it
         f, _ = _f(ctx)
         R_new = _rotation(ctx, _tilted(f, ROOFED_TILT), R[:, 0] if abs(R[:, 0] @ f) < 0.5 else R[:, 1])
         offset = R_new @ R.T @ offset
+        turn = R_new @ R.T @ turn
         R = R_new
+    spots = _free_spots(ctx, receptacle, obj, offset, turn)  # (point, hand turn about z)
+    if not spots:
+        return MotionFailure(Violation.PRECONDITION, f"no room for the {obj} in {receptacle}")
     if receptacle == "trash_can":  # drop it in from above the opening
         c, _, half = k.region_frame(receptacle)
         spot = c.copy()
         spot[2] = c[2] + half[2] + 0.12
-        spots = [spot]
+        spots = [(spot, np.eye(3))]
     ctx.allowed_geoms = _support_geoms(ctx, receptacle)
     plan, last = None, None
-    for spot in spots[:20]:  # the first spot whose whole approach is clear of the fixtures
-        if receptacle == "trash_can":
-            waypoints = [(spot + offset + np.array([0, 0, 0.08]), R), (spot + offset, R)]
-        else:
-            waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
-        plan = _plan_via(ctx, waypoints)
-        if not isinstance(plan, MotionFailure):
+    R_hold, offset_hold = R, offset
+    # the first spot whose whole approach is clear of the fixtures, the direct way to it first
+    for detour in (False, True):
+        for spot, yaw in spots[:20]:
+            R, offset = yaw @ R_hold, yaw @ offset_hold
+            if receptacle == "trash_can":
+                waypoints = [(spot + offset + np.array([0, 0, 0.08]), R), (spot + offset, R)]
+            else:
+                waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
+            plan = _plan_via(ctx, waypoints, detour)
+            if not isinstance(plan, MotionFailure):
+                break
+            last, plan = plan, None
+        if plan is not None:
             break
-        last, plan = plan, None
     if plan is None:
         return last
     fail = _run_via(ctx, plan, waypoints[-1][0], speed=ctx.cfg.hand_speed * 0.8)
@@ -428,9 +656,7 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
     if object_location(k, obj) != receptacle:
         where = object_location(k, obj)
         return MotionFailure(Violation.DROP, f"the {obj} ended up {'in ' + where if where else 'elsewhere'}, not in {receptacle}")
-    if WORK_BACKOFF.get(receptacle, NO_BACKOFF) != NO_BACKOFF:
-        return _return_to_station(ctx, spec.station)
-    return None
+    return _at_station_pose(ctx, spec.station)
 
 
 # -- articulated fixtures ---------------------------------------------------------------------
@@ -455,10 +681,12 @@ def _part_geoms(ctx: Motion, part: str) -> set[int]:
     return {gid for gid in range(m.ngeom) if m.geom_bodyid[gid] == body}
 
 
-def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc, clearance=None):
+def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc, clearance=None, detours=None):
     """Choose the finger order for which the grasp AND the motion after it (``arc(R) ->
     waypoints``) are reachable, and (given ``clearance(R, qs) -> metres``) which keeps the arm
-    furthest from the part it moves; returns (R, q_grasp, joint path) or a failure. A handle
+    furthest from the part it moves; returns (R, q_grasp, joint path, approach) or a failure
+    (``approach``: see :func:`_plan_approach`; ``detours(R)``: hand positions from which the
+    pre-grasp may be reached in a straight line when the direct way to it is blocked). A handle
     turned through a right angle can run the wrist into its roll limit one way round and not
     the other, or wrap the forearm round the door, which the grasp alone cannot tell."""
     fail = None
@@ -472,22 +700,23 @@ def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc, clearan
         candidates = ctx.ik.solve_all(grasp_point, R, ctx.seeds(), max_iters=ctx.cfg.ik_max_iters)
         if not candidates:
             fail = MotionFailure(Violation.UNREACHABLE, f"no IK solution at {np.round(grasp_point, 3).tolist()}")
-        a = R[:, 2]
+        cache: dict = {}
         for cand in candidates:
             q = cand.q
-            # the way there: a joint-space move to the pre-grasp, then straight in (as executed)
-            ctx.ik.sync(q)
-            pre = ctx.ik.solve(grasp_point - a * PRE_GRASP, R, max_iters=ctx.cfg.ik_max_iters)
-            if ctx.joint_path_collides(start, pre.q) or ctx.pose_collides(pre.q):
-                fail = MotionFailure(Violation.COLLISION, "every way to the handle passes through a fixture")
+            # the way there: a joint-space move to the pre-grasp (or to a detour point and
+            # straight on to it), then straight in (as executed)
+            way = _plan_approach(ctx, start, q, grasp_point, R, detours(R) if detours else (), cache)
+            if isinstance(way, MotionFailure):
+                fail = way
                 continue
+            q = way[2]  # the grasp as the approach reaches it
             qs = ctx.plan_path(arc(R), start_q=q)
             if isinstance(qs, MotionFailure):
                 fail = qs
                 continue
             c = clearance(R, [q] + qs) if clearance else 1.0
             if c > best_clear:
-                best, best_clear = (R, q, qs), c
+                best, best_clear = (R, q, qs, way), c
             if c >= 2 * ARM_DOOR_CLEARANCE:
                 break
     if best is None:
@@ -540,19 +769,78 @@ def _door_clearance(ctx: Motion, feature: str, target: float):
 PRE_GRASP = 0.10  # metres before a handle along the approach
 
 
+def _plan_approach(ctx: Motion, start, q_grasp, grasp_point, R, detours=(), cache=None):
+    """The way from the arm's joint target ``start`` to the pre-grasp of a handle (``PRE_GRASP``
+    before it along the approach): a joint-space move straight there (in the IK branch of
+    ``q_grasp``), or, when that sweeps through a fixture (the part's own door panel included: an
+    open door swings away at a touch, which no force monitor tells), by one of the ``detours``
+    (a hand position beside the part): a joint-space move to it, or a straight Cartesian segment
+    from the hand's present pose, and straight on to the pre-grasp. Only the handle itself may
+    be near the hand. Returns ``(q_first, qs, q_in)``: the joint-space move's target (None: no
+    joint-space move), the Cartesian joint path after it, and the configuration at the grasp
+    point after the straight approach (the motion after the grasp is planned from it); or a
+    failure. ``cache`` (a dict, one per ``R``) keeps the Cartesian detours, which do not
+    depend on ``q_grasp``."""
+    m = ctx.k.model
+    cfg = ctx.cfg
+    cache = {} if cache is None else cache
+    saved = ctx.allowed_geoms
+    ctx.allowed_geoms = {gid for gid in saved if "handle" in m.geom(gid).name}
+
+    def ok(res) -> bool:
+        return res.position_error <= cfg.ik_position_tol and res.orientation_error <= cfg.ik_orientation_tol
+
+    def into(q_pre):
+        qs = ctx.plan_path([(grasp_point, R)], start_q=q_pre)
+        return None if isinstance(qs, MotionFailure) else qs[-1]
+
+    try:
+        a = R[:, 2]
+        ctx.ik.sync(q_grasp)
+        pre_pos = grasp_point - a * PRE_GRASP
+        pre = ctx.ik.solve(pre_pos, R, max_iters=cfg.ik_max_iters)
+        if not ok(pre) or ctx.pose_collides(pre.q):
+            return MotionFailure(Violation.COLLISION, "the pre-grasp before the handle meets a fixture")
+        if not ctx.joint_path_collides(start, pre.q):
+            q_in = into(pre.q)
+            if q_in is not None:
+                return pre.q, [], q_in
+        for via in detours:
+            ctx.ik.sync(pre.q)
+            v = ctx.ik.solve(via, R, max_iters=cfg.ik_max_iters)
+            if ok(v) and not ctx.pose_collides(v.q) and not ctx.joint_path_collides(start, v.q):
+                qs = ctx.plan_path([(pre_pos, R)], start_q=v.q, check=True)
+                if not isinstance(qs, MotionFailure) and (q_in := into(qs[-1])) is not None:
+                    return v.q, qs, q_in
+            # straight from where the hand is (the joint-space way bulges into the panel)
+            key = tuple(np.round(via, 4))
+            if key not in cache:
+                qs = ctx.plan_path([(via, R), (pre_pos, R)], start_q=start, check=True)
+                q_in = None if isinstance(qs, MotionFailure) else into(qs[-1])
+                cache[key] = None if q_in is None else (None, qs, q_in)
+            if cache[key] is not None:
+                return cache[key]
+        return MotionFailure(Violation.COLLISION, "every way to the handle passes through a fixture")
+    finally:
+        ctx.allowed_geoms = saved
+
+
 def _grasp_part(ctx: Motion, part: str, site: int, approach, closing, standoff=PRE_GRASP, R=None,
-                q_grasp=None) -> MotionFailure | None:
+                way=None) -> MotionFailure | None:
     k = ctx.k
     if R is None:
         R = _rotation(ctx, approach, closing)
     p = k.data.site_xpos[site].copy()
     a = np.asarray(approach, float)
     ctx.allowed_geoms = _part_geoms(ctx, part)
-    if q_grasp is not None:
-        # the pre-grasp in the same IK branch as the planned grasp (warm start from it)
-        ctx.ik.sync(q_grasp)
-        pre = ctx.ik.solve(p - a * standoff, R, max_iters=ctx.cfg.ik_max_iters)
-        fail = ctx.gripper(False, 0.1) or ctx.move_joints(pre.q, 0.6)
+    if way is not None:
+        # the planned way to the pre-grasp (in the IK branch of the planned grasp)
+        q_first, qs, _ = way
+        fail = ctx.gripper(False, 0.1)
+        if not fail and q_first is not None:
+            fail = ctx.move_joints(q_first, 0.6)
+        if not fail and qs:
+            fail = ctx.follow(qs, ctx.cfg.hand_speed * 0.7)
         if fail:
             return fail
         qs = ctx.plan_path([(p, R)])
@@ -645,11 +933,14 @@ def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | 
     clearance = None
     if receptacle != "drawer":
         clearance = _door_clearance(ctx, feature, target)
-    plan = _plan_manipulation(ctx, handle, approach, closing, arc, clearance)
+    detours = None
+    if receptacle != "drawer":
+        detours = _door_detours(ctx, feature, handle)
+    plan = _plan_manipulation(ctx, handle, approach, closing, arc, clearance, detours)
     if isinstance(plan, MotionFailure):
         return plan
-    R0, q_grasp, arc_path = plan
-    fail = _grasp_part(ctx, part, j.handle_site, approach, closing, R=R0, q_grasp=q_grasp)
+    R0, q_grasp, arc_path, way = plan
+    fail = _grasp_part(ctx, part, j.handle_site, approach, closing, R=R0, way=way)
     if fail:
         return fail
     waypoints = arc(R0)
@@ -669,6 +960,33 @@ def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | 
     if backoff != NO_BACKOFF:
         return _return_to_station(ctx, station)
     return None
+
+
+def _door_detours(ctx: Motion, feature: str, handle: np.ndarray):
+    """Hand positions from which the pre-grasp of a door's handle is reached in a straight line
+    when the direct way is blocked: once the door has swung past its front, its handle faces away
+    from the robot and the hand must come round the free edge (the way ``_release_door`` leaves)."""
+    k = ctx.k
+    j = k.km.joints[feature]
+    body = k.model.jnt_bodyid[j.joint]
+    Rd = k.data.xmat[body].reshape(3, 3)
+    outward, along = -Rd[:, 1], Rd[:, 0]
+    pivot = k.data.xanchor[j.joint]
+    width = float((handle - pivot) @ along) + 0.05  # the handle sits 5 cm from the free edge
+
+    def detours(R):
+        pre = handle - R[:, 2] * PRE_GRASP
+        past = max(0.0, width - float((pre - pivot) @ along))
+        up = np.array([0, 0, 1.0])
+        out = []
+        for extra in (0.12, 0.18, 0.25):
+            for lift in (0.0, 0.08):
+                out.append(pre + along * (past + extra) + up * lift)
+        # straight back along the approach and up (the reverse of the release)
+        out.append(pre - R[:, 2] * 0.08 + up * 0.06)
+        return out
+
+    return detours
 
 
 def _release_door(ctx: Motion, feature: str) -> MotionFailure | None:
@@ -828,6 +1146,13 @@ def slice_object(ctx: Motion, loaf: str) -> MotionFailure | None:
     k = ctx.k
     knife = held_object(k)
     kb = k.km.objects[knife].body
+    where = object_location(k, loaf)
+    station = receptacle_spec(where).station if where else None
+    # the cut is made from where the arm works on the loaf's support (the side counter beside
+    # the fridge: from the fridge's station the hand would be at the fridge's wall)
+    fail = _backoff(ctx, WORK_BACKOFF.get(where, NO_BACKOFF))
+    if fail:
+        return fail
     hand, R = ctx.hand_pose()
     kR = k.data.xmat[kb].reshape(3, 3)
     blade_centre = k.data.xpos[kb] + kR @ np.array([0.055, 0.0, 0.0])
@@ -845,4 +1170,4 @@ def slice_object(ctx: Motion, loaf: str) -> MotionFailure | None:
     if not k.slice(loaf):
         return MotionFailure(Violation.PRECONDITION, f"the {loaf} cannot be sliced where it is")
     fail = ctx.move_hand([(above, R)])
-    return fail or ctx.home()
+    return fail or ctx.home() or _at_station_pose(ctx, station)
