@@ -1,0 +1,188 @@
+"""AgentConfig: validation (every unknown name is an UnknownNameError), the planner it resolves
+to, the config hash that keys results; the shared CLI arguments; make_world."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+
+import pytest
+
+from uamcts.agent import AGENT_PLANNER_DEFAULTS, METHODS, WORLDS, AgentConfig, make_world
+from uamcts.agent.cli_args import add_agent_arguments, agent_config, check_world_model
+from uamcts.errors import CheckpointError, ConfigError, UamctsError, UnknownNameError
+
+
+def test_methods_and_worlds_are_the_papers():
+    assert METHODS == ("wm", "wm+vlm", "wm+llm", "full")
+    assert WORLDS == ("physics", "symbolic")
+
+
+def test_defaults():
+    c = AgentConfig()
+    from uamcts.models import PRIOR_NAMES, SCORER_NAMES
+
+    assert (c.method, c.world, c.layout, c.robot) == ("full", "physics", "galley", "Panda")
+    assert c.scorer in SCORER_NAMES and c.prior in PRIOR_NAMES
+    assert c.num_simulations == 64 and c.max_steps is None and c.retry_limit == 1
+    assert c.world_model is None and c.planner == {}
+
+
+@pytest.mark.parametrize("field, value, valid", [
+    ("method", "wm+magic", "wm, wm+vlm, wm+llm, full"),
+    ("world", "moon", "physics, symbolic"),
+    ("layout", "mansion", "galley"),
+    ("robot", "R2D2", "Panda"),
+    ("scorer", "crystal_ball", "oracle"),
+    ("prior", "horoscope", "embedding"),
+])
+def test_unknown_names_raise_unknown_name_error(field, value, valid):
+    with pytest.raises(UnknownNameError) as err:
+        AgentConfig(**{field: value})
+    assert err.value.kind == field and err.value.name == value
+    assert f"unknown {field} {value!r}" in str(err.value) and valid in str(err.value)
+
+
+def test_replace_validates_too():
+    with pytest.raises(UnknownNameError):
+        AgentConfig(world="symbolic").replace(method="nope")
+
+
+@pytest.mark.parametrize("kw, text", [
+    (dict(num_simulations=0), "num_simulations"),
+    (dict(max_steps=0), "max_steps"),
+    (dict(retry_limit=-1), "retry_limit"),
+    (dict(planner={"horizon": -1}), "horizon"),
+])
+def test_out_of_range_values_are_config_errors(kw, text):
+    with pytest.raises(ConfigError, match=text) as err:
+        AgentConfig(**kw)
+    assert not isinstance(err.value, UnknownNameError)
+
+
+def test_unknown_planner_override_is_rejected():
+    with pytest.raises(UnknownNameError, match="planner config field 'bogus'"):
+        AgentConfig(planner={"bogus": 1})
+
+
+def test_planner_config_adds_the_agent_defaults_and_the_budget():
+    p = AgentConfig(method="full", num_simulations=12).planner_config()
+    assert p.num_simulations == 12
+    for k, v in AGENT_PLANNER_DEFAULTS.items():
+        assert getattr(p, k) == v, k
+    # overrides win over the agent defaults
+    q = AgentConfig(planner={"reuse_subtree": False, "horizon": 2}).planner_config()
+    assert q.reuse_subtree is False and q.horizon == 2
+
+
+@pytest.mark.parametrize("method, scorer, prior", [
+    ("wm", False, False), ("wm+vlm", True, False), ("wm+llm", False, True), ("full", True, True)])
+def test_methods_differ_in_scorer_and_prior(method, scorer, prior):
+    c = AgentConfig(method=method)
+    assert c.uses_scorer is scorer and c.uses_prior is prior
+
+
+def test_methods_share_the_stopping_rule():
+    # "simulations per successful episode" compares like with like
+    cfgs = [AgentConfig(method=m).planner_config() for m in METHODS]
+    for k in ("adaptive_stop", "reuse_subtree", "violation_penalty", "num_simulations"):
+        assert len({getattr(p, k) for p in cfgs}) == 1, k
+
+
+def test_to_dict_is_json_and_has_the_resolved_planner():
+    d = AgentConfig(world="symbolic", planner={"horizon": 3}).to_dict()
+    json.dumps(d)
+    assert d["planner"] == {"horizon": 3} and d["planner_resolved"]["horizon"] == 3
+    assert d["planner_resolved"]["num_simulations"] == 64
+
+
+def test_config_hash_is_stable_and_sensitive():
+    from uamcts.models import PRIOR_NAMES, SCORER_NAMES
+
+    base = AgentConfig(world="symbolic", num_simulations=8)
+    h = base.config_hash()
+    assert re.fullmatch(r"[0-9a-f]{12}", h)
+    assert AgentConfig(world="symbolic", num_simulations=8).config_hash() == h
+    changed = [base.replace(method="wm"), base.replace(num_simulations=9),
+               base.replace(world="physics"), base.replace(layout="island"),
+               base.replace(retry_limit=0), base.replace(max_steps=5),
+               base.replace(planner={"horizon": 2}),
+               base.replace(scorer=next(n for n in SCORER_NAMES if n != base.scorer)),
+               base.replace(prior=next(n for n in PRIOR_NAMES if n != base.prior)),
+               base.replace(world_model="somewhere.safetensors")]
+    hashes = [c.config_hash() for c in changed]
+    assert h not in hashes and len(set(hashes)) == len(hashes)
+
+
+# -- cli_args --------------------------------------------------------------------------------
+def _parse(argv, method=True):
+    p = argparse.ArgumentParser()
+    add_agent_arguments(p, method=method)
+    return p.parse_args(argv)
+
+
+def test_agent_config_from_arguments():
+    args = _parse(["--method", "wm", "--world", "symbolic", "--layout", "island", "--robot", "UR5e",
+                   "--simulations", "9", "--max-steps", "3", "--planner", '{"horizon": 2}'])
+    c = agent_config(args)
+    assert (c.method, c.world, c.layout, c.robot, c.num_simulations, c.max_steps) == (
+        "wm", "symbolic", "island", "UR5e", 9, 3)
+    assert c.planner == {"horizon": 2}
+    # without --method (eval), the method is given explicitly
+    c2 = agent_config(_parse(["--world", "symbolic"], method=False), method="wm+vlm")
+    assert c2.method == "wm+vlm"
+
+
+def test_argument_defaults_are_the_config_defaults():
+    c = agent_config(_parse([]))
+    assert c == AgentConfig()
+
+
+@pytest.mark.parametrize("text, match", [("{not json", "JSON object"), ("[1, 2]", "JSON object"),
+                                         ('"horizon"', "JSON object")])
+def test_bad_planner_json_is_a_config_error(text, match):
+    with pytest.raises(ConfigError, match=match):
+        agent_config(_parse(["--planner", text]))
+
+
+def test_bad_names_from_arguments():
+    with pytest.raises(UnknownNameError):
+        agent_config(_parse(["--prior", "tea_leaves"]))
+
+
+def test_check_world_model_missing_path(tmp_path):
+    with pytest.raises(CheckpointError, match="does not exist"):
+        check_world_model(str(tmp_path / "missing.safetensors"))
+
+
+def test_check_world_model_damaged_file(tmp_path):
+    p = tmp_path / "damaged.safetensors"
+    p.write_bytes(b"this is not a checkpoint")
+    with pytest.raises(UamctsError, match="damaged"):
+        check_world_model(str(p))
+
+
+def test_check_world_model_default_loads():
+    check_world_model(None)
+
+
+# -- worlds ----------------------------------------------------------------------------------
+def test_make_world_unknown():
+    with pytest.raises(UnknownNameError, match="unknown world 'moon'"):
+        make_world("moon")
+
+
+def test_symbolic_world_has_no_frames_and_is_seeded():
+    from uamcts.scenes.tasks import get_task
+
+    w = make_world("symbolic")
+    assert w.name == "symbolic" and w.frame() is None
+    w.set_frame_callback(lambda _w: None)  # nothing to film; accepted
+    s0 = w.reset(get_task("T2"), 3)
+    again = make_world("symbolic").reset(get_task("T2"), 3)
+    assert s0 == again
+    assert (s0.features == again.features).all()
+    state, outcome = w.step(0)
+    assert outcome.physics_steps == 0
+    w.close()

@@ -1,0 +1,98 @@
+"""The sweep report: table.md in Table I's layout, table.csv, and the three plots."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import pytest
+
+from uamcts.agent.metrics import table
+from uamcts.agent.report import plot_metrics, render_table_csv, render_table_md, write_report
+
+TASKS = ["T1", "T2"]
+METHODS = ["wm", "full"]
+
+
+def _row(task, method, success, steps=10, simulations=100, fv=0, seed=0):
+    return {"task": task, "method": method, "seed": seed, "success": success, "steps": steps,
+            "simulations": simulations, "feasibility_violations": fv, "wall_time_s": 1.5}
+
+
+@pytest.fixture
+def rows():
+    return [_row("T1", "full", True, 10, 120, 1, 0), _row("T1", "full", False, 10, 900, 0, 1),
+            _row("T2", "full", True, 20, 300, 0, 0), _row("T2", "full", True, 20, 500, 1, 1),
+            _row("T1", "wm", False, 30, 640, 3, 0)]  # wm has no T2 episodes
+
+
+def test_markdown_table(rows):
+    md = render_table_md(rows, TASKS, METHODS, header="# My sweep")
+    lines = md.splitlines()
+    assert lines[0] == "# My sweep"
+    assert "| method | T1 | T2 | average |" in lines
+    full = next(line for line in lines if line.startswith("| full |"))
+    cells = [c.strip() for c in full.strip("|").split("|")][1:]
+    lo, hi = [round(100 * x) for x in table(rows, TASKS, METHODS)["full"]["T1"]["success_ci95"]]
+    assert cells[0] == f"50% [{lo}-{hi}] / 120 / 5%"
+    assert cells[1].startswith("100% [") and cells[1].endswith("/ 400 / 2%")
+    assert cells[2] == "75% / 260 / 3%"  # the average: no interval, mean rates, pooled violations
+    wm = next(line for line in lines if line.startswith("| wm |"))
+    wm_cells = [c.strip() for c in wm.strip("|").split("|")][1:]
+    assert wm_cells[0].startswith("0% [0-") and wm_cells[0].endswith("/ n/a / 10%")
+    assert wm_cells[1] == "-"  # no episodes: no numbers
+    assert "Episodes per cell: wm 1, full 4." in md
+
+
+def test_markdown_table_without_header(rows):
+    md = render_table_md(rows, TASKS, METHODS)
+    assert md.startswith("Each cell: success rate [95% Wilson interval]")
+
+
+def test_csv_table(rows):
+    text = render_table_csv(rows, TASKS, METHODS)
+    got = list(csv.DictReader(io.StringIO(text)))
+    assert [(r["method"], r["task"]) for r in got] == [
+        (m, c) for m in METHODS for c in TASKS + ["avg"]]
+    by = {(r["method"], r["task"]): r for r in got}
+    t = table(rows, TASKS, METHODS)
+    for (m, c), r in by.items():
+        s = t[m][c]
+        assert int(r["episodes"]) == s["episodes"] and int(r["successes"]) == s["successes"]
+        assert int(r["primitives"]) == s["primitives"]
+    assert float(by["full", "T2"]["simulations_per_success"]) == 400.0
+    assert float(by["full", "avg"]["success_rate"]) == 0.75
+    assert by["wm", "T1"]["simulations_per_success"] == ""  # NaN is an empty cell
+    assert by["wm", "T2"]["success_rate"] == "" and by["wm", "T2"]["episodes"] == "0"
+    assert float(by["full", "T1"]["success_ci95_low"]) < 0.5 < float(by["full", "T1"]["success_ci95_high"])
+
+
+def _is_png(path):
+    from PIL import Image
+
+    with Image.open(path) as im:
+        im.verify()
+        return im.format == "PNG" and im.size[0] > 100 and im.size[1] > 100
+
+
+def test_plots(rows, tmp_path):
+    paths = plot_metrics(rows, TASKS, METHODS, tmp_path)
+    assert [p.name for p in paths] == ["success.png", "efficiency.png", "violations.png"]
+    assert all(_is_png(p) for p in paths)
+
+
+def test_plots_of_a_method_without_success(tmp_path):
+    paths = plot_metrics([_row("T1", "wm", False)], ["T1"], ["wm"], tmp_path)
+    assert all(_is_png(p) for p in paths)
+
+
+def test_write_report(rows, tmp_path):
+    out = tmp_path / "sweep"
+    paths = write_report(rows, TASKS, METHODS, out, header="# h")
+    assert set(paths) == {"table.md", "table.csv", "success.png", "efficiency.png",
+                          "violations.png"}
+    for p in paths.values():
+        assert p.parent == out and p.is_file() and p.stat().st_size > 0
+    assert (out / "table.md").read_text() == render_table_md(rows, TASKS, METHODS, "# h")
+    assert not list(out.glob("*.tmp*"))  # written atomically, nothing left behind
+

@@ -1,0 +1,278 @@
+"""`uamcts plan`, `uamcts eval` and `uamcts demo` through the CLI entry point (symbolic world,
+tiny budgets; the physics demo is slow)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from uamcts.cli import main
+
+SMALL = ["--world", "symbolic", "--simulations", "8", "--max-steps", "3"]
+EVAL_FILES = {"results.jsonl", "table.md", "table.csv", "success.png", "efficiency.png",
+              "violations.png", "config.json", "episodes"}
+
+
+def _one_error_line(capsys, *needles):
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1, cap.err
+    for n in needles:
+        assert n in err[0], err[0]
+    return err[0], cap.out
+
+
+def _png(path):
+    from PIL import Image
+
+    with Image.open(path) as im:
+        im.verify()
+        return im.format == "PNG"
+
+
+# -- plan -----------------------------------------------------------------------------------
+def test_plan_json(capsys):
+    assert main(["plan", "--task", "T2", "--seed", "1", *SMALL, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for k in ("success", "steps", "simulations", "violations", "wall_time_s"):
+        assert k in out, k
+    assert isinstance(out["success"], bool) and 1 <= out["steps"] <= 3
+    assert out["task"] == "T2" and out["seed"] == 1 and out["method"] == "full"
+    assert out["world"] == "symbolic" and "trace" not in out
+    assert out["simulations"] <= 3 * 8
+
+
+def test_plan_trace_and_out_file(tmp_path, capsys):
+    f = tmp_path / "trace.jsonl"
+    assert main(["plan", "--task", "T3", "--method", "wm", *SMALL, "--json", "--trace",
+                 "--out", str(f)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    lines = [json.loads(line) for line in f.read_text().splitlines()]
+    assert len(lines) == out["steps"] == len(out["trace"])
+    assert [line["action_name"] for line in lines] == [s["action_name"] for s in out["trace"]]
+    assert out["backends"]["world"] == "symbolic" and "prior" not in out["backends"]
+
+
+def test_plan_text(capsys):
+    assert main(["plan", "--task", "T2", "--method", "wm", *SMALL]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].lstrip().startswith("1. ")
+    summary = next(line for line in out if line.startswith("T2 seed 0 [wm, symbolic]"))
+    assert "simulations" in summary and "feasibility violations" in summary
+    assert out[-1].lstrip().startswith("backends:")
+
+
+def test_plan_instruction(capsys):
+    text = "heat the bread in the microwave"
+    assert main(["plan", "--task", "T2", *SMALL, "--instruction", text, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["instruction"] == text and out["task"] == "T2"
+
+
+def test_plan_empty_instruction_exits_2(capsys):
+    assert main(["plan", *SMALL, "--instruction", "  "]) == 2
+    _one_error_line(capsys, "--instruction")
+
+
+@pytest.mark.parametrize("flag, value, needle", [
+    ("--method", "wm+magic", "unknown method 'wm+magic'"),
+    ("--world", "moon", "unknown world 'moon'"),
+    ("--layout", "mansion", "unknown layout 'mansion'"),
+    ("--robot", "R2D2", "unknown robot 'R2D2'"),
+    ("--scorer", "crystal_ball", "unknown scorer 'crystal_ball'"),
+    ("--prior", "horoscope", "unknown prior 'horoscope'"),
+    ("--task", "T9", "unknown task 'T9'"),
+    ("--planner", "{oops", "--planner must be a JSON object"),
+    ("--planner", '{"bogus": 1}', "unknown planner config field 'bogus'"),
+    ("--simulations", "0", "num_simulations must be >= 1"),
+])
+def test_plan_bad_values_exit_2_with_one_line(flag, value, needle, capsys):
+    argv = ["plan", *SMALL, flag, value]
+    assert main(argv) == 2
+    line, out = _one_error_line(capsys, "uamcts plan: error:", needle)
+    assert out == ""
+
+
+def test_plan_missing_world_model_exits_2_before_any_episode(tmp_path, capsys):
+    assert main(["plan", *SMALL, "--world-model", str(tmp_path / "nope.safetensors")]) == 2
+    _line, out = _one_error_line(capsys, "does not exist")
+    assert out == ""  # no step was printed
+
+
+# -- eval -----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def sweep_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval") / "sweep"
+    rc = main(["eval", *SMALL, "--tasks", "T2", "--methods", "wm,full", "--episodes", "2",
+               "--workers", "1", "--no-progress", "--out", str(out)])
+    assert rc == 0
+    return out
+
+
+def test_eval_writes_every_file(sweep_dir):
+    assert EVAL_FILES <= {p.name for p in sweep_dir.iterdir()}
+    rows = [json.loads(line) for line in (sweep_dir / "results.jsonl").read_text().splitlines()]
+    assert sorted((r["method"], r["seed"]) for r in rows) == [
+        ("full", 0), ("full", 1), ("wm", 0), ("wm", 1)]
+    assert {r["task"] for r in rows} == {"T2"} and {r["world"] for r in rows} == {"symbolic"}
+    assert sorted(p.name for p in (sweep_dir / "episodes").glob("*.jsonl")) == [
+        "T2_full_0.jsonl", "T2_full_1.jsonl", "T2_wm_0.jsonl", "T2_wm_1.jsonl"]
+    for name in ("success.png", "efficiency.png", "violations.png"):
+        assert _png(sweep_dir / name)
+    md = (sweep_dir / "table.md").read_text()
+    assert md.startswith("# Table I reproduction")
+    assert "| method | T2 | average |" in md and "| wm |" in md and "| full |" in md
+    table = list(csv.DictReader((sweep_dir / "table.csv").open()))
+    assert [(r["method"], r["task"]) for r in table] == [
+        ("wm", "T2"), ("wm", "avg"), ("full", "T2"), ("full", "avg")]
+    assert all(r["episodes"] == "2" for r in table)
+    cfg = json.loads((sweep_dir / "config.json").read_text())
+    assert cfg["tasks"] == ["T2"] and cfg["methods"] == ["wm", "full"] and cfg["seeds"] == [0, 1]
+    assert cfg["workers"] == 1 and cfg["ray"] is None
+    assert cfg["agent"]["full"]["world"] == "symbolic"
+    assert {r["config_hash"] for r in rows if r["method"] == "wm"} == {cfg["config_hash"]["wm"]}
+
+
+def test_eval_rerun_resumes(sweep_dir, capsys):
+    before = (sweep_dir / "results.jsonl").read_bytes()
+    assert main(["eval", *SMALL, "--tasks", "T2", "--methods", "wm,full", "--episodes", "2",
+                 "--workers", "1", "--no-progress", "--out", str(sweep_dir), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["ran"] == 0 and s["skipped"] == 4
+    assert s["table"]["wm"]["T2"]["episodes"] == 2
+    assert (sweep_dir / "results.jsonl").read_bytes() == before
+    assert "Episodes run now: 0, resumed: 4" in (sweep_dir / "table.md").read_text()
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: eval --json prints NaN (json.dumps' default= is "
+                   "never called for floats), which is not JSON; _nan_none is dead code")
+def test_eval_json_is_strict_json(sweep_dir, capsys):
+    assert main(["eval", *SMALL, "--tasks", "T2", "--methods", "wm,full", "--episodes", "2",
+                 "--workers", "1", "--no-progress", "--out", str(sweep_dir), "--json"]) == 0
+
+    def refuse(name):
+        raise ValueError(f"not JSON: {name}")
+
+    json.loads(capsys.readouterr().out, parse_constant=refuse)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: config.json's command (and table.md's header) is "
+                   "taken from sys.argv, not from the argv given to uamcts.cli.main")
+def test_eval_records_its_command(sweep_dir):
+    cfg = json.loads((sweep_dir / "config.json").read_text())
+    assert "--tasks T2" in cfg["command"] and "--methods wm,full" in cfg["command"]
+
+
+def test_eval_seeds_and_reworded(tmp_path, capsys):
+    rw = tmp_path / "reworded.json"
+    rw.write_text(json.dumps({"T2": "put a slice of bread in the fridge, cold"}))
+    out = tmp_path / "rw"
+    assert main(["eval", *SMALL, "--tasks", "T2", "--methods", "wm", "--seeds", "3,5",
+                 "--workers", "1", "--no-progress", "--reworded", str(rw), "--out", str(out),
+                 "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["ran"] == 4 and s["table"]["wm"]["T2"]["episodes"] == 2
+    assert s["reworded_table"]["wm"]["T2"]["episodes"] == 2
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert sorted((r["seed"], bool(r["reworded_instruction"])) for r in rows) == [
+        (3, False), (3, True), (5, False), (5, True)]
+    assert (out / "table_reworded.md").is_file()
+    assert (out / "episodes" / "T2_wm_5_reworded.jsonl").is_file()
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--seeds", "5-2"], "--seeds"),
+    (["--seeds", "x"], "--seeds"),
+    (["--seeds", "0-1", "--episodes", "2"], "not both"),
+    (["--episodes", "0"], "--episodes must be >= 1"),
+    (["--workers", "0"], "--workers must be >= 1"),
+    (["--methods", "wm,bogus"], "unknown method 'bogus'"),
+    (["--methods", ","], "at least one"),
+    (["--tasks", "T2,T9"], "unknown task 'T9'"),
+    (["--layout", "mansion"], "unknown layout 'mansion'"),
+    (["--world", "moon"], "unknown world 'moon'"),
+    (["--robot", "R2D2"], "unknown robot"),
+    (["--scorer", "crystal_ball"], "unknown scorer"),
+    (["--prior", "horoscope"], "unknown prior"),
+    (["--reworded", "/nonexistent/reworded.json"], "--reworded"),
+])
+def test_eval_bad_arguments_exit_2_before_any_episode(extra, needle, tmp_path, capsys):
+    out = tmp_path / "never"
+    argv = ["eval", *SMALL, "--tasks", "T2", "--methods", "wm", "--episodes", "1",
+            "--workers", "1", "--no-progress", "--out", str(out), *extra]
+    assert main(argv) == 2
+    _one_error_line(capsys, "uamcts eval: error:", needle)
+    assert not out.exists()
+
+
+def test_eval_reworded_for_an_unknown_task_exits_2(tmp_path, capsys):
+    rw = tmp_path / "rw.json"
+    rw.write_text(json.dumps({"T9": "nothing"}))
+    assert main(["eval", *SMALL, "--tasks", "T2", "--methods", "wm", "--episodes", "1",
+                 "--reworded", str(rw), "--out", str(tmp_path / "o")]) == 2
+    _one_error_line(capsys, "unknown task 'T9'")
+
+
+def test_eval_missing_world_model_exits_2_before_any_episode(tmp_path, capsys):
+    out = tmp_path / "never"
+    assert main(["eval", *SMALL, "--tasks", "T2", "--methods", "wm", "--episodes", "1",
+                 "--world-model", str(tmp_path / "missing.safetensors"), "--out", str(out)]) == 2
+    _one_error_line(capsys, "world-model checkpoint", "does not exist")
+    assert not out.exists()
+
+
+def test_eval_requires_out(capsys):
+    with pytest.raises(SystemExit) as err:
+        main(["eval", "--world", "symbolic"])
+    assert err.value.code == 2
+
+
+# -- demo -----------------------------------------------------------------------------------
+DEMO_FILES = ["episode.jsonl", "search_tree.png", "root_uncertainty.png", "imagined_rollout.png",
+              "episode.png", "report.md", "summary.json"]
+
+
+def test_demo_symbolic(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--world", "symbolic", "--simulations", "8", "--max-steps", "2",
+                 "--out", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    for f in DEMO_FILES:
+        assert (out / f).is_file() and (out / f).stat().st_size > 0, f
+    assert not (out / "episode.mp4").exists() and "video" not in s["files"]  # nothing to film
+    assert s["task"] == "T1" and s["world"] == "symbolic" and s["out"] == str(out)
+    report = (out / "report.md").read_text()
+    assert report.startswith("# uamcts demo: T1, method full")
+    assert "![search trees](search_tree.png)" in report
+    lines = (out / "episode.jsonl").read_text().splitlines()
+    assert len(lines) == s["steps"] and report.count("\n| ") >= s["steps"]
+
+
+def test_demo_bad_camera_exits_2(tmp_path, capsys):
+    assert main(["demo", "--world", "symbolic", "--camera", "drone", "--out", str(tmp_path)]) == 2
+    _one_error_line(capsys, "unknown camera 'drone'")
+
+
+@pytest.mark.slow
+def test_demo_physics(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--max-steps", "2", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"wrote {out}/" in text
+    for f in ["episode.mp4", *DEMO_FILES]:
+        assert (out / f).is_file() and (out / f).stat().st_size > 0, f
+    for f in ("search_tree.png", "root_uncertainty.png", "imagined_rollout.png", "episode.png"):
+        assert _png(out / f)
+    import imageio.v3 as iio
+
+    frames = iio.imread(out / "episode.mp4", index=None)
+    assert frames.ndim == 4 and frames.shape[0] >= 2 and frames.shape[-1] == 3
+    s = json.loads((out / "summary.json").read_text())
+    assert s["world"] == "physics" and s["files"]["video"] == "episode.mp4"
+    assert 1 <= s["steps"] <= 2 and s["sim_time_s"] > 0
+    assert "Video: [episode.mp4](episode.mp4)" in (out / "report.md").read_text()
+    trace = [json.loads(line) for line in (out / "episode.jsonl").read_text().splitlines()]
+    assert len(trace) == s["steps"] and any(t["physics_steps"] > 0 for t in trace)
