@@ -470,6 +470,13 @@ def _family_scenario(rng: np.random.Generator, template: str, obj: str, target: 
         k = str(knife_start[rng.integers(len(knife_start))])
         if k != start:
             constrained.append(("knife", (k,)))
+    # the default kitchen's dirty dishes in the sink half the time: without them no training
+    # episode ever meets a full basin, and a world model trained on the family would believe
+    # there is always room to wash something (the evaluation kitchen has them)
+    if (rng.random() < 0.5 and obj not in ("bowl", "cup") and start != "sink_basin"
+            and target != "sink_basin"):
+        constrained += [(d, where) for d, where in _DISHES]
+        dirty = dirty + tuple(d for d, _ in _DISHES)
     used = {receptacle_spec(start).station, receptacle_spec(target).station}
     robot = tuple(s for s in _STATIONS_ALL if s not in used)
     # a little untidiness now and then

@@ -147,8 +147,6 @@ def test_eval_rerun_resumes(sweep_dir, capsys):
     assert "Episodes run now: 0, resumed: 4" in (sweep_dir / "table.md").read_text()
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: eval --json prints NaN (json.dumps' default= is "
-                   "never called for floats), which is not JSON; _nan_none is dead code")
 def test_eval_json_is_strict_json(sweep_dir, capsys):
     assert main(["eval", *SMALL, "--tasks", "T2", "--methods", "wm,full", "--episodes", "2",
                  "--workers", "1", "--no-progress", "--out", str(sweep_dir), "--json"]) == 0
@@ -159,8 +157,6 @@ def test_eval_json_is_strict_json(sweep_dir, capsys):
     json.loads(capsys.readouterr().out, parse_constant=refuse)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: config.json's command (and table.md's header) is "
-                   "taken from sys.argv, not from the argv given to uamcts.cli.main")
 def test_eval_records_its_command(sweep_dir):
     cfg = json.loads((sweep_dir / "config.json").read_text())
     assert "--tasks T2" in cfg["command"] and "--methods wm,full" in cfg["command"]

@@ -116,9 +116,6 @@ def test_on_step_and_keep_trees(wm_agent):
     assert int(wm_agent.first_search.action) == r.trace[0].action
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: keep_trees appends result.tree, the planner's live "
-                   "tree: with reuse_subtree every entry is the same object, re-rooted and grown "
-                   "by the later decisions (agent.trees[0] is not the first decision's tree)")
 def test_keep_trees_keeps_one_tree_per_decision(wm_agent):
     assert wm_agent.config.planner_config().reuse_subtree  # the agent's default
     r = wm_agent.run_episode("T1", 0, keep_trees=True)

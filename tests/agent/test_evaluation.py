@@ -281,11 +281,7 @@ def test_unreachable_ray_address_fails_before_any_episode_without_a_token(tmp_pa
     assert not (tmp_path / "out").exists()  # before any episode, before the results directory
 
 
-@pytest.mark.slow  # it waits out its 15 s timeout
-@pytest.mark.xfail(strict=True, reason="BUG: with a Ray auth token present (Ray writes "
-                   "~/.ray/auth_token on its first local start), ray.init(address='127.0.0.1:1') "
-                   "retries the GCS for more than 10 minutes instead of failing; connect_ray has "
-                   "no timeout")
+@pytest.mark.slow  # starts a subprocess with Ray imported
 def test_unreachable_ray_address_fails_fast(tmp_path):
     pytest.importorskip("ray")
     token = tmp_path / "auth_token"

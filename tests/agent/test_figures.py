@@ -69,10 +69,6 @@ def test_imagined_line_of_a_fresh_search(wm_agent):
     assert imagined_line(result)[0]["action"] == ACTIONS[int(result.action)].name
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: Agent.first_search keeps the planner's live tree; "
-                   "with reuse_subtree the later decisions re-root it, so after the episode the "
-                   "'first decision' drawn by uamcts demo (search_tree.png, imagined_rollout.png) "
-                   "is the last one")
 def test_first_search_still_shows_the_first_decision(full_episode):
     r, first, _trees = full_episode
     assert imagined_line(first)[0]["action"] == r.trace[0].action_name

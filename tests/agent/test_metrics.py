@@ -37,8 +37,6 @@ def test_wilson_contains_the_point_estimate_away_from_the_edges():
             assert lo <= k / n <= hi, (k, n)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: rounding puts the Wilson bound just inside the "
-                   "estimate at k = n (and k = 0): 10/10 gives hi = 0.9999999999999999 < 1.0")
 def test_wilson_contains_the_point_estimate_at_the_edges():
     bad = [(k, n) for n in range(1, 121) for k in (0, n)
            if not wilson_interval(k, n)[0] <= k / n <= wilson_interval(k, n)[1]]

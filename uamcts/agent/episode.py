@@ -19,6 +19,7 @@ action is imagined to fail). The network itself is not retrained online.
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable
@@ -196,7 +197,8 @@ class Agent:
                                     rng=rng, legal=legal)
             a = int(result.action)
             if self.first_search is None:
-                self.first_search = result
+                # a copy: the planner re-roots and grows this tree in the next decisions
+                self.first_search = copy.deepcopy(result)
             imagined, p_succ, u_wm = self.world_model.step([state], np.array([a]))
             phi = u_vlm = u_pi = p_a = None
             if scorer is not None:
@@ -207,7 +209,7 @@ class Agent:
                 u_pi, p_a = float(up), float(probs[a])
             t1 = time.perf_counter()
             if keep_trees:
-                self.trees.append(result.tree)
+                self.trees.append(copy.deepcopy(result.tree))
             next_state, outcome = world.step(a)
             t2 = time.perf_counter()
             plan_s += t1 - t0

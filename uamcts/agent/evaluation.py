@@ -259,10 +259,12 @@ def connect_ray(address: str | None):
         import ray
     except ImportError:
         raise ConfigError("--ray needs Ray: pip install 'uamcts[distributed]'") from None
-    if ray.is_initialized():
+    if ray.is_initialized():  # a session already connected in this process is reused
         return ray
     kwargs: dict[str, Any] = dict(ignore_reinit_error=True, log_to_driver=False,
                                   include_dashboard=False, logging_level="ERROR")
+    if address not in (None, "", "local"):
+        _check_reachable(address)
     try:
         if address in (None, "", "local"):
             ray.init(_node_ip_address="127.0.0.1", **kwargs)
@@ -272,6 +274,21 @@ def connect_ray(address: str | None):
         raise UamctsError(f"cannot connect to the Ray cluster at {address!r}: "
                           f"{str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
     return ray
+
+
+def _check_reachable(address: str, timeout_s: float = 3.0) -> None:
+    """Fail fast on an address nothing answers at (``ray.init`` may retry for minutes)."""
+    import socket
+
+    target = address.split("://", 1)[-1]
+    host, sep, port = target.rpartition(":")
+    if not sep or not port.isdigit():
+        raise ConfigError(f"--ray ADDRESS must be host:port (or 'local'), got {address!r}")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout_s):
+            pass
+    except OSError as err:
+        raise UamctsError(f"cannot connect to the Ray cluster at {address!r}: {err}") from None
 
 
 def _sweep_ray(config, todo, finish, address: str | None) -> None:

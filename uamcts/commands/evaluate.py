@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
+import shlex
 import time
 from pathlib import Path
 
@@ -114,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
                      render_table_md(rw, [t for t in tasks if t in reworded], methods,
                                      "# Reworded instructions"))
     if args.json:
-        print(json.dumps(summary, indent=2, default=_nan_none))
+        print(json.dumps(_finite(summary), indent=2))
     else:
         print((out / "table.md").read_text())
         print("wrote " + ", ".join(str(p) for p in paths.values()))
@@ -122,9 +124,17 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _argv(args) -> list[str]:
-    import sys
-
-    return sys.argv[2:] if len(sys.argv) > 2 and sys.argv[1] == "eval" else []
+    """The command line that reproduces this sweep, rebuilt from the parsed arguments."""
+    out = []
+    for name, value in sorted(vars(args).items()):
+        if name.startswith("_") or name in ("command", "json", "no_progress") or value is None:
+            continue
+        flag = "--" + name.replace("_", "-")
+        if value is True:
+            out.append(flag)
+        elif value is not False:
+            out += [flag, shlex.quote(str(value))]
+    return out
 
 
 def _backends(rows) -> str:
@@ -135,5 +145,12 @@ def _backends(rows) -> str:
     return "; ".join(f"{k}: {', '.join(sorted(v))}" for k, v in seen.items()) or "n/a"
 
 
-def _nan_none(x):
-    return None
+def _finite(x):
+    """NaN (a cell without successes has no efficiency) becomes null: JSON has no NaN."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    return x
