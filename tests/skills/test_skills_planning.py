@@ -1,0 +1,80 @@
+"""Planning helpers of the primitives: footprints of held objects, levelling a tilted hold,
+and the door whose handle faces away once it has swung open (the close(fridge) failure of the
+sweep: the joint-space way to the handle swept the arm through the open door)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uamcts.scenes.kitchen import Kitchen, KitchenConfig, Placement
+from uamcts.scenes.predicates import read_state
+from uamcts.skills import primitives as P
+from uamcts.skills.executor import Executor
+
+FRIDGE = Placement("fridge", {"apple": "dining_table"})
+
+
+@pytest.fixture(scope="module")
+def kitchen():
+    return Kitchen(KitchenConfig())
+
+
+@pytest.fixture(scope="module")
+def ex(kitchen):
+    return Executor(kitchen)
+
+
+def test_distance_to_a_rectangle():
+    u, w = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    assert P._to_rectangle(np.array([0.05, 0.01, 0.0]), u, w, 0.11, 0.035) == 0.0  # inside
+    assert P._to_rectangle(np.array([0.21, 0.0, 0.0]), u, w, 0.11, 0.035) == pytest.approx(0.10)
+    assert P._to_rectangle(np.array([0.14, 0.075, 0.0]), u, w, 0.11, 0.035) == pytest.approx(0.05)
+
+
+def test_the_pans_footprint_is_a_dish_and_a_thin_handle(kitchen, ex):
+    kitchen.reset(FRIDGE, seed=0)
+    circles = P._footprint_circles(ex.motion, "pan")
+    radii = sorted(r for _, r in circles)
+    assert radii[-1] == pytest.approx(0.075)  # the dish
+    assert all(r < 0.02 for r in radii[:-1])  # the handle: a row of small circles, not one disc
+    reach = max(np.linalg.norm(c) + r for c, r in circles)
+    assert 0.18 <= reach <= 0.21  # to the handle's end
+    # turned by a right angle about its origin, the footprint turns with it
+    Rz = P._axis_rotation((0, 0, 1), math.pi / 2)
+    turned = P._footprint_circles(ex.motion, "pan", Rz)
+    for (a, ra), (b, rb) in zip(circles, turned):
+        assert rb == pytest.approx(ra)
+        assert np.allclose(b, (Rz @ np.append(a, 0.0))[:2], atol=1e-9)
+
+
+def test_levelling_stands_a_tilted_object_upright(kitchen, ex):
+    kitchen.reset(FRIDGE, seed=0)
+    oi = kitchen.km.objects["pan"]
+    d = kitchen.data
+    assert np.allclose(P._levelling(ex.motion, "pan"), np.eye(3))  # upright already
+    tilt = math.radians(30)
+    d.qpos[oi.qpos + 3: oi.qpos + 7] = (math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0)
+    import mujoco
+
+    mujoco.mj_kinematics(kitchen.model, d)
+    turn = P._levelling(ex.motion, "pan")
+    z = d.xmat[oi.body].reshape(3, 3)[:, 2]
+    assert (turn @ z) == pytest.approx([0.0, 0.0, 1.0], abs=1e-9)
+    assert math.acos((np.trace(turn) - 1) / 2) == pytest.approx(tilt, abs=1e-9)
+
+
+def test_close_the_fridge_after_opening_it(kitchen, ex):
+    """Once open, the fridge door's handle faces away from the robot: the hand must come round
+    the door's free edge, not through the panel (which would swing the door away)."""
+    kitchen.reset(FRIDGE, seed=0)
+    kitchen.servo.gripper_closed = False
+    o = ex.execute("open(fridge)")
+    assert o.success, f"{o.violation}: {o.detail}"
+    assert read_state(kitchen).holds("open", "fridge")
+    o = ex.execute("close(fridge)")
+    assert o.success, f"{o.violation}: {o.detail}"
+    s = read_state(kitchen)
+    assert not s.holds("open", "fridge") and s.holds("at", "fridge")
