@@ -346,6 +346,13 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
         rotations = [_rotation(ctx, _tilted(f, math.radians(t)), left) for t in ROOFED_PITCHES]
     else:
         rotations = [_down_rotation(ctx, closing)]
+        if where in ("sink_basin", "drawer") and obj in ("knife", "pan", "bread"):
+            # the fingers must close across the long axis: beside a wall the 22 cm open hand is
+            # leant away from it instead, rolled about the object's long axis
+            long_axis = np.cross(closing, [0.0, 0.0, 1.0])
+            for roll in (0.35, -0.35, 0.6, -0.6):
+                Rr = _axis_rotation(long_axis, roll)
+                rotations.append(_rotation(ctx, Rr @ np.array([0.0, 0.0, -1.0]), Rr @ closing))
         if obj in ROUND_OBJECTS:
             # as good a grasp turned by a right angle (or half of one): the open hand spans 22 cm
             # along its closing axis, which may not fit beside a wall one way round
