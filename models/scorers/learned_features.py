@@ -16,7 +16,9 @@ the text), optionally with its MiniLM embedding.
 
 :func:`action_inputs` (float32[B, A, ACTION_DIM]): per action of the vocabulary, its verb, its
 index (one-hot), whether its argument is one of the roles or the target, and where it happens
-relative to the robot, the roles and the target, with its argument's door / switch state.
+relative to the robot, the roles and the target, with its argument's door / switch state, and
+room: whether a put goes into a full receptacle and whether a pickup takes from a full one (the
+domain's capacity rule; what frees a full sink basin).
 """
 
 from __future__ import annotations
@@ -162,7 +164,12 @@ _A_PUT_DOOR = np.array([_REC_OPEN[_A_REC[i]] if ACTIONS[i].verb is Verb.PUT and 
                         for i in range(NA)], dtype=np.int64)
 _A_IS_PUT = np.array([a.verb is Verb.PUT for a in ACTIONS], dtype=np.float32)
 
-ACTION_DIM = len(_VERBS) + NA + 6 + 7 + 6
+# receptacle capacities (the domain's rule: a full receptacle refuses a put)
+from uamcts.scenes.domain import CAPACITY as _CAPACITY  # noqa: E402
+
+_CAP = np.array([_CAPACITY[r.name] for r in RECEPTACLES], dtype=np.float32)  # [NR]
+
+ACTION_DIM = len(_VERBS) + NA + 6 + 7 + 6 + 2
 
 
 def _object_station(F: np.ndarray, o: int) -> np.ndarray:
@@ -216,7 +223,15 @@ def action_inputs(facts: np.ndarray, spec: TaskSpec, *, action_onehot: bool = Tr
     parts = [np.broadcast_to(_A_VERB, (B, NA, len(_VERBS)))]
     parts.append(np.broadcast_to(np.eye(NA, dtype=np.float32) if action_onehot else np.zeros((NA, NA), np.float32),
                                  (B, NA, NA)))
-    parts += [np.broadcast_to(rel, (B, NA, 6)), dyn, hand_b]
+    # room: a put into a full receptacle, a pickup from a full one (what frees a full basin)
+    full = (F[:, _LOC].sum(1) >= _CAP).astype(np.float32)  # [B, NR]
+    room = np.zeros((B, NA, 2), np.float32)
+    is_put = _A_IS_PUT > 0
+    room[:, is_put, 0] = full[:, _A_REC[is_put]]
+    has_obj = _A_OBJ >= 0
+    obj_loc = F[:, _LOC[_A_OBJ[has_obj]]]  # [B, n, NR]: where each action's object lies
+    room[:, has_obj, 1] = (obj_loc * full[:, None, :]).sum(2)
+    parts += [np.broadcast_to(rel, (B, NA, 6)), dyn, hand_b, room]
     return np.ascontiguousarray(np.concatenate(parts, axis=2), dtype=np.float32)
 
 

@@ -53,6 +53,9 @@ class AgentConfig:
     world_model     checkpoint directory or file (None: the shipped default)
     retry_limit     how often the agent may try an action again after it failed in physics from
                     the same observed facts (0: never again in that state)
+    revisit_limit   an action whose imagined next facts the agent has already observed this many
+                    times in the episode is masked at the root (breaks go-away-and-back loops;
+                    0: off)
     planner         overrides of the method's planner config (field -> value)
     """
 
@@ -66,6 +69,7 @@ class AgentConfig:
     prior: str = "learned"
     world_model: str | None = None
     retry_limit: int = 1
+    revisit_limit: int = 2
     planner: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -91,6 +95,8 @@ class AgentConfig:
             raise ConfigError(f"max_steps must be >= 1, got {self.max_steps}")
         if int(self.retry_limit) < 0:
             raise ConfigError(f"retry_limit must be >= 0, got {self.retry_limit}")
+        if int(self.revisit_limit) < 0:
+            raise ConfigError(f"revisit_limit must be >= 0, got {self.revisit_limit}")
         self.planner_config()  # validates the overrides
 
     def planner_config(self) -> PlannerConfig:

@@ -178,6 +178,7 @@ class Agent:
         failed: dict[bytes, dict[int, int]] = {}
         imagination = ExperiencedWorldModel(self.world_model, failed, cfg.retry_limit)
         trace: list[StepRecord] = []
+        observed: dict[bytes, int] = {state.key: 1}  # observed facts -> times observed
         self.trees = []
         end_reason = "step_limit"
         plan_s = exec_s = 0.0
@@ -189,6 +190,8 @@ class Agent:
             for a, n in failed.get(state.key, {}).items():
                 if n > cfg.retry_limit:
                     legal[a] = False
+            if cfg.revisit_limit:
+                legal &= _revisit_mask(imagination, state, observed, cfg.revisit_limit)
             if not legal.any():
                 end_reason = "unrecoverable"
                 break
@@ -217,8 +220,8 @@ class Agent:
             sim_steps += int(outcome.physics_steps)
             kind = outcome.violation.value if outcome.violation is not None else None
             if not outcome.success:
-                seen = failed.setdefault(state.key, {})
-                seen[a] = seen.get(a, 0) + 1
+                tried = failed.setdefault(state.key, {})
+                tried[a] = tried.get(a, 0) + 1
                 # the world surprised the model: its tree (which may hold the unchanged state as
                 # an imagined child, and knows nothing of the root mask) is not reused
                 planner.reset()
@@ -236,6 +239,7 @@ class Agent:
             if on_step is not None:
                 on_step(rec, world)
             state = next_state
+            observed[state.key] = observed.get(state.key, 0) + 1
             if task.is_success(state):
                 end_reason = "success"
                 break
@@ -258,6 +262,13 @@ class Agent:
             sim_time_s=sim_steps * _timestep(world), world=world.name, layout=cfg.layout,
             robot=cfg.robot, instruction=view.instruction, backends=self.backends(),
             config_hash=cfg.config_hash(), trace=trace)
+
+
+def _revisit_mask(world_model, state, seen: dict, limit: int) -> np.ndarray:
+    """Actions whose imagined next facts have been observed ``limit`` times already (False)."""
+    nxt, _p, _u = world_model.step([state] * NUM_ACTIONS, np.arange(NUM_ACTIONS))
+    ok = np.array([seen.get(s.key, 0) < limit for s in nxt], dtype=bool)
+    return ok if ok.any() else np.ones(NUM_ACTIONS, dtype=bool)
 
 
 def _timestep(world) -> float:
