@@ -56,7 +56,7 @@ def run_expert(task="T1", seed: int = 0, layout: str = "galley", robot: str = "P
     _, info = env.reset(seed=seed)
     plan = search(info["initial"].facts(), env.task.goal).plan
     if frame_callback is not None:
-        _install_frame_hook(env, frame_callback)
+        env.set_frame_callback(frame_callback, every=50)
     kinds: Counter = Counter()
     mism: Counter = Counter()
     match = 0
@@ -90,21 +90,3 @@ def run_expert(task="T1", seed: int = 0, layout: str = "galley", robot: str = "P
     )
 
 
-def _install_frame_hook(env, callback, every: int = 50) -> None:
-    """Call ``callback(kitchen)`` every ``every`` physics steps of the executor."""
-    from uamcts.skills.executor import Executor
-
-    env._executor = Executor(env.kitchen, env.skill_config)
-    motion = env._executor.motion
-    inner = motion._step
-
-    def stepped(n, _inner=inner):
-        for _ in range(n):
-            fail = _inner(1)
-            if motion.steps % every == 0:
-                callback(env.kitchen)
-            if fail:
-                return fail
-        return None
-
-    motion._step = stepped

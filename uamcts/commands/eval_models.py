@@ -15,26 +15,10 @@ from uamcts.errors import ConfigError
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``"0-4"``, ``"0,2,7"``, ``"3"`` or a mix (``"0-2,9"``)."""
-    seeds: list[int] = []
-    try:
-        for part in str(text).split(","):
-            part = part.strip()
-            if not part:
-                continue
-            if "-" in part[1:]:
-                lo, hi = part.split("-", 1) if not part.startswith("-") else (part, "")
-                lo_i, hi_i = int(lo), int(hi)
-                if hi_i < lo_i:
-                    raise ValueError
-                seeds.extend(range(lo_i, hi_i + 1))
-            else:
-                seeds.append(int(part))
-    except ValueError:
-        raise ConfigError(f"bad --seeds {text!r}: use a range like 0-4 or a list like 0,2,5") from None
-    if not seeds:
-        raise ConfigError("--seeds is empty")
-    return list(dict.fromkeys(seeds))
+    """``"0-4"``, ``"0,2,7"``, ``"3"`` or a mix (``"0-2,9"``): the one seed syntax of every command."""
+    from uamcts.agent.evaluation import parse_seeds as parse
+
+    return parse(text)
 
 
 def _names(text: str) -> list[str]:
