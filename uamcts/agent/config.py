@@ -50,6 +50,9 @@ class AgentConfig:
                     ``learned`` scorer (trained on the task family, never on T1-T5); ``oracle``
                     is privileged and labelled so in every result
     prior           action prior backend (:func:`uamcts.models.make_prior`); default ``learned``
+    scorer_options, prior_options   keyword arguments of the backends (for example
+                    ``{"temperature": 2.0}`` for the learned prior, ``{"noise": 0.1}`` for the
+                    oracle)
     world_model     checkpoint directory or file (None: the shipped default)
     retry_limit     how often the agent may try an action again after it failed in physics from
                     the same observed facts (0: never again in that state)
@@ -68,6 +71,8 @@ class AgentConfig:
     scorer: str = "learned"
     prior: str = "learned"
     world_model: str | None = None
+    scorer_options: dict[str, Any] = field(default_factory=dict)
+    prior_options: dict[str, Any] = field(default_factory=dict)
     retry_limit: int = 1
     revisit_limit: int = 2
     planner: dict[str, Any] = field(default_factory=dict)

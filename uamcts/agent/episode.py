@@ -119,8 +119,9 @@ class Agent:
         self.config = config or AgentConfig()
         cfg = self.config
         self.world_model = load_world_model(cfg.world_model)
-        self.scorer = make_scorer(cfg.scorer) if cfg.uses_scorer else None
-        self.prior = make_prior(cfg.prior, entropy_unit="normalized") if cfg.uses_prior else None
+        self.scorer = make_scorer(cfg.scorer, **cfg.scorer_options) if cfg.uses_scorer else None
+        self.prior = (make_prior(cfg.prior, **{"entropy_unit": "normalized", **cfg.prior_options})
+                      if cfg.uses_prior else None)
         self._world = None
         self.initial_state = None
         self.first_search = None
