@@ -76,16 +76,26 @@ class KitchenTaskModel:
 
 
 class BoundScorer:
-    """``ProgressScorer`` protocol over a :class:`uamcts.models.ProgressScorer` and one task."""
+    """``ProgressScorer`` protocol over a :class:`uamcts.models.ProgressScorer` and one task.
 
-    def __init__(self, scorer, view: TaskView):
+    A scorer that reads pixels (``accepts_images``) is shown each state, imagined or observed, as
+    rendered by ``renderer`` (an :class:`uamcts.scenes.imagine.ImaginedRenderer`: the State
+    written into a scratch copy of the kitchen).
+    """
+
+    def __init__(self, scorer, view: TaskView, renderer=None, camera: str = "overview"):
         self.scorer = scorer
         self.view = view
+        self.renderer = renderer if getattr(scorer, "accepts_images", False) else None
+        self.camera = camera
 
     def score(self, states: Sequence[State]) -> tuple[np.ndarray, np.ndarray]:
         from uamcts.models.observation import Observation
 
-        return self.scorer.score([Observation(s) for s in states], self.view)
+        if self.renderer is None:
+            return self.scorer.score([Observation(s) for s in states], self.view)
+        obs = [Observation(s, rgb=self.renderer.render(s, self.camera)) for s in states]
+        return self.scorer.score(obs, self.view)
 
 
 class BoundPrior:

@@ -144,7 +144,21 @@ class Agent:
             self._world = make_world(c.world, c.layout, c.robot)
         return self._world
 
+    def _imagined_renderer(self, world):
+        """For scorers that read pixels: imagined states rendered in a scratch kitchen."""
+        if self.scorer is None or not getattr(self.scorer, "accepts_images", False):
+            return None
+        if getattr(self, "_renderer", None) is None:
+            from uamcts.scenes.imagine import ImaginedRenderer
+
+            self._renderer = ImaginedRenderer(self.config.layout, self.config.robot,
+                                              width=128, like=getattr(world, "kitchen", None))
+        return self._renderer
+
     def close(self) -> None:
+        if getattr(self, "_renderer", None) is not None:
+            self._renderer.close()
+            self._renderer = None
         if self._world is not None:
             self._world.close()
             self._world = None
@@ -166,14 +180,17 @@ class Agent:
         pcfg = cfg.planner_config()
         view = task_view(task, instruction)
         task_model = KitchenTaskModel(task)
-        scorer = BoundScorer(self.scorer, view) if self.scorer is not None else None
+        world = self.world()
+        scorer = (BoundScorer(self.scorer, view, self._imagined_renderer(world))
+                  if self.scorer is not None else None)
         prior = BoundPrior(self.prior, view) if self.prior is not None else None
         max_steps = cfg.max_steps or (2 * _optimal_length(task, cfg.layout, seed) + 10)
         planner = Planner(pcfg)
         rng = np.random.default_rng([int(seed), 104729])
-        world = self.world()
         t_start = time.perf_counter()
         state = world.reset(task, int(seed))
+        if scorer is not None and scorer.renderer is not None and hasattr(world, "kitchen"):
+            scorer.renderer.copy_episode(world.kitchen)
         self.initial_state = state
         self.first_search = None
         failed: dict[bytes, dict[int, int]] = {}
