@@ -41,7 +41,7 @@ def test_markdown_table(rows):
     wm_cells = [c.strip() for c in wm.strip("|").split("|")][1:]
     assert wm_cells[0].startswith("0% [0-") and wm_cells[0].endswith("/ n/a / 10%")
     assert wm_cells[1] == "-"  # no episodes: no numbers
-    assert "Episodes per cell: wm 1, full 4." in md
+    assert "Episodes per method: wm 1, full 4." in md
 
 
 def test_markdown_table_without_header(rows):

@@ -50,7 +50,7 @@ def render_table_md(rows: Sequence[dict[str, Any]], tasks: Sequence[str], method
             cells.append(f"{_pct(s['success_rate'])}{ci} / {_num(s['simulations_per_success'])}"
                          f" / {_pct(s['violation_rate'])}")
         out.write(f"| {m} | " + " | ".join(cells) + " |\n")
-    out.write("\nEpisodes per cell: " + ", ".join(
+    out.write("\nEpisodes per method: " + ", ".join(
         f"{m} {sum(t[m][c]['episodes'] for c in tasks)}" for m in methods) + ".\n")
     return out.getvalue()
 
