@@ -151,24 +151,11 @@ def default_checkpoint(kind: str) -> Path:
 
 def load_checkpoint(path=None, kind: str = "scorer") -> LearnedCheckpoint:
     """Load and check a learned-model checkpoint (the shipped one of ``kind`` when path is None)."""
-    from safetensors import safe_open
+    from uamcts.models.safetensors_io import read_checkpoint_file
 
     what = f"learned {kind} checkpoint"
     p = default_checkpoint(kind) if path is None else resolve_path(path)
-    if not p.is_file():
-        raise CheckpointError(f"{what} {p} does not exist")
-    try:
-        with safe_open(str(p), framework="numpy") as f:
-            md = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}
-    except Exception as err:  # noqa: BLE001 - safetensors raises several types
-        raise CheckpointError(f"{what} {p} is damaged: not a readable safetensors file ({err})") from None
-    if "uamcts" not in md:
-        raise CheckpointError(f"{what} {p} is damaged: no uamcts header")
-    try:
-        header = json.loads(md["uamcts"])
-    except ValueError as err:
-        raise CheckpointError(f"{what} {p} is damaged: the header is not JSON ({err})") from None
+    header, tensors = read_checkpoint_file(p, what)
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise CheckpointError(f"{p} is not a uamcts learned-model checkpoint")
     if int(header.get("format_version", -1)) != FORMAT_VERSION:

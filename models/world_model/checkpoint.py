@@ -124,23 +124,10 @@ def read_header(path) -> dict:
 
 def load_checkpoint(path=None) -> Checkpoint:
     """Load and check a checkpoint (the shipped default when ``path`` is None)."""
-    from safetensors import safe_open
+    from uamcts.models.safetensors_io import read_checkpoint_file
 
     p = default_checkpoint() if path is None else resolve_path(path)
-    if not p.is_file():
-        raise CheckpointError(f"world-model checkpoint {p} does not exist")
-    try:
-        with safe_open(str(p), framework="numpy") as f:
-            md = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}
-    except Exception as err:  # noqa: BLE001 - safetensors raises several types
-        raise CheckpointError(f"world-model checkpoint {p} is damaged: not a readable safetensors file ({err})") from None
-    if "uamcts" not in md:
-        raise CheckpointError(f"world-model checkpoint {p} is damaged: no uamcts header")
-    try:
-        header = json.loads(md["uamcts"])
-    except ValueError as err:
-        raise CheckpointError(f"world-model checkpoint {p} is damaged: the header is not JSON ({err})") from None
+    header, tensors = read_checkpoint_file(p, "world-model checkpoint")
     if header.get("format") != FORMAT:
         raise CheckpointError(f"{p} is not a uamcts world-model checkpoint (format {header.get('format')!r})")
     if int(header.get("format_version", -1)) != FORMAT_VERSION:
