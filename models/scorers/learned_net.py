@@ -30,9 +30,6 @@ data) and tensor shapes that do not fit the config. No pickle anywhere.
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -40,11 +37,11 @@ from pathlib import Path
 import numpy as np
 
 from uamcts.errors import CheckpointError
+from uamcts.models.safetensors_io import MODEL_FILE, tensors_digest, write_checkpoint_file
 from uamcts.scenes.vocabulary import vocabulary_hash
 
 FORMAT = "uamcts-learned-model"
 FORMAT_VERSION = 1
-MODEL_FILE = "model.safetensors"
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
 KINDS = ("scorer", "prior")
 
@@ -114,35 +111,12 @@ def resolve_path(path) -> Path:
     return p / MODEL_FILE if p.is_dir() or p.suffix != ".safetensors" else p
 
 
-def tensors_digest(tensors: dict[str, np.ndarray]) -> str:
-    h = hashlib.sha256()
-    for name in sorted(tensors):
-        a = np.ascontiguousarray(tensors[name])
-        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
-
-
 def save_checkpoint(path, ckpt: LearnedCheckpoint, *, vocab_hash: str | None = None) -> Path:
     """Write atomically to ``path`` (a ``.safetensors`` file or a directory)."""
-    from safetensors.numpy import save_file
-
-    p = Path(path)
-    if p.suffix != ".safetensors":
-        p.mkdir(parents=True, exist_ok=True)
-        p = p / MODEL_FILE
-    else:
-        p.parent.mkdir(parents=True, exist_ok=True)
-    tensors = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in ckpt.tensors.items()}
-    header = dict(ckpt.meta)
-    header.update({"format": FORMAT, "format_version": FORMAT_VERSION, "kind": ckpt.config.kind,
-                   "vocabulary_hash": vocab_hash or vocabulary_hash(), "config": ckpt.config.to_dict(),
-                   "tensors_sha256": tensors_digest(tensors)})
-    tmp = p.with_name(p.name + f".tmp{os.getpid()}")
-    save_file(tensors, str(tmp), metadata={"uamcts": json.dumps(header)})
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, p)
-    return p
+    header = {**ckpt.meta, "format": FORMAT, "format_version": FORMAT_VERSION,
+              "kind": ckpt.config.kind, "vocabulary_hash": vocab_hash or vocabulary_hash(),
+              "config": ckpt.config.to_dict()}
+    return write_checkpoint_file(path, ckpt.tensors, header)
 
 
 def default_checkpoint(kind: str) -> Path:

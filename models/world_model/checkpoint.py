@@ -21,22 +21,20 @@ A checkpoint path may be the ``.safetensors`` file or the directory that holds `
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from uamcts.errors import CheckpointError
+from uamcts.models.safetensors_io import MODEL_FILE, tensors_digest, write_checkpoint_file
 from uamcts.scenes.vocabulary import vocabulary_hash
 
 from .network import Normaliser, WMConfig, output_layout, structure_for, tower_dims
 
 FORMAT = "uamcts-world-model"
 FORMAT_VERSION = 1
-MODEL_FILE = "model.safetensors"
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
 #: shipped checkpoints, best first (the physics one once it has been trained)
 DEFAULT_NAMES = ("wm_physics", "wm_symbolic")
@@ -73,37 +71,12 @@ def default_checkpoint() -> Path:
         f"no shipped world-model checkpoint in {CHECKPOINT_DIR} (looked for {', '.join(DEFAULT_NAMES)})")
 
 
-def tensors_digest(tensors: dict[str, np.ndarray]) -> str:
-    h = hashlib.sha256()
-    for name in sorted(tensors):
-        a = np.ascontiguousarray(tensors[name])
-        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
-
-
 def save_checkpoint(path, ckpt: Checkpoint) -> Path:
     """Write ``ckpt`` atomically to ``path`` (a file, or a directory that gets model.safetensors)."""
-    from safetensors.numpy import save_file
-
-    p = Path(path)
-    if p.suffix != ".safetensors":
-        p.mkdir(parents=True, exist_ok=True)
-        p = p / MODEL_FILE
-    else:
-        p.parent.mkdir(parents=True, exist_ok=True)
-    tensors = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in ckpt.tensors.items()}
-    header = dict(ckpt.meta)
-    header.update({
-        "format": FORMAT, "format_version": FORMAT_VERSION, "vocabulary_hash": vocabulary_hash(),
-        "config": ckpt.config.to_dict(), "normalisation": ckpt.normaliser.to_dict(),
-        "source": ckpt.source, "tensors_sha256": tensors_digest(tensors),
-    })
-    tmp = p.with_name(p.name + f".tmp{os.getpid()}")
-    save_file(tensors, str(tmp), metadata={"uamcts": json.dumps(header)})
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, p)
-    return p
+    header = {**ckpt.meta, "format": FORMAT, "format_version": FORMAT_VERSION,
+              "vocabulary_hash": vocabulary_hash(), "config": ckpt.config.to_dict(),
+              "normalisation": ckpt.normaliser.to_dict(), "source": ckpt.source}
+    return write_checkpoint_file(path, ckpt.tensors, header)
 
 
 def read_header(path) -> dict:
