@@ -208,8 +208,12 @@ class Agent:
             for a, n in failed.get(state.key, {}).items():
                 if n > cfg.retry_limit:
                     legal[a] = False
+            # every action imagined once from here: for the revisit mask and for the record (the
+            # correction only touches actions the root mask excludes, so the chosen action's
+            # entry is the network's own belief)
+            all_next, all_p, all_u = imagination.step([state] * NUM_ACTIONS, np.arange(NUM_ACTIONS))
             if cfg.revisit_limit:
-                legal &= _revisit_mask(imagination, state, observed, cfg.revisit_limit)
+                legal &= _revisit_mask(all_next, observed, cfg.revisit_limit)
             if not legal.any():
                 end_reason = "unrecoverable"
                 break
@@ -220,7 +224,6 @@ class Agent:
             if self.first_search is None:
                 # a copy: the planner re-roots and grows this tree in the next decisions
                 self.first_search = copy.deepcopy(result)
-            imagined, p_succ, u_wm = self.world_model.step([state], np.array([a]))
             phi = u_vlm = u_pi = p_a = None
             if scorer is not None:
                 ph, uv = scorer.score([state])
@@ -247,12 +250,12 @@ class Agent:
             rec = StepRecord(
                 step=step, action=a, action_name=ACTIONS[a].name, success=bool(outcome.success),
                 violation=kind, detail=outcome.detail, simulations=int(result.simulations_used),
-                stop_reason=result.stop_reason, phi=phi, u_wm=float(u_wm[0]), u_vlm=u_vlm,
-                u_pi=u_pi, prior=p_a, p_success=float(p_succ[0]),
+                stop_reason=result.stop_reason, phi=phi, u_wm=float(all_u[a]), u_vlm=u_vlm,
+                u_pi=u_pi, prior=p_a, p_success=float(all_p[a]),
                 q=None if not np.isfinite(q) else float(q), visits=int(result.visits[a]),
                 progress=float(task.checklist_progress(next_state)), plan_wall_s=t1 - t0,
                 exec_wall_s=t2 - t1, physics_steps=int(outcome.physics_steps),
-                imagined_match=bool(np.array_equal(imagined[0].facts, next_state.facts)))
+                imagined_match=bool(np.array_equal(all_next[a].facts, next_state.facts)))
             trace.append(rec)
             if on_step is not None:
                 on_step(rec, world)
@@ -268,8 +271,6 @@ class Agent:
         for r in trace:
             if r.violation:
                 kinds[r.violation] = kinds.get(r.violation, 0) + 1
-        from uamcts.skills.config import SkillConfig
-
         return EpisodeResult(
             task=task.id, method=cfg.method, seed=int(seed), success=end_reason == "success",
             steps=len(trace), simulations=sum(r.simulations for r in trace),
@@ -282,11 +283,10 @@ class Agent:
             config_hash=cfg.config_hash(), trace=trace)
 
 
-def _revisit_mask(world_model, state, seen: dict, limit: int) -> np.ndarray:
-    """Actions whose imagined next facts have been observed ``limit`` times already (False)."""
-    nxt, _p, _u = world_model.step([state] * NUM_ACTIONS, np.arange(NUM_ACTIONS))
-    ok = np.array([seen.get(s.key, 0) < limit for s in nxt], dtype=bool)
-    return ok if ok.any() else np.ones(NUM_ACTIONS, dtype=bool)
+def _revisit_mask(imagined_next, seen: dict, limit: int) -> np.ndarray:
+    """False for actions whose imagined next facts have been observed ``limit`` times already."""
+    ok = np.array([seen.get(s.key, 0) < limit for s in imagined_next], dtype=bool)
+    return ok if ok.any() else np.ones(len(ok), dtype=bool)
 
 
 def _timestep(world) -> float:
