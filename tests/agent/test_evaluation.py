@@ -229,10 +229,8 @@ def test_processes_give_the_serial_results(serial, tmp_path):
 
 
 def test_ray_gives_the_serial_results(serial, tmp_path):
-    try:
-        import ray
-    except ImportError as err:  # pragma: no cover - ray is in the dev environment
-        pytest.skip(f"ray is not installed ({err}); pip install 'uamcts[distributed]'")
+    import ray  # the default install has the distributed extra: a missing Ray is a failure
+
     _out, rep = serial
     try:
         got = sweep(CFG, PAR, tmp_path, use_ray=True, progress=False)
@@ -271,7 +269,7 @@ RAY_BAD = ["--ray", "127.0.0.1:1", "--tasks", "T2", "--methods", "wm", "--episod
 
 
 def test_unreachable_ray_address_fails_before_any_episode_without_a_token(tmp_path):
-    pytest.importorskip("ray")
+    import ray  # noqa: F401 - the default install has it; a missing Ray fails here
     res = _run_bounded(_eval_cmd(tmp_path / "out", *RAY_BAD), 60,
                        _env(RAY_AUTH_TOKEN_PATH=str(tmp_path / "no_token")), tmp_path)
     assert res is not None, "uamcts eval --ray 127.0.0.1:1 hung for 60 s"
@@ -283,7 +281,7 @@ def test_unreachable_ray_address_fails_before_any_episode_without_a_token(tmp_pa
 
 @pytest.mark.slow  # starts a subprocess with Ray imported
 def test_unreachable_ray_address_fails_fast(tmp_path):
-    pytest.importorskip("ray")
+    import ray  # noqa: F401 - the default install has it; a missing Ray fails here
     token = tmp_path / "auth_token"
     token.write_text("0" * 64)
     res = _run_bounded(_eval_cmd(tmp_path / "out", *RAY_BAD), 15,

@@ -26,8 +26,7 @@ def test_shipped_checkpoint_is_small_and_labelled(shipped):
 def test_shipped_checkpoint_predicts_the_symbolic_domain(shipped, tiny_eval):
     from uamcts.models.world_model.inference import NumpyEnsemble
 
-    if shipped.source != "symbolic":
-        pytest.skip("physics checkpoint: measured by eval-wm on physics data")
+    assert shipped.source == "symbolic", "a physics checkpoint needs its own figures here"
     d = tiny_eval["unseen_seeds"]
     p = NumpyEnsemble(shipped).predict(d.facts, d.features, d.actions)
     assert (p.next_facts == d.next_facts).all(axis=1).mean() > 0.9
@@ -38,8 +37,7 @@ def test_shipped_checkpoint_answers_every_action_at_expert_states(shipped):
     from uamcts.models.world_model.evaluate import all_action_metrics, all_action_set
     from uamcts.models.world_model.inference import NumpyEnsemble
 
-    if shipped.source != "symbolic":
-        pytest.skip("physics checkpoint: measured by eval-wm")
+    assert shipped.source == "symbolic", "a physics checkpoint needs its own figures here"
     m = all_action_metrics(NumpyEnsemble(shipped), all_action_set(seeds=1, seed=1, layouts=("galley",)))
     assert m["p_success_accuracy"] > 0.95 and m["p_success_auroc"] > 0.97
     assert m["feasible_exact_match"] > 0.9
