@@ -187,3 +187,84 @@ def test_train_scorer_command_writes_a_checkpoint(tmp_path, capsys):
     assert metrics["examples"] > 0 and (tmp_path / "cli" / "model.safetensors").is_file()
     assert (tmp_path / "cli" / "metrics.json").is_file()
     make_scorer("learned", checkpoint=tmp_path / "cli")
+
+
+# -- DAgger -----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def tiny_prior(tiny_data):
+    return train_model(tiny_data, LearnedConfig(kind="prior", members=1, hidden=16), FAST)
+
+
+def test_a_dagger_round_labels_the_visited_states_with_an_optimal_action(tiny_data, tiny_prior):
+    from uamcts.models.scorers.learned_data import add_policy_states, progress_label
+    from uamcts.scenes import domain as D
+    from uamcts.scenes.search import search
+
+    ckpt, _ = tiny_prior
+    more = add_policy_states(tiny_data, ckpt, seeds_per_task=1, temperature=2.0, explore=0.3, seed=3)
+    n0, n1 = len(tiny_data.a_label), len(more.a_label)
+    assert n1 > n0 and len(more.progress) - len(tiny_data.progress) == n1 - n0
+    assert more.instructions == tiny_data.instructions
+    assert more.meta["dagger"][-1]["states"] == n1 - n0
+    tasks = training_tasks(tiny_data.meta["n_tasks"], tiny_data.meta["task_seed"])
+    rng = np.random.default_rng(0)
+    for i in rng.choice(np.arange(n0, n1), size=min(12, n1 - n0), replace=False):
+        task = tasks[int(more.a_task_of[i])]
+        facts = more.a_facts[i]
+        after, violation, _ = D.apply(facts, int(more.a_label[i]))
+        # the label is the first action of SOME optimal plan: it shortens the optimal plan by one
+        assert violation is None
+        assert search(after, task.goal).length == search(facts, task.goal).length - 1
+        want = progress_label(task, facts, search(facts, task.goal).length, tiny_data.meta["label"])
+        assert more.progress[len(tiny_data.progress) + (i - n0)] == pytest.approx(want)
+
+
+def test_dagger_refuses_a_scorer_checkpoint(tiny_data, tiny_scorer):
+    from uamcts.errors import ConfigError
+    from uamcts.models.scorers.learned_data import add_policy_states
+
+    with pytest.raises(ConfigError, match="rolls out a prior"):
+        add_policy_states(tiny_data, tiny_scorer[0])
+
+
+def test_train_prior_command_runs_dagger_rounds(tmp_path, capsys):
+    from uamcts.cli import main
+
+    rc = main(["train-prior", "--tasks", "3", "--seeds-per-task", "1", "--walks", "1", "--epochs", "2",
+               "--hidden", "8", "--dagger-rounds", "2", "--dagger-seeds", "1", "--out", str(tmp_path / "p"),
+               "--no-progress", "--json"])
+    assert rc == 0
+    metrics = json.loads(capsys.readouterr().out)
+    rounds = metrics["dagger"]
+    assert [r["round"] for r in rounds] == [0, 1, 2]
+    assert rounds[0]["examples"] < rounds[1]["examples"] < rounds[2]["examples"]
+    assert len(metrics["dataset"]["dagger"]) == 2
+    make_prior("learned", checkpoint=tmp_path / "p")
+
+
+def test_bad_dagger_arguments_exit_2(tmp_path):
+    from uamcts.cli import main
+
+    assert main(["train-prior", "--dagger-rounds", "-1", "--out", str(tmp_path / "x")]) == 2
+
+
+def test_the_blended_progress_label_moves_with_every_optimal_action():
+    from uamcts.models.scorers.learned_data import PLAN_HORIZON, progress_label
+    from uamcts.scenes import domain as D
+    from uamcts.scenes.initial import sample_initial
+    from uamcts.scenes.search import search
+
+    task = training_tasks(8)[3]
+    facts = sample_initial(task, "galley", np.random.default_rng(0)).facts()
+    plan = search(facts, task.goal).plan
+    labels = []
+    for j, a in enumerate(plan):
+        labels.append(progress_label(task, facts, len(plan) - j))
+        assert progress_label(task, facts, len(plan) - j, "checklist") == task.checklist_progress(facts)
+        facts, _, _ = D.apply(facts, a)
+    labels.append(progress_label(task, facts, 0))
+    assert labels[-1] == pytest.approx(1.0)
+    steps = np.diff(labels)
+    # strictly increasing once the plan is within the horizon; never decreasing before
+    assert np.all(steps >= 0) and np.all(steps[-min(len(steps), PLAN_HORIZON - 1):] > 0)
+    assert progress_label(task, facts, None) == pytest.approx(0.5 * task.checklist_progress(facts))

@@ -30,10 +30,16 @@ METHODS: tuple[str, ...] = tuple(PRESETS)
 #: - violation_penalty: an imagined infeasible action costs this much (weighted by 1 - p_success);
 #: - reuse_subtree: keep the tree when the observed state is the imagined child;
 #: - adaptive_stop: stop a decision when its best action can no longer be overtaken;
-#: - cache: prior and scorer calls are memoised by state.
+#: - cache: prior and scorer calls are memoised by state;
+#: - c_u_max = rho_max = 0.1: Eq. 5's uncertainty terms do not shrink with visits, so at scale 1
+#:   an uncertain action (u_wm about 0.2 where the model doubts an action) out-scores every
+#:   difference of Q (progress steps of about 0.03), takes the visits and is executed: with the
+#:   scorer's Phi that made 11% of wm+vlm's primitives violations in the symbolic world, 1.6% at
+#:   0.1 (docs/agent.md). Equal scales keep the paper's balance point at phi = 0.5, where the
+#:   fixed-phi methods (wm, wm+llm) sit, so for them nothing changes.
 AGENT_PLANNER_DEFAULTS: dict[str, Any] = dict(
     prune_below=0.1, rollout_policy="feasible", horizon=3, violation_penalty=0.5,
-    reuse_subtree=True, adaptive_stop=True, cache=True)
+    reuse_subtree=True, adaptive_stop=True, cache=True, c_u_max=0.1, rho_max=0.1)
 
 
 @dataclass(frozen=True)

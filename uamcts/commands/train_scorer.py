@@ -16,6 +16,8 @@ import sys
 from pathlib import Path
 
 KIND = "scorer"
+#: the shipped checkpoints' DAgger rounds (docs/models.md: what each round changed)
+DAGGER_ROUNDS = {"scorer": 3, "prior": 6}
 
 
 def add_common_arguments(parser: argparse.ArgumentParser, kind: str) -> None:
@@ -31,6 +33,20 @@ def add_common_arguments(parser: argparse.ArgumentParser, kind: str) -> None:
     parser.add_argument("--walk-len", type=int, default=4, help="longest random walk (default 4)")
     parser.add_argument("--replan-fraction", type=float, default=0.25,
                         help="share of perturbed states replanned for a next-action label (default 0.25)")
+    parser.add_argument("--dagger-rounds", type=int, default=DAGGER_ROUNDS[kind], metavar="N",
+                        help="DAgger rounds: roll out the prior on the training tasks, label the states it "
+                             f"visits with A*, train again (default {DAGGER_ROUNDS[kind]})")
+    parser.add_argument("--dagger-seeds", type=int, default=3, help="rollouts per task per round (default 3)")
+    parser.add_argument("--dagger-temperature", type=float, default=2.0,
+                        help="temperature of the rolled-out prior (default 2)")
+    parser.add_argument("--dagger-explore", type=float, default=0.15,
+                        help="chance of a random applicable action in a rollout (default 0.15)")
+    if kind == "scorer":
+        parser.add_argument("--progress-label", default="blend", choices=("blend", "checklist"),
+                            help="training target: the checklist blended with the remaining optimal plan "
+                                 "length (default), or the checklist alone (docs/models.md)")
+        parser.add_argument("--dagger-prior", default=None, metavar="PATH",
+                            help="the prior whose rollouts add states (default: the shipped prior)")
     parser.add_argument("--members", type=int, default=members, help=f"ensemble size (default {members})")
     parser.add_argument("--hidden", type=int, default=64, help="hidden width (default 64)")
     parser.add_argument("--raw-facts", action="store_true", help="also read the whole fact vector")
@@ -52,20 +68,40 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_kind(args: argparse.Namespace, kind: str) -> int:
     from uamcts.errors import ConfigError
-    from uamcts.models.scorers.learned_data import build_dataset
+    from uamcts.models.scorers.learned_data import add_policy_states, build_dataset
     from uamcts.models.scorers.learned_net import LearnedConfig, TrainSettings, save_checkpoint, train_model
 
     if args.tasks < 1 or args.members < 1 or args.hidden < 1 or args.epochs < 1:
         raise ConfigError("--tasks, --members, --hidden and --epochs must be positive")
+    if args.dagger_rounds < 0 or args.dagger_seeds < 1 or args.dagger_temperature <= 0 \
+            or not 0.0 <= args.dagger_explore <= 1.0:
+        raise ConfigError("--dagger-rounds must be >= 0, --dagger-seeds >= 1, --dagger-temperature > 0 "
+                          "and --dagger-explore in [0, 1]")
     progress = not args.no_progress
     data = build_dataset(args.tasks, task_seed=args.task_seed, seeds_per_task=args.seeds_per_task,
                          walks_per_state=args.walks, walk_len=args.walk_len,
                          replan_fraction=args.replan_fraction if kind == "prior" else 0.0,
-                         seed=args.seed, progress=progress)
+                         seed=args.seed, progress=progress,
+                         label=getattr(args, "progress_label", "checklist"))
     cfg = LearnedConfig(kind=kind, members=args.members, hidden=args.hidden, raw_facts=args.raw_facts)
     ts = TrainSettings(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                        threads=args.threads, time_budget_s=args.time_budget)
-    ckpt, metrics = train_model(data, cfg, ts, progress=progress)
+    rollout = dict(seeds_per_task=args.dagger_seeds, temperature=args.dagger_temperature,
+                   explore=args.dagger_explore, progress=progress)
+    if kind == "scorer" and args.dagger_rounds:
+        from uamcts.models.scorers.learned_net import load_checkpoint
+
+        prior = load_checkpoint(args.dagger_prior, kind="prior")
+        for r in range(args.dagger_rounds):
+            data = add_policy_states(data, prior, seed=args.seed + r + 1, **rollout)
+    rounds = args.dagger_rounds if kind == "prior" else 0
+    history = []
+    for r in range(rounds + 1):
+        ckpt, metrics = train_model(data, cfg, ts, progress=progress)
+        history.append({"round": r, "examples": metrics["examples"], "val_top1": metrics.get("val_top1")})
+        if r < rounds:
+            data = add_policy_states(data, ckpt, seed=args.seed + r + 1, **rollout)
+    metrics["dagger"] = history
     command = " ".join(shlex.quote(a) for a in ["uamcts", *sys.argv[1:]])
     ckpt.meta["training"]["command"] = command
     path = save_checkpoint(args.out, ckpt)
