@@ -29,8 +29,10 @@ STATION_STANDOFF = 0.32
 # Objects are placed (initially, and by Put) in the front part of a region, at most this deep
 # from its front face: the back of a fridge shelf is out of an arm's reach from the aisle.
 PLACEMENT_DEPTH = 0.26
-# ...and shallower in roofed cupboards, where the forearm has to stay under the roof
-PLACEMENT_DEPTH_ROOFED = {"cabinet": 0.17, "microwave": 0.18, "fridge": 0.22}
+# ...and shallower in roofed cupboards, where the forearm has to stay under the roof (measured
+# in the cabinet: mugs 0.16 m into this band, 0.24 m behind the opening, were reached at no hand
+# pitch without the arm meeting the roof or the open door; within 0.12 m the T1 sweep's were)
+PLACEMENT_DEPTH_ROOFED = {"cabinet": 0.12, "microwave": 0.18, "fridge": 0.22}
 
 
 def placement_depth(receptacle: str) -> float:
@@ -45,6 +47,12 @@ PLACEMENT_WALL_MARGIN = {
     "cabinet": (0.13, 0.05),
     "fridge": (0.16, 0.05),
 }
+
+# Receptacles whose starting contents are set down towards the walls (of a few random spots, the
+# one furthest from the middle), as a tidy sink is loaded: the middle stays free for a large
+# object put in later. Measured: a cup left near the basin's middle leaves no spot where the pan
+# (26 cm long, held by the end of its handle, the hand coming straight down beside it) fits.
+PACKED_TOWARDS_WALLS = {"sink_basin": 6}  # receptacle -> spots drawn for each object
 
 
 @dataclass(frozen=True)

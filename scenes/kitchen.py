@@ -30,7 +30,13 @@ from robosuite.models import MujocoWorldBase
 from robosuite.utils.mjcf_utils import new_element, new_geom
 
 from uamcts.errors import SceneError
-from uamcts.scenes.fixtures import PLACEMENT_WALL_MARGIN, Style, placement_depth, sample_style
+from uamcts.scenes.fixtures import (
+    PACKED_TOWARDS_WALLS,
+    PLACEMENT_WALL_MARGIN,
+    Style,
+    placement_depth,
+    sample_style,
+)
 from uamcts.scenes.geometry import Pose2D, yaw_quat
 from uamcts.scenes.layouts import DEFAULT_LAYOUT, Layout, resolve_layout
 from uamcts.scenes.object_states import ObjectStates
@@ -568,16 +574,24 @@ class Kitchen:
             hx, hy = max(hx, 0.0), max(hy, 0.0)
         # the region's local -y faces the robot (regions live in module frames)
         y_hi = min(hy, -hy + placement_depth(rec))
+        wanted = PACKED_TOWARDS_WALLS.get(rec, 1)
+        fits: list[tuple[float, np.ndarray]] = []
         for _ in range(40):
             local = np.array([rng.uniform(-hx, hx), rng.uniform(-hy, max(-hy, y_hi)), 0.0])
             world = centre + R @ local
             if all(np.linalg.norm(world[:2] - p[:2]) > geo.footprint_radius + r for p, r in taken):
-                # container regions start at the interior floor, surface regions at the support
-                floor = centre[2] - half[2]
-                world[2] = floor + geo.bottom_offset + 0.003
-                taken.append((world, geo.footprint_radius))
-                return world
-        return None
+                # towards the walls: the largest normalised distance from the middle
+                fits.append((max(abs(local[0]) / max(hx, 1e-6), abs(local[1]) / max(hy, 1e-6)), world))
+                if len(fits) == wanted:
+                    break
+        if not fits:
+            return None
+        world = max(fits, key=lambda t: t[0])[1]
+        # container regions start at the interior floor, surface regions at the support
+        floor = centre[2] - half[2]
+        world[2] = floor + geo.bottom_offset + 0.003
+        taken.append((world, geo.footprint_radius))
+        return world
 
     def _set_object_pose(self, obj: str, pos, yaw: float) -> None:
         oi = self.km.objects[obj]

@@ -54,6 +54,13 @@ def _slerp_matrix(Ra: np.ndarray, Rb: np.ndarray, t: float) -> np.ndarray:
 
 class Motion:
     PLAN_CLEARANCE = 0.006  # metres a planned pose keeps from fixtures (see _check_model)
+    # a planned pose whose links touch each other (the elbow folded onto the shoulder, the hand
+    # on the forearm) is rejected too: the servo cannot push a link through another, so such a
+    # target is never reached ("arm did not reach its target"). The links' convex hulls are
+    # fuller than the links: measured, the wrist (link 7) passes 1.2 cm inside the forearm's
+    # (link 5) hull on a home move that physics makes freely, and an elbow folded 2.5 cm into the
+    # shoulder's (link 2) hull stalls the servo; a hull overlap counts beyond this depth
+    SELF_CLEARANCE = -0.015
 
     """Motion primitives over one Kitchen. ``allowed_geoms`` are fixture geoms the robot may
     touch in the current primitive (the handle it grasps, the button it presses)."""
@@ -83,6 +90,11 @@ class Motion:
         # are the slowest)
         lim = kitchen.model.actuator_ctrlrange[kitchen.km.robot.arm_actuators, 1]
         self.joint_speed = np.where(lim > 20, 1.6, 1.3)
+        # along a Cartesian path the servo lags its target in proportion to the joint speed; the
+        # plan's clearance holds only if the lag stays under it: measured, a shoulder swinging at
+        # 1.3 rad/s lags 0.03 rad (2 cm at the forearm) and knocks a cupboard's roof, at 0.6 rad/s
+        # it does not. An ordinary path turns its joints slower than this anyway
+        self.path_joint_speed = np.minimum(self.joint_speed, self.PATH_JOINT_SPEED)
 
     # -- monitors --------------------------------------------------------------------------
     def _check(self) -> MotionFailure | None:
@@ -175,11 +187,24 @@ class Motion:
                         f"IK residual {res.position_error * 100:.1f} cm / {res.orientation_error:.2f} rad "
                         f"at {np.round(target_pos, 3).tolist()}",
                     )
-                if check and self.pose_collides(res.q):
+                prev = qs[-1] if qs else start
+                if check and self._piece_collides(prev, res.q):
                     return MotionFailure(Violation.COLLISION, f"planned path at {np.round(p, 3).tolist()} meets a fixture")
                 qs.append(res.q)
             pos, rot = target_pos, target_rot
         return qs
+
+    # joint-space spacing of the poses checked along a planned piece: close to joint limits one
+    # 2.5 cm Cartesian step can turn the shoulder and the upper arm by 0.1 rad in opposite ways
+    # (measured, reaching deep into the cabinet), and the links sweep between the checked ends
+    CHECK_JOINT_STEP = 0.05  # rad
+    PATH_JOINT_SPEED = 0.6  # rad/s, see path_joint_speed
+
+    def _piece_collides(self, q_from: np.ndarray, q_to: np.ndarray) -> bool:
+        """``q_to`` and the poses between it and ``q_from`` (the straight joint-space piece the
+        servo follows) checked against the fixtures."""
+        n = int(math.ceil(float(np.max(np.abs(q_to - q_from))) / self.CHECK_JOINT_STEP))
+        return any(self.pose_collides(q_from + t * (q_to - q_from)) for t in np.linspace(0, 1, max(n, 1) + 1)[1:])
 
     def follow(self, qs: list[np.ndarray], speed: float | None = None) -> MotionFailure | None:
         """Track joint waypoints; the duration of each piece follows the hand speed."""
@@ -190,8 +215,9 @@ class Motion:
         start = servo.arm_target.copy()
         for q in qs:
             q = self._clip(q)
-            # joint-space speed limit too, so large wrist turns are not whipped
-            n = max(steps, int(np.max(np.abs(q - start) / self.joint_speed) / TIMESTEP))
+            # joint-space speed limit too, so large wrist turns are not whipped, and a path that
+            # swings the arm round (near a joint limit) is followed slowly enough to stay on it
+            n = max(steps, int(np.max(np.abs(q - start) / self.path_joint_speed) / TIMESTEP))
             servo.arm_velocity = (q - start) / (n * TIMESTEP)
             for j in range(1, n + 1):
                 servo.arm_target = start + (j / n) * (q - start)
@@ -308,6 +334,8 @@ class Motion:
         if not n:
             return False
         g1, g2, dist = s.contact.geom1[:n], s.contact.geom2[:n], s.contact.dist[:n]
+        if np.any(self._robot[g1] & self._robot[g2] & (dist < self.SELF_CLEARANCE)):
+            return True
         hit = ((moving[g1] & self._fixture[g2]) | (moving[g2] & self._fixture[g1])) & (dist < self.PLAN_CLEARANCE)
         for i in np.flatnonzero(hit):
             fixture_geom = int(g2[i] if self._fixture[g2[i]] else g1[i])

@@ -305,7 +305,31 @@ def _object_closing_axis(ctx: Motion, obj: str) -> np.ndarray:
         long_axis[2] = 0
         across = np.array([-long_axis[1], long_axis[0], 0.0])
         return across / (np.linalg.norm(across) + 1e-9)
+    if obj in BOX_OBJECTS:
+        return _box_closing_axis(ctx, obj, left)
     return left
+
+
+# objects that are boxes in plan: the fingers close across two opposite faces (a slice lies at
+# any turn; across its diagonal, 8.6 cm, the 8 cm open fingers land on its top)
+BOX_OBJECTS = ("bread_slice", "sponge")
+SQUARE_TOLERANCE = 0.005  # metres: a box whose sides differ by less is square in plan
+
+
+def _box_closing_axis(ctx: Motion, obj: str, preferred: np.ndarray) -> np.ndarray:
+    """Across the narrower side of a box-shaped object; across a square one, the face normal
+    nearer ``preferred``."""
+    k = ctx.k
+    gid = int(np.asarray(k.km.objects[obj].geoms)[0])
+    Rg = k.data.geom_xmat[gid].reshape(3, 3)
+    size = k.model.geom_size[gid]
+    (a, ua), (b, ub) = ((float(size[i]), Rg[:, i].copy()) for i in (0, 1))
+    if abs(a - b) < SQUARE_TOLERANCE:
+        axis = ua if abs(ua @ preferred) >= abs(ub @ preferred) else ub
+    else:
+        axis = ua if a < b else ub
+    axis[2] = 0.0
+    return axis / (np.linalg.norm(axis) + 1e-9)
 
 
 # --------------------------------------------------------------------------------------------
@@ -341,9 +365,11 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
     if where in ROOFED:
         # below a roof the forearm cannot stand above a top-down hand: come in pitched down,
         # with the fingers closing horizontally; several pitches are tried, the first whose whole
-        # approach plans clear of the cupboard wins
-        f, left = _f(ctx)
-        rotations = [_rotation(ctx, _tilted(f, math.radians(t)), left) for t in ROOFED_PITCHES]
+        # approach plans clear of the cupboard wins. The fingers close across the object as it
+        # lies (a loaf lies turned up to 17 degrees off the reach: fingers closing square to the
+        # reach land on its top)
+        f, _ = _f(ctx)
+        rotations = [_rotation(ctx, _tilted(f, math.radians(t)), closing) for t in ROOFED_PITCHES]
     else:
         rotations = [_down_rotation(ctx, closing)]
         if where in ("sink_basin", "drawer") and obj in ("knife", "pan", "bread"):
@@ -361,9 +387,13 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
     grasp_point = k.data.site_xpos[oi.grasp_site].copy()
     if obj == "bread" and where in ROOFED:
         # the loaf points at the robot: a pitched hand takes it near its end, or the palm lands
-        # on the loaf's near half
+        # on the loaf's near half; the point is moved along the loaf's own axis (it lies turned
+        # up to 17 degrees off the reach: a point off that axis puts a finger on its top)
         f, _ = _f(ctx)
-        grasp_point -= f * 0.055
+        along = k.data.xmat[oi.body].reshape(3, 3)[:, 0].copy()
+        along[2] = 0.0
+        along /= np.linalg.norm(along) + 1e-9
+        grasp_point -= (along if along @ f > 0 else -along) * 0.055
     support = _support_height(ctx, where)
     if support is not None:  # fingertips stay clear of the support under the object
         grasp_point[2] = max(grasp_point[2], support + 0.018)

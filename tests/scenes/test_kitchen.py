@@ -233,3 +233,22 @@ def test_overfull_placement_is_a_clear_error_not_a_crash():
     crowded = Placement("sink", {o: "counter_microwave" for o in ("mug", "apple", "cup", "bowl", "tomato", "pan")})
     with pytest.raises(SceneError, match="does not fit|settled"):
         k.reset(crowded, seed=0, max_attempts=2)
+
+
+def test_dishes_start_towards_the_basins_walls(kitchen):
+    """The basin's middle is left free at the start: a cup left there leaves no room for the pan
+    once the bowl is out (the T5 sweep's 'no room for the pan in sink_basin')."""
+    from uamcts.scenes.fixtures import PLACEMENT_WALL_MARGIN
+
+    snap = kitchen.snapshot()
+    try:
+        for seed in range(6):
+            kitchen.reset(Placement("sink", {"bowl": "sink_basin", "cup": "sink_basin"}), seed=seed)
+            c, R, half = kitchen.region_frame("sink_basin")
+            for o in ("bowl", "cup"):
+                # the band the sampler draws centres from
+                margin = max(kitchen.km.objects[o].geometry.footprint_radius, *PLACEMENT_WALL_MARGIN["sink_basin"])
+                x, y = (R.T @ (kitchen.object_position(o) - c))[:2]
+                assert max(abs(x) / (half[0] - margin), abs(y) / (half[1] - margin)) > 0.5, (seed, o)  # in the outer half, near a wall
+    finally:
+        kitchen.restore(snap)

@@ -78,3 +78,44 @@ def test_close_the_fridge_after_opening_it(kitchen, ex):
     assert o.success, f"{o.violation}: {o.detail}"
     s = read_state(kitchen)
     assert not s.holds("open", "fridge") and s.holds("at", "fridge")
+
+
+# the put(fridge) posture of the sweep's T2 timeouts: the elbow folded 2.5 cm into the shoulder's
+# hull; the servo stalled against it ("arm did not reach its target")
+FOLDED = np.array([-0.83, -0.39, 1.06, -3.07, -0.66, 3.46, 1.75])
+
+
+def test_a_pose_folded_into_itself_is_refused(kitchen, ex, monkeypatch):
+    kitchen.reset(Placement("dining_table", {"apple": "fridge"}), seed=0)  # nothing within reach
+    mo = ex.motion
+    home = np.array(kitchen.robot_spec.home, float)
+    assert not mo.pose_collides(home)
+    assert mo.pose_collides(FOLDED)
+    # ...for the links' contact alone, no fixture is near
+    monkeypatch.setattr(mo, "SELF_CLEARANCE", -1.0)
+    assert not mo.pose_collides(FOLDED)
+
+
+def test_paths_are_followed_no_faster_than_the_lag_allows(ex):
+    mo = ex.motion
+    assert np.all(mo.path_joint_speed <= mo.PATH_JOINT_SPEED)
+    assert np.all(mo.path_joint_speed <= mo.joint_speed)
+
+
+def test_fingers_close_across_a_slices_faces_not_its_diagonal(kitchen, ex):
+    import mujoco
+
+    from uamcts.scenes.geometry import yaw_quat
+
+    kitchen.reset(FRIDGE, seed=0)
+    oi = kitchen.km.objects["bread_slice"]
+    d = kitchen.data
+    _, left = P._f(ex.motion)
+    for yaw in (0.3, math.pi / 4 + 0.05, 2.0):
+        d.qpos[oi.qpos + 3: oi.qpos + 7] = yaw_quat(yaw)
+        mujoco.mj_kinematics(kitchen.model, d)
+        u = P._object_closing_axis(ex.motion, "bread_slice")
+        R = d.xmat[oi.body].reshape(3, 3)
+        assert max(abs(u @ R[:, 0]), abs(u @ R[:, 1])) == pytest.approx(1.0, abs=1e-6)
+        # of the two faces, the pair whose normal is nearer the reach's left
+        assert abs(u @ left) >= math.cos(math.pi / 4) - 0.06
