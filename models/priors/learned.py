@@ -30,6 +30,24 @@ _TEXT_INDEX = {a.text: a.index for a in ACTIONS}
 _TEXT_INDEX.update({a.name: a.index for a in ACTIONS})
 
 
+def checkpoint_action_probabilities(checkpoint, facts: np.ndarray, instruction: str,
+                                    temperature: float = 1.0) -> np.ndarray:
+    """P(a) float[B, NA] of a prior checkpoint (a ``LearnedCheckpoint``, also one in memory, as
+    DAgger rolls out) for fact vectors [B, F]: softmax(logits / temperature), member mean."""
+    from uamcts.models.scorers.learned_features import action_inputs, state_inputs
+    from uamcts.models.scorers.learned_net import prior_forward
+    from uamcts.models.scorers.task_text import parse_instruction
+
+    cfg = checkpoint.config
+    facts = np.asarray(facts, dtype=bool).reshape(-1, np.asarray(facts).shape[-1])
+    spec = parse_instruction(instruction)
+    X = state_inputs(facts, spec, raw_facts=cfg.raw_facts)
+    A = action_inputs(facts, spec, action_onehot=cfg.action_onehot)
+    lg = prior_forward(checkpoint.tensors, X, A) / temperature
+    p = np.exp(lg - lg.max(-1, keepdims=True))
+    return (p / p.sum(-1, keepdims=True)).mean(0)
+
+
 class LearnedPrior(Prior):
     """See the module docstring."""
 
@@ -44,22 +62,11 @@ class LearnedPrior(Prior):
         self.temperature = float(temperature)
         self.checkpoint = load_checkpoint(checkpoint, kind="prior")
         self.config = self.checkpoint.config
-        self._tensors = self.checkpoint.tensors
         self._digest = str(self.checkpoint.meta.get("tensors_sha256", ""))[:16]
 
     def action_probabilities(self, facts: np.ndarray, instruction: str) -> np.ndarray:
         """float64[B, NA] over the whole vocabulary (no uniform mix) for fact vectors [B, F]."""
-        from uamcts.models.scorers.learned_features import action_inputs, state_inputs
-        from uamcts.models.scorers.learned_net import prior_forward
-        from uamcts.models.scorers.task_text import parse_instruction
-
-        facts = np.asarray(facts, dtype=bool).reshape(-1, np.asarray(facts).shape[-1])
-        spec = parse_instruction(instruction)
-        X = state_inputs(facts, spec, raw_facts=self.config.raw_facts)
-        A = action_inputs(facts, spec, action_onehot=self.config.action_onehot)
-        lg = prior_forward(self._tensors, X, A) / self.temperature
-        p = np.exp(lg - lg.max(-1, keepdims=True))
-        return (p / p.sum(-1, keepdims=True)).mean(0)
+        return checkpoint_action_probabilities(self.checkpoint, facts, instruction, self.temperature)
 
     def _probabilities(self, obs: Observation, instruction: str, texts: list[str]) -> np.ndarray:
         full = self.action_probabilities(obs.state.facts[None], instruction)[0]

@@ -58,13 +58,24 @@ def progress_label(task, facts: np.ndarray, remaining: int | None, label: str = 
     return (1.0 - PLAN_WEIGHT) * checklist + PLAN_WEIGHT * plan
 
 
-def _remaining(facts: np.ndarray, task) -> int | None:
+def _optimal_plan(facts: np.ndarray, task) -> tuple | None:
+    """An A* plan from ``facts`` to the task's goal; None when there is none (or the search limit)."""
     from uamcts.scenes.search import search
 
     try:
-        return search(facts, task.goal).length
-    except Exception:  # noqa: BLE001 - no plan (or the search limit): no plan part
+        return search(facts, task.goal).plan
+    except Exception:  # noqa: BLE001 - no plan, or the search limit
         return None
+
+
+def _progress_bar(total: int, desc: str, progress: bool):
+    if not progress:
+        return None
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="task", file=sys.stderr)
 
 
 def _check_label(label: str) -> None:
@@ -124,13 +135,7 @@ def build_dataset(
     triples: dict[tuple, int] = {}
     F, T, P, E, G = [], [], [], [], []
     AF, AT, AL, AG = [], [], [], []
-    bar = None
-    if progress:
-        import sys
-
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(tasks), desc="dataset", unit="task", file=sys.stderr)
+    bar = _progress_bar(len(tasks), "dataset", progress)
     n_plans = n_failed = 0
     for task in tasks:
         ti = len(instructions)
@@ -170,22 +175,19 @@ def build_dataset(
                         if not len(ok):
                             break
                         w, violation, _ = D.apply(w, int(ok[rng.integers(len(ok))]))
+                    replan = rng.random() < replan_fraction and not task.is_success(w)
+                    # one search serves both the plan part of the label and the replanned action
+                    rp = _optimal_plan(w, task) if replan or label != "checklist" else None
                     F.append(w)
                     T.append(ti)
-                    P.append(progress_label(task, w, _remaining(w, task) if label != "checklist" else 0,
-                                            label))
+                    P.append(progress_label(task, w, None if rp is None else len(rp), label))
                     E.append(False)
                     G.append(g)
-                    if rng.random() < replan_fraction and not task.is_success(w):
-                        try:
-                            rp = search(w, task.goal).plan
-                        except Exception:  # noqa: BLE001
-                            continue
-                        if rp:
-                            AF.append(w)
-                            AT.append(ti)
-                            AL.append(rp[0].index)
-                            AG.append(g)
+                    if replan and rp:
+                        AF.append(w)
+                        AT.append(ti)
+                        AL.append(rp[0].index)
+                        AG.append(g)
         if bar is not None:
             bar.update(1)
     if bar is not None:
@@ -204,24 +206,6 @@ def build_dataset(
               "action_examples": len(AL), "build_s": round(time.perf_counter() - t0, 2),
               "source": "symbolic expert plans (A*) of uamcts.scenes.tasks.training_tasks; never T1-T5"},
     )
-
-
-def _prior_policy(checkpoint):
-    """facts [B, F], instruction -> P(a) float64[B, NA] of a trained prior (in memory)."""
-    from uamcts.models.scorers.learned_features import action_inputs, state_inputs
-    from uamcts.models.scorers.learned_net import prior_forward
-    from uamcts.models.scorers.task_text import parse_instruction
-
-    cfg, tensors = checkpoint.config, checkpoint.tensors
-
-    def probs(facts: np.ndarray, instruction: str) -> np.ndarray:
-        spec = parse_instruction(instruction)
-        lg = prior_forward(tensors, state_inputs(facts, spec, raw_facts=cfg.raw_facts),
-                           action_inputs(facts, spec, action_onehot=cfg.action_onehot))
-        p = np.exp(lg - lg.max(-1, keepdims=True))
-        return (p / p.sum(-1, keepdims=True)).mean(0)
-
-    return probs
 
 
 def add_policy_states(
@@ -266,16 +250,11 @@ def add_policy_states(
     for t in tasks:
         groups.setdefault(t.triple, len(groups))
     layouts = tuple(layouts or meta.get("layouts") or layout_names())
-    policy = _prior_policy(checkpoint)
+    from uamcts.models.priors.learned import checkpoint_action_probabilities
+
     rng = np.random.default_rng([seed, 7919])
     F, T, P, G, AF, AT, AL, AG = [], [], [], [], [], [], [], []
-    bar = None
-    if progress:
-        import sys
-
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(tasks), desc="dagger", unit="task", file=sys.stderr)
+    bar = _progress_bar(len(tasks), "dagger", progress)
     n_rollouts = n_deviations = n_goal = 0
     for ti, task in enumerate(tasks):
         g = groups[task.triple]
@@ -305,17 +284,18 @@ def add_policy_states(
                 elif rng.random() < explore:
                     a = int(rng.choice(np.flatnonzero(ok)))
                 else:
-                    p = policy(facts[None], task.instruction)[0] ** (1.0 / temperature) * ok
+                    p = checkpoint_action_probabilities(checkpoint, facts[None], task.instruction)[0]
+                    p = p ** (1.0 / temperature) * ok
                     a = int(rng.choice(len(p), p=p / p.sum())) if p.sum() > 0 else plan[0].index
                 facts, violation, _ = D.apply(facts, a)
                 if a == plan[0].index:
                     plan = plan[1:]  # the rest of an optimal plan stays optimal
                     continue
                 n_deviations += 1
-                try:
-                    plan = list(search(facts, task.goal).plan)
-                except Exception:  # noqa: BLE001 - no plan remains (or the search limit): stop
+                replanned = _optimal_plan(facts, task)
+                if replanned is None:  # no plan remains (or the search limit): stop
                     break
+                plan = list(replanned)
         if bar is not None:
             bar.update(1)
     if bar is not None:

@@ -18,11 +18,6 @@ from uamcts.skills.executor import Executor
 TABLE = Placement("dining_table", {"apple": "dining_table", "knife": "dining_table", "bread": "dining_table"})
 
 
-@pytest.fixture(scope="module")
-def kitchen():
-    return Kitchen(KitchenConfig())
-
-
 def _welds_active(kitchen) -> bool:
     return bool(kitchen.data.eq_active[list(kitchen.km.grasp_welds.values())].any())
 

@@ -9,22 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from uamcts.scenes.kitchen import Kitchen, KitchenConfig, Placement
+from uamcts.scenes.kitchen import Placement
 from uamcts.scenes.predicates import read_state
 from uamcts.skills import primitives as P
-from uamcts.skills.executor import Executor
 
 FRIDGE = Placement("fridge", {"apple": "dining_table"})
-
-
-@pytest.fixture(scope="module")
-def kitchen():
-    return Kitchen(KitchenConfig())
-
-
-@pytest.fixture(scope="module")
-def ex(kitchen):
-    return Executor(kitchen)
 
 
 def test_distance_to_a_rectangle():

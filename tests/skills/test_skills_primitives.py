@@ -13,27 +13,17 @@ import numpy as np
 import pytest
 
 from uamcts.errors import ConfigError
-from uamcts.scenes.kitchen import Kitchen, KitchenConfig, Placement
+from uamcts.scenes.kitchen import Placement
 from uamcts.scenes.outcome import Outcome, Violation
 from uamcts.scenes.predicates import held_object, read_state
 from uamcts.scenes.vocabulary import NUM_ACTIONS
-from uamcts.skills.executor import Executor, resolve_action
+from uamcts.skills.executor import resolve_action
 
 TABLE = Placement("dining_table", {"apple": "dining_table", "knife": "dining_table", "bread": "dining_table"})
 SINK = Placement("sink", {"apple": "dining_table"})
 STOVE = Placement("stove", {"apple": "dining_table"})
 MICROWAVE = Placement("microwave", {"apple": "dining_table"})
 FAR = Placement("fridge", {"apple": "dining_table"})
-
-
-@pytest.fixture(scope="module")
-def kitchen():
-    return Kitchen(KitchenConfig())
-
-
-@pytest.fixture(scope="module")
-def ex(kitchen):
-    return Executor(kitchen)
 
 
 def start(kitchen, placement, seed=0):
