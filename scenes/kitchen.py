@@ -737,6 +737,10 @@ class JointServo:
         self.base_target = np.zeros(3)
         self.torso_target = 0.0
         self.gripper_closed = False
+        # apply() runs before every physics step: look the limits up once
+        ctrlrange = kitchen.model.actuator_ctrlrange
+        self._arm_lo, self._arm_hi = ctrlrange[r.arm_actuators, 0].copy(), ctrlrange[r.arm_actuators, 1].copy()
+        self._base_lo, self._base_hi = ctrlrange[r.base_actuators, 0].copy(), ctrlrange[r.base_actuators, 1].copy()
 
     def hold_current(self) -> None:
         d, r = self.k.data, self.k.km.robot
@@ -750,14 +754,10 @@ class JointServo:
         q = d.qpos[r.arm_qpos]
         qd = d.qvel[r.arm_dof]
         tau = self.kp * (self.arm_target - q) + self.kd * (self.arm_velocity - qd) + d.qfrc_bias[r.arm_dof]
-        lo = self.k.model.actuator_ctrlrange[r.arm_actuators, 0]
-        hi = self.k.model.actuator_ctrlrange[r.arm_actuators, 1]
-        d.ctrl[r.arm_actuators] = np.clip(tau, lo, hi)
+        d.ctrl[r.arm_actuators] = np.clip(tau, self._arm_lo, self._arm_hi)
         err = self.base_target - d.qpos[r.base_qpos]
         err[2] = (err[2] + math.pi) % (2 * math.pi) - math.pi
-        blo = self.k.model.actuator_ctrlrange[r.base_actuators, 0]
-        bhi = self.k.model.actuator_ctrlrange[r.base_actuators, 1]
-        d.ctrl[r.base_actuators] = np.clip(self.BASE_GAIN * err, blo, bhi)
+        d.ctrl[r.base_actuators] = np.clip(self.BASE_GAIN * err, self._base_lo, self._base_hi)
         t_err = self.torso_target - d.qpos[r.torso_qpos]
         d.ctrl[r.torso_actuator] = 4000.0 * t_err - 200.0 * d.qvel[r.torso_dof] + d.qfrc_bias[r.torso_dof]
         d.ctrl[r.gripper_actuators] = r.gripper_ctrl_closed if self.gripper_closed else r.gripper_ctrl_open

@@ -434,13 +434,17 @@ def _support_geoms(ctx: Motion, receptacle: str | None) -> set[int]:
     if receptacle is None:
         return set()
     m = ctx.k.model
-    body = m.site_bodyid[ctx.k.km.regions[receptacle].site]
+    region = ctx.k.km.regions[receptacle]
+    body = m.site_bodyid[region.site]
     names = ("floor", "top", "bottom", "block", "basin_floor")
+    # a counter beside a basin has its top in pieces round the hole (sink_carcass_top_right):
+    # on a surface every piece of the top carries the region; in the basin they are its rim
+    split_top = region.kind is ReceptacleKind.SURFACE
     out = set()
     for gid in range(m.ngeom):
         if m.geom_bodyid[gid] == body:
             n = m.geom(gid).name
-            if any(n.endswith("_" + x) for x in names):
+            if any(n.endswith("_" + x) for x in names) or (split_top and "_top_" in n and not n.endswith("_vis")):
                 out.add(gid)
     return out
 

@@ -79,6 +79,10 @@ class PlannerConfig:
         adaptive_gain    strength of the uncertainty correction of phi = "adaptive"
         split_uncertainty   opt-in: bonus on the epistemic part (lambda_wm*u_wm), penalty on the
                          rest (lambda_vlm*u_vlm + lambda_pi*u_pi) instead of one u in both terms
+        normalize_q      rescale Q (with Eq. 5's uncertainty terms added to it) by the min and
+                         max of the Q values backed up in this search (MuZero's MinMaxStats), so
+                         the exploration term meets values of order 1: shaped returns differ by a
+                         few hundredths between siblings, which c_puct's bonus otherwise drowns
     """
 
     num_simulations: int = 64
@@ -117,6 +121,7 @@ class PlannerConfig:
     cache_size: int = 200_000
     adaptive_gain: float = 0.5
     split_uncertainty: bool = False
+    normalize_q: bool = False
 
     def __post_init__(self) -> None:
         _int(self, "num_simulations", 1)
@@ -158,7 +163,7 @@ class PlannerConfig:
         _choice(self, "rollout_policy", ROLLOUT_POLICIES)
         _choice(self, "terminal_potential", TERMINAL_POTENTIALS)
         for name in ("use_prior", "transpositions", "reuse_subtree", "adaptive_stop", "cache",
-                     "split_uncertainty"):
+                     "split_uncertainty", "normalize_q"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
 

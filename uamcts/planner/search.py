@@ -36,6 +36,9 @@ from uamcts.planner.tree import TERM_END, TERM_GOAL, TERM_NONE, Edges, Tree
 from uamcts.planner.ucb import adaptive_phi
 
 _NEG_INF = float("-inf")
+#: normalize_q: below this spread of backed-up Q values the raw values are used (nothing to
+#: rescale yet: one value, or siblings that all agree)
+_Q_SPAN_MIN = 1e-6
 
 
 @dataclass
@@ -237,6 +240,7 @@ class _Search:
         self.u_sum = 0.0
         self.u_count = 0
         self.split = cfg.split_uncertainty
+        self.q_bounds = (float("inf"), _NEG_INF)  # normalize_q: min and max backed-up Q
         if isinstance(cfg.phi, str):
             self.phi_mode = cfg.phi
             self.phi_fixed = 0.0
@@ -769,6 +773,8 @@ class _Search:
         budget = self.budget
         if reused:
             budget = max(0, budget - sum(e.n))
+        if cfg.normalize_q and reused:
+            self.q_bounds = _visited_q_bounds(t)
         used, reason = self.loop(t, budget)
         if reused and used == 0:
             reason = "reused"
@@ -801,6 +807,8 @@ class _Search:
         check_every = cfg.stop_check_every
         alpha = cfg.alpha
         root_e = edges[root]
+        norm = cfg.normalize_q
+        lo, hi = self.q_bounds
         used = 0
         reason = "budget"
         while used < budget:
@@ -809,7 +817,11 @@ class _Search:
             path = []
             while True:
                 sq = sqrt(visits[node])
-                sc = [q + sq * x for q, x in zip(e.qb, e.x)]
+                if norm and hi - lo > _Q_SPAN_MIN:
+                    inv = 1.0 / (hi - lo)
+                    sc = [(q - lo) * inv + sq * x for q, x in zip(e.qb, e.x)]
+                else:
+                    sc = [q + sq * x for q, x in zip(e.qb, e.x)]
                 a = sc.index(max(sc))
                 path.append((e, a, node))
                 c = e.child[a]
@@ -853,7 +865,13 @@ class _Search:
                 visits[node] += 1
                 value_sum[node] += g
                 e.x[a] = e.cpp[a] / (1 + c)
-                e.qb[a] = w / c + e.bias[a]
+                qb = w / c + e.bias[a]
+                e.qb[a] = qb
+                if norm:
+                    if qb < lo:
+                        lo = qb
+                    if qb > hi:
+                        hi = qb
             used += 1
             if stop and used < budget:
                 row = root_e.n
@@ -870,6 +888,7 @@ class _Search:
                         and n1 >= cfg.stop_min_visits and self.goal_reached(t)):
                     reason = "goal"
                     break
+        self.q_bounds = (lo, hi)
         return used, reason
 
     def loop(self, t: Tree, budget: int) -> tuple[int, str]:
@@ -896,6 +915,8 @@ class _Search:
         stop = cfg.adaptive_stop
         check_every = cfg.stop_check_every
         alpha = cfg.alpha
+        norm = cfg.normalize_q
+        lo, hi = self.q_bounds
         used = 0
         reason = "budget"
         while used < budget:
@@ -914,7 +935,11 @@ class _Search:
                         if abs(ph - t.phi_used[node]) > 1e-3:
                             self.set_bias(t, node, ph)
                     sq = sqrt(visits[node])
-                    sc = [q + sq * x for q, x in zip(e.qb, e.x)]
+                    if norm and hi - lo > _Q_SPAN_MIN:
+                        inv = 1.0 / (hi - lo)
+                        sc = [(q - lo) * inv + sq * x for q, x in zip(e.qb, e.x)]
+                    else:
+                        sc = [q + sq * x for q, x in zip(e.qb, e.x)]
                     a = sc.index(max(sc))
                     path.append((e, a, node))
                     ch = e.child
@@ -992,7 +1017,10 @@ class _Search:
                         ew[a] += g
                         visits[node] += 1
                         e.x[a] = e.cpp[a] / (1 + c)
-                    e.qb[a] = ew[a] / en[a] + e.bias[a]
+                    qb = ew[a] / en[a] + e.bias[a]
+                    e.qb[a] = qb
+                    if norm and not vl:
+                        lo, hi = min(lo, qb), max(hi, qb)
                     value_sum[node] += g
             used += k
             if stop and used < budget:
@@ -1010,6 +1038,7 @@ class _Search:
                         and n1 >= cfg.stop_min_visits and self.goal_reached(t)):
                     reason = "goal"
                     break
+        self.q_bounds = (lo, hi)
         return used, reason
 
     def goal_reached(self, t: Tree) -> bool:
@@ -1054,6 +1083,18 @@ def _expand_rows(idx, A, ns, ps, uw, phs, uvs, rs, codes):
         e_rw[a] = rs[j]
         e_tc[a] = codes[j]
     return e_state, e_p, e_uw, e_phi, e_uv, e_rw, e_tc
+
+
+def _visited_q_bounds(t: Tree) -> tuple[float, float]:
+    """(min, max) of Q + bias over the visited edges of a (reused) tree."""
+    lo, hi = float("inf"), _NEG_INF
+    for e in t.edges:
+        if e is None:
+            continue
+        for qb, n in zip(e.qb, e.n):
+            if n > 0:
+                lo, hi = min(lo, qb), max(hi, qb)
+    return lo, hi
 
 
 __all__ = ["Planner", "SearchResult", "search"]
