@@ -18,7 +18,9 @@ the text), optionally with its MiniLM embedding.
 index (one-hot), whether its argument is one of the roles or the target, and where it happens
 relative to the robot, the roles and the target, with its argument's door / switch state, and
 room: whether a put goes into a full receptacle and whether a pickup takes from a full one (the
-domain's capacity rule; what frees a full sink basin).
+domain's capacity rule; what frees a full sink basin); and whether it closes the target while the
+object to place is not yet in it (which a door must then be opened again for: the prior is
+otherwise taught by every task whose door is merely in the way to close a door it still needs).
 """
 
 from __future__ import annotations
@@ -169,7 +171,9 @@ from uamcts.scenes.domain import CAPACITY as _CAPACITY  # noqa: E402
 
 _CAP = np.array([_CAPACITY[r.name] for r in RECEPTACLES], dtype=np.float32)  # [NR]
 
-ACTION_DIM = len(_VERBS) + NA + 6 + 7 + 6 + 2
+_A_IS_CLOSE = np.array([a.verb is Verb.CLOSE for a in ACTIONS], dtype=np.float32)
+
+ACTION_DIM = len(_VERBS) + NA + 6 + 7 + 6 + 2 + 1
 
 
 def _object_station(F: np.ndarray, o: int) -> np.ndarray:
@@ -231,7 +235,13 @@ def action_inputs(facts: np.ndarray, spec: TaskSpec, *, action_onehot: bool = Tr
     has_obj = _A_OBJ >= 0
     obj_loc = F[:, _LOC[_A_OBJ[has_obj]]]  # [B, n, NR]: where each action's object lies
     room[:, has_obj, 1] = (obj_loc * full[:, None, :]).sum(2)
-    parts += [np.broadcast_to(rel, (B, NA, 6)), dyn, hand_b, room]
+    # closing the target before the object to place is in it
+    early = np.zeros((B, NA, 1), np.float32)
+    placed = OBJECT_INDEX.get(spec.placed, -1) if spec.placed is not None else -1
+    if tgt >= 0 and placed >= 0:
+        not_there = 1.0 - F[:, _LOC[placed, tgt]]  # [B]
+        early[:, :, 0] = not_there[:, None] * (rel[:, 3] * _A_IS_CLOSE)[None, :]
+    parts += [np.broadcast_to(rel, (B, NA, 6)), dyn, hand_b, room, early]
     return np.ascontiguousarray(np.concatenate(parts, axis=2), dtype=np.float32)
 
 

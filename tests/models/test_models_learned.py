@@ -268,3 +268,27 @@ def test_the_blended_progress_label_moves_with_every_optimal_action():
     # strictly increasing once the plan is within the horizon; never decreasing before
     assert np.all(steps >= 0) and np.all(steps[-min(len(steps), PLAN_HORIZON - 1):] > 0)
     assert progress_label(task, facts, None) == pytest.approx(0.5 * task.checklist_progress(facts))
+
+
+def test_closing_the_target_before_its_object_is_in_it_is_an_action_input():
+    from uamcts.models.scorers.learned_features import ACTION_DIM, action_inputs
+    from uamcts.scenes import domain as D
+    from uamcts.scenes.initial import sample_initial
+
+    task = get_task("T2")
+    spec = parse_instruction(task.instruction)
+    idx = {a.name: a.index for a in ACTIONS}
+    facts = sample_initial(task, "galley", np.random.default_rng(0)).facts()
+    for a in ("navigate(fridge)", "open(fridge)", "pickup(bread)", "put(counter_fridge)",
+              "navigate(drawer)", "open(drawer)", "pickup(knife)", "navigate(fridge)",
+              "slice(bread)", "put(counter_fridge)"):
+        facts, violation, _ = D.apply(facts, idx[a])
+        assert violation is None, a
+    early = action_inputs(facts, spec)[0, :, -1]
+    assert ACTION_DIM == action_inputs(facts, spec).shape[-1]
+    assert early[idx["close(fridge)"]] == 1.0  # the slice is still on the counter
+    assert early.sum() == 1.0  # only closing the target, not the drawer or a pickup
+    for a in ("pickup(bread_slice)", "put(fridge)"):
+        facts, violation, _ = D.apply(facts, idx[a])
+        assert violation is None, a
+    assert action_inputs(facts, spec)[0, idx["close(fridge)"], -1] == 0.0  # now it is done

@@ -145,3 +145,43 @@ def test_each_extension_alone_still_solves_the_fact_world(ext):
         if all(s):
             break
     assert all(s)
+
+
+def test_normalize_q_concentrates_a_search_on_small_return_differences():
+    # returns a hundredth of the usual size: c_puct's bonus drowns them unless Q is rescaled
+    hits = {False: 0, True: 0}
+    share = {False: 0.0, True: 0.0}
+    for seed in range(6):
+        m = TreeMDP(branching=4, depth=3, seed=seed)
+        m.rewards = {k: 0.01 * v for k, v in m.rewards.items()}
+        best = int(np.argmax(m.optimal_q(())))
+        for norm in (False, True):
+            c = PlannerConfig(**PLAIN, num_simulations=200, c_puct=1.25, normalize_q=norm)
+            r = Planner(c).search((), m, rng=0)
+            hits[norm] += r.action == best
+            share[norm] += r.visits[best] / r.visits.sum() / 6
+    assert hits[True] >= 4 and hits[True] > hits[False]
+    assert share[True] > share[False] + 0.15
+
+
+def test_normalize_q_makes_the_search_blind_to_the_scale_of_returns():
+    m = TreeMDP(branching=4, depth=3, seed=0)
+    c = PlannerConfig(**PLAIN, num_simulations=200, normalize_q=True)
+    a = Planner(c).search((), m, rng=0)
+    m.rewards = {k: 0.01 * v for k, v in m.rewards.items()}
+    b = Planner(c).search((), m, rng=0)
+    assert a.visits.tolist() == b.visits.tolist()
+
+
+def test_normalize_q_bounds_come_back_with_a_reused_tree():
+    w, sc, pr = world()
+    c = preset("full", num_simulations=100, horizon=3, reuse_subtree=True, normalize_q=True)
+    p = Planner(c)
+    rng = np.random.default_rng(0)
+    s = w.initial()
+    for _ in range(8):
+        r = p.search(s, w, sc, pr, rng=rng)
+        s = w.execute(s, r.action, rng)
+        if all(s):
+            break
+    assert all(s)

@@ -155,3 +155,12 @@ def test_reset_opens_the_gripper(kitchen, ex):
     assert held_object(kitchen) is None and s.holds("on", "apple", "dining_table")
     assert not kitchen.data.eq_active[list(kitchen.km.grasp_welds.values())].any()
     assert not kitchen.servo.gripper_closed  # a new episode starts with the hand open
+
+
+def test_pickup_from_the_counter_beside_the_basin(kitchen, ex):
+    # the sink's counter top lies in pieces round the basin: the fingertips reaching down to a
+    # knife lying flat on it brush the piece under it, which is the support, not a collision
+    start(kitchen, Placement("dining_table", {"knife": "dining_table", "apple": "dining_table"}))
+    for action in ("pickup(knife)", "navigate(sink)", "put(counter_sink)", "pickup(knife)"):
+        ok(ex.execute(action))
+    assert read_state(kitchen).holds("holding", "knife")

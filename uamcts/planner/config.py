@@ -82,7 +82,8 @@ class PlannerConfig:
         normalize_q      rescale Q (with Eq. 5's uncertainty terms added to it) by the min and
                          max of the Q values backed up in this search (MuZero's MinMaxStats), so
                          the exploration term meets values of order 1: shaped returns differ by a
-                         few hundredths between siblings, which c_puct's bonus otherwise drowns
+                         few hundredths between siblings, which c_puct's bonus otherwise drowns.
+                         ``virtual_loss`` stays in return units (with batching, scale it down)
     """
 
     num_simulations: int = 64

@@ -1019,7 +1019,7 @@ class _Search:
                         e.x[a] = e.cpp[a] / (1 + c)
                     qb = ew[a] / en[a] + e.bias[a]
                     e.qb[a] = qb
-                    if norm and not vl:
+                    if norm:
                         lo, hi = min(lo, qb), max(hi, qb)
                     value_sum[node] += g
             used += k
