@@ -327,3 +327,56 @@ def test_sigkill_then_rerun_has_every_episode_once(tmp_path, capsys):
     keys = Counter((r["task"], r["method"], r["seed"]) for r in rows)
     assert keys == Counter({(t, "wm", s): 1 for t in ("T2", "T3") for s in range(6)})
     assert len(list((out / "episodes").glob("*.jsonl"))) == 12
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_pool_workers_quit_when_the_sweep_is_killed(tmp_path):
+    out = tmp_path / "sweep"
+    args = ["--tasks", "T1,T2", "--methods", "wm", "--episodes", "20", "--workers", "2"]
+    p = subprocess.Popen(_eval_cmd(out, *args), env=_env(), cwd=tmp_path,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and p.poll() is None:
+            workers = [c for c in _children(p.pid)
+                       if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()]
+            if len(workers) == 2 and (out / "config.json").exists():
+                break
+            time.sleep(0.05)
+        assert len(workers) == 2 and p.poll() is None, p.stderr.read().decode()[-2000:]
+        time.sleep(1.0)  # the workers are in their first episodes
+        os.kill(p.pid, signal.SIGKILL)  # the sweep alone, not its process group
+        p.wait(timeout=30)  # (not communicate: live workers would hold its stderr open)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert not any(_alive(w) for w in workers), "workers outlived the killed sweep"
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+        try:
+            os.killpg(p.pid, signal.SIGKILL)  # whatever is left of the session
+        except ProcessLookupError:
+            pass

@@ -175,6 +175,32 @@ def _worker_init() -> None:
         pass
 
 
+#: how often a pool worker checks that the sweep that started it is still alive
+PARENT_CHECK_S = 0.5
+
+
+def _pool_worker_init(parent: int) -> None:
+    """A process-pool worker: the Ray-free setup, and an exit when its parent dies.
+
+    A killed sweep (SIGKILL, or SIGTERM, whose default action skips every cleanup) leaves its
+    spawned workers running their episode, and those already queued, with nobody to take the
+    results; they would hold both cores for minutes. A daemon thread notices the parent is gone
+    (the worker was re-parented) and ends the process: only the episodes in flight are lost.
+    """
+    import threading
+
+    # ``parent`` comes from the sweep itself: a parent that died while this worker was still
+    # starting must not be mistaken for init (the watch starts before the slow imports)
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(PARENT_CHECK_S)
+
+    threading.Thread(target=watch, name="uamcts-parent-watch", daemon=True).start()
+    _worker_init()
+
+
 def _run_spec_in_worker(config: AgentConfig, spec: EpisodeSpec) -> dict[str, Any]:
     return run_spec(config, spec)
 
@@ -244,7 +270,7 @@ def _sweep_processes(config, todo, finish, workers: int) -> None:
 
     ctx = mp.get_context("spawn")  # fresh interpreters: no GL or torch state forked
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                             initializer=_worker_init) as pool:
+                             initializer=_pool_worker_init, initargs=(os.getpid(),)) as pool:
         pending = {pool.submit(_run_spec_in_worker, config, s) for s in todo}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
