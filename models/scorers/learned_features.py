@@ -19,8 +19,9 @@ index (one-hot), whether its argument is one of the roles or the target, and whe
 relative to the robot, the roles and the target, with its argument's door / switch state, and
 room: whether a put goes into a full receptacle and whether a pickup takes from a full one (the
 domain's capacity rule; what frees a full sink basin); and whether it closes the target while the
-object to place is not yet in it (which a door must then be opened again for: the prior is
-otherwise taught by every task whose door is merely in the way to close a door it still needs).
+object to place is not yet in it (the door would have to be opened again; without this input the
+many tasks that close a door once they are done with it teach the prior to close one it still
+needs).
 """
 
 from __future__ import annotations

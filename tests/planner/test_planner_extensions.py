@@ -132,19 +132,23 @@ def test_legal_mask_from_the_task_applies_at_every_node():
             assert sum(e.n[w.n:]) == 0
 
 
-@pytest.mark.parametrize("ext", ["transpositions", "cache", "reuse_subtree", "adaptive_stop"])
-def test_each_extension_alone_still_solves_the_fact_world(ext):
+def solves_the_fact_world(config: PlannerConfig, steps: int = 8) -> bool:
+    """Plan and execute in the fact world with one planner (its tree kept between steps)."""
     w, sc, pr = world()
-    c = preset("full", num_simulations=150, horizon=4).replace(**{ext: True})
-    p = Planner(c)
+    p = Planner(config)
     rng = np.random.default_rng(0)
     s = w.initial()
-    for _ in range(8):
+    for _ in range(steps):
         r = p.search(s, w, sc, pr, rng=rng)
         s = w.execute(s, r.action, rng)
         if all(s):
             break
-    assert all(s)
+    return all(s)
+
+
+@pytest.mark.parametrize("ext", ["transpositions", "cache", "reuse_subtree", "adaptive_stop"])
+def test_each_extension_alone_still_solves_the_fact_world(ext):
+    assert solves_the_fact_world(preset("full", num_simulations=150, horizon=4).replace(**{ext: True}))
 
 
 def test_normalize_q_concentrates_a_search_on_small_return_differences():
@@ -173,15 +177,6 @@ def test_normalize_q_makes_the_search_blind_to_the_scale_of_returns():
     assert a.visits.tolist() == b.visits.tolist()
 
 
-def test_normalize_q_bounds_come_back_with_a_reused_tree():
-    w, sc, pr = world()
-    c = preset("full", num_simulations=100, horizon=3, reuse_subtree=True, normalize_q=True)
-    p = Planner(c)
-    rng = np.random.default_rng(0)
-    s = w.initial()
-    for _ in range(8):
-        r = p.search(s, w, sc, pr, rng=rng)
-        s = w.execute(s, r.action, rng)
-        if all(s):
-            break
-    assert all(s)
+def test_normalize_q_with_a_reused_tree_still_solves_the_fact_world():
+    assert solves_the_fact_world(preset("full", num_simulations=100, horizon=3, reuse_subtree=True,
+                                        normalize_q=True))
