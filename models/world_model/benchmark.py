@@ -2,8 +2,13 @@
 
 :func:`measure` returns flat figures:
 
-- ``wm_batch_transitions_per_s``: transitions per second of the numpy path at batch 256;
-- ``wm_single_transition_us``: microseconds of one transition (batch 1) on the numpy path;
+- ``wm_batch_transitions_per_s``: transitions per second of the planner's path
+  (:class:`~.inference.NumpyEnsemble`) at batch 256: numpy's matrix products in 128-row blocks,
+  the first layer compiled (:mod:`.kernels`);
+- ``wm_single_transition_us``: microseconds of one transition (batch 1) on the planner's path:
+  the compiled loop of :mod:`.kernels`;
+- ``wm_numpy_batch_transitions_per_s`` / ``wm_numpy_single_transition_us``: the same with the
+  compiled parts switched off (numpy only: what runs where numba is missing);
 - ``wm_torch_batch_transitions_per_s`` / ``wm_torch_single_transition_us``: the same through
   ``torch.inference_mode`` (the comparison the numpy path was chosen on);
 - ``wm_step_single_us`` / ``wm_step_expand_us``: the planner adapter
@@ -58,6 +63,12 @@ def measure(quick: bool = False, checkpoint=None) -> dict:
     t = _median_time(lambda: npm.predict(f, x, a), n_batch)
     out["wm_batch_transitions_per_s"] = round(B / t)
     out["wm_single_transition_us"] = round(_median_time(lambda: npm.predict(f1, x1, a1), n_single) * 1e6, 2)
+    plain = NumpyEnsemble(ckpt)
+    plain.use_kernel = False
+    t = _median_time(lambda: plain.predict(f, x, a), n_batch)
+    out["wm_numpy_batch_transitions_per_s"] = round(B / t)
+    out["wm_numpy_single_transition_us"] = round(
+        _median_time(lambda: plain.predict(f1, x1, a1), n_single // 2) * 1e6, 2)
     t = _median_time(lambda: tm.predict(f, x, a), max(5, n_batch // 4))
     out["wm_torch_batch_transitions_per_s"] = round(B / t)
     out["wm_torch_single_transition_us"] = round(
@@ -70,7 +81,9 @@ def measure(quick: bool = False, checkpoint=None) -> dict:
     out["wm_step_expand_us"] = round(_median_time(lambda: wm.step(expand, acts), n_single // 10) * 1e6, 1)
     out["wm_checkpoint"] = str(ckpt.path.parent.name if ckpt.path else "?")
     out["config"] = {"checkpoint": str(ckpt.path), "source": ckpt.source, **ckpt.config.to_dict(),
-                     "batch": B, "expand_batch": NUM_ACTIONS, "quick": quick}
+                     "batch": B, "expand_batch": NUM_ACTIONS, "quick": quick,
+                     "compiled": bool(npm.use_kernel), "kernel_max_batch": npm.KERNEL_MAX_BATCH,
+                     "block_rows": npm.CHUNK}
     return out
 
 

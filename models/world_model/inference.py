@@ -38,6 +38,7 @@ from uamcts.errors import ConfigError
 from uamcts.scenes.state import NUM_FEATURES, State
 from uamcts.scenes.vocabulary import NUM_ACTIONS, NUM_FACTS
 
+from . import kernels
 from .checkpoint import Checkpoint, load_checkpoint
 from .network import output_layout, structure_for
 
@@ -65,6 +66,14 @@ class NumpyEnsemble:
     """The ensemble in numpy with pre-extracted, constant-folded weights."""
 
     SMALL = 4  # batches up to this size take the sparse (gather) input path
+    # batches up to this size run the whole prediction in the compiled per-transition loop
+    # (:mod:`.kernels`); larger ones use numpy's matrix products for the later layers (measured
+    # crossover at 6-8 on the 2-core machine, see docs/world_model.md)
+    KERNEL_MAX_BATCH = 6
+    # larger batches run in blocks of this many rows: a block's intermediates (5 members x 128
+    # rows x 225 probabilities) stay in the 2 MB L2 cache; measured, 128-row blocks are 1.6x
+    # faster per row than one 256-row block
+    CHUNK = 128
 
     def __init__(self, ckpt: Checkpoint):
         cfg = self.config = ckpt.config
@@ -167,12 +176,22 @@ class NumpyEnsemble:
         self._bits = st.bits
         self._decode = np.where(st.table >= 0, st.table, F)  # none / padding -> a dummy column
         self._garange = np.arange(G)[None, :]
+        self._group_base = (np.arange(G) * W)[None, :]
         self._onesW = np.ones(W, dtype=np.float32)
         self._onesK = np.full((1, K), 1.0 / K, dtype=np.float32)  # the members' mean as a product
         # u_WM weights: every class of a categorical head once, a Bernoulli head's two classes
         # (q and 1 - q have the same variance) twice, padding never
         self._uweight = np.concatenate([st.valid.reshape(-1).astype(np.float32),
                                         np.full(Nb + 1, 2.0, np.float32)])
+        # the compiled per-transition loop (:mod:`.kernels`) over the same folded weights
+        self.use_kernel = kernels.AVAILABLE
+        self._kernel_args = None
+        if kernels.AVAILABLE:
+            self._kernel_args = (
+                self.w_sparse, self.act_table, self.w_feat, int(self.feat_cols.start), int(self.H1), int(K),
+                int(self.Hd), int(self.Hc), *kernels.pack_tower(*self.towers[0][1:]),
+                *kernels.pack_tower(*self.towers[1][1:]), self.skip_const, bool(self.residual),
+                int(G), int(W), self._uweight, np.ascontiguousarray(self._decode), np.ascontiguousarray(self._bits))
 
     @property
     def num_actions(self) -> int:
@@ -203,14 +222,22 @@ class NumpyEnsemble:
         elif same:  # one state, many actions (a planner expansion): the facts' product once
             h = self.act_table[actions]
             h += facts[:1].astype(np.float32) @ self.w_fact
+        elif self.use_kernel:  # the true facts' rows summed (compiled), not a dense product
+            h = np.empty((B, H1), dtype=np.float32)
+            if kernels.first_layer_rows(facts, features, actions, self.w_fact, self.act_table, self.w_feat,
+                                        self.feat_cols.start, h) >= 0:
+                raise ConfigError(f"predict: action indices must be in 0..{NUM_ACTIONS - 1}")
         else:
             h = facts.astype(np.float32) @ self.w_fact
             h += self.act_table[actions]
-        if features.strides[0] == 0 and B > 1:
-            h[:, self.feat_cols] += features[:1] @ self.w_feat
+        if not small and not same and self.use_kernel:
+            pass  # the kernel added the features and applied ReLU
         else:
-            h[:, self.feat_cols] += features @ self.w_feat
-        np.maximum(h, 0, out=h)
+            if features.strides[0] == 0 and B > 1:
+                h[:, self.feat_cols] += features[:1] @ self.w_feat
+            else:
+                h[:, self.feat_cols] += features @ self.w_feat
+            np.maximum(h, 0, out=h)
         (Hd, wd, bd), (Hc, wc, bc) = self.towers
         if small and self.fused is not None:
             perm, layers = self.fused
@@ -236,9 +263,19 @@ class NumpyEnsemble:
         Br = fr.shape[0]
         cur = fr[:, self._table_safe].reshape(Br, G, W)
         cur &= self._table_real
-        cur[:, :, 0] = ~cur.any(axis=2)
-        z[:, :, :GW].reshape(K, B, G, W)[...] += self.gain_cat * cur
-        z[:, :, GW:-1] += self.gain_bit * (2.0 * fr[:, self._bits] - 1.0)
+        # the current class of every group (0, the "none" class, when no fact of it is true; the
+        # groups are exclusive): its logit gets the gain, as an indexed add (a dense multiply-add
+        # over every class cost 0.8 ms at batch 256)
+        cls = cur.argmax(axis=2) + self._group_base  # [Br, G]
+        if same:
+            z[:, :, cls[0]] += self.gain_cat[:, :, 0]
+        else:
+            z[:, np.arange(B)[:, None], cls] += self.gain_cat[:, :, 0]
+        sign = fr[:, self._bits].astype(np.float32)
+        sign *= 2.0
+        sign -= 1.0
+        sign = sign * self.gain_bit  # [K, Br, Nb]
+        z[:, :, GW:-1] += sign
         return mean, z
 
     def predict(self, facts: np.ndarray, features: np.ndarray, actions: np.ndarray,
@@ -251,17 +288,37 @@ class NumpyEnsemble:
         actions = np.asarray(actions, dtype=np.int64).reshape(-1)
         if actions.shape[0] != B:
             raise ConfigError(f"predict: {B} states but {actions.shape[0]} actions")
+        if B > self.KERNEL_MAX_BATCH and (actions.min() < 0 or actions.max() >= NUM_ACTIONS):
+            # (the compiled small-batch path checks its rows itself, at no cost)
+            raise ConfigError(f"predict: action indices must be in 0..{NUM_ACTIONS - 1}")
+        if self.use_kernel and not details and B <= self.KERNEL_MAX_BATCH and not (B > 1 and facts.strides[0] == 0):
+            return self._predict_kernel(facts, features, actions)
+        if B > self.CHUNK:
+            parts = [self._predict_block(facts[i:i + self.CHUNK], features[i:i + self.CHUNK],
+                                         actions[i:i + self.CHUNK], details) for i in range(0, B, self.CHUNK)]
+            cat = lambda name, axis=0: (None if getattr(parts[0], name) is None  # noqa: E731
+                                        else np.concatenate([getattr(p, name) for p in parts], axis=axis))
+            return Prediction(cat("next_facts"), cat("next_features"), cat("p_success"), cat("u_wm"),
+                              cat("fact_probs"), cat("member_success", 1))
+        return self._predict_block(facts, features, actions, details)
+
+    def _predict_block(self, facts, features, actions, details: bool) -> Prediction:
+        B, K, G, W, GW = facts.shape[0], self.K, self.G, self.W, self.GW
         mean, z = self._forward(facts, features, actions)
         # z becomes the members' probabilities in place: softmax per group, sigmoid per free fact
         # exp can neither overflow nor empty a group, and no probability becomes subnormal (x86
         # arithmetic on subnormal floats is a hundred times slower): [-30, 50] keeps every
         # probability above e^-80, and the floor below keeps its square above 1e-36
-        np.clip(z, -30.0, 50.0, out=z)
+        np.minimum(z, 50.0, out=z)  # two one-sided ufuncs: np.clip is four times slower
+        np.maximum(z, -30.0, out=z)
         np.exp(z, out=z)
         if G:
             zc = z[:, :, :GW].reshape(K, B, G, W)
             s = zc @ self._onesW  # the group sums as a product: numpy's short-axis sums are slow
-            zc /= s[..., None]
+            np.reciprocal(s, out=s)
+            # each group's reciprocal repeated over its W classes: the product then runs along
+            # whole rows (a broadcast over the 15-wide class axis is three times slower)
+            z[:, :, :GW] *= np.repeat(s, W, axis=2)
         zb = z[:, :, GW:]
         zb /= zb + 1.0
         np.maximum(z, 1e-18, out=z)
@@ -287,6 +344,18 @@ class NumpyEnsemble:
             member_success = np.sqrt(z[:, :, -1])
         return Prediction(nxt[:, :NUM_FACTS], next_features, pm[:, -1].astype(np.float64),
                           np.maximum(u, 0.0).astype(np.float64), fact_probs, member_success)
+
+
+    def _predict_kernel(self, facts, features, actions) -> Prediction:
+        B = facts.shape[0]
+        nxt = np.empty((B, NUM_FACTS + 1), dtype=bool)  # the last column takes "no fact" classes
+        next_features = np.empty((B, NUM_FEATURES), dtype=np.float32)
+        p_success = np.empty(B, dtype=np.float64)
+        u = np.empty(B, dtype=np.float64)
+        bad = kernels.predict_rows(facts, features, actions, *self._kernel_args, nxt, next_features, p_success, u)
+        if bad >= 0:
+            raise ConfigError(f"predict: action index {int(actions[bad])} out of range; valid: 0..{NUM_ACTIONS - 1}")
+        return Prediction(nxt[:, :NUM_FACTS], next_features, p_success, u)
 
 
 class TorchEnsemble:
