@@ -180,3 +180,45 @@ def test_normalize_q_makes_the_search_blind_to_the_scale_of_returns():
 def test_normalize_q_with_a_reused_tree_still_solves_the_fact_world():
     assert solves_the_fact_world(preset("full", num_simulations=100, horizon=3, reuse_subtree=True,
                                         normalize_q=True))
+
+
+def _uniform_search(first_play: str, sims: int = 30):
+    """A root with two infeasible actions the model gives p = 0.3 (above prune_below): no prior,
+    no scorer, a violation penalty; the other eight actions are feasible."""
+    w = FactWorld(n=5, ordered=3, p_infeasible=0.3)
+    c = PlannerConfig(**PLAIN, num_simulations=sims, use_prior=False, violation_penalty=0.5,
+                      prune_below=0.1, first_play=first_play)
+    return Planner(c).search(w.initial(), w, rng=0)
+
+
+def test_first_play_immediate_tries_confident_actions_before_doubtful_ones():
+    # 12 simulations: each of the 8 feasible actions once, then some a second time (the
+    # exploration bonus reaches the doubtful two only later, as it should)
+    plain, informed = _uniform_search("q_init", 12), _uniform_search("immediate", 12)
+    # by index order the constant q_init sends early visits to actions 1 and 2 (infeasible)
+    assert plain.visits[1] > 0 and plain.visits[2] > 0
+    assert informed.visits[1] == informed.visits[2] == 0
+    assert informed.visits[[0, 3, 4]].min() > 0
+
+
+def test_first_play_immediate_values_unvisited_edges_by_their_known_first_step():
+    r = _uniform_search("immediate", sims=3)
+    e = r.tree.edges[r.tree.root]
+    for a in range(len(e.n)):
+        if e.n[a] == 0:
+            expected = e.p[a] * e.r[a] - (1.0 - e.p[a]) * 0.5
+            assert e.qb[a] == pytest.approx(expected + e.bias[a])
+
+
+def test_first_play_keeps_the_fact_world_solved():
+    assert solves_the_fact_world(preset("full", num_simulations=100, horizon=3, violation_penalty=0.5,
+                                        first_play="immediate"))
+    assert solves_the_fact_world(preset("wm+vlm", num_simulations=150, horizon=3, violation_penalty=0.5,
+                                        first_play="immediate"))
+
+
+def test_first_play_must_be_a_known_mode():
+    from uamcts.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="first_play"):
+        PlannerConfig(first_play="optimistic")

@@ -36,10 +36,18 @@ METHODS: tuple[str, ...] = tuple(PRESETS)
 #:   difference of Q (progress steps of about 0.03), takes the visits and is executed: with the
 #:   scorer's Phi that made 11% of wm+vlm's primitives violations in the symbolic world, 1.6% at
 #:   0.1 (docs/agent.md). Equal scales keep the paper's balance point at phi = 0.5, where the
-#:   fixed-phi methods (wm, wm+llm) sit, so for them nothing changes.
+#:   fixed-phi methods (wm, wm+llm) sit, so for them nothing changes;
+#: - first_play "immediate": an unvisited edge is valued by what its expansion already knows,
+#:   p * r' - (1 - p) * violation_penalty, not 0. Without a prior a node's first visits went to
+#:   its children in index order (an imagined pickup from a closed cabinet at p = 0.15 as soon
+#:   as open(cabinet)), and their penalties, averaged into the node's Q, made the right
+#:   navigation the worst-valued one at T1's root. Symbolic Table I (10 seeds): wm+vlm 0% -> 8%,
+#:   full 120 -> 101 simulations per success and 1.0% -> 0.2% violations, wm+llm 110 -> 104 and
+#:   0.4% -> 0%, wm unchanged at 0% (docs/agent.md).
 AGENT_PLANNER_DEFAULTS: dict[str, Any] = dict(
     prune_below=0.1, rollout_policy="feasible", horizon=3, violation_penalty=0.5,
-    reuse_subtree=True, adaptive_stop=True, cache=True, c_u_max=0.1, rho_max=0.1)
+    reuse_subtree=True, adaptive_stop=True, cache=True, c_u_max=0.1, rho_max=0.1,
+    first_play="immediate")
 
 
 @dataclass(frozen=True)

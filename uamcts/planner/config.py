@@ -26,6 +26,7 @@ PHI_MODES = ("node", "adaptive")
 FEASIBILITY_MODES = ("expected", "sample", "ignore")
 ROLLOUT_POLICIES = ("uniform", "prior", "feasible")
 TERMINAL_POTENTIALS = ("score", "zero")
+FIRST_PLAY_MODES = ("q_init", "immediate")
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,14 @@ class PlannerConfig:
                          the exploration term meets values of order 1: shaped returns differ by a
                          few hundredths between siblings, which c_puct's bonus otherwise drowns.
                          ``virtual_loss`` stays in return units (with batching, scale it down)
+        first_play       the value of an unvisited edge: ``"q_init"`` (the constant, as in the
+                         paper) or ``"immediate"``: q_init plus the part of its return the
+                         expansion already knows, p * r' - (1 - p) * violation_penalty (the world
+                         model and the scorer have judged every child by then). Without a prior,
+                         a node's first visits otherwise go to its children in index order, an
+                         action the model thinks 85% infeasible as soon as one it thinks certain,
+                         and the mean backup then drags the node's Q down by the penalties of
+                         children a sensible policy would never try (docs/planner.md)
     """
 
     num_simulations: int = 64
@@ -123,6 +132,7 @@ class PlannerConfig:
     adaptive_gain: float = 0.5
     split_uncertainty: bool = False
     normalize_q: bool = False
+    first_play: str = "q_init"
 
     def __post_init__(self) -> None:
         _int(self, "num_simulations", 1)
@@ -163,6 +173,7 @@ class PlannerConfig:
         _choice(self, "feasibility", FEASIBILITY_MODES)
         _choice(self, "rollout_policy", ROLLOUT_POLICIES)
         _choice(self, "terminal_potential", TERMINAL_POTENTIALS)
+        _choice(self, "first_play", FIRST_PLAY_MODES)
         for name in ("use_prior", "transpositions", "reuse_subtree", "adaptive_stop", "cache",
                      "split_uncertainty", "normalize_q"):
             if not isinstance(getattr(self, name), bool):

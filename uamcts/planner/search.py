@@ -240,6 +240,7 @@ class _Search:
         self.u_sum = 0.0
         self.u_count = 0
         self.split = cfg.split_uncertainty
+        self.first_play = cfg.first_play == "immediate"
         self.q_bounds = (float("inf"), _NEG_INF)  # normalize_q: min and max backed-up Q
         if isinstance(cfg.phi, str):
             self.phi_mode = cfg.phi
@@ -396,8 +397,11 @@ class _Search:
             k = cu - rh
             bias = [k * u for u in e.u] if k != 0.0 else [0.0] * self.A
         e.bias = bias
-        qi = cfg.q_init
-        qb = [(w / c if c else qi) + b for w, c, b in zip(e.w, e.n, bias)]
+        if e.q0 is not None:
+            qb = [(w / c if c else q0) + b for w, c, b, q0 in zip(e.w, e.n, bias, e.q0)]
+        else:
+            qi = cfg.q_init
+            qb = [(w / c if c else qi) + b for w, c, b in zip(e.w, e.n, bias)]
         if e.legal is not None:
             for a, ok in enumerate(e.legal):
                 if not ok:
@@ -474,6 +478,8 @@ class _Search:
                   e_u, legal_row, P, cpp)
         t.edges[n] = e
         t.u_pi[n] = upi
+        if self.first_play:
+            e.q0 = self.first_play_values(e)
         if legal_row is not None:
             phi = self.phi_fixed if self.phi_mode == "fixed" else self.node_phi(t, n)
             self.set_bias(t, n, phi)
@@ -488,7 +494,7 @@ class _Search:
             self.u_sum += su
             self.u_count += A
             phi = self.node_phi(t, n)
-        if self.split:
+        if self.split or e.q0 is not None:
             self.set_bias(t, n, phi)
             return
         t.phi_used[n] = phi
@@ -598,13 +604,15 @@ class _Search:
             e = Edges(e_state, e_p, e_uwm, e_phi, e_uv, e_rw, e_r, e_tc, e_u, legal_row, P, cpp)
             t.edges[n] = e
             t.u_pi[n] = upi
+            if self.first_play:
+                e.q0 = self.first_play_values(e)
             su = sum(e_u)
             t.u_node[n] = su / c
             self.u_sum += su
             self.u_count += c
             phi = self.phi_fixed if fixed else self.node_phi(t, n)
             t.phi_used[n] = phi
-            if split or legal_row is not None:
+            if split or legal_row is not None or e.q0 is not None:
                 self.set_bias(t, n, phi)
             else:  # no visits yet: Q = q_init everywhere
                 k = cfg.c_u_max * (1.0 - phi) - cfg.rho_max * phi
@@ -614,6 +622,16 @@ class _Search:
                 else:
                     e.bias = self.zeros_float
                     e.qb = [qi] * A
+
+    def first_play_values(self, e: Edges) -> list[float]:
+        """``first_play="immediate"``: an unvisited edge is worth q_init plus what its expansion
+        already knows of its return (Eq. 2's first step): p * r' - (1 - p) * violation_penalty
+        with ``feasibility`` "expected" or "sample", r' with "ignore"."""
+        qi = self.cfg.q_init
+        if self.cfg.feasibility == "ignore":
+            return [qi + r for r in e.r]
+        pen = self.cfg.violation_penalty
+        return [qi + p * r - (1.0 - p) * pen for p, r in zip(e.p, e.r)]
 
     # -- rollouts of a batch of new nodes --------------------------------------------------------
     def rollout(self, t: Tree, nodes: list[int]) -> list[float]:

@@ -27,7 +27,7 @@ class Edges:
     """The A edges of one expanded node: one list of A entries per statistic."""
 
     __slots__ = ("qb", "x", "cpp", "n", "w", "child", "bias", "r", "reward", "p", "term",
-                 "state", "phi", "uvlm", "u", "uwm", "legal", "prior")
+                 "state", "phi", "uvlm", "u", "uwm", "legal", "prior", "q0")
 
     def __init__(self, state, p, uwm, phi, uvlm, reward, r, term, u, legal, prior, cpp):
         a = len(prior)
@@ -39,6 +39,7 @@ class Edges:
         self.prior, self.cpp = prior, cpp  # cpp = c_puct * P (may be shared, never written)
         self.x = cpp[:]
         self.bias = self.qb = None
+        self.q0 = None  # per-edge values of unvisited edges (first_play "immediate"), else None
 
 
 class Tree:
