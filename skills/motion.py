@@ -368,19 +368,11 @@ class Motion:
                 return q
         return self.move_joints(q, seconds or 0.6)
 
-    def home(self, skip_if_home: bool = False) -> MotionFailure | None:
+    def home(self) -> MotionFailure | None:
         """Back to the tucked home posture. If the straight joint-space way there would sweep
         through a fixture (an open door swings away at a touch, so force alone would not tell),
         the hand first backs out towards the robot and up."""
         q_home = np.array(self.k.robot_spec.home, float)
-        r = self.k.km.robot
-        if (skip_if_home and np.max(np.abs(self._clip(q_home) - self.k.servo.arm_target)) < 1e-3
-                and np.max(np.abs(self.k.data.qpos[r.arm_qpos] - self.k.servo.arm_target)) < 0.02):
-            # already tucked and at rest before a base motion (a navigation after a navigation):
-            # a move to where the arm stands would only hold it there for the move's 1 s minimum.
-            # Only there: before a manipulation that hold is the time the base needs to come to
-            # rest at the station (skipped everywhere, close(drawer) timed out in all 10 T4 seeds)
-            return None
         if self.joint_path_collides(self.k.servo.arm_target, q_home, samples=10):
             pos, R = self.hand_pose()
             yaw = self.k.base_pose().yaw

@@ -341,7 +341,7 @@ def navigate(ctx: Motion, station: str) -> MotionFailure | None:
     here = current_station(ctx.k)
     if here == station:
         return None
-    fail = ctx.home(skip_if_home=True)
+    fail = ctx.home()
     if fail:
         return fail
     path = ctx.k.layout.path(here, station, start_pose=None if here else ctx.k.base_pose())
