@@ -224,15 +224,13 @@ class NumpyEnsemble:
             h += facts[:1].astype(np.float32) @ self.w_fact
         elif self.use_kernel:  # the true facts' rows summed (compiled), not a dense product
             h = np.empty((B, H1), dtype=np.float32)
-            if kernels.first_layer_rows(facts, features, actions, self.w_fact, self.act_table, self.w_feat,
-                                        self.feat_cols.start, h) >= 0:
-                raise ConfigError(f"predict: action indices must be in 0..{NUM_ACTIONS - 1}")
+            # features and ReLU included; the actions were range-checked by predict
+            kernels.first_layer_rows(facts, features, actions, self.w_fact, self.act_table, self.w_feat,
+                                     self.feat_cols.start, h)
         else:
             h = facts.astype(np.float32) @ self.w_fact
             h += self.act_table[actions]
-        if not small and not same and self.use_kernel:
-            pass  # the kernel added the features and applied ReLU
-        else:
+        if small or same or not self.use_kernel:
             if features.strides[0] == 0 and B > 1:
                 h[:, self.feat_cols] += features[:1] @ self.w_feat
             else:
@@ -288,11 +286,10 @@ class NumpyEnsemble:
         actions = np.asarray(actions, dtype=np.int64).reshape(-1)
         if actions.shape[0] != B:
             raise ConfigError(f"predict: {B} states but {actions.shape[0]} actions")
-        if B > self.KERNEL_MAX_BATCH and (actions.min() < 0 or actions.max() >= NUM_ACTIONS):
-            # (the compiled small-batch path checks its rows itself, at no cost)
-            raise ConfigError(f"predict: action indices must be in 0..{NUM_ACTIONS - 1}")
         if self.use_kernel and not details and B <= self.KERNEL_MAX_BATCH and not (B > 1 and facts.strides[0] == 0):
-            return self._predict_kernel(facts, features, actions)
+            return self._predict_kernel(facts, features, actions)  # checks its actions itself, at no cost
+        if B and (actions.min() < 0 or actions.max() >= NUM_ACTIONS):
+            raise ConfigError(f"predict: action indices must be in 0..{NUM_ACTIONS - 1}")
         if B > self.CHUNK:
             parts = [self._predict_block(facts[i:i + self.CHUNK], features[i:i + self.CHUNK],
                                          actions[i:i + self.CHUNK], details) for i in range(0, B, self.CHUNK)]
@@ -344,7 +341,6 @@ class NumpyEnsemble:
             member_success = np.sqrt(z[:, :, -1])
         return Prediction(nxt[:, :NUM_FACTS], next_features, pm[:, -1].astype(np.float64),
                           np.maximum(u, 0.0).astype(np.float64), fact_probs, member_success)
-
 
     def _predict_kernel(self, facts, features, actions) -> Prediction:
         B = facts.shape[0]

@@ -49,12 +49,12 @@ _LO, _HI, _FLOOR, _ZERO, _ONE = (np.float32(v) for v in (-30.0, 50.0, 1e-18, 0.0
 
 
 @njit(**_JIT)
-def _add_rows(dst, w, rows, scale, n, col0):  # pragma: no cover - compiled
-    """``dst[j] += sum_t scale[t] * w[rows[t], col0 + j]`` for the first ``n`` listed rows.
+def _add_rows(dst, w, rows, scale, n):  # pragma: no cover - compiled
+    """``dst[j] += sum_t scale[t] * w[rows[t], j]`` for the first ``n`` listed rows.
 
-    Four rows per pass over ``dst``: a pass is bound by its loads and stores of ``dst``, so
-    blocking rows keeps ``dst`` in registers four times as long (measured 3x faster than one row
-    per pass)."""
+    Eight (then four) rows per pass over ``dst``: a pass is bound by its loads and stores of
+    ``dst``, so blocking rows keeps ``dst`` in registers longer (four rows measured 3x faster than
+    one row per pass, eight a little faster again)."""
     m = dst.shape[0]
     t = 0
     while t + 8 <= n:
@@ -63,21 +63,19 @@ def _add_rows(dst, w, rows, scale, n, col0):  # pragma: no cover - compiled
         s0, s1, s2, s3 = scale[t], scale[t + 1], scale[t + 2], scale[t + 3]
         s4, s5, s6, s7 = scale[t + 4], scale[t + 5], scale[t + 6], scale[t + 7]
         for j in range(m):
-            c = col0 + j
-            dst[j] += ((s0 * w[r0, c] + s1 * w[r1, c]) + (s2 * w[r2, c] + s3 * w[r3, c])
-                       + ((s4 * w[r4, c] + s5 * w[r5, c]) + (s6 * w[r6, c] + s7 * w[r7, c])))
+            dst[j] += ((s0 * w[r0, j] + s1 * w[r1, j]) + (s2 * w[r2, j] + s3 * w[r3, j])
+                       + ((s4 * w[r4, j] + s5 * w[r5, j]) + (s6 * w[r6, j] + s7 * w[r7, j])))
         t += 8
     while t + 4 <= n:
         r0, r1, r2, r3 = rows[t], rows[t + 1], rows[t + 2], rows[t + 3]
         s0, s1, s2, s3 = scale[t], scale[t + 1], scale[t + 2], scale[t + 3]
         for j in range(m):
-            c = col0 + j
-            dst[j] += s0 * w[r0, c] + s1 * w[r1, c] + s2 * w[r2, c] + s3 * w[r3, c]
+            dst[j] += s0 * w[r0, j] + s1 * w[r1, j] + s2 * w[r2, j] + s3 * w[r3, j]
         t += 4
     while t < n:
         r0, s0 = rows[t], scale[t]
         for j in range(m):
-            dst[j] += s0 * w[r0, col0 + j]
+            dst[j] += s0 * w[r0, j]
         t += 1
 
 
@@ -106,7 +104,7 @@ def _member_mlp(x, ws, bs, k, scratch_a, scratch_b, rows, vals):  # pragma: no c
         dst = scratch_a[:n_out] if layer % 2 == 0 else scratch_b[:n_out]
         dst[:] = b
         n = _nonzero(src, rows, vals)
-        _add_rows(dst, w, rows, vals, n, 0)
+        _add_rows(dst, w, rows, vals, n)
         if layer < n_layers - 1:
             for j in range(n_out):
                 dst[j] = max(dst[j], _ZERO)
@@ -127,9 +125,9 @@ def _first_layer(facts_row, features_row, action, w_sparse, act_table, w_feat, f
             rows[n] = f
             vals[n] = _ONE
             n += 1
-    _add_rows(h, w_sparse, rows, vals, n, 0)
+    _add_rows(h, w_sparse, rows, vals, n)
     n = _nonzero(features_row, rows, vals)
-    _add_rows(h[feat_lo:feat_lo + w_feat.shape[1]], w_feat, rows, vals, n, 0)
+    _add_rows(h[feat_lo:feat_lo + w_feat.shape[1]], w_feat, rows, vals, n)
     for c in range(H1):
         h[c] = max(h[c], _ZERO)
 
