@@ -39,10 +39,12 @@ def placement_depth(receptacle: str) -> float:
     return PLACEMENT_DEPTH_ROOFED.get(receptacle, PLACEMENT_DEPTH)
 # In walled receptacles a hand comes down between the walls: objects are placed at least this far
 # from them, (across, in depth) metres (the open Panda hand spans 0.22 m along its fingers, which
-# close across the reach inside cupboards).
+# close across the reach inside cupboards). The drawer's were 6 cm both ways: a knife 6 cm from the
+# tray's side or front could be taken only with the hand rolled 35 degrees, whose lower edge then
+# scraped the floor and dragged the tray onto the wrist (3 of 40 T2/T3 expert episodes).
 PLACEMENT_WALL_MARGIN = {
     "sink_basin": (0.095, 0.095),
-    "drawer": (0.06, 0.06),
+    "drawer": (0.10, 0.08),
     "microwave": (0.13, 0.05),
     "cabinet": (0.13, 0.05),
     "fridge": (0.16, 0.05),

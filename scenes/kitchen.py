@@ -21,6 +21,7 @@ import math
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import mujoco
 import numpy as np
@@ -498,6 +499,7 @@ class Kitchen:
         self.states = ObjectStates()
         self.grasped = None
         self.servo.gripper_closed = False
+        self.servo.gripper_opening = 1.0
         # robot at its start station, arm at home
         st = self.layout.station(placement.robot_station)
         self.set_base_pose(st)
@@ -682,6 +684,7 @@ class Kitchen:
         a, b, t, g = snap.servo
         self.servo.arm_target, self.servo.base_target = a.copy(), b.copy()
         self.servo.torso_target, self.servo.gripper_closed = t, g
+        self.servo.gripper_opening = 1.0  # every skill ends fully open or closed
         mujoco.mj_forward(self.model, d)
         self.states._show(self, self.states.appliance_on(self, "faucet"),
                           {b: self.states.appliance_on(self, b) for b in ("burner_left", "burner_right")})
@@ -715,6 +718,14 @@ class KitchenSnapshot:
     servo: tuple
 
 
+def _view_index(indices) -> slice | np.ndarray:
+    """A slice where ``indices`` are consecutive (indexing with it gives a view), else them."""
+    ix = np.asarray(indices, dtype=int)
+    if len(ix) and np.all(np.diff(ix) == 1):
+        return slice(int(ix[0]), int(ix[-1]) + 1)
+    return ix
+
+
 class JointServo:
     """Holds the robot at target joint values: arm PD + gravity compensation, base velocity
     servo, torso PD + bias, gripper position actuators. Skills move the targets."""
@@ -737,10 +748,19 @@ class JointServo:
         self.base_target = np.zeros(3)
         self.torso_target = 0.0
         self.gripper_closed = False
+        # how far the open gripper opens: 1 fully, less a part of the way (a hand rolled beside a
+        # wall comes down half open, or its lower finger scrapes the floor)
+        self.gripper_opening = 1.0
         # apply() runs before every physics step: look the limits up once
         ctrlrange = kitchen.model.actuator_ctrlrange
         self._arm_lo, self._arm_hi = ctrlrange[r.arm_actuators, 0].copy(), ctrlrange[r.arm_actuators, 1].copy()
         self._base_lo, self._base_hi = ctrlrange[r.base_actuators, 0].copy(), ctrlrange[r.base_actuators, 1].copy()
+        self._ix = SimpleNamespace(
+            arm_q=_view_index(r.arm_qpos), arm_v=_view_index(r.arm_dof), arm_u=_view_index(r.arm_actuators),
+            base_q=_view_index(r.base_qpos), base_u=_view_index(r.base_actuators),
+            grip_u=_view_index(r.gripper_actuators),
+        )
+        self._tau, self._vel = np.empty(n), np.empty(n)
 
     def hold_current(self) -> None:
         d, r = self.k.data, self.k.km.robot
@@ -750,14 +770,33 @@ class JointServo:
         self.torso_target = float(d.qpos[r.torso_qpos])
 
     def apply(self) -> None:
+        # runs before every physics step (about a tenth of an expert's wall time was spent here):
+        # slices instead of index arrays where the indices are consecutive (views, no copies),
+        # preallocated buffers, np.minimum/np.maximum for clipping; the arithmetic is unchanged
         d, r = self.k.data, self.k.km.robot
-        q = d.qpos[r.arm_qpos]
-        qd = d.qvel[r.arm_dof]
-        tau = self.kp * (self.arm_target - q) + self.kd * (self.arm_velocity - qd) + d.qfrc_bias[r.arm_dof]
-        d.ctrl[r.arm_actuators] = np.clip(tau, self._arm_lo, self._arm_hi)
-        err = self.base_target - d.qpos[r.base_qpos]
+        ix = self._ix
+        tau, vel = self._tau, self._vel
+        np.subtract(self.arm_target, d.qpos[ix.arm_q], out=tau)
+        tau *= self.kp
+        np.subtract(self.arm_velocity, d.qvel[ix.arm_v], out=vel)
+        vel *= self.kd
+        tau += vel
+        tau += d.qfrc_bias[ix.arm_v]
+        np.maximum(tau, self._arm_lo, out=tau)
+        np.minimum(tau, self._arm_hi, out=tau)
+        d.ctrl[ix.arm_u] = tau
+        err = self.base_target - d.qpos[ix.base_q]
         err[2] = (err[2] + math.pi) % (2 * math.pi) - math.pi
-        d.ctrl[r.base_actuators] = np.clip(self.BASE_GAIN * err, self._base_lo, self._base_hi)
+        err *= self.BASE_GAIN
+        np.maximum(err, self._base_lo, out=err)
+        np.minimum(err, self._base_hi, out=err)
+        d.ctrl[ix.base_u] = err
         t_err = self.torso_target - d.qpos[r.torso_qpos]
         d.ctrl[r.torso_actuator] = 4000.0 * t_err - 200.0 * d.qvel[r.torso_dof] + d.qfrc_bias[r.torso_dof]
-        d.ctrl[r.gripper_actuators] = r.gripper_ctrl_closed if self.gripper_closed else r.gripper_ctrl_open
+        if self.gripper_closed:
+            d.ctrl[ix.grip_u] = r.gripper_ctrl_closed
+        elif self.gripper_opening >= 1.0:
+            d.ctrl[ix.grip_u] = r.gripper_ctrl_open
+        else:
+            d.ctrl[ix.grip_u] = r.gripper_ctrl_closed + self.gripper_opening * (
+                r.gripper_ctrl_open - r.gripper_ctrl_closed)

@@ -9,6 +9,7 @@ compensation) tracks them.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 from dataclasses import dataclass
@@ -54,6 +55,11 @@ def _slerp_matrix(Ra: np.ndarray, Rb: np.ndarray, t: float) -> np.ndarray:
 
 class Motion:
     PLAN_CLEARANCE = 0.006  # metres a planned pose keeps from fixtures (see _check_model)
+    # the clearance a skill asks for first, falling back to PLAN_CLEARANCE where nothing plans
+    # with it (see ``roomy``): measured, a forearm planned 6.2 mm under the cabinet's roof met it
+    # after 1.6 cm-rad of tracking lag, and fingertips brushing the drawer's floor dragged its
+    # tray 5 mm onto a wrist planned beside its front
+    ROOMY_CLEARANCE = 0.012
     # a planned pose whose links touch each other (the elbow folded onto the shoulder, the hand
     # on the forearm) is rejected too: the servo cannot push a link through another, so such a
     # target is never reached ("arm did not reach its target"). The links' convex hulls are
@@ -83,13 +89,18 @@ class Motion:
         # margin: a plan must clear every fixture by PLAN_CLEARANCE, since tracking is never exact
         # and a grazing contact under a stiff servo already pushes with hundreds of newtons
         self._check_model = copy.deepcopy(kitchen.model)
-        self._check_model.geom_margin[kitchen.km.robot.robot_geoms] = self.PLAN_CLEARANCE + 0.01
+        self._check_model.geom_margin[kitchen.km.robot.robot_geoms] = self.ROOMY_CLEARANCE + 0.01
+        self.plan_clearance = self.PLAN_CLEARANCE  # the clearance pose_collides asks for now
+        self.last_blocker = ""  # "fixture geom / robot geom" of the last pose found colliding
         self._scratch = mujoco.MjData(self._check_model)
         self.physics_seconds = 0.0  # wall time spent inside mj_step (for the overhead figure)
         # joint speeds the servo follows with its velocity feed-forward (the 12 N m wrist joints
         # are the slowest)
         lim = kitchen.model.actuator_ctrlrange[kitchen.km.robot.arm_actuators, 1]
         self.joint_speed = np.where(lim > 20, 1.6, 1.3)
+        # holding an object (a mug on a wrist turned 1.4 rad) the wrist joints saturate their 12 N m
+        # and lag: measured, 1.43 rad behind its target mid-move, the hand swept into the faucet
+        self.carry_joint_speed = np.where(lim > 20, 1.6, 0.8)
         # along a Cartesian path the servo lags its target in proportion to the joint speed; the
         # plan's clearance holds only if the lag stays under it: measured, a shoulder swinging at
         # 1.3 rad/s lags 0.03 rad (2 cm at the forearm) and knocks a cupboard's roof, at 0.6 rad/s
@@ -189,7 +200,8 @@ class Motion:
                     )
                 prev = qs[-1] if qs else start
                 if check and self._piece_collides(prev, res.q):
-                    return MotionFailure(Violation.COLLISION, f"planned path at {np.round(p, 3).tolist()} meets a fixture")
+                    return MotionFailure(Violation.COLLISION, f"planned path at {np.round(p, 3).tolist()} meets a "
+                                                              f"fixture ({self.last_blocker})")
                 qs.append(res.q)
             pos, rot = target_pos, target_rot
         return qs
@@ -268,7 +280,12 @@ class Motion:
         start = servo.arm_target.copy()
         delta = self._clip(np.asarray(q_target, float)) - start
         # smoothstep peaks at 1.5x the mean speed: keep every joint under its feasible speed
-        seconds = max(seconds, 1.5 * float(np.max(np.abs(delta) / self.joint_speed)))
+        speed = self.carry_joint_speed if self.k.grasped is not None else self.joint_speed
+        if self.joint_path_clearance(start, start + delta) < self.CAREFUL_CLEARANCE:
+            # near a fixture the way is taken at a Cartesian path's pace, where the lag stays
+            # under the plan's clearance (see path_joint_speed)
+            speed = np.minimum(speed, self.path_joint_speed)
+        seconds = max(seconds, 1.5 * float(np.max(np.abs(delta) / speed)))
         n = max(2, int(seconds / TIMESTEP))
         for j in range(1, n + 1):
             s = j / n
@@ -298,8 +315,9 @@ class Motion:
         return out
 
     # -- collision checks on a scratch copy of the state -----------------------------------
-    def pose_collides(self, q: np.ndarray) -> bool:
-        """Would the arm at ``q`` (the rest of the world as it is now) press into a fixture?"""
+    def _scratch_contacts(self, q: np.ndarray, held_margin: float):
+        """Contacts of the arm at ``q`` (the rest of the world as it is now) on the scratch copy:
+        (geom1, geom2, dist, moving), ``moving`` marking the robot's geoms and what it holds."""
         m, s = self._check_model, self._scratch
         s.qpos[:] = self.k.data.qpos
         s.qpos[self.k.km.robot.arm_qpos] = q
@@ -323,7 +341,7 @@ class Motion:
             moving[oi.geoms] = True
             # the held object keeps the same clearance as the robot's own geoms: it is carried
             # as rigidly as the hand (the weld), and a swinging pan grazes a faucet just as a link
-            m.geom_margin[oi.geoms] = self.PLAN_CLEARANCE + 0.01
+            m.geom_margin[oi.geoms] = held_margin
             try:
                 mujoco.mj_collision(m, s)
             finally:
@@ -331,17 +349,67 @@ class Motion:
         else:
             mujoco.mj_collision(m, s)
         n = s.ncon
-        if not n:
-            return False
-        g1, g2, dist = s.contact.geom1[:n], s.contact.geom2[:n], s.contact.dist[:n]
-        if np.any(self._robot[g1] & self._robot[g2] & (dist < self.SELF_CLEARANCE)):
-            return True
-        hit = ((moving[g1] & self._fixture[g2]) | (moving[g2] & self._fixture[g1])) & (dist < self.PLAN_CLEARANCE)
+        return s.contact.geom1[:n], s.contact.geom2[:n], s.contact.dist[:n], moving
+
+    def _fixture_hits(self, g1, g2, moving):
+        """Indices of the contacts between ``moving`` geoms and fixtures they may not touch, with
+        the fixture geom of each."""
+        hit = (moving[g1] & self._fixture[g2]) | (moving[g2] & self._fixture[g1])
         for i in np.flatnonzero(hit):
             fixture_geom = int(g2[i] if self._fixture[g2[i]] else g1[i])
             if fixture_geom not in self.allowed_geoms:
+                yield int(i), fixture_geom
+
+    def pose_collides(self, q: np.ndarray) -> bool:
+        """Would the arm at ``q`` (the rest of the world as it is now) press into a fixture?"""
+        g1, g2, dist, moving = self._scratch_contacts(q, self.plan_clearance + 0.01)
+        if not len(g1):
+            return False
+        m = self._check_model
+        selfhit = self._robot[g1] & self._robot[g2] & (dist < self.SELF_CLEARANCE)
+        if np.any(selfhit):
+            i = int(np.flatnonzero(selfhit)[0])
+            self.last_blocker = f"{m.geom(int(g1[i])).name} / {m.geom(int(g2[i])).name}"
+            return True
+        close = dist < self.plan_clearance
+        for i, fixture_geom in self._fixture_hits(g1, g2, moving):
+            if close[i]:
+                other = int(g1[i] if fixture_geom == int(g2[i]) else g2[i])
+                self.last_blocker = f"{m.geom(fixture_geom).name} / {m.geom(other).name}"
                 return True
         return False
+
+    # a free-space move (move_joints) whose way passes nearer a fixture than this is slowed to
+    # PATH_JOINT_SPEED: at full speed the servo lags 1.5 cm at the wrist (measured: a way planned
+    # 14.5 mm from the faucet's spout met it)
+    CAREFUL_CLEARANCE = 0.02
+    # clearances are measured up to this (the check model's margin on the robot's geoms)
+    CLEARANCE_HORIZON = ROOMY_CLEARANCE + 0.01
+
+    def pose_clearance(self, q: np.ndarray) -> float:
+        """Distance from the arm at ``q`` (and what it holds) to the nearest fixture it may not
+        touch, in metres, up to ``CLEARANCE_HORIZON``."""
+        g1, g2, dist, moving = self._scratch_contacts(q, self.CLEARANCE_HORIZON)
+        out = self.CLEARANCE_HORIZON
+        for i, _ in self._fixture_hits(g1, g2, moving):
+            out = min(out, float(dist[i]))
+        return out
+
+    def joint_path_clearance(self, q_from, q_to, samples: int = 20) -> float:
+        """The least ``pose_clearance`` along the straight joint-space way (``samples`` poses)."""
+        q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)
+        return min(self.pose_clearance(q_from + t * (q_to - q_from)) for t in np.linspace(0, 1, samples)[1:])
+
+    @contextlib.contextmanager
+    def roomy(self):
+        """Plan with ``ROOMY_CLEARANCE`` inside the block: a skill tries its grasps or spots
+        with it first and takes the tight ones only where none plans roomily."""
+        saved = self.plan_clearance
+        self.plan_clearance = self.ROOMY_CLEARANCE
+        try:
+            yield
+        finally:
+            self.plan_clearance = saved
 
     def joint_path_collides(self, q_from, q_to, samples: int = 20) -> bool:
         q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)
@@ -388,8 +456,10 @@ class Motion:
         return self.move_joints(q_home, seconds=1.0)
 
     # -- the gripper -----------------------------------------------------------------------
-    def gripper(self, closed: bool, seconds: float = 0.35) -> MotionFailure | None:
+    def gripper(self, closed: bool, seconds: float = 0.35, opening: float = 1.0) -> MotionFailure | None:
+        """Close, or open (``opening``: the fraction of the full opening), and wait."""
         self.k.servo.gripper_closed = closed
+        self.k.servo.gripper_opening = float(opening)
         return self.wait(seconds)
 
     # -- the base --------------------------------------------------------------------------

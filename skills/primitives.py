@@ -15,6 +15,7 @@ the base backs off by ``WORK_BACKOFF`` metres for the primitive and returns to t
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -90,7 +91,7 @@ def _plan_via(ctx: Motion, waypoints, detour: bool = True):
     for cand in candidates:
         q = cand.q
         if ctx.joint_path_collides(start, q):
-            fail = MotionFailure(Violation.COLLISION, "the way to the approach pose meets a fixture")
+            fail = MotionFailure(Violation.COLLISION, f"the way to the approach pose meets a fixture ({ctx.last_blocker})")
             blocked.append(q)
             continue
         qs = ctx.plan_path(waypoints[1:], start_q=q, check=True) if len(waypoints) > 1 else []
@@ -125,6 +126,16 @@ def _plan_via(ctx: Motion, waypoints, detour: bool = True):
 
 
 VIA_LIFTS = (0.12, 0.22)  # metres above an approach pose the arm may come to first
+
+# how far the gripper opens for a hand rolled about a thin handle (2.4 cm wide, a knife's or a
+# pan's) beside a wall: open fully, the lower finger of a hand rolled 0.6 rad hangs 2.3 cm below
+# the grasp and scrapes the floor (measured: it dragged the drawer's tray 5 mm onto the wrist);
+# a bit over half open it clears the handle by a centimetre each side and hangs 1 cm higher
+ROLLED_OPENING = {"knife": 0.55, "pan": 0.55}
+
+# (roomy, detour) passes of a pick's planning over its grasps, in order: the direct way with
+# Motion.ROOMY_CLEARANCE, the direct way with Motion.PLAN_CLEARANCE, then detours
+PLAN_PASSES = ((True, False), (False, False), (False, True))
 
 
 def _run_via(ctx: Motion, plan, final_pos, speed: float | None = None) -> MotionFailure | None:
@@ -370,8 +381,10 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
         # reach land on its top)
         f, _ = _f(ctx)
         rotations = [_rotation(ctx, _tilted(f, math.radians(t)), closing) for t in ROOFED_PITCHES]
+        openings = [1.0] * len(rotations)
     else:
         rotations = [_down_rotation(ctx, closing)]
+        openings = [1.0]
         if where in ("sink_basin", "drawer") and obj in ("knife", "pan", "bread"):
             # the fingers must close across the long axis: beside a wall the 22 cm open hand is
             # leant away from it instead, rolled about the object's long axis
@@ -379,11 +392,13 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
             for roll in (0.35, -0.35, 0.6, -0.6):
                 Rr = _axis_rotation(long_axis, roll)
                 rotations.append(_rotation(ctx, Rr @ np.array([0.0, 0.0, -1.0]), Rr @ closing))
+                openings.append(ROLLED_OPENING.get(obj, 1.0))
         if obj in ROUND_OBJECTS:
             # as good a grasp turned by a right angle (or half of one): the open hand spans 22 cm
             # along its closing axis, which may not fit beside a wall one way round
             for turn in (math.pi / 2, math.pi / 4, -math.pi / 4):
                 rotations.append(_down_rotation(ctx, _axis_rotation((0, 0, 1), turn) @ closing))
+                openings.append(1.0)
     grasp_point = k.data.site_xpos[oi.grasp_site].copy()
     if obj == "bread" and where in ROOFED:
         # the loaf points at the robot: a pitched hand takes it near its end, or the palm lands
@@ -399,17 +414,23 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
         grasp_point[2] = max(grasp_point[2], support + 0.018)
     # fingertips may brush the surface the object rests on
     ctx.allowed_geoms = _support_geoms(ctx, where)
-    plan = None
-    for detour in (False, True):  # every grasp the direct way first
-        for R in rotations:
-            plan = _plan_via(ctx, _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height), detour)
-            if not isinstance(plan, MotionFailure):
-                break
-        if not isinstance(plan, MotionFailure):
-            break
-    if isinstance(plan, MotionFailure):
+
+    def plan_grasp():
+        # every grasp the direct way with room to spare first, then the direct way, then detours
+        plan = None
+        for roomy, detour in PLAN_PASSES:
+            with ctx.roomy() if roomy else contextlib.nullcontext():
+                for R, opening in zip(rotations, openings):
+                    plan = _plan_via(ctx, _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height), detour)
+                    if not isinstance(plan, MotionFailure):
+                        return plan, R, opening
         return plan
-    fail = ctx.gripper(False, 0.15) or _run_via(ctx, plan, grasp_point)
+
+    found = plan_grasp()
+    if isinstance(found, MotionFailure):
+        return found
+    plan, R, opening = found
+    fail = ctx.gripper(False, 0.15, opening) or _run_via(ctx, plan, grasp_point)
     if fail:
         return fail
     fail = ctx.gripper(True, 0.45)
@@ -537,14 +558,44 @@ def _free_spots(ctx: Motion, receptacle: str, obj: str, hand_offset: np.ndarray 
     if hand_offset is not None and np.linalg.norm(hand_offset[:2]) > 0.03:
         # held off its centre (a knife by its handle), the object may also be set down turned
         # about the hand: the open hand spans 22 cm along its closing axis, too wide to come down
-        # beside a fridge's wall one way round and not the other; the turn is the hand's
+        # beside a fridge's wall one way round and not the other; the turn is the hand's. Its
+        # origin is not its middle (a knife's blade reaches 11 cm beyond it), so each turned
+        # spot is checked with the real footprint as held: the spots with it inside the region
+        # and clear of the objects there come first, then the rest (a pan on a burner always
+        # overhangs it; a full counter may have no such spot)
         out = []
         for yaw in SURFACE_YAWS:
             Rz = _axis_rotation((0, 0, 1), yaw)
-            out += [(cost + 0.1 * abs(yaw), q, Rz) for cost, q in found]
-        out.sort(key=lambda t: t[0])
-        return [(q, Rz) for _, q, Rz in out]
+            circles = _footprint_circles(ctx, obj, Rz @ (np.eye(3) if turn is None else turn))
+            # only an object reaching beyond its footprint radius needs it (a loaf does not)
+            reach = max(float(np.linalg.norm(off)) + r for off, r in circles)
+            for cost, q in found:
+                inside = reach <= geo.footprint_radius + 0.005 or _footprint_fits(q, circles, c, R, half, others)
+                out.append((not inside, cost + 0.1 * abs(yaw), q, Rz))
+        out.sort(key=lambda t: t[:2])
+        return [(q, Rz) for _, _, q, Rz in out]
     return [(q, np.eye(3)) for _, q in found]
+
+
+# metres a footprint circle of an object set down off its centre keeps inside an open surface's
+# region: the region of a counter ends at the next fixture's wall (the fridge beside its counter),
+# and a held knife hangs a centimetre or two off its planned pose (measured: a blade planned 1.2 cm
+# from the fridge's wall met it, and the arm stalled above the counter)
+SURFACE_EDGE = 0.02
+
+
+def _footprint_fits(p: np.ndarray, circles, c: np.ndarray, R: np.ndarray, half: np.ndarray, others) -> bool:
+    """Do the footprint ``circles`` (offsets from the object's origin) with the origin at ``p``
+    lie inside the region (centre ``c``, frame ``R``, half sizes ``half``), ``SURFACE_EDGE``
+    from its sides, and clear of ``others`` (centre, radius)?"""
+    for off, r in circles:
+        q = p[:2] + off
+        lq = R.T @ np.array([q[0] - c[0], q[1] - c[1], 0.0])
+        if abs(lq[0]) > half[0] - r - SURFACE_EDGE or abs(lq[1]) > half[1] - r - SURFACE_EDGE:
+            return False
+        if any(np.linalg.norm(q - o[:2]) <= r + ro for o, ro in others):
+            return False
+    return True
 
 
 SURFACE_YAWS = (0.0, math.pi / 2, -math.pi / 2)
@@ -661,24 +712,33 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
         spot[2] = c[2] + half[2] + 0.12
         spots = [(spot, np.eye(3))]
     ctx.allowed_geoms = _support_geoms(ctx, receptacle)
-    plan, last = None, None
     R_hold, offset_hold = R, offset
-    # the first spot whose whole approach is clear of the fixtures, the direct way to it first
-    for detour in (False, True):
-        for spot, yaw in spots[:20]:
-            R, offset = yaw @ R_hold, yaw @ offset_hold
-            if receptacle == "trash_can":
-                waypoints = [(spot + offset + np.array([0, 0, 0.08]), R), (spot + offset, R)]
-            else:
-                waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
-            plan = _plan_via(ctx, waypoints, detour)
-            if not isinstance(plan, MotionFailure):
-                break
-            last, plan = plan, None
-        if plan is not None:
-            break
-    if plan is None:
+
+    def plan_spot():
+        # the first spot whose whole approach is clear of the fixtures, the direct way to it
+        # first; the spots keep their order (a spot further down, taken for more room, would
+        # crowd what is put there later: a loaf in the counter's middle left no room for the
+        # knife), but each is approached with room to spare where it can be
+        last = None
+        for detour in (False, True):
+            for spot, yaw in spots[:20]:
+                R, offset = yaw @ R_hold, yaw @ offset_hold
+                if receptacle == "trash_can":
+                    waypoints = [(spot + offset + np.array([0, 0, 0.08]), R), (spot + offset, R)]
+                else:
+                    waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
+                for roomy in ((False,) if detour else (True, False)):
+                    with ctx.roomy() if roomy else contextlib.nullcontext():
+                        plan = _plan_via(ctx, waypoints, detour)
+                    if not isinstance(plan, MotionFailure):
+                        return plan, waypoints, R
+                    last = plan
         return last
+
+    found = plan_spot()
+    if isinstance(found, MotionFailure):
+        return found
+    plan, waypoints, R = found
     fail = _run_via(ctx, plan, waypoints[-1][0], speed=ctx.cfg.hand_speed * 0.8)
     if fail:
         return fail

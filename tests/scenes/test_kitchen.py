@@ -252,3 +252,28 @@ def test_dishes_start_towards_the_basins_walls(kitchen):
                 assert max(abs(x) / (half[0] - margin), abs(y) / (half[1] - margin)) > 0.5, (seed, o)  # in the outer half, near a wall
     finally:
         kitchen.restore(snap)
+
+
+def test_the_gripper_opens_part_of_the_way(fresh):
+    """``servo.gripper_opening`` scales the open command (a hand rolled beside a wall comes down
+    half open); a restored snapshot opens fully again."""
+    r = fresh.km.robot
+    snap = fresh.snapshot()
+    fresh.servo.gripper_closed = False
+    fresh.servo.gripper_opening = 0.5
+    fresh.step(300)
+    half = fresh.data.ctrl[r.gripper_actuators].copy()
+    expected = r.gripper_ctrl_closed + 0.5 * (r.gripper_ctrl_open - r.gripper_ctrl_closed)
+    assert np.allclose(half, expected)
+
+    def finger_gap():
+        a, b = (fresh.model.geom(f"gripper0_finger{i}_collision").id for i in (1, 2))
+        return float(np.linalg.norm(fresh.data.geom_xpos[a] - fresh.data.geom_xpos[b]))
+
+    gap_half = finger_gap()
+    fresh.restore(snap)
+    assert fresh.servo.gripper_opening == 1.0
+    fresh.servo.gripper_closed = False
+    fresh.step(300)
+    assert np.allclose(fresh.data.ctrl[r.gripper_actuators], r.gripper_ctrl_open)
+    assert finger_gap() > gap_half + 0.015  # the fingers really stood closer together

@@ -108,3 +108,78 @@ def test_fingers_close_across_a_slices_faces_not_its_diagonal(kitchen, ex):
         assert max(abs(u @ R[:, 0]), abs(u @ R[:, 1])) == pytest.approx(1.0, abs=1e-6)
         # of the two faces, the pair whose normal is nearer the reach's left
         assert abs(u @ left) >= math.cos(math.pi / 4) - 0.06
+
+
+def test_a_roomy_plan_keeps_more_clearance_and_names_what_blocks(kitchen, ex):
+    """Lowering the hand towards the counter beside the fridge: there is a height the ordinary
+    clearance accepts and ``roomy`` refuses, every pose the ordinary clearance refuses is refused
+    roomily too, and a refusal names the fixture and the robot geom that meet."""
+    kitchen.reset(FRIDGE, seed=0)
+    mo = ex.motion
+    c, _, half = kitchen.region_frame("counter_fridge")
+    top = c.copy()
+    top[2] = c[2] - half[2]
+    R = P._down_rotation(mo, np.array([1.0, 0.0, 0.0]))
+    band = []
+    for h in np.arange(0.15, 0.0, -0.003):
+        q = mo.solve_pose(top + np.array([0.0, 0.0, h]), R, check_path=False)
+        assert not isinstance(q, P.MotionFailure), q
+        tight = mo.pose_collides(q)
+        with mo.roomy():
+            assert mo.plan_clearance == mo.ROOMY_CLEARANCE
+            roomy = mo.pose_collides(q)
+        assert mo.plan_clearance == mo.PLAN_CLEARANCE
+        assert roomy or not tight
+        if roomy and not tight:
+            band.append(h)
+        if tight:
+            fixture, robot = mo.last_blocker.split(" / ")
+            m = kitchen.model
+            assert fixture in {m.geom(int(g)).name for g in kitchen.km.fixture_geoms}, mo.last_blocker
+            assert robot in {m.geom(int(g)).name for g in kitchen.km.robot.robot_geoms}, mo.last_blocker
+            break
+    assert band, "no height between the two clearances"
+    assert tight, "the hand reached the counter's top without touching it"
+
+
+def test_roomy_restores_the_clearance_after_an_error(ex):
+    mo = ex.motion
+    with pytest.raises(RuntimeError):
+        with mo.roomy():
+            raise RuntimeError("inside")
+    assert mo.plan_clearance == mo.PLAN_CLEARANCE
+
+
+def test_an_off_centre_footprint_must_lie_inside_and_clear():
+    c, R, half = np.zeros(3), np.eye(3), np.array([0.16, 0.22, 0.1])
+    knife = [(np.array([0.0, y]), 0.017) for y in (-0.078, -0.034)] + [(np.array([0.0, 0.108]), 0.003)]
+    assert P._footprint_fits(np.zeros(3), knife, c, R, half, [])
+    # the blade's tip within SURFACE_EDGE of the far side (the fridge's wall beside its counter)
+    tip_at = half[1] - P.SURFACE_EDGE / 2 - 0.003
+    assert not P._footprint_fits(np.array([0.0, tip_at - 0.108, 0.0]), knife, c, R, half, [])
+    # the handle over a slice lying beside the origin
+    assert not P._footprint_fits(np.zeros(3), knife, c, R, half, [(np.array([0.03, -0.07, 0.0]), 0.05)])
+    assert P._footprint_fits(np.zeros(3), knife, c, R, half, [(np.array([0.12, -0.07, 0.0]), 0.05)])
+
+
+def test_clearance_agrees_with_the_collision_check(kitchen, ex):
+    """``pose_clearance`` is the distance ``pose_collides`` judges: below the plan's clearance
+    exactly where the check refuses the pose; it shrinks as the hand comes down on the counter."""
+    kitchen.reset(FRIDGE, seed=0)
+    mo = ex.motion
+    c, _, half = kitchen.region_frame("counter_fridge")
+    R = P._down_rotation(mo, np.array([1.0, 0.0, 0.0]))
+    seen = []
+    for h in np.arange(0.15, 0.0, -0.01):
+        q = mo.solve_pose(np.array([c[0], c[1], c[2] - half[2] + h]), R, check_path=False)
+        clearance = mo.pose_clearance(q)
+        assert 0.0 - 0.05 < clearance <= mo.CLEARANCE_HORIZON
+        assert (clearance < mo.PLAN_CLEARANCE) == mo.pose_collides(q)
+        seen.append(clearance)
+        if clearance < 0:
+            break
+    assert seen[0] == mo.CLEARANCE_HORIZON  # far above: nothing within the horizon
+    assert min(seen) < mo.PLAN_CLEARANCE
+    start = mo.solve_pose(np.array([c[0], c[1], c[2] - half[2] + 0.15]), R, check_path=False)
+    assert mo.joint_path_clearance(start, q) == pytest.approx(min(mo.pose_clearance(start + t * (q - start))
+                                                                  for t in np.linspace(0, 1, 20)[1:]))
