@@ -127,11 +127,13 @@ def _plan_via(ctx: Motion, waypoints, detour: bool = True):
 
 VIA_LIFTS = (0.12, 0.22)  # metres above an approach pose the arm may come to first
 
-# how far the gripper opens for a hand rolled about a thin handle (2.4 cm wide, a knife's or a
-# pan's) beside a wall: open fully, the lower finger of a hand rolled 0.6 rad hangs 2.3 cm below
-# the grasp and scrapes the floor (measured: it dragged the drawer's tray 5 mm onto the wrist);
-# a bit over half open it clears the handle by a centimetre each side and hangs 1 cm higher
-ROLLED_OPENING = {"knife": 0.55, "pan": 0.55}
+# how far the gripper opens for a hand rolled about a knife's thin handle (2.4 cm wide) beside a
+# wall: open fully, the lower finger of a hand rolled 0.6 rad hangs 2.3 cm below the grasp and
+# scrapes the floor (measured: it dragged the drawer's tray 5 mm onto the wrist); a bit over half
+# open it clears the handle by a centimetre each side and hangs 1 cm higher. Not for the pan: its
+# grasp half open in the basin left the heavy dish hanging where the 12 N m wrist sagged 0.5 rad
+# (T5 in the agent's table, 7 of 10 against 9)
+ROLLED_OPENING = {"knife": 0.55}
 
 # (roomy, detour) passes of a pick's planning over its grasps, in order: the direct way with
 # Motion.ROOMY_CLEARANCE, the direct way with Motion.PLAN_CLEARANCE, then detours
@@ -567,10 +569,12 @@ def _free_spots(ctx: Motion, receptacle: str, obj: str, hand_offset: np.ndarray 
         for yaw in SURFACE_YAWS:
             Rz = _axis_rotation((0, 0, 1), yaw)
             circles = _footprint_circles(ctx, obj, Rz @ (np.eye(3) if turn is None else turn))
-            # only an object reaching beyond its footprint radius needs it (a loaf does not)
+            # only an object reaching well beyond its footprint radius needs it (a loaf does not),
+            # and not the pan, whose dish is its footprint and whose handle overhangs by design
             reach = max(float(np.linalg.norm(off)) + r for off, r in circles)
+            checked = obj in FOOTPRINT_CHECKED and reach > geo.footprint_radius + 0.005
             for cost, q in found:
-                inside = reach <= geo.footprint_radius + 0.005 or _footprint_fits(q, circles, c, R, half, others)
+                inside = not checked or _footprint_fits(q, circles, c, R, half, others)
                 out.append((not inside, cost + 0.1 * abs(yaw), q, Rz))
         out.sort(key=lambda t: t[:2])
         return [(q, Rz) for _, _, q, Rz in out]
@@ -582,6 +586,8 @@ def _free_spots(ctx: Motion, receptacle: str, obj: str, hand_offset: np.ndarray 
 # and a held knife hangs a centimetre or two off its planned pose (measured: a blade planned 1.2 cm
 # from the fridge's wall met it, and the arm stalled above the counter)
 SURFACE_EDGE = 0.02
+# objects whose spots on an open surface are ordered by that check: measured for the knife only
+FOOTPRINT_CHECKED = ("knife",)
 
 
 def _footprint_fits(p: np.ndarray, circles, c: np.ndarray, R: np.ndarray, half: np.ndarray, others) -> bool:
