@@ -89,7 +89,7 @@ class Motion:
         # margin: a plan must clear every fixture by PLAN_CLEARANCE, since tracking is never exact
         # and a grazing contact under a stiff servo already pushes with hundreds of newtons
         self._check_model = copy.deepcopy(kitchen.model)
-        self._check_model.geom_margin[kitchen.km.robot.robot_geoms] = self.ROOMY_CLEARANCE + 0.01
+        self._check_model.geom_margin[kitchen.km.robot.robot_geoms] = self.CLEARANCE_HORIZON
         self.plan_clearance = self.PLAN_CLEARANCE  # the clearance pose_collides asks for now
         self.last_blocker = ""  # "fixture geom / robot geom" of the last pose found colliding
         self._scratch = mujoco.MjData(self._check_model)
@@ -401,11 +401,13 @@ class Motion:
         return min(self.pose_clearance(q_from + t * (q_to - q_from)) for t in np.linspace(0, 1, samples)[1:])
 
     @contextlib.contextmanager
-    def roomy(self):
-        """Plan with ``ROOMY_CLEARANCE`` inside the block: a skill tries its grasps or spots
-        with it first and takes the tight ones only where none plans roomily."""
+    def roomy(self, enabled: bool = True):
+        """Plan with ``ROOMY_CLEARANCE`` inside the block (unchanged if not ``enabled``): a skill
+        tries its grasps or spots with it first and takes the tight ones only where none plans
+        roomily."""
         saved = self.plan_clearance
-        self.plan_clearance = self.ROOMY_CLEARANCE
+        if enabled:
+            self.plan_clearance = self.ROOMY_CLEARANCE
         try:
             yield
         finally:

@@ -15,7 +15,6 @@ the base backs off by ``WORK_BACKOFF`` metres for the primitive and returns to t
 
 from __future__ import annotations
 
-import contextlib
 import math
 
 import numpy as np
@@ -421,7 +420,7 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
         # every grasp the direct way with room to spare first, then the direct way, then detours
         plan = None
         for roomy, detour in PLAN_PASSES:
-            with ctx.roomy() if roomy else contextlib.nullcontext():
+            with ctx.roomy(roomy):
                 for R, opening in zip(rotations, openings):
                     plan = _plan_via(ctx, _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height), detour)
                     if not isinstance(plan, MotionFailure):
@@ -568,13 +567,10 @@ def _free_spots(ctx: Motion, receptacle: str, obj: str, hand_offset: np.ndarray 
         out = []
         for yaw in SURFACE_YAWS:
             Rz = _axis_rotation((0, 0, 1), yaw)
-            circles = _footprint_circles(ctx, obj, Rz @ (np.eye(3) if turn is None else turn))
-            # only an object reaching well beyond its footprint radius needs it (a loaf does not),
-            # and not the pan, whose dish is its footprint and whose handle overhangs by design
-            reach = max(float(np.linalg.norm(off)) + r for off, r in circles)
-            checked = obj in FOOTPRINT_CHECKED and reach > geo.footprint_radius + 0.005
+            circles = (_footprint_circles(ctx, obj, Rz @ (np.eye(3) if turn is None else turn))
+                       if obj in FOOTPRINT_CHECKED else None)
             for cost, q in found:
-                inside = not checked or _footprint_fits(q, circles, c, R, half, others)
+                inside = circles is None or _footprint_fits(q, circles, c, R, half, others)
                 out.append((not inside, cost + 0.1 * abs(yaw), q, Rz))
         out.sort(key=lambda t: t[:2])
         return [(q, Rz) for _, _, q, Rz in out]
@@ -586,7 +582,9 @@ def _free_spots(ctx: Motion, receptacle: str, obj: str, hand_offset: np.ndarray 
 # and a held knife hangs a centimetre or two off its planned pose (measured: a blade planned 1.2 cm
 # from the fridge's wall met it, and the arm stalled above the counter)
 SURFACE_EDGE = 0.02
-# objects whose spots on an open surface are ordered by that check: measured for the knife only
+# objects whose spots on an open surface are ordered by that check: the knife, whose blade
+# reaches well beyond its footprint radius (a loaf does not; checked on the pan, whose handle
+# overhangs by design, it lowered T5 in the agent's table)
 FOOTPRINT_CHECKED = ("knife",)
 
 
@@ -734,7 +732,7 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
                 else:
                     waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
                 for roomy in ((False,) if detour else (True, False)):
-                    with ctx.roomy() if roomy else contextlib.nullcontext():
+                    with ctx.roomy(roomy):
                         plan = _plan_via(ctx, waypoints, detour)
                     if not isinstance(plan, MotionFailure):
                         return plan, waypoints, R
