@@ -153,6 +153,13 @@ def _world_xml(layout: Layout, robot_name: str, rng: np.random.Generator) -> tup
     option.set("integrator", "implicitfast")
     option.set("cone", "elliptic")
     option.set("impratio", "5")
+    # no air: robosuite's world sets air's density and viscosity, and MuJoCo's inertia-box fluid
+    # model then drags each body as the box of its inertia. robosuite's placeholder inertias make
+    # those boxes 0.6-2.5 m wide (a fingertip of 10 g with 0.01 kg m^2), so "air" held the Panda's
+    # wrist back with 11 N m at 2 rad/s, nearly all of its 12 N m; the implicit integrator's
+    # fluid derivatives were also a third of every step's cost (126 -> 78 us per mj_step)
+    option.set("density", "0")
+    option.set("viscosity", "0")
     world.root.find("compiler").set("angle", "radian")
     visual = world.root.find("visual") or ET.SubElement(world.root, "visual")
     quality = visual.find("quality") or ET.SubElement(visual, "quality")
@@ -595,6 +602,41 @@ class Kitchen:
         taken.append((world, geo.footprint_radius))
         return world
 
+    # directions round an object tried for what is put beside it
+    BESIDE_DIRECTIONS = 16
+    BESIDE_GAP = 0.005  # metres between the footprint circles of an object and what lies beside it
+
+    def _beside(self, obj: str, neighbour: str, rec: str, taken) -> np.ndarray | None:
+        """A point of region ``rec`` for ``obj`` touching-close beside ``neighbour`` (footprint
+        circles ``BESIDE_GAP`` apart) and clear of ``taken``; of those, the one nearest the
+        region's walls, or None. A cut slice lies by its loaf: dropped anywhere on the counter
+        (it was, at random) it took the room the knife is put down in next (T2: "no room for
+        the knife")."""
+        centre, R, half = self.region_frame(rec)
+        geo = self.km.objects[obj].geometry
+        hx, hy = half[0] - geo.footprint_radius, half[1] - geo.footprint_radius
+        y_hi = min(hy, -hy + placement_depth(rec))
+        if hx <= 0 or hy <= 0:
+            return None
+        at = self.object_position(neighbour)
+        reach = self.km.objects[neighbour].geometry.footprint_radius + geo.footprint_radius + self.BESIDE_GAP
+        best, best_score = None, -np.inf
+        for ang in np.linspace(0, 2 * math.pi, self.BESIDE_DIRECTIONS, endpoint=False):
+            world = at + reach * np.array([math.cos(ang), math.sin(ang), 0.0])
+            local = R.T @ (world - centre)
+            if abs(local[0]) > hx or not -hy <= local[1] <= y_hi:
+                continue
+            if any(np.linalg.norm(world[:2] - p[:2]) <= geo.footprint_radius + r for p, r in taken):
+                continue
+            score = max(abs(local[0]) / hx, abs(local[1]) / hy)
+            if score > best_score:
+                best, best_score = world, score
+        if best is None:
+            return None
+        best[2] = centre[2] - half[2] + geo.bottom_offset + 0.003
+        taken.append((best, geo.footprint_radius))
+        return best
+
     def _set_object_pose(self, obj: str, pos, yaw: float) -> None:
         oi = self.km.objects[obj]
         self.data.qpos[oi.qpos : oi.qpos + 3] = pos
@@ -646,7 +688,9 @@ class Kitchen:
             if o.name != piece and object_location(self, o.name) == where
         ]
         rng = np.random.default_rng(int(self.data.time * 1000))
-        pos = self._sample_in_region(piece, where, rng, taken)
+        pos = self._beside(piece, loaf, where, taken)
+        if pos is None:
+            pos = self._sample_in_region(piece, where, rng, taken)
         if pos is None:  # no room: the slice lies on top of the loaf
             pos = self.object_position(loaf) + np.array([0, 0, 0.08])
         self._set_object_pose(piece, pos, float(rng.uniform(-math.pi, math.pi)))

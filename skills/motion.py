@@ -92,6 +92,11 @@ class Motion:
         self._check_model.geom_margin[kitchen.km.robot.robot_geoms] = self.CLEARANCE_HORIZON
         self.plan_clearance = self.PLAN_CLEARANCE  # the clearance pose_collides asks for now
         self.last_blocker = ""  # "fixture geom / robot geom" of the last pose found colliding
+        self.last_blocker_kind = "a fixture"  # or "an object", "itself"
+        # loose objects a planned pose keeps the robot clear of (see ``clear_of_objects``): None,
+        # or a mask over geoms
+        self._object_obstacles: np.ndarray | None = None
+        self._object_geoms = {name: np.asarray(oi.geoms, int) for name, oi in kitchen.km.objects.items()}
         self._scratch = mujoco.MjData(self._check_model)
         self.physics_seconds = 0.0  # wall time spent inside mj_step (for the overhead figure)
         # joint speeds the servo follows with its velocity feed-forward (the 12 N m wrist joints
@@ -200,8 +205,8 @@ class Motion:
                     )
                 prev = qs[-1] if qs else start
                 if check and self._piece_collides(prev, res.q):
-                    return MotionFailure(Violation.COLLISION, f"planned path at {np.round(p, 3).tolist()} meets a "
-                                                              f"fixture ({self.last_blocker})")
+                    return MotionFailure(Violation.COLLISION, f"planned path at {np.round(p, 3).tolist()} meets "
+                                                              f"{self.last_blocker_kind} ({self.last_blocker})")
                 qs.append(res.q)
             pos, rot = target_pos, target_rot
         return qs
@@ -370,12 +375,24 @@ class Motion:
         if np.any(selfhit):
             i = int(np.flatnonzero(selfhit)[0])
             self.last_blocker = f"{m.geom(int(g1[i])).name} / {m.geom(int(g2[i])).name}"
+            self.last_blocker_kind = "itself"
             return True
         close = dist < self.plan_clearance
         for i, fixture_geom in self._fixture_hits(g1, g2, moving):
             if close[i]:
                 other = int(g1[i] if fixture_geom == int(g2[i]) else g2[i])
                 self.last_blocker = f"{m.geom(fixture_geom).name} / {m.geom(other).name}"
+                self.last_blocker_kind = "a fixture"
+                return True
+        obstacles = self._object_obstacles
+        if obstacles is not None:
+            near = dist < self.OBJECT_CLEARANCE
+            hit = near & ((self._robot[g1] & obstacles[g2]) | (self._robot[g2] & obstacles[g1]))
+            if np.any(hit):
+                i = int(np.flatnonzero(hit)[0])
+                obj, link = (int(g2[i]), int(g1[i])) if obstacles[g2[i]] else (int(g1[i]), int(g2[i]))
+                self.last_blocker = f"{m.geom(obj).name} / {m.geom(link).name}"
+                self.last_blocker_kind = "an object"
                 return True
         return False
 
@@ -412,6 +429,31 @@ class Motion:
             yield
         finally:
             self.plan_clearance = saved
+
+    # how far a planned pose keeps the robot from loose objects inside ``clear_of_objects``: less
+    # than from fixtures, since a nudged object gives way; measured, the hand coming down on a
+    # bowl's rim beside a cup stood on the cup (32 N) 2 cm above its grasp, and fingers carrying
+    # the knife over the counter pressed on the loaf; both stalled ("arm did not reach its target")
+    OBJECT_CLEARANCE = 0.005
+
+    @contextlib.contextmanager
+    def clear_of_objects(self, enabled: bool = True, touchable: tuple[str, ...] = ()):
+        """Inside the block, planned poses also keep the robot's geoms ``OBJECT_CLEARANCE`` from
+        every loose object but ``touchable`` (the one being grasped) and what the hand holds
+        (unchanged if not ``enabled``). Skills try their grasps or spots this way first and fall
+        back to fixtures only where nothing plans: objects are where a hand may have to brush."""
+        saved = self._object_obstacles
+        if enabled:
+            mask = np.zeros(self.k.model.ngeom, dtype=bool)
+            skip = set(touchable) | ({self.k.grasped} if self.k.grasped is not None else set())
+            for name, geoms in self._object_geoms.items():
+                if name not in skip:
+                    mask[geoms] = True
+            self._object_obstacles = mask
+        try:
+            yield
+        finally:
+            self._object_obstacles = saved
 
     def joint_path_collides(self, q_from, q_to, samples: int = 20) -> bool:
         q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)

@@ -90,7 +90,7 @@ def _plan_via(ctx: Motion, waypoints, detour: bool = True):
     for cand in candidates:
         q = cand.q
         if ctx.joint_path_collides(start, q):
-            fail = MotionFailure(Violation.COLLISION, f"the way to the approach pose meets a fixture ({ctx.last_blocker})")
+            fail = MotionFailure(Violation.COLLISION, f"the way to the approach pose meets {ctx.last_blocker_kind} ({ctx.last_blocker})")
             blocked.append(q)
             continue
         qs = ctx.plan_path(waypoints[1:], start_q=q, check=True) if len(waypoints) > 1 else []
@@ -134,9 +134,14 @@ VIA_LIFTS = (0.12, 0.22)  # metres above an approach pose the arm may come to fi
 # (T5 in the agent's table, 7 of 10 against 9)
 ROLLED_OPENING = {"knife": 0.55}
 
-# (roomy, detour) passes of a pick's planning over its grasps, in order: the direct way with
-# Motion.ROOMY_CLEARANCE, the direct way with Motion.PLAN_CLEARANCE, then detours
-PLAN_PASSES = ((True, False), (False, False), (False, True))
+# (clear of objects, roomy, detour) passes of a pick's planning over its grasps, in order: the
+# direct way clear of the other loose objects too (Motion.clear_of_objects), with
+# Motion.ROOMY_CLEARANCE then Motion.PLAN_CLEARANCE; the same minding fixtures only; then detours
+PLAN_PASSES = ((True, True, False), (True, False, False), (False, True, False), (False, False, False),
+               (False, False, True))
+# (clear of objects, detour) passes of a put's planning over its spots; on the direct ways each
+# spot is tried with room to spare, then tight
+PUT_PASSES = ((True, False), (False, False), (False, True))
 
 
 def _run_via(ctx: Motion, plan, final_pos, speed: float | None = None) -> MotionFailure | None:
@@ -396,8 +401,12 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
                 openings.append(ROLLED_OPENING.get(obj, 1.0))
         if obj in ROUND_OBJECTS:
             # as good a grasp turned by a right angle (or half of one): the open hand spans 22 cm
-            # along its closing axis, which may not fit beside a wall one way round
-            for turn in (math.pi / 2, math.pi / 4, -math.pi / 4):
+            # along its closing axis, which may not fit beside a wall one way round. A box (the
+            # slice) only by the right angle: turned by half of one the fingers close across its
+            # diagonal and land on its top (measured, once the square grasp was refused beside
+            # the loaf)
+            turns = (math.pi / 2,) if obj in BOX_OBJECTS else (math.pi / 2, math.pi / 4, -math.pi / 4)
+            for turn in turns:
                 rotations.append(_down_rotation(ctx, _axis_rotation((0, 0, 1), turn) @ closing))
                 openings.append(1.0)
     grasp_point = k.data.site_xpos[oi.grasp_site].copy()
@@ -419,8 +428,8 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
     def plan_grasp():
         # every grasp the direct way with room to spare first, then the direct way, then detours
         plan = None
-        for roomy, detour in PLAN_PASSES:
-            with ctx.roomy(roomy):
+        for objects, roomy, detour in PLAN_PASSES:
+            with ctx.clear_of_objects(objects, touchable=(obj,)), ctx.roomy(roomy):
                 for R, opening in zip(rotations, openings):
                     plan = _plan_via(ctx, _reach(ctx, where, grasp_point, R, ctx.cfg.approach_height), detour)
                     if not isinstance(plan, MotionFailure):
@@ -719,12 +728,13 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
     R_hold, offset_hold = R, offset
 
     def plan_spot():
-        # the first spot whose whole approach is clear of the fixtures, the direct way to it
-        # first; the spots keep their order (a spot further down, taken for more room, would
-        # crowd what is put there later: a loaf in the counter's middle left no room for the
-        # knife), but each is approached with room to spare where it can be
+        # the first spot whose whole approach is clear (PUT_PASSES: of the other objects too
+        # first, since fingers carrying the knife over a spot pressed on the loaf and stalled),
+        # the direct way to it first; the spots keep their order (a spot further down, taken for
+        # more room, would crowd what is put there later: a loaf in the counter's middle left no
+        # room for the knife), but each is approached with room to spare where it can be
         last = None
-        for detour in (False, True):
+        for objects, detour in PUT_PASSES:
             for spot, yaw in spots[:20]:
                 R, offset = yaw @ R_hold, yaw @ offset_hold
                 if receptacle == "trash_can":
@@ -732,7 +742,7 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
                 else:
                     waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
                 for roomy in ((False,) if detour else (True, False)):
-                    with ctx.roomy(roomy):
+                    with ctx.clear_of_objects(objects), ctx.roomy(roomy):
                         plan = _plan_via(ctx, waypoints, detour)
                     if not isinstance(plan, MotionFailure):
                         return plan, waypoints, R

@@ -277,3 +277,30 @@ def test_the_gripper_opens_part_of_the_way(fresh):
     fresh.step(300)
     assert np.allclose(fresh.data.ctrl[r.gripper_actuators], r.gripper_ctrl_open)
     assert finger_gap() > gap_half + 0.015  # the fingers really stood closer together
+
+
+def test_there_is_no_air_drag(kitchen):
+    """robosuite's world sets air's density; with its placeholder inertias MuJoCo's fluid model
+    dragged the wrist with most of its torque. The kitchen has no air: a spinning wrist feels
+    no fluid force."""
+    import mujoco
+
+    assert kitchen.model.opt.density == 0.0 and kitchen.model.opt.viscosity == 0.0
+    d = mujoco.MjData(kitchen.model)
+    d.qpos[:] = kitchen.data.qpos
+    d.qvel[kitchen.km.robot.arm_dof[-1]] = 2.0
+    mujoco.mj_forward(kitchen.model, d)
+    assert np.abs(d.qfrc_fluid).max() == 0.0
+
+
+def test_a_cut_slice_lies_beside_its_loaf(kitchen):
+    for seed in range(3):
+        kitchen.reset(Placement("fridge", {"bread": "counter_fridge"}), seed=seed)
+        assert kitchen.slice("bread")
+        loaf, piece = kitchen.object_position("bread"), kitchen.object_position("bread_slice")
+        geo = kitchen.km.objects
+        reach = geo["bread"].geometry.footprint_radius + geo["bread_slice"].geometry.footprint_radius
+        gap = np.linalg.norm((piece - loaf)[:2]) - reach
+        assert 0.0 < gap <= kitchen.BESIDE_GAP + 1e-9
+        kitchen.step(250)  # half a second: it comes to rest on the counter, by the loaf
+        assert object_location(kitchen, "bread_slice") == "counter_fridge"

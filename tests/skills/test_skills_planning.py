@@ -183,3 +183,45 @@ def test_clearance_agrees_with_the_collision_check(kitchen, ex):
     start = mo.solve_pose(np.array([c[0], c[1], c[2] - half[2] + 0.15]), R, check_path=False)
     assert mo.joint_path_clearance(start, q) == pytest.approx(min(mo.pose_clearance(start + t * (q - start))
                                                                   for t in np.linspace(0, 1, 20)[1:]))
+
+
+def test_a_plan_clear_of_objects_keeps_the_hand_off_loose_objects(kitchen, ex):
+    """Coming down on the loaf: the fixtures-only check accepts the hand just above it (loose
+    objects are not fixtures), ``clear_of_objects`` refuses it and names the loaf's geom and the
+    robot's, the loaf as the one being grasped (``touchable``) is exempt, and the check is as
+    before after the block."""
+    kitchen.reset(Placement("fridge", {"bread": "counter_fridge"}), seed=0)
+    mo = ex.motion
+    top = kitchen.object_position("bread")
+    loaf = {kitchen.model.geom(int(g)).name for g in kitchen.km.objects["bread"].geoms}
+    robot = {kitchen.model.geom(int(g)).name for g in kitchen.km.robot.robot_geoms}
+    R = P._down_rotation(mo, np.array([1.0, 0.0, 0.0]))
+    refused_at = None
+    for h in np.arange(0.25, 0.0, -0.005):
+        q = mo.solve_pose(top + np.array([0.0, 0.0, h]), R, check_path=False)
+        assert not isinstance(q, P.MotionFailure), q
+        if mo.pose_collides(q):
+            break  # the counter (a fixture) from here down
+        with mo.clear_of_objects(touchable=("bread",)):
+            assert not mo.pose_collides(q)
+        with mo.clear_of_objects():
+            if mo.pose_collides(q):
+                refused_at = h
+                assert mo.last_blocker_kind == "an object"
+                obj, link = mo.last_blocker.split(" / ")
+                assert obj in loaf and link in robot, mo.last_blocker
+                break
+    assert refused_at is not None, "the hand came down on the loaf unrefused"
+    assert not mo.pose_collides(q)  # outside the block, fixtures only again
+    assert mo._object_obstacles is None
+
+
+def test_clear_of_objects_ends_with_its_block_even_after_an_error(ex):
+    mo = ex.motion
+    with pytest.raises(RuntimeError):
+        with mo.clear_of_objects():
+            assert mo._object_obstacles is not None
+            raise RuntimeError("inside")
+    assert mo._object_obstacles is None
+    with mo.clear_of_objects(enabled=False):
+        assert mo._object_obstacles is None
