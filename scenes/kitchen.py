@@ -54,6 +54,11 @@ from uamcts.scenes.vocabulary import (
 )
 
 TIMESTEP = 0.002
+# draws of a task's initial conditions tried before a reset gives up: T5 puts the pan in the
+# cabinet, where a mug and a sponge drawn beside it often leave it no room. Measured over seeds
+# 0-299 of every task on the galley: 6 draws left 26 T5 seeds and 11 T1 seeds without a scene (a
+# crash of the 1,000-episode sweep at T5 seed 111, which needs 8); none needed more than 23
+INITIAL_REDRAWS = 32
 # Objects that do not exist yet (slices before their loaf is cut) rest on the floor out here,
 # far outside every region: they take part in physics but in no fact.
 PARKING = np.array([12.0, 12.0, 0.0])
@@ -462,10 +467,10 @@ class Kitchen:
         them in physics, and return the InitialConditions used."""
         from uamcts.scenes.initial import sample_initial
 
-        # A symbolic draw that does not fit geometrically (rare: capacities are counted, sizes
-        # are not) is redrawn from (seed, k): deterministic, and never a crash.
+        # A symbolic draw that does not fit geometrically (capacities are counted, sizes are not)
+        # is redrawn from (seed, k): deterministic, and never a crash (see INITIAL_REDRAWS).
         err: SceneError | None = None
-        for k in range(6):
+        for k in range(INITIAL_REDRAWS):
             rng = np.random.default_rng(seed if k == 0 else [seed, 1000 + k])
             initial = sample_initial(task, self.config.layout, rng)
             try:

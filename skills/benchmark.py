@@ -21,6 +21,8 @@
   * ``expert_episode_partial``: True in quick mode, where only the first
     ``QUICK_PLAN_STEPS`` steps of the plan run (then ``expert_success`` is whether those
     steps all succeeded, not the task).
+- ``primitive_wall_s.slice`` (with its ratio and count), full mode only: T1 has no slice, so the
+  T2 seed-0 expert episode runs too and its slice is reported; the other figures stay T1's.
 - ``ik_solve_ms``: one :meth:`ArmIK.solve` (warm-started from home) to a reachable target 10 cm
   in front of and 5 cm below the hand at home, mean.
 - ``ik_solve_iters``: the mean iterations it took.
@@ -42,6 +44,7 @@ import numpy as np
 
 QUICK_PLAN_STEPS = 4
 TASK, SEED, LAYOUT, ROBOT = "T1", 0, "galley", "Panda"
+SLICE_TASK = "T2"  # T1 does not slice
 
 
 def _mj_step_us(kitchen, steps: int) -> float:
@@ -108,14 +111,14 @@ def _render(kitchen, frames: int) -> dict[str, Any]:
     return out
 
 
-def expert_episode(max_steps: int | None = None) -> dict[str, Any]:
-    """The T1 seed-0 expert episode with every primitive timed (see the module doc)."""
+def expert_episode(max_steps: int | None = None, task: str = TASK) -> dict[str, Any]:
+    """The seed-0 expert episode of ``task`` with every primitive timed (see the module doc)."""
     from uamcts.scenes.env import KitchenEnv
     from uamcts.scenes.search import search
     from uamcts.skills.executor import Executor
 
     t0 = time.perf_counter()
-    env = KitchenEnv(TASK, layout=LAYOUT, robot=ROBOT)
+    env = KitchenEnv(task, layout=LAYOUT, robot=ROBOT)
     _, info = env.reset(seed=SEED)
     plan = search(info["initial"].facts(), env.task.goal).plan
     steps_run = plan if max_steps is None else plan[:max_steps]
@@ -177,7 +180,11 @@ def measure(quick: bool = False) -> dict[str, Any]:
     res.update(_ik(kitchen, 20 if quick else 200))
     res.update(_render(kitchen, 5 if quick else 30))
     res.update(expert_episode(QUICK_PLAN_STEPS if quick else None))
-    res["skills_bench_config"] = {"task": TASK, "seed": SEED, "layout": LAYOUT, "robot": ROBOT,
+    if not quick:  # the one verb T1 lacks
+        t2 = expert_episode(task=SLICE_TASK)
+        res.update({k: v for k, v in t2.items() if k.endswith(".slice")})
+    res["skills_bench_config"] = {"task": TASK, "slice_task": None if quick else SLICE_TASK,
+                                  "seed": SEED, "layout": LAYOUT, "robot": ROBOT,
                                   "quick": quick, "quick_plan_steps": QUICK_PLAN_STEPS,
                                   "grasp_mode": "assisted", "render_size": [128, 128],
                                   "MUJOCO_GL": os.environ.get("MUJOCO_GL", "")}

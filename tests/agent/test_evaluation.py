@@ -380,3 +380,30 @@ def test_pool_workers_quit_when_the_sweep_is_killed(tmp_path):
             os.killpg(p.pid, signal.SIGKILL)  # whatever is left of the session
         except ProcessLookupError:
             pass
+
+
+def test_a_failing_episode_stops_the_process_sweep_without_running_the_queue(tmp_path, monkeypatch):
+    """An error in the sweep (here raised by the caller's hook on the first result; in the field
+    a scene that could not be built) cancels the queued episodes: leaving the pool would otherwise
+    run every one before the error is seen. What finished before it is kept."""
+    from concurrent.futures import Future
+
+    cancelled = []
+    real_cancel = Future.cancel
+
+    def counting_cancel(self):
+        ok = real_cancel(self)
+        cancelled.append(ok)
+        return ok
+
+    monkeypatch.setattr(Future, "cancel", counting_cancel)
+    specs = make_specs(["T2", "T3", "T4"], ["wm", "full"], [0, 1, 2])
+
+    def stop(row):
+        raise RuntimeError("stop here")
+
+    with pytest.raises(RuntimeError, match="stop here"):
+        sweep(CFG, specs, tmp_path, workers=2, progress=False, on_result=stop)
+    # all but the first and those the pool had already handed to its workers (a few per worker)
+    assert sum(cancelled) > len(specs) // 2
+    assert len(_lines(tmp_path / RESULTS)) == 1

@@ -304,3 +304,16 @@ def test_a_cut_slice_lies_beside_its_loaf(kitchen):
         assert 0.0 < gap <= kitchen.BESIDE_GAP + 1e-9
         kitchen.step(250)  # half a second: it comes to rest on the counter, by the loaf
         assert object_location(kitchen, "bread_slice") == "counter_fridge"
+
+
+def test_a_crowded_draw_is_redrawn_until_it_fits(kitchen):
+    """T5 seed 111 draws the pan, a mug and a sponge into the cabinet seven times before a draw
+    fits (it crashed a 1,000-episode sweep when only 6 were tried); the reset is deterministic."""
+    from uamcts.scenes.kitchen import INITIAL_REDRAWS
+    from uamcts.scenes.tasks import get_task
+
+    assert INITIAL_REDRAWS >= 8
+    first = kitchen.reset_task(get_task("T5"), 111)
+    again = kitchen.reset_task(get_task("T5"), 111)
+    assert first.placement == again.placement
+    assert object_location(kitchen, "pan") == first.placement["pan"]

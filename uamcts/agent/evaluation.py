@@ -272,10 +272,19 @@ def _sweep_processes(config, todo, finish, workers: int) -> None:
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                              initializer=_pool_worker_init, initargs=(os.getpid(),)) as pool:
         pending = {pool.submit(_run_spec_in_worker, config, s) for s in todo}
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                finish(f.result())
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    finish(f.result())
+        except BaseException:
+            # an episode raised (or the user interrupted): the queued episodes are cancelled, or
+            # leaving the pool would run every one of them, hundreds, before the error is seen
+            # (measured: ten minutes of a 1,000-episode sweep after one episode had failed);
+            # the episodes in flight finish, and every finished one is already written
+            for f in pending:
+                f.cancel()
+            raise
 
 
 def connect_ray(address: str | None):
@@ -327,9 +336,14 @@ def _sweep_ray(config, todo, finish, address: str | None) -> None:
 
     pending = [remote_episode.remote(config, s) for s in todo]
     while pending:
-        done, pending = ray.wait(pending, num_returns=1)
-        for ref in done:
-            finish(ray.get(ref))
+        try:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                finish(ray.get(ref))
+        except BaseException:
+            for ref in pending:  # as with processes: the queued episodes do not run on
+                ray.cancel(ref)
+            raise
 
 
 def make_specs(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
