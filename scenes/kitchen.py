@@ -578,22 +578,35 @@ class Kitchen:
         reg = self.km.regions[receptacle]
         return self.data.site_xpos[reg.site], self.data.site_xmat[reg.site].reshape(3, 3), reg.half
 
-    def _sample_in_region(self, obj: str, rec: str, rng, taken) -> np.ndarray | None:
+    def _placement_bounds(self, obj: str, rec: str):
+        """Where ``obj``'s origin may go in region ``rec``: (centre, R, hx, hy, y_hi, floor z of
+        the origin), local x in [-hx, hx] and y in [-hy, y_hi] (the region's local -y faces the
+        robot: regions live in module frames)."""
         centre, R, half = self.region_frame(rec)
         geo = self.km.objects[obj].geometry
         margin = geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
         wall_x, wall_y = PLACEMENT_WALL_MARGIN.get(rec, (0.0, 0.0))
         hx, hy = half[0] - max(margin, wall_x), half[1] - max(margin, wall_y)
-        if hx <= 0 or hy <= 0:
-            hx, hy = max(hx, 0.0), max(hy, 0.0)
-        # the region's local -y faces the robot (regions live in module frames)
         y_hi = min(hy, -hy + placement_depth(rec))
+        # container regions start at the interior floor, surface regions at the support
+        floor = centre[2] - half[2] + geo.bottom_offset + 0.003
+        return centre, R, hx, hy, y_hi, floor
+
+    @staticmethod
+    def _clear_of(world: np.ndarray, radius: float, taken) -> bool:
+        return all(np.linalg.norm(world[:2] - p[:2]) > radius + r for p, r in taken)
+
+    def _sample_in_region(self, obj: str, rec: str, rng, taken) -> np.ndarray | None:
+        centre, R, hx, hy, y_hi, floor = self._placement_bounds(obj, rec)
+        hx, hy = max(hx, 0.0), max(hy, 0.0)
+        y_hi = min(hy, y_hi)
+        radius = self.km.objects[obj].geometry.footprint_radius
         wanted = PACKED_TOWARDS_WALLS.get(rec, 1)
         fits: list[tuple[float, np.ndarray]] = []
         for _ in range(40):
             local = np.array([rng.uniform(-hx, hx), rng.uniform(-hy, max(-hy, y_hi)), 0.0])
             world = centre + R @ local
-            if all(np.linalg.norm(world[:2] - p[:2]) > geo.footprint_radius + r for p, r in taken):
+            if self._clear_of(world, radius, taken):
                 # towards the walls: the largest normalised distance from the middle
                 fits.append((max(abs(local[0]) / max(hx, 1e-6), abs(local[1]) / max(hy, 1e-6)), world))
                 if len(fits) == wanted:
@@ -601,10 +614,8 @@ class Kitchen:
         if not fits:
             return None
         world = max(fits, key=lambda t: t[0])[1]
-        # container regions start at the interior floor, surface regions at the support
-        floor = centre[2] - half[2]
-        world[2] = floor + geo.bottom_offset + 0.003
-        taken.append((world, geo.footprint_radius))
+        world[2] = floor
+        taken.append((world, radius))
         return world
 
     # directions round an object tried for what is put beside it
@@ -617,29 +628,25 @@ class Kitchen:
         region's walls, or None. A cut slice lies by its loaf: dropped anywhere on the counter
         (it was, at random) it took the room the knife is put down in next (T2: "no room for
         the knife")."""
-        centre, R, half = self.region_frame(rec)
-        geo = self.km.objects[obj].geometry
-        hx, hy = half[0] - geo.footprint_radius, half[1] - geo.footprint_radius
-        y_hi = min(hy, -hy + placement_depth(rec))
+        centre, R, hx, hy, y_hi, floor = self._placement_bounds(obj, rec)
         if hx <= 0 or hy <= 0:
             return None
+        radius = self.km.objects[obj].geometry.footprint_radius
         at = self.object_position(neighbour)
-        reach = self.km.objects[neighbour].geometry.footprint_radius + geo.footprint_radius + self.BESIDE_GAP
+        reach = self.km.objects[neighbour].geometry.footprint_radius + radius + self.BESIDE_GAP
         best, best_score = None, -np.inf
         for ang in np.linspace(0, 2 * math.pi, self.BESIDE_DIRECTIONS, endpoint=False):
             world = at + reach * np.array([math.cos(ang), math.sin(ang), 0.0])
             local = R.T @ (world - centre)
-            if abs(local[0]) > hx or not -hy <= local[1] <= y_hi:
-                continue
-            if any(np.linalg.norm(world[:2] - p[:2]) <= geo.footprint_radius + r for p, r in taken):
+            if abs(local[0]) > hx or not -hy <= local[1] <= y_hi or not self._clear_of(world, radius, taken):
                 continue
             score = max(abs(local[0]) / hx, abs(local[1]) / hy)
             if score > best_score:
                 best, best_score = world, score
         if best is None:
             return None
-        best[2] = centre[2] - half[2] + geo.bottom_offset + 0.003
-        taken.append((best, geo.footprint_radius))
+        best[2] = floor
+        taken.append((best, radius))
         return best
 
     def _set_object_pose(self, obj: str, pos, yaw: float) -> None:
