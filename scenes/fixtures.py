@@ -50,11 +50,13 @@ PLACEMENT_WALL_MARGIN = {
     "fridge": (0.16, 0.05),
 }
 
-# Receptacles whose starting contents are set down towards the walls (of a few random spots, the
-# one furthest from the middle), as a tidy sink is loaded: the middle stays free for a large
-# object put in later. Measured: a cup left near the basin's middle leaves no spot where the pan
-# (26 cm long, held by the end of its handle, the hand coming straight down beside it) fits.
-PACKED_TOWARDS_WALLS = {"sink_basin": 6}  # receptacle -> spots drawn for each object
+# Receptacles whose starting contents are set down in the corners (of a few random spots, the one
+# nearest a corner), as a tidy sink is loaded: the rest stays free for a large object put in later.
+# Measured: a cup left near the basin's middle leaves no spot where the pan (26 cm long, held by
+# the end of its handle, the hand coming straight down beside it) fits; packed "towards the walls"
+# (the spot furthest from the middle along either axis) a cup in the middle of the front wall still
+# left the pan one turn, with the hand under the faucet's spout (T5 seeds 1, 4 of 0-19).
+PACKED_INTO_CORNERS = {"sink_basin": 12}  # receptacle -> spots drawn for each object
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,12 @@ def rotate_z(vec, yaw: float) -> np.ndarray:
     return np.array([c * x - s * y, s * x + c * y, z])
 
 
+def yaw_matrix(yaw: float) -> np.ndarray:
+    """The 3x3 rotation about +z."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def wrap_angle(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 

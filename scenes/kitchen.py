@@ -32,16 +32,16 @@ from robosuite.utils.mjcf_utils import new_element, new_geom
 
 from uamcts.errors import SceneError
 from uamcts.scenes.fixtures import (
-    PACKED_TOWARDS_WALLS,
+    PACKED_INTO_CORNERS,
     PLACEMENT_WALL_MARGIN,
     Style,
     placement_depth,
     sample_style,
 )
-from uamcts.scenes.geometry import Pose2D, yaw_quat
+from uamcts.scenes.geometry import Pose2D, yaw_matrix, yaw_quat
 from uamcts.scenes.layouts import DEFAULT_LAYOUT, Layout, resolve_layout
 from uamcts.scenes.object_states import ObjectStates
-from uamcts.scenes.objects import ObjectGeometry, build_object_part
+from uamcts.scenes.objects import ObjectGeometry, build_object_part, footprint_circles
 from uamcts.scenes.parts import PlacedPart
 from uamcts.scenes.robots import DEFAULT_ROBOT, build_robot_model, robot_spec
 from uamcts.scenes.vocabulary import (
@@ -542,19 +542,10 @@ class Kitchen:
             if rec is None:
                 self._set_object_pose(o.name, PARKING + np.array([0.3 * i, 0, oi.geometry.bottom_offset + 0.002]), 0.0)
                 continue
-            pos = self._sample_in_region(o.name, rec, rng, taken.setdefault(rec, []))
-            if pos is None:
+            pose = self._sample_pose_in_region(o.name, rec, rng, taken.setdefault(rec, []))
+            if pose is None:
                 return False, f"{o.name} does not fit in {rec}"
-            yaw = float(rng.uniform(-math.pi, math.pi))
-            if o.name in ("knife", "pan", "mug", "bread"):
-                # the pan's and knife's handles towards the robot, the mug's away from it (a hand
-                # reaching into a cupboard closes across the mug's body, not on its handle)
-                station = self.layout.station(self.receptacle_station(rec))
-                # the loaf lies pointing at the robot: fingers closing sideways span its width
-                towards = {"pan": math.pi, "knife": 0.0, "mug": 0.0, "bread": 0.0}[o.name]
-                # within +-17 degrees: a handle turned further sideways puts the hand's span
-                # into a cupboard's wall
-                yaw = station.yaw + towards + float(rng.uniform(-0.3, 0.3))
+            pos, yaw = pose
             self._set_object_pose(o.name, pos, yaw)
         mujoco.mj_forward(m, d)
         self.servo.hold_current()
@@ -578,13 +569,13 @@ class Kitchen:
         reg = self.km.regions[receptacle]
         return self.data.site_xpos[reg.site], self.data.site_xmat[reg.site].reshape(3, 3), reg.half
 
-    def _placement_bounds(self, obj: str, rec: str):
-        """Where ``obj``'s origin may go in region ``rec``: (centre, R, hx, hy, y_hi, floor z of
-        the origin), local x in [-hx, hx] and y in [-hy, y_hi] (the region's local -y faces the
-        robot: regions live in module frames)."""
+    def _placement_bounds(self, obj: str, rec: str, by_grasp: bool = False):
+        """Where ``obj``'s origin (``by_grasp``: its grasp) may go in region ``rec``: (centre, R,
+        hx, hy, y_hi, floor z of the origin), local x in [-hx, hx] and y in [-hy, y_hi] (the
+        region's local -y faces the robot: regions live in module frames)."""
         centre, R, half = self.region_frame(rec)
         geo = self.km.objects[obj].geometry
-        margin = geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
+        margin = 0.0 if by_grasp else geo.footprint_radius * (0.6 if obj in ("knife", "pan") else 1.0)
         wall_x, wall_y = PLACEMENT_WALL_MARGIN.get(rec, (0.0, 0.0))
         hx, hy = half[0] - max(margin, wall_x), half[1] - max(margin, wall_y)
         y_hi = min(hy, -hy + placement_depth(rec))
@@ -596,26 +587,116 @@ class Kitchen:
     def _clear_of(world: np.ndarray, radius: float, taken) -> bool:
         return all(np.linalg.norm(world[:2] - p[:2]) > radius + r for p, r in taken)
 
-    def _sample_in_region(self, obj: str, rec: str, rng, taken) -> np.ndarray | None:
-        centre, R, hx, hy, y_hi, floor = self._placement_bounds(obj, rec)
+    # Objects set down facing the robot (radians, added to the station's heading): the pan's and
+    # knife's handles towards it, the mug's away from it (a hand reaching into a cupboard closes
+    # across the mug's body, not on its handle), the loaf pointing at it (fingers closing
+    # sideways span its width); within FACING_JITTER either way: a handle turned further sideways
+    # puts the hand's span into a cupboard's wall
+    FACING = {"pan": math.pi, "knife": 0.0, "mug": 0.0, "bread": 0.0}
+    FACING_JITTER = 0.3
+    # An object whose grasp is this far from its origin is placed in a walled receptacle by its
+    # grasp: the hand point keeps the walls' margins and the reachable depth, and the whole
+    # footprint (for every heading within the jitter) stays inside the region. Measured: the
+    # pan's centre placed by the cabinet's rules left its handle through the closed door, which
+    # dragged it round when it opened (T5 seeds 5, 9, 17, 19 of 0-19: the hand then met the
+    # cabinet's side)
+    GRASP_PLACED_OFFSET = 0.1  # metres: the pan's grasp is 14.5 cm out, the knife's 4.5 cm
+    FOOTPRINT_EDGE = 0.01  # metres the footprint of such an object keeps inside the region
+    # ...and the hand's way in to its grasp from the region's front stays free of other objects
+    # (circles this far apart, this wide: the hand's half width; measured, a sponge set down in
+    # front of the pan's handle)
+    WAY_IN_STEP = 0.04
+    WAY_IN_RADIUS = 0.04
+
+    def _facing_yaw(self, obj: str, rec: str) -> float | None:
+        if obj not in self.FACING:
+            return None
+        return self.layout.station(self.receptacle_station(rec)).yaw + self.FACING[obj]
+
+    def _grasp_offset(self, obj: str) -> np.ndarray:
+        """The grasp site's offset from the object's origin in its own frame."""
+        return self.model.site_pos[self.km.objects[obj].grasp_site].copy()
+
+    def _sample_pose_in_region(self, obj: str, rec: str, rng, taken) -> tuple[np.ndarray, float] | None:
+        """An origin and a heading for ``obj`` in region ``rec`` clear of ``taken`` (appended
+        to), or None. The point is drawn as in :meth:`_sample_in_region`; an object placed by
+        its grasp (``GRASP_PLACED_OFFSET``) has that point as its grasp and is turned about it."""
+        facing = self._facing_yaw(obj, rec)
+        offset = self._grasp_offset(obj)
+        by_grasp = (facing is not None and rec in PLACEMENT_WALL_MARGIN
+                    and float(np.linalg.norm(offset[:2])) > self.GRASP_PLACED_OFFSET)
+        if not by_grasp:
+            pos = self._sample_in_region(obj, rec, rng, taken)
+            if pos is None:
+                return None
+            yaw = float(rng.uniform(-math.pi, math.pi))
+            if facing is not None:
+                yaw = facing + float(rng.uniform(-self.FACING_JITTER, self.FACING_JITTER))
+            return pos, yaw
+        oi = self.km.objects[obj]
+        centre, R, half = self.region_frame(rec)
+
+        def origin(hand: np.ndarray, yaw: float) -> np.ndarray:
+            return hand - yaw_matrix(yaw) @ offset
+
+        def way_in(hand: np.ndarray) -> list[tuple[np.ndarray, float]]:
+            # the hand's way in to the grasp from the region's front: kept free of other objects
+            front = float((R.T @ (hand - centre))[1] + half[1])
+            steps = np.arange(0.0, front + 1e-9, self.WAY_IN_STEP)
+            return [(hand - R[:, 1] * d, self.WAY_IN_RADIUS) for d in steps]
+
+        def footprint(hand: np.ndarray, yaw: float) -> list[tuple[np.ndarray, float]]:
+            o = origin(hand, yaw)
+            return [(o + np.array([off[0], off[1], 0.0]), r)
+                    for off, r in footprint_circles(self.model, oi.geoms, yaw_matrix(yaw))]
+
+        def fits(hand: np.ndarray) -> bool:
+            for yaw in (facing - self.FACING_JITTER, facing, facing + self.FACING_JITTER):
+                for p, r in footprint(hand, yaw):
+                    local = R.T @ (p - centre)
+                    if (abs(local[0]) > half[0] - r - self.FOOTPRINT_EDGE
+                            or abs(local[1]) > half[1] - r - self.FOOTPRINT_EDGE):
+                        return False
+                    if not self._clear_of(p, r, taken):
+                        return False
+            return all(self._clear_of(p, r, taken) for p, r in way_in(hand))
+
+        hand = self._sample_in_region(obj, rec, rng, taken, anchor=(origin, facing, fits))
+        if hand is None:
+            return None
+        yaw = float(rng.uniform(-math.pi, math.pi))  # drawn as for every object: same stream
+        yaw = facing + float(rng.uniform(-self.FACING_JITTER, self.FACING_JITTER))
+        pos = origin(hand, yaw)
+        pos[2] = hand[2]
+        taken[-1] = (pos, taken[-1][1])
+        # what is placed later keeps clear of the handle and of the hand's way in to it
+        taken.extend(footprint(hand, yaw) + way_in(hand))
+        return pos, yaw
+
+    def _sample_in_region(self, obj: str, rec: str, rng, taken, anchor=None) -> np.ndarray | None:
+        """A point of region ``rec`` for ``obj``'s origin, clear of ``taken`` (appended to), or
+        None. With ``anchor`` = (origin(point, yaw), yaw, fits(point)) the point is the object's
+        grasp, kept within the walls' margins only, and must pass ``fits``."""
+        centre, R, hx, hy, y_hi, floor = self._placement_bounds(obj, rec, by_grasp=anchor is not None)
         hx, hy = max(hx, 0.0), max(hy, 0.0)
         y_hi = min(hy, y_hi)
         radius = self.km.objects[obj].geometry.footprint_radius
-        wanted = PACKED_TOWARDS_WALLS.get(rec, 1)
+        wanted = PACKED_INTO_CORNERS.get(rec, 1)
         fits: list[tuple[float, np.ndarray]] = []
         for _ in range(40):
             local = np.array([rng.uniform(-hx, hx), rng.uniform(-hy, max(-hy, y_hi)), 0.0])
             world = centre + R @ local
-            if self._clear_of(world, radius, taken):
-                # towards the walls: the largest normalised distance from the middle
-                fits.append((max(abs(local[0]) / max(hx, 1e-6), abs(local[1]) / max(hy, 1e-6)), world))
+            body = world if anchor is None else anchor[0](world, anchor[1])
+            if self._clear_of(body, radius, taken) and (anchor is None or anchor[2](world)):
+                # into a corner: near a wall along both axes (normalised distances from the middle)
+                fits.append((min(abs(local[0]) / max(hx, 1e-6), abs(local[1]) / max(hy, 1e-6)), world))
                 if len(fits) == wanted:
                     break
         if not fits:
             return None
         world = max(fits, key=lambda t: t[0])[1]
         world[2] = floor
-        taken.append((world, radius))
+        taken.append((world if anchor is None else anchor[0](world, anchor[1]), radius))
         return world
 
     # directions round an object tried for what is put beside it

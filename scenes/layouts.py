@@ -174,7 +174,8 @@ def _validate(layout: Layout, paths: bool = True) -> None:
 
 
 def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | None = None) -> Layout:
-    """Place every fixture of layout ``name``; ``jitter`` (n_modules, 3) nudges module poses."""
+    """Place every fixture of layout ``name``; ``jitter`` (n_modules, 3) nudges each row of
+    modules (its first two entries: a shift) and each free-standing fixture (all three)."""
     if name not in LAYOUTS:
         raise UnknownNameError("layout", name, LAYOUT_NAMES)
     spec = LAYOUTS[name]
@@ -206,12 +207,16 @@ def _place_modules(spec: LayoutSpec, style: Style, nudge=lambda pose: pose) -> d
     """Every fixture of ``spec``: modules side by side along each row, then the free-standing ones."""
     fixtures: dict[str, PlacedFixture] = {}
     for (ox, oy, oyaw), modules in spec.rows:
-        row = Pose2D(ox, oy, oyaw)
+        # a row's modules stand side by side, touching: the row moves as one (its origin
+        # nudged, without the turn, which would press the modules' corners into each other;
+        # nudged one by one every jittered layout overlapped, and fell back to the nominal one)
+        nudged = nudge(Pose2D(ox, oy, oyaw))
+        row = Pose2D(nudged.x, nudged.y, oyaw)
         offset = 0.0
         for mod in modules:
             fx = FIXTURE_BUILDERS[mod](style)
             centre = row.apply((offset + fx.width / 2, 0.0, 0.0))
-            fixtures[mod] = PlacedFixture(fx, nudge(Pose2D(centre[0], centre[1], oyaw)))
+            fixtures[mod] = PlacedFixture(fx, Pose2D(centre[0], centre[1], oyaw))
             offset += fx.width
     for mod, (x, y, yaw) in spec.freestanding:
         fixtures[mod] = PlacedFixture(FIXTURE_BUILDERS[mod](style), nudge(Pose2D(x, y, yaw)))

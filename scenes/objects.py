@@ -44,7 +44,9 @@ def build_object_part(name: str, rng: np.random.Generator) -> tuple[Part, Object
         return tuple(float(v) for v in rgb) + (1.0,)
 
     if name == "mug":
-        return _mug(col((0.85, 0.85, 0.88))), ObjectGeometry(0.05, 0.045, 0.09)
+        p = _mug(col((0.85, 0.85, 0.88)))
+        _resist_creep(p)
+        return p, ObjectGeometry(0.05, 0.045, 0.09)
     p = Part(name, density=500)
     if name == "bread":
         p.box("loaf", (0, 0, 0), (0.09, 0.031, 0.035), col((0.78, 0.55, 0.28)))
@@ -94,7 +96,52 @@ def build_object_part(name: str, rng: np.random.Generator) -> tuple[Part, Object
     if not any(s["name"] == "grasp" for s in p.sites):
         p.site("grasp", (0, 0, 0))
     p.free = True
+    _resist_creep(p)
     return p, geo
 
 
 OBJECT_NAMES = tuple(o.name for o in OBJECTS)
+
+# Torsional friction on objects (condim 4), a 2 cm contact patch's worth. Without it MuJoCo's
+# soft frictional contacts let a resting object creep about the vertical: measured over 20 s at
+# rest, the pan in the cabinet turned 13.7 degrees (its handle's end 3 cm sideways, until the
+# hand coming for it met the cabinet's side: T5 seed 5), a bowl 23 and a mug 10; with it 2.5,
+# 1.0 and 0.2.
+TORSIONAL_FRICTION = 0.02  # metres
+
+
+def _resist_creep(p: Part) -> None:
+    p.condim = 4
+    p.friction = (p.friction[0], TORSIONAL_FRICTION, p.friction[2])
+
+
+def footprint_circles(model, geoms, rotation: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """An object's footprint seen from above, with the object turned by ``rotation`` (world
+    from body, 3x3): circles (xy offset from its body origin, radius) covering its collision
+    ``geoms``. A box is a row of circles along its longer side (a pan's handle is a thin bar,
+    not a disc as long as the pan). Used where the kitchen sets an object down at the start and
+    where a skill sets a held one down."""
+    import math
+
+    import mujoco
+
+    out = []
+    for gid in np.asarray(geoms).tolist():
+        centre = (rotation @ model.geom_pos[gid])[:2]
+        size = model.geom_size[gid]
+        if model.geom_type[gid] == mujoco.mjtGeom.mjGEOM_BOX:
+            local = np.zeros(9)
+            mujoco.mju_quat2Mat(local, model.geom_quat[gid])
+            Rg = rotation @ local.reshape(3, 3)
+            # the two axes closest to horizontal, the longer one first
+            axes = sorted(((Rg[:, i], float(size[i])) for i in range(3)), key=lambda t: abs(t[0][2]))[:2]
+            (u, a), (_, b) = sorted(axes, key=lambda t: -t[1])
+            n = int(math.ceil((a - b) / max(b, 1e-3))) + 1
+            u2 = u[:2] / (np.linalg.norm(u[:2]) + 1e-9)
+            for t in np.linspace(-(a - b), a - b, n):
+                out.append((centre + t * u2, b * math.sqrt(2.0)))
+        elif model.geom_type[gid] in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE):
+            out.append((centre, float(size[0])))
+        else:
+            out.append((centre, float(model.geom_rbound[gid])))
+    return out

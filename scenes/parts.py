@@ -57,6 +57,7 @@ class Part:
     free: bool = False  # a movable object with a free joint
     density: float = 500.0
     friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    condim: int = 3  # contact dimensionality of its geoms (4: with torsional friction)
 
     # -- geometry --------------------------------------------------------------------------
     def box(self, gname, center, half, rgba, visual_only=False, friction=None):
@@ -159,6 +160,7 @@ class Part:
             geom_names=[g["name"] for g in self.geoms],
             geom_rgbas=[g["rgba"] for g in self.geoms],
             geom_frictions=[g.get("friction") or list(self.friction) for g in self.geoms],
+            geom_condims=[self.condim] * len(self.geoms),
             density=self.density,
             locations_relative_to_center=True,
             joints=joints,

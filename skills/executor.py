@@ -80,6 +80,7 @@ class Executor:
         if why:
             return Outcome(False, Violation.PRECONDITION, why, 0, time.perf_counter() - t0)
         snap = k.snapshot()
+        mo.sync_check_model()
         mo.carrying = held_object(k)
         mo.allowed_geoms = set()
         mo.target_geoms = _target_geoms(k, a)

@@ -112,6 +112,14 @@ class Motion:
         # it does not. An ordinary path turns its joints slower than this anyway
         self.path_joint_speed = np.minimum(self.joint_speed, self.PATH_JOINT_SPEED)
 
+    def sync_check_model(self) -> None:
+        """Bring the check copy's fixtures to where the live model has them: each reset moves
+        them (the per-episode layout jitter, up to 2 cm), and a copy made at an earlier episode
+        would check plans against fixtures that are no longer there."""
+        live, m = self.k.model, self._check_model
+        m.body_pos[:] = live.body_pos
+        m.body_quat[:] = live.body_quat
+
     # -- monitors --------------------------------------------------------------------------
     def _check(self) -> MotionFailure | None:
         d = self.k.data
@@ -334,7 +342,12 @@ class Motion:
             eq = self.k.km.grasp_welds[held]
             hand = int(m.eq_obj1id[eq])
             oi = self.k.km.objects[held]
-            rel_pos, rel_quat = m.eq_data[eq, 3:6], m.eq_data[eq, 6:10]
+            # the weld's relative pose is set on the live model when the grasp closes (not on
+            # this copy, whose weld still holds the pose compiled with the object parked far
+            # away: until this was read from the live model the held object was checked there,
+            # and a carried pan swung into the faucet's spout on a way "planned clear" of it)
+            live = self.k.model.eq_data[eq]
+            rel_pos, rel_quat = live[3:6], live[6:10]
             pos = np.zeros(3)
             mujoco.mju_rotVecQuat(pos, rel_pos, s.xquat[hand])
             quat = np.zeros(4)

@@ -21,6 +21,7 @@ import numpy as np
 
 from uamcts.scenes.fixtures import PLACEMENT_WALL_MARGIN, placement_depth
 from uamcts.scenes.geometry import Pose2D, wrap_angle
+from uamcts.scenes.objects import footprint_circles
 from uamcts.scenes.outcome import Violation
 from uamcts.scenes.predicates import held_object, object_location
 from uamcts.scenes.vocabulary import ReceptacleKind, receptacle_spec
@@ -488,34 +489,12 @@ def _support_height(ctx: Motion, receptacle: str | None) -> float | None:
 
 
 def _footprint_circles(ctx: Motion, obj: str, turn: np.ndarray | None = None) -> list[tuple[np.ndarray, float]]:
-    """The object's footprint as it is held now (turned by ``turn`` about its origin): circles
-    (xy offset from its body origin, radius) covering its collision geoms seen from above; a
-    box is a row of circles along its longer side (a pan's handle is a thin bar, not a disc as
-    long as the pan)."""
-    import mujoco
-
+    """The object's footprint as it is held now, turned by ``turn`` about its origin (see
+    :func:`uamcts.scenes.objects.footprint_circles`)."""
     k = ctx.k
-    m, d = k.model, k.data
     oi = k.km.objects[obj]
-    origin = d.xpos[oi.body]
-    turn = np.eye(3) if turn is None else turn
-    out = []
-    for gid in np.asarray(oi.geoms).tolist():
-        centre = (turn @ (d.geom_xpos[gid] - origin))[:2]
-        size = m.geom_size[gid]
-        if m.geom_type[gid] == mujoco.mjtGeom.mjGEOM_BOX:
-            Rg = turn @ d.geom_xmat[gid].reshape(3, 3)
-            axes = sorted(((Rg[:, i], float(size[i])) for i in range(3)), key=lambda t: abs(t[0][2]))[:2]
-            (u, a), (_, b) = sorted(axes, key=lambda t: -t[1])
-            n = int(math.ceil((a - b) / max(b, 1e-3))) + 1
-            u2 = u[:2] / (np.linalg.norm(u[:2]) + 1e-9)
-            for t in np.linspace(-(a - b), a - b, n):
-                out.append((centre + t * u2, b * math.sqrt(2.0)))
-        elif m.geom_type[gid] in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE):
-            out.append((centre, float(size[0])))
-        else:
-            out.append((centre, float(m.geom_rbound[gid])))
-    return out
+    R = k.data.xmat[oi.body].reshape(3, 3)
+    return footprint_circles(k.model, oi.geoms, R if turn is None else turn @ R)
 
 
 LEVEL_TOLERANCE = math.radians(8)  # a held object tilted less than this is set down as it is
@@ -629,8 +608,11 @@ def _to_rectangle(p: np.ndarray, u: np.ndarray, w: np.ndarray, hu: float, hw: fl
 
 
 # an object held off its centre may be set down turned about the vertical by these angles (the
-# hand turning with it) when it does not fit as it is held: a pan beside a cup in the basin
-OFF_CENTRE_YAWS = tuple(math.radians(a) for a in (0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90))
+# hand turning with it) when it does not fit as it is held: a pan beside a cup in the basin. All
+# the way round: the pan's handle turned back towards the robot (+-105 to 180 degrees) is the one
+# way a pan fits behind a cup at the basin's front wall without the hand under the faucet (T5 seed
+# 4 of 0-19); the smaller turns stay first (the cost grows with the angle)
+OFF_CENTRE_YAWS = (0.0,) + tuple(math.radians(s * a) for a in range(15, 181, 15) for s in (1, -1))[:-1]
 
 
 def _free_spots_off_centre(ctx: Motion, receptacle: str, obj: str, hand_offset, others, turn=None) -> list:
@@ -727,26 +709,41 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
     ctx.allowed_geoms = _support_geoms(ctx, receptacle)
     R_hold, offset_hold = R, offset
 
-    def plan_spot():
-        # the first spot whose whole approach is clear (PUT_PASSES: of the other objects too
-        # first, since fingers carrying the knife over a spot pressed on the loaf and stalled),
-        # the direct way to it first; the spots keep their order (a spot further down, taken for
-        # more room, would crowd what is put there later: a loaf in the counter's middle left no
-        # room for the knife), but each is approached with room to spare where it can be
-        last = None
+    def attempts():
+        # (clear of objects, detour, roomy, spot) in the order they are planned. PUT_PASSES: of
+        # the other objects too first, since fingers carrying the knife over a spot pressed on
+        # the loaf and stalled; the direct way first. On an open surface the spots keep their
+        # order (a spot further down, taken for more room, would crowd what is put there later:
+        # a loaf in the counter's middle left no room for the knife), each approached with room
+        # to spare where it can be. Between walls every spot is tried with room to spare before
+        # any tight one: the servo lags a centimetre on the way down, and the pan put into the
+        # basin on a plan 6 mm clear of its rim, with a roomy spot further down the list,
+        # knocked the rim with the forearm (T5 seeds 0, 1 of 0-19)
+        walled = receptacle in PLACEMENT_WALL_MARGIN
         for objects, detour in PUT_PASSES:
-            for spot, yaw in spots[:20]:
-                R, offset = yaw @ R_hold, yaw @ offset_hold
-                if receptacle == "trash_can":
-                    waypoints = [(spot + offset + np.array([0, 0, 0.08]), R), (spot + offset, R)]
-                else:
-                    waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
-                for roomy in ((False,) if detour else (True, False)):
-                    with ctx.clear_of_objects(objects), ctx.roomy(roomy):
-                        plan = _plan_via(ctx, waypoints, detour)
-                    if not isinstance(plan, MotionFailure):
-                        return plan, waypoints, R
-                    last = plan
+            levels = (False,) if detour else (True, False)
+            if walled:
+                for roomy in levels:
+                    for spot in spots[:20]:
+                        yield objects, detour, roomy, spot
+            else:
+                for spot in spots[:20]:
+                    for roomy in levels:
+                        yield objects, detour, roomy, spot
+
+    def plan_spot():
+        last = None
+        for objects, detour, roomy, (spot, yaw) in attempts():
+            R, offset = yaw @ R_hold, yaw @ offset_hold
+            if receptacle == "trash_can":
+                waypoints = [(spot + offset + np.array([0, 0, 0.08]), R), (spot + offset, R)]
+            else:
+                waypoints = _reach(ctx, receptacle, spot + offset, R, ctx.cfg.approach_height)
+            with ctx.clear_of_objects(objects), ctx.roomy(roomy):
+                plan = _plan_via(ctx, waypoints, detour)
+            if not isinstance(plan, MotionFailure):
+                return plan, waypoints, R
+            last = plan
         return last
 
     found = plan_spot()

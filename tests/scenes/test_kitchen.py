@@ -317,3 +317,55 @@ def test_a_crowded_draw_is_redrawn_until_it_fits(kitchen):
     again = kitchen.reset_task(get_task("T5"), 111)
     assert first.placement == again.placement
     assert object_location(kitchen, "pan") == first.placement["pan"]
+
+
+def test_a_pan_in_a_cupboard_lies_whole_inside_it_with_its_handle_in_reach(kitchen):
+    """Placed by its centre, the pan's handle went through the cabinet's closed door, which
+    dragged the pan round when it opened; a sponge was set down in front of the handle. The pan
+    in a walled receptacle is placed by its grasp: the handle's end in the reachable band, the
+    whole pan inside the region, the way in to the handle free."""
+    import mujoco
+
+    from uamcts.scenes.fixtures import PLACEMENT_WALL_MARGIN, placement_depth
+
+    m, d = kitchen.model, kitchen.data
+    pan = kitchen.km.objects["pan"]
+    door = [g for g in range(m.ngeom) if m.geom(g).name.startswith("cabinet_door") and m.geom_contype[g]]
+    assert door
+    for seed in range(3):
+        kitchen.reset(Placement("fridge", {"pan": "cabinet"}), seed=seed)
+        assert object_location(kitchen, "pan") == "cabinet"
+        for g in pan.geoms:
+            for h in door:
+                assert mujoco.mj_geomDistance(m, d, int(g), int(h), 0.05, None) > 0.0
+        c, R, half = kitchen.region_frame("cabinet")
+        grasp = R.T @ (d.site_xpos[pan.grasp_site] - c)
+        wall_x, wall_y = PLACEMENT_WALL_MARGIN["cabinet"]
+        assert abs(grasp[0]) <= half[0] - wall_x + 1e-6
+        assert -half[1] + wall_y - 1e-6 <= grasp[1] <= -half[1] + placement_depth("cabinet") + 1e-6
+    # in the wider fridge a sponge fits beside it, never on the way in to the handle
+    for seed in range(3):
+        kitchen.reset(Placement("sink", {"pan": "fridge", "sponge": "fridge"}), seed=seed)
+        c, R, half = kitchen.region_frame("fridge")
+        grasp = R.T @ (d.site_xpos[pan.grasp_site] - c)
+        sponge = R.T @ (kitchen.object_position("sponge") - c)
+        in_line = abs(sponge[0] - grasp[0]) < kitchen.WAY_IN_RADIUS + 0.06
+        assert not (in_line and sponge[1] < grasp[1])
+
+
+def test_resting_objects_do_not_creep_round(kitchen):
+    """Without torsional friction MuJoCo's soft contacts let a resting pan turn 14 degrees in
+    20 s (its handle's end 3 cm sideways), a bowl 23 and a mug 10."""
+    from uamcts.scenes.objects import TORSIONAL_FRICTION
+
+    kitchen.reset(Placement("fridge", {"pan": "cabinet", "mug": "dining_table", "bowl": "sink_basin"}), seed=0)
+    m, d = kitchen.model, kitchen.data
+    for name in ("pan", "mug", "bowl"):
+        geoms = kitchen.km.objects[name].geoms
+        assert set(m.geom_condim[geoms].tolist()) == {4}
+        assert np.allclose(m.geom_friction[geoms, 1], TORSIONAL_FRICTION)
+    before = {n: d.xquat[kitchen.km.objects[n].body].copy() for n in ("pan", "mug", "bowl")}
+    kitchen.step(5000)  # 10 s
+    for name, q0 in before.items():
+        turned = 2 * np.degrees(np.arccos(min(1.0, abs(float(q0 @ d.xquat[kitchen.km.objects[name].body])))))
+        assert turned < 3.0, (name, turned)

@@ -225,3 +225,40 @@ def test_clear_of_objects_ends_with_its_block_even_after_an_error(ex):
     assert mo._object_obstacles is None
     with mo.clear_of_objects(enabled=False):
         assert mo._object_obstacles is None
+
+
+def test_the_check_model_holds_a_grasped_object_where_the_hand_holds_it(kitchen, ex):
+    """The weld's relative pose is set on the live model when a grasp closes; the planner's
+    copy kept the pose compiled with the object parked 12 m away, so a carried pan was never
+    checked where it was (it swung into the faucet's spout on a way "planned clear")."""
+    from uamcts.skills import grasp as g
+    from uamcts.skills.config import GraspMode
+
+    kitchen.reset(Placement("sink", {"pan": "counter_sink"}), seed=0)
+    oi = kitchen.km.objects["pan"]
+    g.attach(kitchen, "pan", oi.body, GraspMode.ASSISTED)
+    kitchen.grasped = "pan"
+    try:
+        q = kitchen.data.qpos[kitchen.km.robot.arm_qpos].copy()
+        ex.motion._scratch_contacts(q, 0.0)
+        assert np.allclose(ex.motion._scratch.xpos[oi.body], kitchen.data.xpos[oi.body], atol=1e-6)
+    finally:
+        g.detach_all(kitchen)
+        kitchen.grasped = None
+
+
+def test_the_check_model_follows_the_fixtures_to_each_episode(kitchen, ex):
+    """A reset may move the modules (the per-episode jitter); the planner's copy of the model is
+    made once per executor and must follow them before a primitive plans."""
+    mo = ex.motion
+    kitchen.reset(Placement("sink", {"pan": "counter_sink"}), seed=1)
+    body = kitchen.model.body("fridge_body_root").id
+    saved = kitchen.model.body_pos[body].copy()
+    try:
+        kitchen.model.body_pos[body, 0] += 0.01  # as a reset's jitter would
+        assert not np.array_equal(mo._check_model.body_pos, kitchen.model.body_pos)
+        ex.execute("navigate(sink)")
+        assert np.array_equal(mo._check_model.body_pos, kitchen.model.body_pos)
+        assert np.array_equal(mo._check_model.body_quat, kitchen.model.body_quat)
+    finally:
+        kitchen.model.body_pos[body] = saved
