@@ -758,7 +758,8 @@ class Kitchen:
 
     def joint_normalised(self, feature: str) -> float:
         j = self.km.joints[feature]
-        return float(np.clip(self.data.qpos[j.qpos] / j.open_value, 0.0, 1.0))
+        # plain floats: this runs several times every tenth physics step (object-state rules)
+        return min(max(float(self.data.qpos[j.qpos]) / j.open_value, 0.0), 1.0)
 
     def object_position(self, obj: str) -> np.ndarray:
         return self.data.xpos[self.km.objects[obj].body].copy()

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import mink
+import qpsolvers
 import numpy as np
 
 import uamcts.scenes._robosuite  # noqa: F401
@@ -94,8 +95,14 @@ class ArmIK:
         it = 0
         err = self.task.compute_error(self.config)
         while it < max_iters and (np.linalg.norm(err[:3]) > pos_tol or np.linalg.norm(err[3:]) > rot_tol):
-            v = mink.solve_ik(self.config, [self.task, self.damping, self.posture], dt, self.solver,
-                              1e-3, limits=self.limits)
+            # mink.solve_ik less its check_limits(): a Python loop over every joint of the model
+            # on each iteration, which only logs a warning here (3% of an expert episode's
+            # wall time); the ConfigurationLimit in the QP keeps the solution inside the limits
+            problem = mink.build_ik(self.config, [self.task, self.damping, self.posture], dt, 1e-3, self.limits)
+            dq = qpsolvers.solve_problem(problem, solver=self.solver).x
+            if dq is None:
+                raise mink.MinkError("the IK quadratic program has no solution")
+            v = dq / dt
             self.config.integrate_inplace(v, dt)
             err = self.task.compute_error(self.config)
             it += 1
