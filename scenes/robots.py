@@ -50,9 +50,17 @@ ROBOTS: dict[str, RobotSpec] = {
         "Kinova3", "Kinova3", "Robotiq85Gripper",
         home=(0.0, 0.6, 3.14, -2.2, 0.0, -0.9, 1.57),
     ),
+    # carrying the Panda's hand (the skills' clearances and wall margins were measured with it);
+    # its home and frontal seeds solved by IK for the Panda's home and frontal-seed hand poses
     "IIWA": RobotSpec(
-        "IIWA", "IIWA", "Robotiq85Gripper",
-        home=(0.0, 0.6, 0.0, -1.6, 0.0, 0.9, 0.0),
+        "IIWA", "IIWA", "PandaGripper",
+        home=(0.04, -0.37, 0.03, -2.09, 0.0, 1.32, 0.06),
+        front_seeds=(
+            (-0.65, 1.69, 2.22, -1.68, 0.27, 2.09, 0.72),
+            (-0.85, 1.26, 2.13, -1.71, 0.57, 2.09, 2.05),
+            (-2.11, -1.50, 1.14, -2.00, -0.38, 2.09, -0.37),
+            (0.03, 0.75, 0.01, -1.43, 0.0, 1.07, 0.03),
+        ),
     ),
 }
 ROBOT_NAMES: tuple[str, ...] = tuple(ROBOTS)

@@ -39,6 +39,8 @@ class ArmIK:
         self.config = mink.Configuration(m)
         names = [m.joint(j).name for j in range(m.njnt)]
         self.arm = np.array([m.jnt_qposadr[j] for j, n in enumerate(names) if n.startswith("robot0_")])
+        # the body each arm joint moves, shoulder to wrist (link names differ between arms)
+        self.arm_bodies = np.array([m.jnt_bodyid[j] for j, n in enumerate(names) if n.startswith("robot0_")])
         self.arm_dof = np.array([m.jnt_dofadr[j] for j, n in enumerate(names) if n.startswith("robot0_")])
         self.base = np.array([m.jnt_qposadr[names.index(f"mobilebase0_joint_mobile_{k}")] for k in ("forward", "side", "yaw")])
         self.torso = m.jnt_qposadr[names.index("mobilebase0_joint_torso_height")]

@@ -839,7 +839,9 @@ def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc, clearan
 
 
 ARM_DOOR_CLEARANCE = 0.05  # metres between the arm axis (elbow, forearm) and a swinging door
-ARM_LINKS = ("robot0_link3", "robot0_link4", "robot0_link5")  # elbow and forearm: the wrist is at the handle by design
+# the bodies of the third to fifth arm joints, the elbow and forearm (the wrist is at the handle
+# by design); by joint, since every arm names its links its own way (the IIWA's "link_3")
+ARM_LINK_JOINTS = (2, 3, 4)
 
 
 def _door_clearance(ctx: Motion, feature: str, target: float):
@@ -853,7 +855,7 @@ def _door_clearance(ctx: Motion, feature: str, target: float):
     # the panel reaches from the hinge to just past its handle
     width = float((k.data.site_xpos[j.handle_site] - pivot) @ R_door0[:, 0]) + 0.06
     ik = ctx.ik
-    link_ids = [ik.model.body(n).id for n in ARM_LINKS if n in [ik.model.body(b).name for b in range(ik.model.nbody)]]
+    link_ids = [int(ik.arm_bodies[i]) for i in ARM_LINK_JOINTS if i < len(ik.arm_bodies)]
 
     def clearance(R, qs) -> float:
         worst = np.inf
@@ -911,8 +913,12 @@ def _plan_approach(ctx: Motion, start, q_grasp, grasp_point, R, detours=(), cach
         ctx.ik.sync(q_grasp)
         pre_pos = grasp_point - a * PRE_GRASP
         pre = ctx.ik.solve(pre_pos, R, max_iters=cfg.ik_max_iters)
-        if not ok(pre) or ctx.pose_collides(pre.q):
-            return MotionFailure(Violation.COLLISION, "the pre-grasp before the handle meets a fixture")
+        if not ok(pre):
+            return MotionFailure(Violation.UNREACHABLE, f"the pre-grasp before the handle is out of reach "
+                                                        f"(IK residual {pre.position_error * 100:.1f} cm)")
+        if ctx.pose_collides(pre.q):
+            return MotionFailure(Violation.COLLISION, f"the pre-grasp before the handle meets "
+                                                      f"{ctx.last_blocker_kind} ({ctx.last_blocker})")
         if not ctx.joint_path_collides(start, pre.q):
             q_in = into(pre.q)
             if q_in is not None:

@@ -262,3 +262,18 @@ def test_the_check_model_follows_the_fixtures_to_each_episode(kitchen, ex):
         assert np.array_equal(mo._check_model.body_quat, kitchen.model.body_quat)
     finally:
         kitchen.model.body_pos[body] = saved
+
+
+def test_the_door_clearance_finds_the_forearm_of_any_arm():
+    """The elbow and forearm are found by joint, not by the Panda's link names: with the IIWA
+    ("link_3") the door check found no links and raised an IndexError out of open(fridge)."""
+    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+    from uamcts.skills.executor import Executor
+
+    k = Kitchen(KitchenConfig(robot="IIWA"))
+    k.reset(FRIDGE, seed=0)
+    mo = Executor(k).motion
+    clearance = P._door_clearance(mo, "fridge.joint", 1.0)
+    home = np.array(k.robot_spec.home, float)
+    value = clearance(np.eye(3), [home, home])
+    assert np.isfinite(value)
