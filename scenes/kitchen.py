@@ -627,12 +627,7 @@ class Kitchen:
                     and float(np.linalg.norm(offset[:2])) > self.GRASP_PLACED_OFFSET)
         if not by_grasp:
             pos = self._sample_in_region(obj, rec, rng, taken)
-            if pos is None:
-                return None
-            yaw = float(rng.uniform(-math.pi, math.pi))
-            if facing is not None:
-                yaw = facing + float(rng.uniform(-self.FACING_JITTER, self.FACING_JITTER))
-            return pos, yaw
+            return None if pos is None else (pos, self._draw_yaw(rng, facing))
         oi = self.km.objects[obj]
         centre, R, half = self.region_frame(rec)
 
@@ -661,11 +656,10 @@ class Kitchen:
                         return False
             return all(self._clear_of(p, r, taken) for p, r in way_in(hand))
 
-        hand = self._sample_in_region(obj, rec, rng, taken, anchor=(origin, facing, fits))
+        hand = self._sample_in_region(obj, rec, rng, taken, body_of=lambda p: origin(p, facing), accept=fits)
         if hand is None:
             return None
-        yaw = float(rng.uniform(-math.pi, math.pi))  # drawn as for every object: same stream
-        yaw = facing + float(rng.uniform(-self.FACING_JITTER, self.FACING_JITTER))
+        yaw = self._draw_yaw(rng, facing)
         pos = origin(hand, yaw)
         pos[2] = hand[2]
         taken[-1] = (pos, taken[-1][1])
@@ -673,30 +667,37 @@ class Kitchen:
         taken.extend(footprint(hand, yaw) + way_in(hand))
         return pos, yaw
 
-    def _sample_in_region(self, obj: str, rec: str, rng, taken, anchor=None) -> np.ndarray | None:
+    def _draw_yaw(self, rng, facing: float | None) -> float:
+        # the uniform draw is made for every object, facing or not: one random stream for all
+        yaw = float(rng.uniform(-math.pi, math.pi))
+        if facing is not None:
+            yaw = facing + float(rng.uniform(-self.FACING_JITTER, self.FACING_JITTER))
+        return yaw
+
+    def _sample_in_region(self, obj: str, rec: str, rng, taken, body_of=None, accept=None) -> np.ndarray | None:
         """A point of region ``rec`` for ``obj``'s origin, clear of ``taken`` (appended to), or
-        None. With ``anchor`` = (origin(point, yaw), yaw, fits(point)) the point is the object's
-        grasp, kept within the walls' margins only, and must pass ``fits``."""
-        centre, R, hx, hy, y_hi, floor = self._placement_bounds(obj, rec, by_grasp=anchor is not None)
+        None. With ``body_of`` (point -> origin) the point is the object's grasp, kept within
+        the walls' margins only; ``accept(point)`` is a further test it must pass."""
+        centre, R, hx, hy, y_hi, floor = self._placement_bounds(obj, rec, by_grasp=body_of is not None)
         hx, hy = max(hx, 0.0), max(hy, 0.0)
         y_hi = min(hy, y_hi)
         radius = self.km.objects[obj].geometry.footprint_radius
         wanted = PACKED_INTO_CORNERS.get(rec, 1)
-        fits: list[tuple[float, np.ndarray]] = []
+        fits: list[tuple[float, np.ndarray, np.ndarray]] = []
         for _ in range(40):
             local = np.array([rng.uniform(-hx, hx), rng.uniform(-hy, max(-hy, y_hi)), 0.0])
             world = centre + R @ local
-            body = world if anchor is None else anchor[0](world, anchor[1])
-            if self._clear_of(body, radius, taken) and (anchor is None or anchor[2](world)):
+            body = world if body_of is None else body_of(world)
+            if self._clear_of(body, radius, taken) and (accept is None or accept(world)):
                 # into a corner: near a wall along both axes (normalised distances from the middle)
-                fits.append((min(abs(local[0]) / max(hx, 1e-6), abs(local[1]) / max(hy, 1e-6)), world))
+                fits.append((min(abs(local[0]) / max(hx, 1e-6), abs(local[1]) / max(hy, 1e-6)), world, body))
                 if len(fits) == wanted:
                     break
         if not fits:
             return None
-        world = max(fits, key=lambda t: t[0])[1]
+        _, world, body = max(fits, key=lambda t: t[0])
         world[2] = floor
-        taken.append((world if anchor is None else anchor[0](world, anchor[1]), radius))
+        taken.append((body, radius))
         return world
 
     # directions round an object tried for what is put beside it

@@ -7,8 +7,10 @@ mug carries a visual-only "dirt" geom whose alpha shows clean(mug) in the render
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from uamcts.scenes.parts import Part
@@ -121,10 +123,6 @@ def footprint_circles(model, geoms, rotation: np.ndarray) -> list[tuple[np.ndarr
     ``geoms``. A box is a row of circles along its longer side (a pan's handle is a thin bar,
     not a disc as long as the pan). Used where the kitchen sets an object down at the start and
     where a skill sets a held one down."""
-    import math
-
-    import mujoco
-
     out = []
     for gid in np.asarray(geoms).tolist():
         centre = (rotation @ model.geom_pos[gid])[:2]
