@@ -107,6 +107,44 @@ def test_cache_saves_prior_and_scorer_calls_and_keeps_the_result():
     assert b.stats["cache_hits"] > 0
 
 
+class _CountingModel:
+    """The toy world model, recording the states of every all-action call and single rows."""
+
+    def __init__(self, world):
+        self.world = world
+        self.num_actions = world.num_actions
+        self.all_action_calls: list = []
+        self.rows = 0
+
+    def step(self, states, actions):
+        if len(states) == self.num_actions and all(s == states[0] for s in states):
+            self.all_action_calls.append(states[0])
+        self.rows += len(states)
+        return self.world.step(states, actions)
+
+    def __getattr__(self, name):
+        return getattr(self.world, name)
+
+
+def test_cache_imagines_each_state_once_with_the_same_tree():
+    """With ``cache``, every action from a state is imagined once: the expansions of states met
+    before and the rollouts' steps are read back, and the search is the one without the cache."""
+    w, sc, pr = world()
+    for policy in ("feasible", "uniform"):
+        c = preset("full", num_simulations=300, horizon=4, rollout_policy=policy)
+        plain, cached = _CountingModel(w), _CountingModel(w)
+        a = Planner(c).search(w.initial(), plain, sc, pr, task=w, rng=0)
+        b = Planner(c.replace(cache=True)).search(w.initial(), cached, sc, pr, task=w, rng=0)
+        assert b.action == a.action
+        np.testing.assert_array_equal(a.visits, b.visits)
+        np.testing.assert_allclose(a.q, b.q)
+        assert b.stats["expansions"] == a.stats["expansions"]
+        calls = cached.all_action_calls
+        assert len(calls) == len(set(calls))  # no state imagined twice
+        assert len(set(plain.all_action_calls)) < len(plain.all_action_calls)  # it could have been
+        assert cached.rows < plain.rows
+
+
 def test_adaptive_phi_moves_phi_with_uncertainty():
     w = FactWorld(n=4, ordered=2, risky=(1,), u_risky=2.0)
     c = preset("full", num_simulations=100, horizon=2, phi="adaptive", adaptive_gain=0.5)

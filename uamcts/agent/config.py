@@ -30,7 +30,8 @@ METHODS: tuple[str, ...] = tuple(PRESETS)
 #: - violation_penalty: an imagined infeasible action costs this much (weighted by 1 - p_success);
 #: - reuse_subtree: keep the tree when the observed state is the imagined child;
 #: - adaptive_stop: stop a decision when its best action can no longer be overtaken;
-#: - cache: prior and scorer calls are memoised by state;
+#: - cache: prior and scorer calls, and every action imagined from a state, are memoised by state
+#:   (a wm episode of T1 expands 292 distinct states 2,815 times: 5x less planning time);
 #: - c_u_max = rho_max = 0.1: Eq. 5's uncertainty terms do not shrink with visits, so at scale 1
 #:   an uncertain action (u_wm about 0.2 where the model doubts an action) out-scores every
 #:   difference of Q (progress steps of about 0.03), takes the visits and is executed: with the

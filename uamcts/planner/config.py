@@ -75,7 +75,9 @@ class PlannerConfig:
         stop_goal_confidence, stop_min_visits, stop_check_every   its goal test
         batch_size       leaves evaluated per batch (batched world model / scorer calls)
         virtual_loss     the pessimistic value added per pending visit while batching
-        cache            memoise prior and scorer calls by state key (also across searches)
+        cache            memoise prior and scorer calls, and every action's imagined step, by
+                         state key (also across searches; exact for a world model whose facts
+                         and p_success read the facts alone, as the shipped one's do)
         cache_size       entries per cache before it is cleared
         adaptive_gain    strength of the uncertainty correction of phi = "adaptive"
         split_uncertainty   opt-in: bonus on the epistemic part (lambda_wm*u_wm), penalty on the

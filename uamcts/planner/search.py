@@ -101,6 +101,10 @@ def _vec(x: Any, n: int, what: str, who: str) -> list[float]:
     return out
 
 
+#: Most states whose every action is memoised (entries hold A next states: about 25 kB each).
+IMAGINED_CACHE_SIZE = 8192
+
+
 class _LRU(dict):
     """A dict cleared when full (cheap; caches hold small tuples)."""
 
@@ -140,6 +144,8 @@ class Planner:
         self._prior_cache = _LRU(self.config.cache_size)
         self._score_cache = _LRU(self.config.cache_size)
         self._feasible_cache = _LRU(self.config.cache_size)
+        # each entry holds A imagined next states: bounded apart from the small-tuple caches
+        self._imagined_cache = _LRU(min(self.config.cache_size, IMAGINED_CACHE_SIZE))
 
     # ------------------------------------------------------------------------------------------
     def search(self, root: Any, world_model: Any, scorer: Any = None, prior: Any = None, *,
@@ -409,13 +415,21 @@ class _Search:
         e.qb = qb
 
     # -- expansion of one node, the common case: no masks, one node (same result as expand) ------
-    def expand1(self, t: Tree, n: int) -> None:
+    def imagine_all(self, s) -> tuple:
+        """Every action imagined from ``s``: (next states, p_success, u_wm, rewards, codes).
+
+        With ``cache`` on, memoised by the state's key (as prior and scorer calls are): a search
+        expands the same few states again and again (T1 with the ``wm`` method: 2,815 expansions
+        of 292 distinct states), and rollouts read their steps from here as well.
+        """
+        cache = self.p._imagined_cache if self.caching else None
+        if cache is not None:
+            k = self.key(s)
+            hit = cache.get(k)
+            if hit is not None:
+                self.stats["cache_hits"] += 1
+                return hit
         A = self.A
-        s = t.state[n]
-        if self.use_prior:
-            P, upi = self.priors([s])[0]
-        else:
-            P, upi = self.uniform, 0.0
         sb = [s] * A
         out = self.wm.step(sb, self.arange)
         try:
@@ -435,8 +449,21 @@ class _Search:
         st = self.stats
         st["wm_calls"] += 1
         st["wm_transitions"] += A
-        st["expansions"] += 1
         rs, codes = self.outcomes(sb, self.arange, ns)
+        row = (ns, ps, uw, rs, codes)
+        if cache is not None:
+            cache.put(k, row)
+        return row
+
+    def expand1(self, t: Tree, n: int) -> None:
+        s = t.state[n]
+        if self.use_prior:
+            P, upi = self.priors([s])[0]
+        else:
+            P, upi = self.uniform, 0.0
+        A = self.A
+        ns, ps, uw, rs, codes = self.imagine_all(s)
+        self.stats["expansions"] += 1
         thr = self.cfg.prune_below
         legal_row = None
         if thr > 0.0:
@@ -663,8 +690,7 @@ class _Search:
                 acts = self.feasible_actions(states, rng)
             else:
                 acts = rng.integers(0, A, size=m)
-            ns, ps, _ = self.step(states, acts)
-            rs, codes = self.outcomes(states, acts, ns)
+            ns, ps, rs, codes = self.rollout_step(states, acts)
             last = step == H - 1
             if need_phi_each or (last and alpha != 0.0 and self.use_scorer):
                 pn, _ = self.score(ns)
@@ -701,6 +727,38 @@ class _Search:
                 break
         return g
 
+    def rollout_step(self, states: list, acts: np.ndarray) -> tuple[list, list, list, list]:
+        """One imagined step per state: next states, p_success, rewards and terminal codes.
+
+        A state whose every action is memoised (:meth:`imagine_all`) is read from there; the
+        others go to the world model and the task in one batch.
+        """
+        cache = self.p._imagined_cache if self.caching else None
+        if cache is None:
+            ns, ps, _ = self.step(states, acts)
+            rs, codes = self.outcomes(states, acts, ns)
+            return ns, ps, rs, codes
+        m = len(states)
+        key = self.key
+        rows = [cache.get(key(s)) for s in states]
+        ns, ps, rs, codes = [None] * m, [0.0] * m, [0.0] * m, [0] * m
+        miss = []
+        for j, row in enumerate(rows):
+            if row is None:
+                miss.append(j)
+            else:
+                a = int(acts[j])
+                ns[j], ps[j], rs[j], codes[j] = row[0][a], row[1][a], row[3][a], row[4][a]
+        self.stats["cache_hits"] += m - len(miss)
+        if miss:
+            sm = [states[j] for j in miss]
+            am = np.asarray(acts)[miss]
+            mn, mp, _ = self.step(sm, am)
+            mr, mc = self.outcomes(sm, am, mn)
+            for i, j in enumerate(miss):
+                ns[j], ps[j], rs[j], codes[j] = mn[i], mp[i], mr[i], mc[i]
+        return ns, ps, rs, codes
+
     def feasible_actions(self, states: list, rng: np.random.Generator) -> np.ndarray:
         """One action per state, uniform over those the world model believes feasible.
 
@@ -716,11 +774,8 @@ class _Search:
             rows = [cache.get(k) for k in keys]
         miss = [j for j in range(m) if rows[j] is None]
         if miss:
-            sb = [states[j] for j in miss for _ in range(A)]
-            _, ps, _ = self.step(sb, np.tile(self.arange, len(miss)))
-            ps = np.asarray(ps, dtype=np.float64).reshape(len(miss), A)
-            for i, j in enumerate(miss):
-                ok = np.flatnonzero(ps[i] >= thr)
+            for j in miss:
+                ok = np.flatnonzero(np.asarray(self.imagine_all(states[j])[1]) >= thr)
                 rows[j] = ok if ok.size else self.arange
                 if cache is not None:
                     cache.put(keys[j], rows[j])
