@@ -62,6 +62,8 @@ INITIAL_REDRAWS = 32
 # Objects that do not exist yet (slices before their loaf is cut) rest on the floor out here,
 # far outside every region: they take part in physics but in no fact.
 PARKING = np.array([12.0, 12.0, 0.0])
+PARK_WELD_PREFIX = "park_"
+PARKING_LIFT = 0.03  # m between a parked object and the floor
 SETTLE_SECONDS = 0.4
 
 
@@ -147,6 +149,7 @@ class KitchenModel:
     indicators: dict[str, int]  # appliance / "mug_dirt" / "<obj>_cut" -> geom id
     colour_groups: dict[str, np.ndarray]  # style slot -> geom ids
     grasp_welds: dict[str, int]  # part or object name -> inactive weld equality id
+    park_welds: dict[str, int]  # object name -> weld holding it at its parking position
     build_seconds: float = 0.0
     xml: str = field(default="", repr=False)
 
@@ -204,7 +207,7 @@ def _world_xml(layout: Layout, robot_name: str, rng: np.random.Generator) -> tup
     for i, spec in enumerate(OBJECTS):
         part, geo = build_object_part(spec.name, rng)
         geometries[spec.name] = geo
-        pp = PlacedPart(part, PARKING + np.array([0.3 * i, 0, geo.bottom_offset + 0.01]), 0.0)
+        pp = PlacedPart(part, parking_position(i, geo), 0.0)
         obj = pp.build()
         world.merge_assets(obj)
         wb.append(obj.get_obj())
@@ -224,7 +227,23 @@ def _world_xml(layout: Layout, robot_name: str, rng: np.random.Generator) -> tup
     for body in grasp_bodies:
         equality.append(new_element("weld", f"grasp_{body[:-5]}", body1=hand, body2=body,
                                     active="false", solref="0.01 1", solimp="0.95 0.99 0.001"))
+    # parked objects (a slice before its loaf is cut, whatever a task leaves out) are held where
+    # they were compiled, 3 cm clear of the floor: resting there they cost 3-4 floor contacts each in
+    # every step (a tenth of a step's time with two slices parked); the weld's relative pose is
+    # the compiled one (MuJoCo takes it from qpos0). The object is body2: the weld's anchor is
+    # body2's origin, and anchored at the world's origin 17 m away the weld had held nothing (a
+    # translation there is met by a tiny turn of a light object)
+    for o in OBJECTS:
+        equality.append(new_element("weld", f"{PARK_WELD_PREFIX}{o.name}", body1="world",
+                                    body2=f"{o.name}_root", active="false", solref="0.004 1",
+                                    solimp="0.99 0.999 0.001"))
     return world.get_xml(), {"parts": parts_meta, "geometries": geometries}
+
+
+def parking_position(index: int, geometry: ObjectGeometry) -> np.ndarray:
+    """Where the ``index``-th object waits while it is not in the scene: in a row far from the
+    kitchen, 3 cm above the floor (held there by its park weld, which sags a millimetre)."""
+    return PARKING + np.array([0.3 * index, 0.0, geometry.bottom_offset + PARKING_LIFT])
 
 
 def _hand_body_name(world) -> str:
@@ -364,11 +383,13 @@ def _cached_build(layout_name: str, robot_name: str) -> KitchenModel:
     grasp_welds = {
         model.eq(e).name[len("grasp_"):]: e for e in range(model.neq) if model.eq(e).name.startswith("grasp_")
     }
+    park_welds = {o.name: model.eq(f"{PARK_WELD_PREFIX}{o.name}").id for o in OBJECTS}
     colour_groups = _colour_groups(model)
     robot = _index_robot(model, robot_name)
     km = KitchenModel(
         layout_name, robot_name, model, objects, regions, joints, robot, fixture_bodies,
-        fixture_geoms, indicators, colour_groups, grasp_welds, time.perf_counter() - t0, xml,
+        fixture_geoms, indicators, colour_groups, grasp_welds, park_welds, time.perf_counter() - t0,
+        xml,
     )
     return km
 
@@ -540,7 +561,7 @@ class Kitchen:
             oi = km.objects[o.name]
             rec = placement.placement.get(o.name)
             if rec is None:
-                self._set_object_pose(o.name, PARKING + np.array([0.3 * i, 0, oi.geometry.bottom_offset + 0.002]), 0.0)
+                self._park(o.name, i)
                 continue
             pose = self._sample_pose_in_region(o.name, rec, rng, taken.setdefault(rec, []))
             if pose is None:
@@ -732,10 +753,17 @@ class Kitchen:
         return best
 
     def _set_object_pose(self, obj: str, pos, yaw: float) -> None:
+        """Put ``obj`` at rest at ``pos`` turned by ``yaw`` (into the scene: no longer parked)."""
         oi = self.km.objects[obj]
         self.data.qpos[oi.qpos : oi.qpos + 3] = pos
         self.data.qpos[oi.qpos + 3 : oi.qpos + 7] = yaw_quat(yaw)
         self.data.qvel[oi.qvel : oi.qvel + 6] = 0.0
+        self.data.eq_active[self.km.park_welds[obj]] = 0
+
+    def _park(self, obj: str, index: int) -> None:
+        """Take ``obj`` out of the scene: to its parking position, held there by its weld."""
+        self._set_object_pose(obj, parking_position(index, self.km.objects[obj].geometry), 0.0)
+        self.data.eq_active[self.km.park_welds[obj]] = 1
 
     # The base pose is the arm base's planar pose in the world. robosuite's Omron base turns
     # about a hinge 0.21 m behind the arm base, so joint values and pose differ by that lever.

@@ -214,6 +214,32 @@ def test_slice_brings_the_premade_slice(fresh):
     assert not fresh.slice("bread")  # only once
 
 
+def _parked_contacts(kitchen, obj: str) -> int:
+    body = kitchen.km.objects[obj].body
+    d, m = kitchen.data, kitchen.model
+    return sum(1 for c in d.contact[: d.ncon] if body in (m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]))
+
+
+def test_a_parked_object_floats_still_without_contacts_until_it_is_cut_free(fresh):
+    """Parked objects are held above the floor by a weld (floor contacts cost every step); the
+    cut slice comes out of its weld and rests on the counter."""
+    parked = fresh.object_position("bread_slice").copy()
+    fresh.step(500)
+    np.testing.assert_allclose(fresh.object_position("bread_slice"), parked, atol=2e-3)
+    assert _parked_contacts(fresh, "bread_slice") == 0
+    assert fresh.data.eq_active[fresh.km.park_welds["bread_slice"]] == 1
+    assert fresh.slice("bread")
+    assert fresh.data.eq_active[fresh.km.park_welds["bread_slice"]] == 0
+    fresh.step(200)
+    assert holds(fresh, "on", "bread_slice", "counter_sink")
+    assert _parked_contacts(fresh, "bread_slice") > 0  # resting, not held
+    snap_free = fresh.snapshot()
+    fresh.reset(BASIC, seed=0)  # parked again for the next episode
+    assert fresh.data.eq_active[fresh.km.park_welds["bread_slice"]] == 1
+    fresh.restore(snap_free)
+    assert fresh.data.eq_active[fresh.km.park_welds["bread_slice"]] == 0
+
+
 def test_same_seed_same_state_different_seed_differs():
     a, b, c = Kitchen(), Kitchen(), Kitchen()
     a.reset(BASIC, seed=7)
