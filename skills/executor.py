@@ -29,7 +29,7 @@ from uamcts.scenes.domain import apply as symbolic_apply
 from uamcts.scenes.domain import precondition_failure
 from uamcts.scenes.outcome import Outcome, Violation
 from uamcts.scenes.predicates import held_object, read_facts
-from uamcts.scenes.vocabulary import ACTIONS, FACTS, NUM_ACTIONS, Action, Verb
+from uamcts.scenes.vocabulary import ACTIONS, FACT_INDEX, FACTS, NUM_ACTIONS, STATIONS, Action, Verb
 from uamcts.skills import grasp as g
 from uamcts.skills import primitives as P
 from uamcts.skills.config import SkillConfig
@@ -57,6 +57,16 @@ def resolve_action(action: Action | int | str) -> Action:
     from uamcts.scenes.vocabulary import action as by_name
 
     return by_name(str(action))
+
+
+def _station_of(facts: np.ndarray) -> str | None:
+    """The station the robot is at, by its facts (None between stations)."""
+    for i in np.flatnonzero(facts[:NUM_STATIONS]):
+        return FACTS[i].args[0]
+    return None
+
+
+NUM_STATIONS = len(STATIONS)  # the at() facts come first in the fact vector
 
 
 class Executor:
@@ -92,7 +102,7 @@ class Executor:
         if fail is not None and fail.violation is Violation.SIM_UNSTABLE:
             k.restore(snap)
         if fail is not None:
-            self._recover()
+            self._recover(_station_of(facts))
         steps = mo.steps
         wall = time.perf_counter() - t0
         if fail is not None:
@@ -104,8 +114,11 @@ class Executor:
             return Outcome(False, Violation.TIMEOUT, "effect not achieved: " + ", ".join(missing), steps, wall)
         return Outcome(True, None, "", steps, wall)
 
-    def _recover(self) -> None:
-        """After a failure: let go of any fixture part, keep a held object, stand still."""
+    def _recover(self, station: str | None) -> None:
+        """After a failure: let go of any fixture part, keep a held object, stand still; then,
+        if the primitive started at ``station`` and moved the base off it (a door is worked from
+        further back), the arm goes home and the base drives back. Without this the robot stood
+        where the failure left it, at no station, and a retry was refused for that."""
         k = self.kitchen
         held = k.grasped
         for name, eq in k.km.grasp_welds.items():
@@ -116,6 +129,10 @@ class Executor:
         k.servo.hold_current()
         self.motion.carrying = held
         self.motion._step(50)
+        if station is None or read_facts(k)[FACT_INDEX[f"at({station})"]]:
+            return
+        if self.motion.home() is None:
+            self.motion.move_base([k.layout.station(station)])
 
 
 def _target_geoms(kitchen, a: Action) -> set[int]:

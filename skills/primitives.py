@@ -46,6 +46,13 @@ WORK_BACKOFF: dict[str, tuple[float, float]] = {
     "counter_fridge": (0.0, -0.25),
 }
 NO_BACKOFF = (0.0, 0.0)
+# where a door is worked from when its handle cannot be planned for from WORK_BACKOFF, tried in
+# this order: a fridge door left wide open (at 90 degrees, as an episode may start; the robot's
+# own open leaves it at 63) has its handle 6 cm out of reach from there; from 0.5-0.55 m back
+# and 0.2-0.25 m left the close was planned and done on all three layouts
+WIDE_DOOR_BACKOFFS: dict[str, tuple[tuple[float, float], ...]] = {
+    "fridge_door": ((0.55, 0.25),),
+}
 # roofed containers: a hand enters them horizontally below the roof
 ROOFED = {"fridge", "microwave", "cabinet"}
 HAND_HEIGHT = 0.21  # grip site to the top of the wrist (top-down hand), for roof clearance
@@ -185,6 +192,15 @@ def _backoff(ctx: Motion, offset: tuple[float, float]) -> MotionFailure | None:
     if back == 0 and left == 0:
         return None
     b = ctx.k.base_pose()
+    c, s = math.cos(b.yaw), math.sin(b.yaw)
+    return ctx.move_base([Pose2D(b.x - back * c - left * s, b.y - back * s + left * c, b.yaw)])
+
+
+def _station_offset(ctx: Motion, station: str, offset: tuple[float, float]) -> MotionFailure | None:
+    """Drive to ``station``'s pose moved back and left by ``offset`` (as :func:`_backoff` does
+    from wherever the base stands)."""
+    b = ctx.k.layout.station(station)
+    back, left = offset
     c, s = math.cos(b.yaw), math.sin(b.yaw)
     return ctx.move_base([Pose2D(b.x - back * c - left * s, b.y - back * s + left * c, b.yaw)])
 
@@ -1027,8 +1043,8 @@ def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | 
     part = _part_of(feature)
     j = k.km.joints[feature]
     station = receptacle_spec(receptacle).station
-    backoff = WORK_BACKOFF.get(part, NO_BACKOFF)
-    fail = ctx.home() or _backoff(ctx, backoff)
+    backoffs = (WORK_BACKOFF.get(part, NO_BACKOFF),) + WIDE_DOOR_BACKOFFS.get(part, ())
+    fail = ctx.home()
     if fail:
         return fail
     m = k.model
@@ -1047,14 +1063,22 @@ def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | 
             return [(handle + pull, R0)]
         return _hinge_arc(ctx, feature, target, j.handle_site, R0)
 
-    ctx.allowed_geoms = _part_geoms(ctx, part)  # the hand is meant to touch the handle
-    clearance = None
-    if receptacle != "drawer":
-        clearance = _door_clearance(ctx, feature, target)
-    detours = None
-    if receptacle != "drawer":
-        detours = _door_detours(ctx, feature, handle)
-    plan = _plan_manipulation(ctx, handle, approach, closing, arc, clearance, detours)
+    for i, backoff in enumerate(backoffs):
+        # the first from where the robot stands, the others from the station
+        fail = _backoff(ctx, backoff) if i == 0 else _station_offset(ctx, station, backoff)
+        if fail:
+            return fail
+        ctx.allowed_geoms = _part_geoms(ctx, part)  # the hand is meant to touch the handle
+        clearance = None
+        if receptacle != "drawer":
+            clearance = _door_clearance(ctx, feature, target)
+        detours = None
+        if receptacle != "drawer":
+            detours = _door_detours(ctx, feature, handle)
+        plan = _plan_manipulation(ctx, handle, approach, closing, arc, clearance, detours)
+        if not isinstance(plan, MotionFailure):
+            break
+        ctx.allowed_geoms = set()
     if isinstance(plan, MotionFailure):
         return plan
     R0, q_grasp, arc_path, way = plan

@@ -84,6 +84,33 @@ def test_open_and_close_the_microwave(kitchen, ex):
     assert not s.holds("open", "microwave") and s.holds("at", "microwave")
 
 
+FRIDGE_LEFT_OPEN = Placement("fridge", {"apple": "dining_table"}, open=frozenset({"fridge"}))
+
+
+def test_close_a_fridge_an_episode_left_wide_open(kitchen, ex):
+    """Episodes start with doors at 90% of their travel (the fridge at 90 degrees; the robot's own
+    open stops at 63): from its usual spot the handle is out of reach, from the wide-door spot
+    it is not."""
+    start(kitchen, FRIDGE_LEFT_OPEN)
+    assert kitchen.data.qpos[kitchen.km.joints["fridge.joint"].qpos] > 1.5
+    ok(ex.execute("close(fridge)"))
+    s = read_state(kitchen)
+    assert not s.holds("open", "fridge") and s.holds("at", "fridge")
+
+
+def test_a_failed_primitive_brings_the_base_back_to_its_station(kitchen, ex, monkeypatch):
+    """The door is worked from 0.4 m back: a failure there used to leave the robot at no
+    station, so that every retry was refused until it navigated again."""
+    from uamcts.skills import primitives
+
+    monkeypatch.setattr(primitives, "WIDE_DOOR_BACKOFFS", {})
+    start(kitchen, FRIDGE_LEFT_OPEN)
+    out = ex.execute("close(fridge)")
+    assert not out.success and out.violation is Violation.UNREACHABLE
+    s = read_state(kitchen)
+    assert s.holds("at", "fridge") and s.holds("open", "fridge")
+
+
 @pytest.mark.parametrize("appliance, placement", [("burner_left", STOVE), ("faucet", SINK)])
 def test_toggle_on_and_off(kitchen, ex, appliance, placement):
     start(kitchen, placement)
