@@ -429,26 +429,8 @@ class _Search:
             if hit is not None:
                 self.stats["cache_hits"] += 1
                 return hit
-        A = self.A
-        sb = [s] * A
-        out = self.wm.step(sb, self.arange)
-        try:
-            ns, ps, uw = out
-        except (TypeError, ValueError):
-            raise ProtocolError("world_model.step must return (next_states, p_success, u_wm)") \
-                from None
-        if type(ns) is not list:
-            ns = list(ns)
-        ps = _vec(ps, A, "p_success", "world_model.step")
-        uw = _vec(uw, A, "u_wm", "world_model.step")
-        if len(ns) != A:
-            raise ProtocolError(f"world_model.step returned {len(ns)} next states for a batch "
-                                f"of {A}")
-        if min(ps) < 0.0 or max(ps) > 1.0:
-            raise ProtocolError("world_model.step returned p_success outside [0, 1]")
-        st = self.stats
-        st["wm_calls"] += 1
-        st["wm_transitions"] += A
+        sb = [s] * self.A
+        ns, ps, uw = self.step(sb, self.arange)
         rs, codes = self.outcomes(sb, self.arange, ns)
         row = (ns, ps, uw, rs, codes)
         if cache is not None:
