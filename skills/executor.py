@@ -28,8 +28,8 @@ from uamcts.errors import ConfigError
 from uamcts.scenes.domain import apply as symbolic_apply
 from uamcts.scenes.domain import precondition_failure
 from uamcts.scenes.outcome import Outcome, Violation
-from uamcts.scenes.predicates import held_object, read_facts
-from uamcts.scenes.vocabulary import ACTIONS, FACT_INDEX, FACTS, NUM_ACTIONS, STATIONS, Action, Verb
+from uamcts.scenes.predicates import current_station, held_object, read_facts
+from uamcts.scenes.vocabulary import ACTIONS, FACTS, NUM_ACTIONS, Action, Verb
 from uamcts.skills import grasp as g
 from uamcts.skills import primitives as P
 from uamcts.skills.config import SkillConfig
@@ -59,16 +59,6 @@ def resolve_action(action: Action | int | str) -> Action:
     return by_name(str(action))
 
 
-def _station_of(facts: np.ndarray) -> str | None:
-    """The station the robot is at, by its facts (None between stations)."""
-    for i in np.flatnonzero(facts[:NUM_STATIONS]):
-        return FACTS[i].args[0]
-    return None
-
-
-NUM_STATIONS = len(STATIONS)  # the at() facts come first in the fact vector
-
-
 class Executor:
     """Runs actions on one Kitchen. Keep one per Kitchen (it holds the IK model)."""
 
@@ -90,6 +80,7 @@ class Executor:
         if why:
             return Outcome(False, Violation.PRECONDITION, why, 0, time.perf_counter() - t0)
         snap = k.snapshot()
+        station = current_station(k)
         mo.sync_check_model()
         mo.carrying = held_object(k)
         mo.allowed_geoms = set()
@@ -102,7 +93,7 @@ class Executor:
         if fail is not None and fail.violation is Violation.SIM_UNSTABLE:
             k.restore(snap)
         if fail is not None:
-            self._recover(_station_of(facts))
+            self._recover(station)
         steps = mo.steps
         wall = time.perf_counter() - t0
         if fail is not None:
@@ -129,7 +120,7 @@ class Executor:
         k.servo.hold_current()
         self.motion.carrying = held
         self.motion._step(50)
-        if station is None or read_facts(k)[FACT_INDEX[f"at({station})"]]:
+        if station is None or current_station(k) == station:
             return
         if self.motion.home() is None:
             self.motion.move_base([k.layout.station(station)])

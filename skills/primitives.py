@@ -187,22 +187,23 @@ def _rotation(ctx: Motion, approach, closing) -> np.ndarray:
     return a if np.trace(now.T @ a) >= np.trace(now.T @ b) else b
 
 
-def _backoff(ctx: Motion, offset: tuple[float, float]) -> MotionFailure | None:
+def _offset_pose(b: Pose2D, offset: tuple[float, float]) -> Pose2D:
+    """``b`` moved back and left by ``offset`` (metres, in its own frame)."""
     back, left = offset
-    if back == 0 and left == 0:
-        return None
-    b = ctx.k.base_pose()
     c, s = math.cos(b.yaw), math.sin(b.yaw)
-    return ctx.move_base([Pose2D(b.x - back * c - left * s, b.y - back * s + left * c, b.yaw)])
+    return Pose2D(b.x - back * c - left * s, b.y - back * s + left * c, b.yaw)
+
+
+def _backoff(ctx: Motion, offset: tuple[float, float]) -> MotionFailure | None:
+    if offset[0] == 0 and offset[1] == 0:
+        return None
+    return ctx.move_base([_offset_pose(ctx.k.base_pose(), offset)])
 
 
 def _station_offset(ctx: Motion, station: str, offset: tuple[float, float]) -> MotionFailure | None:
-    """Drive to ``station``'s pose moved back and left by ``offset`` (as :func:`_backoff` does
-    from wherever the base stands)."""
-    b = ctx.k.layout.station(station)
-    back, left = offset
-    c, s = math.cos(b.yaw), math.sin(b.yaw)
-    return ctx.move_base([Pose2D(b.x - back * c - left * s, b.y - back * s + left * c, b.yaw)])
+    """Drive to ``station``'s pose moved by ``offset`` (as :func:`_backoff` does from wherever
+    the base stands)."""
+    return ctx.move_base([_offset_pose(ctx.k.layout.station(station), offset)])
 
 
 def _return_to_station(ctx: Motion, station: str) -> MotionFailure | None:

@@ -414,7 +414,7 @@ class _Search:
                     qb[a] = _NEG_INF
         e.qb = qb
 
-    # -- expansion of one node, the common case: no masks, one node (same result as expand) ------
+    # -- every action from one state (memoised with ``cache``) ------------------------------------
     def imagine_all(self, s) -> tuple:
         """Every action imagined from ``s``: (next states, p_success, u_wm, rewards, codes).
 
@@ -437,6 +437,7 @@ class _Search:
             cache.put(k, row)
         return row
 
+    # -- expansion of one node, the common case: no masks, one node (same result as expand) ------
     def expand1(self, t: Tree, n: int) -> None:
         s = t.state[n]
         if self.use_prior:
@@ -756,8 +757,14 @@ class _Search:
             rows = [cache.get(k) for k in keys]
         miss = [j for j in range(m) if rows[j] is None]
         if miss:
-            for j in miss:
-                ok = np.flatnonzero(np.asarray(self.imagine_all(states[j])[1]) >= thr)
+            if self.caching:  # the rollout's step then reads its row from the same entry
+                ps = np.array([self.imagine_all(states[j])[1] for j in miss], dtype=np.float64)
+            else:
+                sb = [states[j] for j in miss for _ in range(A)]
+                _, ps, _ = self.step(sb, np.tile(self.arange, len(miss)))
+                ps = np.asarray(ps, dtype=np.float64).reshape(len(miss), A)
+            for i, j in enumerate(miss):
+                ok = np.flatnonzero(ps[i] >= thr)
                 rows[j] = ok if ok.size else self.arange
                 if cache is not None:
                     cache.put(keys[j], rows[j])
