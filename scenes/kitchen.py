@@ -451,7 +451,7 @@ class Kitchen:
         self.model = copy.deepcopy(self.km.model)
         self.data = mujoco.MjData(self.model)
         self.robot_spec = robot_spec(self.config.robot)
-        self.layout: Layout = resolve_layout(self.config.layout)
+        self.layout: Layout = resolve_layout(self.config.layout, station_offset=self.robot_spec.station_offset)
         self.states = ObjectStates()
         self._base_rgba = self.model.geom_rgba.copy()
         self._base_body_pos = self.model.body_pos.copy()
@@ -508,9 +508,9 @@ class Kitchen:
         jitter[:, :2] = rng.uniform(-cfg.jitter_pos, cfg.jitter_pos, (n, 2))
         jitter[:, 2] = rng.uniform(-cfg.jitter_yaw, cfg.jitter_yaw, n)
         try:
-            self.layout = resolve_layout(cfg.layout, jitter=jitter)
+            self.layout = resolve_layout(cfg.layout, jitter=jitter, station_offset=self.robot_spec.station_offset)
         except SceneError:  # a jitter that breaks clearance: fall back to the nominal layout
-            self.layout = resolve_layout(cfg.layout)
+            self.layout = resolve_layout(cfg.layout, station_offset=self.robot_spec.station_offset)
         m = self.model
         m.body_pos[:] = self._base_body_pos
         m.body_quat[:] = self._base_body_quat

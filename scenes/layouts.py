@@ -14,13 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uamcts.errors import SceneError, UnknownNameError
+from uamcts.errors import ConfigError, SceneError, UnknownNameError
 from uamcts.scenes.fixtures import FIXTURE_BUILDERS, Fixture, Style
 from uamcts.scenes.geometry import Pose2D, wrap_angle
 
 # How far behind its station the robot's arm base stops in the aisle before travelling: enough
 # for the wheeled base (0.55 m behind the arm) to turn without touching the counter.
 AISLE_BACKOFF = 0.55
+MAX_STATION_SHIFT = 0.15  # sideways, metres: the paths' clearance is about 10 cm
 # The base footprint in the arm-base frame (x forward): the wheeled base box, padded 3 cm.
 BASE_FOOTPRINT = ((-0.58, 0.18), (-0.28, 0.28))
 
@@ -96,13 +97,22 @@ class PlacedFixture:
 class Layout:
     spec: LayoutSpec
     fixtures: dict[str, PlacedFixture]
+    # (back, right): metres the base stands further back from, and to the right of, every
+    # fixture's own station (measured with the Panda), so that another arm's shoulder stands
+    # where the Panda's does (RobotSpec.station_offset)
+    station_offset: tuple[float, float] = (0.0, 0.0)
 
     @property
     def name(self) -> str:
         return self.spec.name
 
     def station(self, name: str) -> Pose2D:
-        return self.fixtures[name].station_pose
+        s = self.fixtures[name].station_pose
+        back, right = self.station_offset
+        if not (back or right):
+            return s
+        c, n = math.cos(s.yaw), math.sin(s.yaw)
+        return Pose2D(s.x - back * c + right * n, s.y - back * n - right * c, s.yaw)
 
     def aisle(self, name: str) -> Pose2D:
         return self.fixtures[name].aisle_pose
@@ -173,9 +183,15 @@ def _validate(layout: Layout, paths: bool = True) -> None:
                             )
 
 
-def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | None = None) -> Layout:
+def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | None = None,
+                   station_offset: tuple[float, float] = (0.0, 0.0)) -> Layout:
     """Place every fixture of layout ``name``; ``jitter`` (n_modules, 3) nudges each row of
-    modules (its first two entries: a shift) and each free-standing fixture (all three)."""
+    modules (its first two entries: a shift) and each free-standing fixture (all three);
+    ``station_offset``: see ``Layout.station_offset``."""
+    back, right = station_offset
+    if not (0.0 <= back < AISLE_BACKOFF and abs(right) <= MAX_STATION_SHIFT):
+        raise ConfigError(f"station_offset (back, right) must have back in [0, {AISLE_BACKOFF}) m and "
+                          f"|right| <= {MAX_STATION_SHIFT} m, got {tuple(station_offset)}")
     if name not in LAYOUTS:
         raise UnknownNameError("layout", name, LAYOUT_NAMES)
     spec = LAYOUTS[name]
@@ -193,7 +209,7 @@ def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | N
     missing = set(FIXTURE_BUILDERS) - set(fixtures)
     if missing:  # pragma: no cover - guarded by tests
         raise SceneError(f"layout {name} lacks fixtures {sorted(missing)}")
-    layout = Layout(spec, fixtures)
+    layout = Layout(spec, fixtures, tuple(station_offset))
     if jitter is None:
         _validate_nominal(name)
     else:

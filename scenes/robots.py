@@ -29,6 +29,9 @@ class RobotSpec:
     # IK seeds for frontal (horizontal-approach) grasps; the executor also tries home and the
     # current configuration
     front_seeds: tuple[tuple[float, ...], ...] = ()
+    # (back, right) metres the base stands from each fixture's station (measured with the
+    # Panda), so the shoulder stands where the Panda's does: see Layout.station_offset
+    station_offset: tuple[float, float] = (0.0, 0.0)
 
 
 ROBOTS: dict[str, RobotSpec] = {
@@ -47,8 +50,41 @@ ROBOTS: dict[str, RobotSpec] = {
         home=(0.0, -1.7, 1.9, -1.77, -1.57, 0.0),
     ),
     "Kinova3": RobotSpec(
-        "Kinova3", "Kinova3", "Robotiq85Gripper",
-        home=(0.0, 0.6, 3.14, -2.2, 0.0, -0.9, 1.57),
+        "Kinova3", "Kinova3", "PandaGripper",
+        home=(-0.05, -0.16, -0.05, 1.84, 0.00, 1.36, -1.66),
+        torso_height=0.248,
+        front_seeds=(
+            (0.51, 1.37, -2.04, 1.28, -0.41, 2.23, -2.16),
+            (-0.67, 1.09, 1.96, 1.37, 0.63, 2.23, 0.46),
+            (-0.81, 0.99, 1.52, 1.76, 0.36, 2.23, -1.81),
+            (-0.05, 0.87, 0.02, 1.14, -0.02, 1.23, -1.60),
+        ),
+    ),
+    "Sawyer": RobotSpec(
+        "Sawyer", "Sawyer", "PandaGripper",
+        home=(0.04, -2.03, -0.49, 1.93, -0.17, 1.53, -1.81),
+        torso_height=0.216,
+        # its shoulder stands 8 cm ahead of the Panda's and 5 cm to the left, and its upper
+        # arm bulges 7 cm further left (at the Panda's fridge spot it met the open door on
+        # every IK branch): 8 cm back and 12 cm right
+        station_offset=(0.08, 0.12),
+        front_seeds=(
+            (0.15, -1.21, -0.52, 1.43, -0.84, 2.70, -3.96),
+            (0.46, -1.36, -0.66, 1.27, -1.51, 2.97, -3.06),
+            (-0.17, -1.62, -0.16, 1.91, -0.76, 2.66, -0.55),
+            (-0.25, -1.07, -0.02, 1.74, -0.02, 1.00, -1.66),
+        ),
+    ),
+    "XArm7": RobotSpec(
+        "XArm7", "XArm7", "PandaGripper",
+        home=(0.01, -0.78, -0.00, 0.66, -0.00, 1.34, 3.14),
+        torso_height=0.266,
+        front_seeds=(
+            (0.03, 0.13, -0.04, 1.50, -0.01, 2.88, 1.56),
+            (-0.71, -0.10, 0.70, 1.56, -0.20, 3.09, 2.88),
+            (-1.48, -0.93, 1.18, 0.96, -0.48, 2.50, 3.40),
+            (-0.01, 0.61, 0.01, 1.47, -0.01, 0.96, 3.15),
+        ),
     ),
     # carrying the Panda's hand (the skills' clearances and wall margins were measured with it);
     # its home and frontal seeds solved by IK for the Panda's home and frontal-seed hand poses

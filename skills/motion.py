@@ -83,8 +83,14 @@ class Motion:
         self._fixture = np.zeros(kitchen.model.ngeom, dtype=bool)
         self._fixture[kitchen.km.fixture_geoms] = True
         self.carrying: str | None = None  # object that must stay in the hand (drop monitor)
-        rng = kitchen.model.jnt_range[kitchen.km.robot.arm_joints]
+        # joint targets are kept 0.02 rad inside the limits; a continuous joint (Kinova3's 1, 3,
+        # 5 and 7) has jnt_range [0, 0] with jnt_limited 0, so it gets one turn either way
+        arm_joints = kitchen.km.robot.arm_joints
+        rng = kitchen.model.jnt_range[arm_joints].copy()
+        continuous = kitchen.model.jnt_limited[arm_joints] == 0
+        rng[continuous] = (-2 * math.pi, 2 * math.pi)
         self._q_lo, self._q_hi = rng[:, 0] + 0.02, rng[:, 1] - 0.02
+        self._restart_seeds: list[np.ndarray] | None = None
         # collision checks of planned poses run on a copy of the model whose robot geoms carry a
         # margin: a plan must clear every fixture by PLAN_CLEARANCE, since tracking is never exact
         # and a grazing contact under a stiff servo already pushes with hundreds of newtons
@@ -326,6 +332,17 @@ class Motion:
                 q[2] -= turn
             out.append(q)
         return out
+
+    RESTART_SEEDS = 48  # random IK starts tried when no posture seed gives a clear way
+
+    def restart_seeds(self) -> list[np.ndarray]:
+        """Random arm configurations inside the joint limits (continuous joints within half a
+        turn), the same list every call: a fallback when the posture seeds fail."""
+        if self._restart_seeds is None:
+            rng = np.random.default_rng(0)
+            lo, hi = np.maximum(self._q_lo, -math.pi), np.minimum(self._q_hi, math.pi)
+            self._restart_seeds = [rng.uniform(lo, hi) for _ in range(self.RESTART_SEEDS)]
+        return self._restart_seeds
 
     # -- collision checks on a scratch copy of the state -----------------------------------
     def _scratch_contacts(self, q: np.ndarray, held_margin: float):

@@ -94,18 +94,26 @@ def _plan_via(ctx: Motion, waypoints, detour: bool = True):
         return q if isinstance(q, MotionFailure) else MotionFailure(Violation.UNREACHABLE, "no IK solution")
     fail: MotionFailure | None = None
     blocked = []
-    # each IK branch in turn (nearest first): the branch fixes where the elbow goes
-    for cand in candidates:
-        q = cand.q
-        if ctx.joint_path_collides(start, q):
-            fail = MotionFailure(Violation.COLLISION, f"the way to the approach pose meets {ctx.last_blocker_kind} ({ctx.last_blocker})")
-            blocked.append(q)
-            continue
-        qs = ctx.plan_path(waypoints[1:], start_q=q, check=True) if len(waypoints) > 1 else []
-        if isinstance(qs, MotionFailure):
-            fail = qs
-            continue
-        return q, qs
+
+    def first_clear(candidates):
+        # each IK branch in turn (nearest first): the branch fixes where the elbow goes
+        nonlocal fail
+        for cand in candidates:
+            q = cand.q
+            if ctx.joint_path_collides(start, q):
+                fail = MotionFailure(Violation.COLLISION, f"the way to the approach pose meets {ctx.last_blocker_kind} ({ctx.last_blocker})")
+                blocked.append(q)
+                continue
+            qs = ctx.plan_path(waypoints[1:], start_q=q, check=True) if len(waypoints) > 1 else []
+            if isinstance(qs, MotionFailure):
+                fail = qs
+                continue
+            return q, qs
+        return None
+
+    plan = first_clear(candidates)
+    if plan is not None:
+        return plan
     if not detour:
         return fail
     # the joint-space way sweeps through a fixture (a faucet behind a basin): come to a pose
@@ -129,6 +137,15 @@ def _plan_via(ctx: Motion, waypoints, detour: bool = True):
         qs = ctx.plan_path(list(waypoints), start_q=start, check=True)
         if not isinstance(qs, MotionFailure):
             return start, qs
+        # ...or another IK branch, from random restarts: the posture seeds were chosen for the
+        # Panda, and another arm's elbow may need a branch none of them lands in (a Sawyer's
+        # elbow, out to the side, met the open fridge door on every seeded branch)
+        restarts = [c for c in ctx.ik.solve_all(*waypoints[0], [start] + ctx.restart_seeds(),
+                                                max_iters=ctx.cfg.ik_max_iters)
+                    if all(np.abs(c.q - k.q).max() > 0.05 for k in candidates)]
+        plan = first_clear(restarts)
+        if plan is not None:
+            return plan
     return fail
 
 

@@ -132,6 +132,33 @@ def test_at_station_from_base_pose(fresh):
     assert not any(holds(fresh, "at", s) for s in ("sink", "dining_table"))
 
 
+def test_a_robot_station_offset_moves_every_station_back_and_to_the_right():
+    """Another arm works from its own spot before each fixture: ``station_offset`` (back, right)
+    is measured in the station's own frame, and the robot starts and is 'at' the moved spot."""
+    from uamcts.errors import ConfigError
+    from uamcts.scenes.layouts import resolve_layout
+    from uamcts.scenes.robots import robot_spec
+
+    nominal, moved = resolve_layout("galley"), resolve_layout("galley", station_offset=(0.08, 0.12))
+    for name in nominal.fixtures:
+        a, b = nominal.station(name), moved.station(name)
+        forward = np.array([np.cos(a.yaw), np.sin(a.yaw)])
+        left = np.array([-forward[1], forward[0]])
+        d = np.array([b.x - a.x, b.y - a.y])
+        assert b.yaw == a.yaw
+        assert d @ forward == pytest.approx(-0.08) and d @ left == pytest.approx(-0.12), name
+        assert np.allclose(moved.aisle(name).as_array(), nominal.aisle(name).as_array())
+    for bad in ((-0.1, 0.0), (0.6, 0.0), (0.0, 0.3)):
+        with pytest.raises(ConfigError, match="station_offset"):
+            resolve_layout("galley", station_offset=bad)
+    assert robot_spec("Sawyer").station_offset != (0.0, 0.0)
+    k = Kitchen(KitchenConfig(robot="Sawyer"))
+    k.reset(BASIC, seed=0)
+    assert holds(k, "at", "dining_table")
+    pose, station = k.base_pose(), k.layout.station("dining_table")
+    assert abs(pose.x - station.x) < 0.01 and abs(pose.y - station.y) < 0.01
+
+
 def test_in_and_on_follow_the_object(fresh):
     assert holds(fresh, "on", "bread", "counter_sink")
     centre, _, half = fresh.region_frame("sink_basin")

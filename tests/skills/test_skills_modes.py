@@ -109,10 +109,14 @@ def test_every_action_on_a_fresh_t1_episode_gives_an_outcome(kitchen):
 
 
 @pytest.mark.slow
-def test_expert_t1_seed0_galley_succeeds():
+@pytest.mark.parametrize("task,robot", [("T1", "Panda"), ("T2", "Panda"), ("T3", "Panda"), ("T4", "Panda"),
+                                        ("T5", "Panda"), ("T2", "Sawyer")])
+def test_expert_seed0_galley_succeeds(task, robot):
+    """The symbolic optimal plan succeeds in physics with no violation; the Sawyer works from
+    its own station offset (T2 reaches into the fridge past its open door)."""
     from uamcts.skills.expert import run_expert
 
-    r = run_expert("T1", 0, "galley", "Panda")
+    r = run_expert(task, 0, "galley", robot)
     assert r.success, (r.stopped_at, r.trace[-1] if r.trace else None)
     assert r.violations == 0 and r.steps == r.plan_length
     assert r.facts_match_steps == r.steps

@@ -277,3 +277,34 @@ def test_the_door_clearance_finds_the_forearm_of_any_arm():
     home = np.array(k.robot_spec.home, float)
     value = clearance(np.eye(3), [home, home])
     assert np.isfinite(value)
+
+
+def test_a_continuous_joint_keeps_its_target():
+    """Kinova3's joints 1, 3, 5 and 7 turn without limits, and MuJoCo gives such a joint the
+    range [0, 0]: clipped to it, every target of those joints became 0, and the arm swung out of
+    its home posture on the first move (into the open fridge door)."""
+    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+    from uamcts.skills.executor import Executor
+
+    k = Kitchen(KitchenConfig(robot="Kinova3"))
+    k.reset(FRIDGE, seed=0)
+    mo = Executor(k).motion
+    home = np.array(k.robot_spec.home, float)
+    assert np.allclose(mo._clip(home), home)
+    turned = home + np.array([2.5, 0.0, -2.5, 0.0, 3.0, 0.0, -3.0])
+    assert np.allclose(mo._clip(turned), turned)
+    assert np.all(np.isfinite(mo._q_lo)) and np.all(mo._q_hi - mo._q_lo > 2.0)
+
+
+def test_restart_seeds_are_fixed_and_inside_the_limits(kitchen):
+    """The random IK restarts tried when no posture seed plans a clear way are the same on every
+    call (episodes stay deterministic) and lie inside the joint limits."""
+    from uamcts.skills.executor import Executor
+
+    mo = Executor(kitchen).motion
+    a, b = mo.restart_seeds(), Executor(kitchen).motion.restart_seeds()
+    assert len(a) == mo.RESTART_SEEDS
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    q = np.array(a)
+    assert np.all(q >= mo._q_lo) and np.all(q <= mo._q_hi)
+    assert np.ptp(q, axis=0).min() > 1.0  # spread over the joint space, not one posture
