@@ -32,6 +32,14 @@ class RobotSpec:
     # (back, right) metres the base stands from each fixture's station (measured with the
     # Panda), so the shoulder stands where the Panda's does: see Layout.station_offset
     station_offset: tuple[float, float] = (0.0, 0.0)
+    # planning limits, joint index -> (low, high) radians, narrower than the arm's own: IK and
+    # joint targets stay inside them (a UR5e's joints turn two full turns, and IK from a random
+    # start lands in branches with the shoulder turned over backwards)
+    planning_limits: tuple[tuple[int, float, float], ...] = ()
+    # the arm joints whose bodies run along the elbow and forearm (kept clear of a swinging
+    # door); the wrist is at the handle by design. A 7-joint arm: the third to fifth; a UR
+    # arm, whose upper arm and forearm are the bodies of its second and third joints: 1-3
+    elbow_joints: tuple[int, ...] = (2, 3, 4)
 
 
 ROBOTS: dict[str, RobotSpec] = {
@@ -46,8 +54,17 @@ ROBOTS: dict[str, RobotSpec] = {
         ),
     ),
     "UR5e": RobotSpec(
-        "UR5e", "UR5e", "Robotiq85Gripper",
-        home=(0.0, -1.7, 1.9, -1.77, -1.57, 0.0),
+        "UR5e", "UR5e", "PandaGripper",
+        home=(-0.56, -2.28, 2.25, -1.63, -1.52, -2.13),
+        torso_height=0.340,
+        front_seeds=(
+            (-0.29, -1.43, 1.61, -0.25, -1.86, -3.16),
+            (-0.34, -1.63, 1.54, -0.04, -1.91, -1.61),
+            (-0.37, -1.35, 2.19, -4.06, 1.94, -3.17),
+            (-0.23, -1.08, 1.84, -2.23, -1.59, -1.80),
+        ),
+        planning_limits=((1, -3.14, 0.0),),
+        elbow_joints=(1, 2, 3),
     ),
     "Kinova3": RobotSpec(
         "Kinova3", "Kinova3", "PandaGripper",

@@ -36,6 +36,10 @@ class ArmIK:
         world.merge(build_robot_model(kitchen.config.robot))
         self.model = world.get_model(mode="mujoco")
         m = self.model
+        arm_joints = [j for j in range(m.njnt) if m.joint(j).name.startswith("robot0_")]
+        for index, low, high in kitchen.robot_spec.planning_limits:
+            m.jnt_range[arm_joints[index]] = (low, high)
+            m.jnt_limited[arm_joints[index]] = 1
         self.config = mink.Configuration(m)
         names = [m.joint(j).name for j in range(m.njnt)]
         self.arm = np.array([m.jnt_qposadr[j] for j, n in enumerate(names) if n.startswith("robot0_")])

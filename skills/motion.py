@@ -89,6 +89,8 @@ class Motion:
         rng = kitchen.model.jnt_range[arm_joints].copy()
         continuous = kitchen.model.jnt_limited[arm_joints] == 0
         rng[continuous] = (-2 * math.pi, 2 * math.pi)
+        for index, low, high in kitchen.robot_spec.planning_limits:
+            rng[index] = (max(rng[index, 0], low), min(rng[index, 1], high))
         self._q_lo, self._q_hi = rng[:, 0] + 0.02, rng[:, 1] - 0.02
         self._restart_seeds: list[np.ndarray] | None = None
         # collision checks of planned poses run on a copy of the model whose robot geoms carry a

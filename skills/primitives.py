@@ -873,9 +873,6 @@ def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc, clearan
 
 
 ARM_DOOR_CLEARANCE = 0.05  # metres between the arm axis (elbow, forearm) and a swinging door
-# the bodies of the third to fifth arm joints, the elbow and forearm (the wrist is at the handle
-# by design); by joint, since every arm names its links its own way (the IIWA's "link_3")
-ARM_LINK_JOINTS = (2, 3, 4)
 
 
 def _door_clearance(ctx: Motion, feature: str, target: float):
@@ -889,7 +886,9 @@ def _door_clearance(ctx: Motion, feature: str, target: float):
     # the panel reaches from the hinge to just past its handle
     width = float((k.data.site_xpos[j.handle_site] - pivot) @ R_door0[:, 0]) + 0.06
     ik = ctx.ik
-    link_ids = [int(ik.arm_bodies[i]) for i in ARM_LINK_JOINTS if i < len(ik.arm_bodies)]
+    # the elbow and forearm, by joint (RobotSpec.elbow_joints), since every arm names its links
+    # its own way (the IIWA's "link_3")
+    link_ids = [int(ik.arm_bodies[i]) for i in k.robot_spec.elbow_joints if i < len(ik.arm_bodies)]
 
     def clearance(R, qs) -> float:
         worst = np.inf
