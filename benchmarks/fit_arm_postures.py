@@ -31,7 +31,7 @@ from robosuite.models.bases import OmronMobileBase
 from robosuite.models.grippers import gripper_factory
 from robosuite.models.robots import create_robot
 
-from uamcts.scenes.robots import ROBOTS
+from uamcts.scenes.robots import ROBOTS, TORSO_MARGIN, TORSO_TRAVEL
 
 TORSO = "mobilebase0_joint_torso_height"
 
@@ -115,9 +115,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     panda_spec = ROBOTS["Panda"]
     panda, arm = _Arm("Panda"), _Arm(args.arm)
-    # the torso (0..0.34 m) that puts this arm's shoulder at the Panda's shoulder height
+    # the torso (inside its travel) that puts this arm's shoulder at the Panda's shoulder height
     target = panda.shoulder_height(panda_spec.torso_height)
-    torso = float(np.clip(panda_spec.torso_height + target - arm.shoulder_height(panda_spec.torso_height), 0.0, 0.34))
+    low, high = TORSO_TRAVEL
+    torso = float(np.clip(panda_spec.torso_height + target - arm.shoulder_height(panda_spec.torso_height),
+                          low + TORSO_MARGIN, high - TORSO_MARGIN))
     rng = np.random.default_rng(args.seed)
     home = None
     seeds = []

@@ -16,7 +16,7 @@ from robosuite.models.bases import OmronMobileBase
 from robosuite.models.grippers import gripper_factory
 from robosuite.models.robots import create_robot
 
-from uamcts.errors import UnknownNameError
+from uamcts.errors import ConfigError, UnknownNameError
 
 
 @dataclass(frozen=True)
@@ -25,7 +25,9 @@ class RobotSpec:
     arm: str  # robosuite arm class
     gripper: str  # robosuite gripper class
     home: tuple[float, ...]  # arm joint configuration at rest (hand up, in front)
-    torso_height: float = 0.2  # Omron torso lift, 0..0.34 m
+    # Omron torso lift, kept a centimetre inside its 0..0.34 m travel: a torso on its limit made
+    # the IK's quadratic program infeasible (mink's ConfigurationLimit covers every joint)
+    torso_height: float = 0.2
     # IK seeds for frontal (horizontal-approach) grasps; the executor also tries home and the
     # current configuration
     front_seeds: tuple[tuple[float, ...], ...] = ()
@@ -42,6 +44,16 @@ class RobotSpec:
     elbow_joints: tuple[int, ...] = (2, 3, 4)
 
 
+    def __post_init__(self):
+        low, high = TORSO_TRAVEL
+        if not low + TORSO_MARGIN <= self.torso_height <= high - TORSO_MARGIN:
+            raise ConfigError(f"robot {self.name}: torso_height must be in [{low + TORSO_MARGIN}, "
+                              f"{high - TORSO_MARGIN}] m, got {self.torso_height}")
+
+
+TORSO_TRAVEL = (0.0, 0.34)  # the Omron base's torso joint, metres
+TORSO_MARGIN = 0.01
+
 ROBOTS: dict[str, RobotSpec] = {
     "Panda": RobotSpec(
         "Panda", "Panda", "PandaGripper",
@@ -56,7 +68,7 @@ ROBOTS: dict[str, RobotSpec] = {
     "UR5e": RobotSpec(
         "UR5e", "UR5e", "PandaGripper",
         home=(-0.56, -2.28, 2.25, -1.63, -1.52, -2.13),
-        torso_height=0.340,
+        torso_height=0.33,  # its shoulder stands 4 cm below the Panda's
         front_seeds=(
             (-0.29, -1.43, 1.61, -0.25, -1.86, -3.16),
             (-0.34, -1.63, 1.54, -0.04, -1.91, -1.61),

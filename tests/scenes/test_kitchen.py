@@ -422,3 +422,15 @@ def test_resting_objects_do_not_creep_round(kitchen):
     for name, q0 in before.items():
         turned = 2 * np.degrees(np.arccos(min(1.0, abs(float(q0 @ d.xquat[kitchen.km.objects[name].body])))))
         assert turned < 3.0, (name, turned)
+
+
+def test_a_robot_spec_keeps_its_torso_inside_the_travel():
+    """A torso on the end of its travel made the IK's quadratic program infeasible (every joint
+    is under mink's ConfigurationLimit): a spec must keep it a centimetre inside."""
+    from uamcts.errors import ConfigError
+    from uamcts.scenes.robots import ROBOTS, TORSO_MARGIN, TORSO_TRAVEL, RobotSpec
+
+    for spec in ROBOTS.values():
+        assert TORSO_TRAVEL[0] + TORSO_MARGIN <= spec.torso_height <= TORSO_TRAVEL[1] - TORSO_MARGIN
+    with pytest.raises(ConfigError, match="torso_height"):
+        RobotSpec("X", "UR5e", "PandaGripper", home=(0.0,) * 6, torso_height=0.34)

@@ -308,3 +308,27 @@ def test_restart_seeds_are_fixed_and_inside_the_limits(kitchen):
     q = np.array(a)
     assert np.all(q >= mo._q_lo) and np.all(q <= mo._q_hi)
     assert np.ptp(q, axis=0).min() > 1.0  # spread over the joint space, not one posture
+
+
+def test_planning_limits_bound_the_ik_and_the_joint_targets():
+    """A UR5e's joints turn two full turns each; its shoulder lift is planned in [-pi, 0] (from a
+    random start, IK landed with the shoulder turned over backwards, the forearm pressed against
+    the fridge door). The physics model keeps the arm's own limits."""
+    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+    from uamcts.skills.executor import Executor
+
+    k = Kitchen(KitchenConfig(robot="UR5e"))
+    k.reset(FRIDGE, seed=0)
+    mo = Executor(k).motion
+    (index, low, high), = k.robot_spec.planning_limits
+    assert mo._q_lo[index] >= low and mo._q_hi[index] <= high
+    ik_joint = [j for j in range(mo.ik.model.njnt) if mo.ik.model.joint(j).name.startswith("robot0_")][index]
+    assert tuple(mo.ik.model.jnt_range[ik_joint]) == (low, high) and mo.ik.model.jnt_limited[ik_joint]
+    assert k.model.jnt_range[k.km.robot.arm_joints[index], 1] > high + 1.0
+    # every random restart lies inside them, and a pose whose nearest solution needs the
+    # shoulder lifted past 0 is solved inside them
+    assert all(low <= q[index] <= high for q in mo.restart_seeds())
+    pos, R = mo.hand_pose()
+    for q in mo.ik.solve_all(pos + np.array([0.0, 0.0, 0.25]), R, [np.array(k.robot_spec.home, float)] + mo.restart_seeds()[:8]):
+        assert low - 1e-6 <= q.q[index] <= high + 1e-6
+    assert k.robot_spec.elbow_joints == (1, 2, 3)
