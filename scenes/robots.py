@@ -42,6 +42,9 @@ class RobotSpec:
     # door); the wrist is at the handle by design. A 7-joint arm: the third to fifth; a UR
     # arm, whose upper arm and forearm are the bodies of its second and third joints: 1-3
     elbow_joints: tuple[int, ...] = (2, 3, 4)
+    # the expert sweep meets the skills' targets with this arm (docs/skills.md, "Robots"); the
+    # CLI says so when an arm that does not is chosen
+    validated: bool = False
 
 
     def __post_init__(self):
@@ -57,6 +60,7 @@ TORSO_MARGIN = 0.01
 ROBOTS: dict[str, RobotSpec] = {
     "Panda": RobotSpec(
         "Panda", "Panda", "PandaGripper",
+        validated=True,
         home=(0.0, -1.0, 0.0, -2.6, 0.0, 1.7, 0.785),  # tucked: hand 0.27 m ahead, 1.35 m up
         front_seeds=(
             (0.0, 0.0, 0.0, -1.8, 0.0, 0.3, -0.785),
@@ -91,6 +95,7 @@ ROBOTS: dict[str, RobotSpec] = {
     ),
     "Sawyer": RobotSpec(
         "Sawyer", "Sawyer", "PandaGripper",
+        validated=True,
         home=(0.04, -2.03, -0.49, 1.93, -0.17, 1.53, -1.81),
         torso_height=0.216,
         # its shoulder stands 8 cm ahead of the Panda's and 5 cm to the left, and its upper
@@ -136,6 +141,16 @@ def robot_spec(name: str) -> RobotSpec:
     if name not in ROBOTS:
         raise UnknownNameError("robot", name, ROBOT_NAMES)
     return ROBOTS[name]
+
+
+def unvalidated_robot_note(name: str) -> str | None:
+    """One line for the CLI's stderr when ``name`` is an arm the skills do not yet work on."""
+    spec = robot_spec(name)
+    if spec.validated:
+        return None
+    working = ", ".join(n for n, s in ROBOTS.items() if s.validated)
+    return (f"note: the skills are not validated on the {name} yet (they are on {working}); "
+            f"expect failed primitives (docs/skills.md, \"Robots\")")
 
 
 def build_robot_model(name: str):

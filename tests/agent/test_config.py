@@ -134,6 +134,21 @@ def test_agent_config_from_arguments():
     assert c2.method == "wm+vlm"
 
 
+def test_an_arm_the_skills_are_not_validated_on_gets_a_note(capsys):
+    """In physics, an arm the expert sweep has not validated gets one line on stderr naming the
+    arms that work; a validated arm, or the symbolic world, gets none."""
+    from uamcts.scenes.robots import ROBOTS, unvalidated_robot_note
+
+    agent_config(_parse(["--robot", "UR5e"]))
+    err = capsys.readouterr().err
+    assert "not validated on the UR5e" in err and "Panda, Sawyer" in err
+    for argv in (["--robot", "Sawyer"], ["--robot", "UR5e", "--world", "symbolic"]):
+        agent_config(_parse(argv))
+        assert capsys.readouterr().err == ""
+    assert {n for n, s in ROBOTS.items() if s.validated} == {"Panda", "Sawyer"}
+    assert unvalidated_robot_note("Panda") is None
+
+
 def test_argument_defaults_are_the_config_defaults():
     c = agent_config(_parse([]))
     assert c == AgentConfig()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from uamcts.agent.config import AgentConfig
 from uamcts.errors import ConfigError
@@ -42,10 +43,17 @@ def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentCo
             raise ConfigError(f"--planner must be a JSON object: {err}") from None
         if not isinstance(planner, dict):
             raise ConfigError("--planner must be a JSON object of planner config fields")
-    return AgentConfig(
+    config = AgentConfig(
         method=method or getattr(args, "method", "full"), num_simulations=args.simulations,
         max_steps=args.max_steps, world=args.world, layout=args.layout, robot=args.robot,
         scorer=args.scorer, prior=args.prior, world_model=args.world_model, planner=planner)
+    if config.world == "physics":
+        from uamcts.scenes.robots import unvalidated_robot_note
+
+        note = unvalidated_robot_note(config.robot)
+        if note:
+            print(note, file=sys.stderr)
+    return config
 
 
 def check_world_model(path: str | None) -> None:
