@@ -11,11 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-import uamcts.scenes._robosuite  # noqa: F401  (quiet import first)
-from robosuite.models.bases import OmronMobileBase
-from robosuite.models.grippers import gripper_factory
-from robosuite.models.robots import create_robot
-
 from uamcts.errors import ConfigError, UnknownNameError
 
 
@@ -143,6 +138,12 @@ def robot_spec(name: str) -> RobotSpec:
     return ROBOTS[name]
 
 
+def robot_help() -> str:
+    """The CLI's --robot help: every arm, and which the skills are validated on."""
+    working = ", ".join(n for n, s in ROBOTS.items() if s.validated)
+    return f"robot arm: {', '.join(ROBOT_NAMES)} (default: {DEFAULT_ROBOT}; the skills are validated on {working})"
+
+
 def unvalidated_robot_note(name: str) -> str | None:
     """One line for the CLI's stderr when ``name`` is an arm the skills do not yet work on."""
     spec = robot_spec(name)
@@ -155,6 +156,12 @@ def unvalidated_robot_note(name: str) -> str | None:
 
 def build_robot_model(name: str):
     """The robosuite robot model (arm + Omron mobile base + gripper), not yet merged."""
+    # robosuite is imported here, not at the top: the CLI reads the specs for its help text
+    import uamcts.scenes._robosuite  # noqa: F401  (quiet import first)
+    from robosuite.models.bases import OmronMobileBase
+    from robosuite.models.grippers import gripper_factory
+    from robosuite.models.robots import create_robot
+
     spec = robot_spec(name)
     robot = create_robot(spec.arm, idn=0)
     robot.add_base(OmronMobileBase(idn=0))

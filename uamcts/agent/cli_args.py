@@ -8,6 +8,7 @@ import sys
 
 from uamcts.agent.config import AgentConfig
 from uamcts.errors import ConfigError
+from uamcts.scenes.robots import robot_help
 
 _DEFAULT = AgentConfig.__dataclass_fields__
 
@@ -18,7 +19,7 @@ def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True)
         parser.add_argument("--method", default=d.method,
                             help="wm, wm+vlm, wm+llm or full (default: full)")
     parser.add_argument("--layout", default=d.layout, help="kitchen layout (default: galley)")
-    parser.add_argument("--robot", default=d.robot, help="robot arm (default: Panda)")
+    parser.add_argument("--robot", default=d.robot, help=robot_help())
     parser.add_argument("--world", default=d.world,
                         help="where actions run: physics (default) or symbolic (no physics)")
     parser.add_argument("--scorer", default=d.scorer,

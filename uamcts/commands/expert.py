@@ -8,13 +8,14 @@ import sys
 from pathlib import Path
 
 from uamcts.errors import ConfigError
+from uamcts.scenes.robots import robot_help
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", default="T1", help="task id (default: T1)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     parser.add_argument("--layout", default="galley", help="kitchen layout (default: galley)")
-    parser.add_argument("--robot", default="Panda", help="robot arm (default: Panda)")
+    parser.add_argument("--robot", default="Panda", help=robot_help())
     parser.add_argument("--grasp", default="assisted", help="grasp mode: assisted (default) or physical")
     parser.add_argument("--video", default=None, metavar="FILE.mp4", help="record the episode")
     parser.add_argument("--camera", default="follow", help="video camera (default: follow)")
