@@ -29,6 +29,43 @@ class IKResult:
     iterations: int
 
 
+class _FrameTask(mink.FrameTask):
+    """mink's FrameTask, its error kept for the configuration it was last computed at. A solve
+    iteration asks for the error twice at the same configuration (the convergence check after
+    integrating, then build_ik's objective): the twist's log map is Python Lie-group code, about
+    a fifth of an IK iteration. Same function, same inputs: the same numbers."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._error_key: bytes | None = None
+        self._error: np.ndarray | None = None
+
+    def set_target(self, transform_target_to_world) -> None:
+        super().set_target(transform_target_to_world)
+        self._error_key = None
+
+    def compute_error(self, configuration) -> np.ndarray:
+        key = configuration.q.tobytes()
+        if key != self._error_key:
+            self._error = super().compute_error(configuration)
+            self._error_key = key
+        return self._error.copy()
+
+
+class _DampingTask(mink.DampingTask):
+    """mink's DampingTask, whose QP objective does not depend on the configuration (gain 0,
+    identity Jacobian): computed once instead of on every iteration."""
+
+    def __init__(self, model, cost):
+        super().__init__(model, cost)
+        self._objective = None
+
+    def compute_qp_objective(self, configuration):
+        if self._objective is None:
+            self._objective = super().compute_qp_objective(configuration)
+        return self._objective
+
+
 class ArmIK:
     def __init__(self, kitchen, solver: str = "quadprog"):
         self.kitchen = kitchen
@@ -50,10 +87,10 @@ class ArmIK:
         self.torso = m.jnt_qposadr[names.index("mobilebase0_joint_torso_height")]
         site_names = [m.site(s).name for s in range(m.nsite)]
         self.site = next(n for n in site_names if n.startswith("gripper0") and n.endswith("grip_site"))
-        self.task = mink.FrameTask(self.site, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
+        self.task = _FrameTask(self.site, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
         cost = np.full(m.nv, 1e4)
         cost[self.arm_dof] = 0.0
-        self.damping = mink.DampingTask(m, cost)
+        self.damping = _DampingTask(m, cost)
         self.posture = mink.PostureTask(m, cost=1e-3)
         self.limits = [mink.ConfigurationLimit(m)]
         self.solver = solver

@@ -332,3 +332,28 @@ def test_planning_limits_bound_the_ik_and_the_joint_targets():
     for q in mo.ik.solve_all(pos + np.array([0.0, 0.0, 0.25]), R, [np.array(k.robot_spec.home, float)] + mo.restart_seeds()[:8]):
         assert low - 1e-6 <= q.q[index] <= high + 1e-6
     assert k.robot_spec.elbow_joints == (1, 2, 3)
+
+
+def test_the_ik_caches_give_the_same_numbers_as_minks_tasks(kitchen, ex):
+    """ArmIK's FrameTask keeps its error for the configuration it was last computed at, and its
+    DampingTask its constant objective: a solve gives exactly what mink's own tasks give, and
+    a new target is not answered with the old target's error."""
+    import mink
+
+    from uamcts.skills.ik import ArmIK
+
+    kitchen.reset(FRIDGE, seed=0)
+    ik = ex.motion.ik
+    plain = ArmIK(kitchen)
+    plain.task = mink.FrameTask(plain.site, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
+    cost = np.full(plain.model.nv, 1e4)
+    cost[plain.arm_dof] = 0.0
+    plain.damping = mink.DampingTask(plain.model, cost)
+    home = np.array(kitchen.robot_spec.home, float)
+    pos, R = ik.forward(home)
+    for target in (pos + np.array([0.05, -0.08, -0.1]), pos + np.array([-0.02, 0.1, 0.05])):
+        ik.sync(home)
+        plain.sync(home)
+        a, b = ik.solve(target, R), plain.solve(target, R)
+        assert np.array_equal(a.q, b.q) and a.iterations == b.iterations
+        assert a.position_error == b.position_error and a.position_error < 1e-3
