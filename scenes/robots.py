@@ -2,7 +2,10 @@
 
 The arm is a parameter so other robosuite arms can carry the same skills. Each entry names the
 robosuite arm class, its gripper, a home configuration that keeps the hand above counter height,
-and the torso height that puts the shoulder where counters, shelves and drawers are reachable.
+and the torso height that puts the shoulder where counters, shelves and drawers are reachable;
+and what differs for that arm: where it stands before each fixture (``station_offset``), narrower
+joint ranges for planning, which joints make its elbow and forearm, and whether the expert sweep
+has validated the skills on it.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ class RobotSpec:
     # (back, right) metres the base stands from each fixture's station (measured with the
     # Panda), so the shoulder stands where the Panda's does: see Layout.station_offset
     station_offset: tuple[float, float] = (0.0, 0.0)
-    # planning limits, joint index -> (low, high) radians, narrower than the arm's own: IK and
+    # planning limits, (joint index, low, high) radians, narrower than the arm's own: IK and
     # joint targets stay inside them (a UR5e's joints turn two full turns, and IK from a random
     # start lands in branches with the shoulder turned over backwards)
     planning_limits: tuple[tuple[int, float, float], ...] = ()
@@ -41,7 +44,6 @@ class RobotSpec:
     # CLI says so when an arm that does not is chosen
     validated: bool = False
 
-
     def __post_init__(self):
         low, high = TORSO_TRAVEL
         if not low + TORSO_MARGIN <= self.torso_height <= high - TORSO_MARGIN:
@@ -52,6 +54,10 @@ class RobotSpec:
 TORSO_TRAVEL = (0.0, 0.34)  # the Omron base's torso joint, metres
 TORSO_MARGIN = 0.01
 
+# Every arm but the Panda carries the Panda's hand (the skills' clearances, wall margins and hand
+# spans were measured with it); their homes and frontal seeds are the IK solutions for the
+# Panda's home and frontal-seed hand poses, with the torso raised to the Panda's shoulder height
+# (python benchmarks/fit_arm_postures.py ARM). docs/skills.md, "Robots", has what works on each.
 ROBOTS: dict[str, RobotSpec] = {
     "Panda": RobotSpec(
         "Panda", "Panda", "PandaGripper",
@@ -115,8 +121,6 @@ ROBOTS: dict[str, RobotSpec] = {
             (-0.01, 0.61, 0.01, 1.47, -0.01, 0.96, 3.15),
         ),
     ),
-    # carrying the Panda's hand (the skills' clearances and wall margins were measured with it);
-    # its home and frontal seeds solved by IK for the Panda's home and frontal-seed hand poses
     "IIWA": RobotSpec(
         "IIWA", "IIWA", "PandaGripper",
         home=(0.04, -0.37, 0.03, -2.09, 0.0, 1.32, 0.06),

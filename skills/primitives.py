@@ -138,8 +138,9 @@ def _plan_via(ctx: Motion, waypoints, detour: bool = True):
         if not isinstance(qs, MotionFailure):
             return start, qs
         # ...or another IK branch, from random restarts: the posture seeds were chosen for the
-        # Panda, and another arm's elbow may need a branch none of them lands in (a Sawyer's
-        # elbow, out to the side, met the open fridge door on every seeded branch)
+        # Panda, and another arm's elbow may need a branch none of them lands in. (The Sawyer's
+        # elbow met the open fridge door on every branch, seeded or not: what fixed that was its
+        # station offset, RobotSpec.station_offset)
         restarts = [c for c in ctx.ik.solve_all(*waypoints[0], [start] + ctx.restart_seeds(),
                                                 max_iters=ctx.cfg.ik_max_iters)
                     if all(np.abs(c.q - k.q).max() > 0.05 for k in candidates)]
