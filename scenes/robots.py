@@ -142,20 +142,30 @@ def robot_spec(name: str) -> RobotSpec:
     return ROBOTS[name]
 
 
+def _validated_names() -> str:
+    return ", ".join(n for n, s in ROBOTS.items() if s.validated)
+
+
 def robot_help() -> str:
     """The CLI's --robot help: every arm, and which the skills are validated on."""
-    working = ", ".join(n for n, s in ROBOTS.items() if s.validated)
-    return f"robot arm: {', '.join(ROBOT_NAMES)} (default: {DEFAULT_ROBOT}; the skills are validated on {working})"
+    return f"robot arm: {', '.join(ROBOT_NAMES)} (default: {DEFAULT_ROBOT}; the skills are validated on {_validated_names()})"
 
 
 def unvalidated_robot_note(name: str) -> str | None:
     """One line for the CLI's stderr when ``name`` is an arm the skills do not yet work on."""
-    spec = robot_spec(name)
-    if spec.validated:
+    if robot_spec(name).validated:
         return None
-    working = ", ".join(n for n, s in ROBOTS.items() if s.validated)
-    return (f"note: the skills are not validated on the {name} yet (they are on {working}); "
+    return (f"note: the skills are not validated on the {name} yet (they are on {_validated_names()}); "
             f"expect failed primitives (docs/skills.md, \"Robots\")")
+
+
+def note_unvalidated_robot(name: str) -> None:
+    """Print :func:`unvalidated_robot_note` to stderr, if there is one (the CLI commands)."""
+    import sys
+
+    note = unvalidated_robot_note(name)
+    if note:
+        print(note, file=sys.stderr)
 
 
 def build_robot_model(name: str):

@@ -73,16 +73,16 @@ class ArmIK:
         world.merge(build_robot_model(kitchen.config.robot))
         self.model = world.get_model(mode="mujoco")
         m = self.model
-        arm_joints = [j for j in range(m.njnt) if m.joint(j).name.startswith("robot0_")]
+        names = [m.joint(j).name for j in range(m.njnt)]
+        arm_joints = [j for j, n in enumerate(names) if n.startswith("robot0_")]
         for index, low, high in kitchen.robot_spec.planning_limits:
             m.jnt_range[arm_joints[index]] = (low, high)
             m.jnt_limited[arm_joints[index]] = 1
         self.config = mink.Configuration(m)
-        names = [m.joint(j).name for j in range(m.njnt)]
-        self.arm = np.array([m.jnt_qposadr[j] for j, n in enumerate(names) if n.startswith("robot0_")])
+        self.arm = m.jnt_qposadr[arm_joints].copy()
         # the body each arm joint moves, shoulder to wrist (link names differ between arms)
-        self.arm_bodies = np.array([m.jnt_bodyid[j] for j, n in enumerate(names) if n.startswith("robot0_")])
-        self.arm_dof = np.array([m.jnt_dofadr[j] for j, n in enumerate(names) if n.startswith("robot0_")])
+        self.arm_bodies = m.jnt_bodyid[arm_joints].copy()
+        self.arm_dof = m.jnt_dofadr[arm_joints].copy()
         self.base = np.array([m.jnt_qposadr[names.index(f"mobilebase0_joint_mobile_{k}")] for k in ("forward", "side", "yaw")])
         self.torso = m.jnt_qposadr[names.index("mobilebase0_joint_torso_height")]
         site_names = [m.site(s).name for s in range(m.nsite)]

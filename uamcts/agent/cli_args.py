@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 from uamcts.agent.config import AgentConfig
 from uamcts.errors import ConfigError
-from uamcts.scenes.robots import robot_help
+from uamcts.scenes.robots import note_unvalidated_robot, robot_help
 
 _DEFAULT = AgentConfig.__dataclass_fields__
 
@@ -49,11 +48,7 @@ def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentCo
         max_steps=args.max_steps, world=args.world, layout=args.layout, robot=args.robot,
         scorer=args.scorer, prior=args.prior, world_model=args.world_model, planner=planner)
     if config.world == "physics":
-        from uamcts.scenes.robots import unvalidated_robot_note
-
-        note = unvalidated_robot_note(config.robot)
-        if note:
-            print(note, file=sys.stderr)
+        note_unvalidated_robot(config.robot)
     return config
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 from uamcts.errors import ConfigError
@@ -27,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from uamcts.scenes.layouts import LAYOUT_NAMES
     from uamcts.scenes.render import CAMERAS
-    from uamcts.scenes.robots import robot_spec, unvalidated_robot_note
+    from uamcts.scenes.robots import note_unvalidated_robot, robot_spec
     from uamcts.scenes.tasks import get_task
     from uamcts.errors import UnknownNameError
     from uamcts.skills.config import SkillConfig
@@ -35,9 +34,7 @@ def run(args: argparse.Namespace) -> int:
 
     get_task(args.task)
     robot_spec(args.robot)
-    note = unvalidated_robot_note(args.robot)
-    if note:
-        print(note, file=sys.stderr)
+    note_unvalidated_robot(args.robot)
     if args.layout not in LAYOUT_NAMES:
         raise UnknownNameError("layout", args.layout, LAYOUT_NAMES)
     if args.camera not in CAMERAS:
