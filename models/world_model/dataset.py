@@ -65,12 +65,15 @@ class Transitions:
     step: np.ndarray  # int32 [N]: index of the transition in its episode
     episodes: list[dict] = field(default_factory=list)  # per-episode metadata (id, task, layout, ...)
     probe: np.ndarray | None = None  # bool [N]: an action probe (off the trajectory); None = no probes
+    # bool [N]: the row came from the physics source. Not stored in shards (a dataset has one
+    # source, in its manifest): set by :func:`load_dataset`, so that rows of several datasets can
+    # be told apart once concatenated (:func:`load_datasets`). None = no physics rows.
+    physics: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if self.probe is None:
-            self.probe = np.zeros(len(self.actions), bool)
-        else:
-            self.probe = np.asarray(self.probe, bool)
+        n = len(self.actions)
+        self.probe = np.zeros(n, bool) if self.probe is None else np.asarray(self.probe, bool)
+        self.physics = np.zeros(n, bool) if self.physics is None else np.asarray(self.physics, bool)
 
     def __len__(self) -> int:
         return int(self.actions.shape[0])
@@ -82,6 +85,7 @@ class Transitions:
             self.facts[idx], self.features[idx], self.actions[idx], self.next_facts[idx],
             self.next_features[idx], self.success[idx], self.violation[idx], self.episode[idx],
             self.step[idx], [e for e in self.episodes if e["id"] in keep], self.probe[idx],
+            self.physics[idx],
         )
 
     @staticmethod
@@ -92,7 +96,7 @@ class Transitions:
         return Transitions(
             cat("facts"), cat("features"), cat("actions"), cat("next_facts"), cat("next_features"),
             cat("success"), cat("violation"), cat("episode"), cat("step"),
-            [e for p in parts for e in p.episodes], cat("probe"),
+            [e for p in parts for e in p.episodes], cat("probe"), cat("physics"),
         )
 
     @staticmethod
@@ -308,7 +312,34 @@ def load_dataset(directory: Path, *, verify: bool = False, allow_incomplete: boo
         parts.append(read_shard(p))
     if not parts:
         raise DatasetError(f"dataset {directory} has no shards yet")
-    return Transitions.concatenate(parts), m
+    data = Transitions.concatenate(parts)
+    data.physics[:] = m.get("source") == "physics"
+    return data, m
+
+
+def load_datasets(directories, *, verify: bool = False) -> tuple[Transitions, list[dict]]:
+    """Several datasets as one (in the order given) and their manifests.
+
+    Episode ids are unique only within one collection, so every dataset after the first has its
+    ids (rows and episode metadata) shifted past the previous ones: training splits and
+    bootstraps by episode and must not merge two datasets' episodes. Each row keeps whether it
+    came from physics (``Transitions.physics``).
+    """
+    directories = [Path(d) for d in directories]
+    if not directories:
+        raise DatasetError("no dataset directory given")
+    if len(set(directories)) != len(directories):
+        raise DatasetError(f"a dataset directory is given twice: {', '.join(map(str, directories))}")
+    parts, manifests, offset = [], [], 0
+    for d in directories:
+        data, m = load_dataset(d, verify=verify)
+        if offset:
+            data.episode = data.episode + offset
+            data.episodes = [dict(e, id=int(e["id"]) + offset) for e in data.episodes]
+        offset = int(data.episode.max()) + 1 if len(data) else offset
+        parts.append(data)
+        manifests.append(m)
+    return (parts[0] if len(parts) == 1 else Transitions.concatenate(parts)), manifests
 
 
 __all__ = [
@@ -319,6 +350,7 @@ __all__ = [
     "Transitions",
     "VIOLATION_NAMES",
     "load_dataset",
+    "load_datasets",
     "read_manifest",
     "read_shard",
     "read_shard_header",

@@ -54,6 +54,11 @@ class TrainConfig:
     # share of action-probe rows in each member's sample (None: as they come in the data); the
     # trajectory rows are bootstrapped in full, the probes resampled to this share
     probe_fraction: float | None = None
+    # share of physics-source rows in each member's sample when training on physics and symbolic
+    # datasets together (None: as they come in the data). Physics rows are few (a primitive costs
+    # seconds of simulation, a symbolic one microseconds) but they are the ones that say what
+    # physics does differently: resampling them to a fixed share keeps them from drowning
+    physics_fraction: float | None = None
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.epochs <= 0 or self.lr <= 0:
@@ -62,6 +67,11 @@ class TrainConfig:
             raise ConfigError(f"budget_clock must be 'wall' or 'cpu', got {self.budget_clock!r}")
         if self.probe_fraction is not None and not 0.0 <= self.probe_fraction < 1.0:
             raise ConfigError(f"probe_fraction must be in [0, 1), got {self.probe_fraction}")
+        if self.physics_fraction is not None and not 0.0 <= self.physics_fraction < 1.0:
+            raise ConfigError(f"physics_fraction must be in [0, 1), got {self.physics_fraction}")
+        if (self.probe_fraction or 0.0) + (self.physics_fraction or 0.0) >= 1.0:
+            raise ConfigError(f"probe_fraction + physics_fraction must stay below 1, got "
+                              f"{self.probe_fraction} + {self.physics_fraction}")
         if not 0.0 < self.val_fraction < 0.5:
             raise ConfigError(f"val_fraction must be in (0, 0.5), got {self.val_fraction}")
 
@@ -127,6 +137,30 @@ def member_losses(out, targets, cfg: TrainConfig, torch):
     total = ce + bce + cfg.success_weight * sl + cfg.feature_weight * (mse + 0.1 * nll)
     return total, {"facts": float((ce + bce).mean().detach()), "success": float(sl.mean().detach()),
                    "features": float(mse.mean().detach())}
+
+
+def _mixed_sample(rng: np.random.Generator, data: Transitions, tr_idx: np.ndarray, tc: TrainConfig) -> np.ndarray:
+    """One member's sample with physics rows (and probes, if asked) resampled to fixed shares.
+
+    The symbolic trajectory rows are bootstrapped in full and set the size: with shares p (probes)
+    and q (physics) of the sample, n_probe = n_traj * p / (1 - p - q), n_physics likewise with q.
+    """
+    phys = data.physics[tr_idx]
+    probe = data.probe[tr_idx] & ~phys
+    groups = [(tr_idx[~phys & ~probe], None), (tr_idx[phys], tc.physics_fraction)]
+    if tc.probe_fraction is not None:
+        groups.append((tr_idx[probe], tc.probe_fraction))
+    else:  # probes as they come: with the trajectory rows
+        groups[0] = (tr_idx[~phys], None)
+    base = groups[0][0]
+    rest = 1.0 - sum(f for _, f in groups[1:])
+    out = [rng.choice(base, size=len(base), replace=True) if tc.bootstrap else base]
+    for idx, share in groups[1:]:
+        if not len(idx):
+            continue
+        n = int(round(len(base) * share / rest))
+        out.append(rng.choice(idx, size=n, replace=n > len(idx) or tc.bootstrap))
+    return rng.permutation(np.concatenate(out))
 
 
 def _validate(net, T: _Tensors, idx: np.ndarray, cfg: TrainConfig, eye, torch) -> dict:
@@ -211,7 +245,10 @@ def _train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_confi
     K = config.members
     rng = np.random.default_rng([tc.seed, 23])
     traj_idx, probe_idx = tr_idx[~data.probe[tr_idx]], tr_idx[data.probe[tr_idx]]
-    if tc.probe_fraction is not None and len(probe_idx) and len(traj_idx):
+    phys_idx = tr_idx[data.physics[tr_idx]]
+    if tc.physics_fraction is not None and 0 < len(phys_idx) < len(tr_idx):
+        boots = [_mixed_sample(rng, data, tr_idx, tc) for _ in range(K)]
+    elif tc.probe_fraction is not None and len(probe_idx) and len(traj_idx):
         n_probe = int(round(len(traj_idx) * tc.probe_fraction / (1.0 - tc.probe_fraction)))
 
         def sample():
@@ -227,6 +264,14 @@ def _train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_confi
     steps_per_epoch = max(1, len(tr_idx) // B)
     planned = max(1, int(math.ceil(tc.epochs * steps_per_epoch)))
     va_eval = va_idx if len(va_idx) <= tc.max_val else np.sort(rng.choice(va_idx, tc.max_val, replace=False))
+    # with a physics share, validation mirrors the training mixture: the symbolic and the physics
+    # validation rows (all of them: they are few) are scored apart and their losses weighted by it
+    va_phys = va_idx[data.physics[va_idx]] if tc.physics_fraction is not None else va_idx[:0]
+    if len(va_phys) and len(va_phys) < len(va_idx):
+        va_sym = va_idx[~data.physics[va_idx]]
+        va_eval = va_sym if len(va_sym) <= tc.max_val else np.sort(rng.choice(va_sym, tc.max_val, replace=False))
+    else:
+        va_phys = va_idx[:0]
     decay, no_decay = [], []
     for name, p in net.named_parameters():
         (decay if name.split(".")[0] in ("weights", "fweights") else no_decay).append(p)
@@ -257,6 +302,15 @@ def _train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_confi
     def evaluate_now(s: int) -> None:
         nonlocal best_state
         m = _validate(net, T, va_eval, tc, eye, torch)
+        if len(va_phys):
+            mp = _validate(net, T, va_phys, tc, eye, torch)
+            q = tc.physics_fraction
+            m = {**{f"{k}_symbolic": v for k, v in m.items()}, **{f"{k}_physics": v for k, v in mp.items()},
+                 "val_loss": (1 - q) * m["val_loss"] + q * mp["val_loss"],
+                 "val_one_step_exact_match": (1 - q) * m["val_one_step_exact_match"]
+                 + q * mp["val_one_step_exact_match"],
+                 "val_p_success_auroc": m["val_p_success_auroc"]}
+            curves.setdefault("val_exact_physics", []).append(mp["val_one_step_exact_match"])
         curves["val_step"].append(s)
         curves["val_loss"].append(m["val_loss"])
         curves["val_exact"].append(m["val_one_step_exact_match"])
@@ -339,6 +393,9 @@ def _train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_confi
         "best_val_loss": best.get("val_loss"), "best_step": best.get("step"),
         "val_one_step_exact_match": best.get("val_one_step_exact_match"),
         "val_p_success_auroc": best.get("val_p_success_auroc"),
+        **{k: best[k] for k in sorted(best) if k.endswith(("_physics", "_symbolic"))},
+        "physics_train_transitions": int(data.physics[tr_idx].sum()),
+        "physics_val_transitions": int(len(va_phys)),
         "checkpoint_bytes": path.stat().st_size, "torch_threads": torch.get_num_threads(),
         "group_conflicts": T.conflicts, "config": config.to_dict(), "train_config": asdict(tc),
         "dataset": dataset_meta or {}, "command": command, "curves": curves,
@@ -383,7 +440,12 @@ def plot_curves(curves: dict, path: Path) -> None:
         a.plot(curves["step"], curves["train_loss"], label="train (bootstrap batches)", lw=1)
     if curves["val_step"]:
         a.plot(curves["val_step"], curves["val_loss"], label="validation", marker="o", ms=3)
-        b.plot(curves["val_step"], curves["val_exact"], marker="o", ms=3, color="tab:green")
+        b.plot(curves["val_step"], curves["val_exact"], marker="o", ms=3, color="tab:green",
+               label="weighted" if curves.get("val_exact_physics") else None)
+        if curves.get("val_exact_physics"):
+            b.plot(curves["val_step"], curves["val_exact_physics"], marker="s", ms=3, color="tab:red",
+                   label="physics rows")
+            b.legend()
     a.set_yscale("log")
     a.set_xlabel("step")
     a.set_ylabel("loss (per member, summed heads)")

@@ -13,7 +13,9 @@ import sys
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", required=True, metavar="DIR", help="dataset directory (uamcts collect)")
+    parser.add_argument("--data", required=True, metavar="DIR", action="append",
+                        help="dataset directory (uamcts collect); repeat it to train on several, e.g. "
+                             "a symbolic and a physics one (see --physics-fraction)")
     parser.add_argument("--out", required=True, metavar="DIR", help="checkpoint directory, e.g. models/checkpoints/NAME")
     parser.add_argument("--members", type=int, default=5, help="ensemble size K (default 5)")
     parser.add_argument("--hidden", default="128,128",
@@ -37,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--probe-fraction", type=float, default=None, metavar="F",
                         help="share of action-probe rows in each member's sample (default: as in the "
                              "data); the trajectory rows are bootstrapped in full")
+    parser.add_argument("--physics-fraction", type=float, default=None, metavar="F",
+                        help="share of physics-source rows in each member's sample when physics and "
+                             "symbolic datasets are given together (default: as in the data)")
     parser.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     parser.add_argument("--max-transitions", type=int, default=0, metavar="N",
                         help="train on the first N transitions only (default: all)")
@@ -46,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uamcts.errors import ConfigError
-    from uamcts.models.world_model.dataset import load_dataset
+    from uamcts.models.world_model.dataset import load_datasets
     from uamcts.models.world_model.network import WMConfig
     from uamcts.models.world_model.train import TrainConfig, train
 
@@ -62,16 +67,26 @@ def run(args: argparse.Namespace) -> int:
                    residual=not args.no_residual, seed=args.seed)
     tc = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                      time_budget_s=args.time_budget, budget_clock=args.budget_clock, threads=args.threads,
-                     seed=args.seed, probe_fraction=args.probe_fraction)
-    data, manifest = load_dataset(args.data)
+                     seed=args.seed, probe_fraction=args.probe_fraction,
+                     physics_fraction=args.physics_fraction)
+    data, manifests = load_datasets(args.data)
+    sources = sorted({m.get("source", "unknown") for m in manifests})
+    # a checkpoint trained on several sources says so: "physics+symbolic"
+    source = "+".join(sources)
+    if args.physics_fraction is not None and sources != ["physics", "symbolic"]:
+        raise ConfigError(f"--physics-fraction mixes a physics and a symbolic dataset; the datasets "
+                          f"given are {source}")
     if args.max_transitions:
         import numpy as np
 
         data = data.subset(np.arange(min(args.max_transitions, len(data))))
     command = " ".join(shlex.quote(a) for a in ["uamcts", *sys.argv[1:]])
-    meta = {"path": str(args.data), "source": manifest.get("source"), "counts": manifest.get("counts"),
-            "commands": manifest.get("commands"), "used_transitions": len(data)}
-    metrics = train(data, args.out, config=cfg, train_config=tc, source=manifest.get("source", "unknown"),
+    parts = [{"path": str(d), "source": m.get("source"), "counts": m.get("counts"),
+              "commands": m.get("commands")} for d, m in zip(args.data, manifests)]
+    meta = {**parts[0], "used_transitions": len(data)} if len(parts) == 1 else {
+        "source": source, "datasets": parts, "used_transitions": len(data),
+        "used_physics_transitions": int(data.physics.sum())}
+    metrics = train(data, args.out, config=cfg, train_config=tc, source=source,
                     dataset_meta=meta, progress=not args.no_progress, command=command)
     metrics.pop("curves", None)
     if args.json:
