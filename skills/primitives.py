@@ -394,10 +394,17 @@ def navigate(ctx: Motion, station: str) -> MotionFailure | None:
     here = current_station(ctx.k)
     if here == station:
         return None
+    path = ctx.k.layout.path(here, station, start_pose=None if here else ctx.k.base_pose())
     fail = ctx.home()
+    if fail and fail.violation is Violation.TIMEOUT and here and ctx.k.grasped is not None:
+        # an object wider than the hand (the pan picked up beside the fridge) can come to rest
+        # on the fixture beside the station when tucked, and hold the arm short of home: every
+        # navigation then timed out and the robot was stuck there. Backing out to the aisle
+        # lifts it off; the arm tucks there
+        fail = ctx.move_base(path[:1]) or ctx.home()
+        path = path[1:]
     if fail:
         return fail
-    path = ctx.k.layout.path(here, station, start_pose=None if here else ctx.k.base_pose())
     return ctx.move_base(path)
 
 

@@ -191,3 +191,15 @@ def test_pickup_from_the_counter_beside_the_basin(kitchen, ex):
     for action in ("pickup(knife)", "navigate(sink)", "put(counter_sink)", "pickup(knife)"):
         ok(ex.execute(action))
     assert read_state(kitchen).holds("holding", "knife")
+
+
+def test_navigate_away_with_a_pan_that_rests_on_the_fridge_when_tucked(kitchen, ex):
+    # picked up from the counter beside the fridge, the pan tucked at home rests on the
+    # fridge's side and holds the arm short of its posture: navigation backs out to the aisle
+    # first (before, every navigation from there timed out and the robot was stuck)
+    start(kitchen, Placement("fridge", {"pan": "counter_fridge", "apple": "dining_table"}))
+    ok(ex.execute("pickup(pan)"))
+    assert ex.motion.home().violation is Violation.TIMEOUT
+    ok(ex.execute("navigate(sink)"))
+    ok(ex.execute("put(sink_basin)"))
+    assert read_state(kitchen).holds("in", "pan", "sink_basin")
