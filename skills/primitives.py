@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from uamcts.scenes.fixtures import PLACEMENT_WALL_MARGIN, placement_depth
-from uamcts.scenes.geometry import Pose2D, wrap_angle
+from uamcts.scenes.geometry import Pose2D, rotate_z, wrap_angle
 from uamcts.scenes.objects import footprint_circles
 from uamcts.scenes.outcome import Violation
 from uamcts.scenes.predicates import held_object, object_location
@@ -75,6 +75,7 @@ OPEN_TARGET = {"fridge": 1.1, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32} 
 CLOSED_TARGET = 0.0
 KNOB_TURN = 1.35  # radians turned for on / off
 LEVER_TURN = 0.75
+BUTTON_APPROACH_YAW = 0.4  # radians the hand turns away from the microwave's door to press its button
 
 
 def _tilted(inward: np.ndarray, tilt: float = FRONTAL_TILT) -> np.ndarray:
@@ -1218,7 +1219,11 @@ def _turn(ctx: Motion, appliance: str, on: bool) -> MotionFailure | None:
     part_R = k.data.xmat[m.jnt_bodyid[j.joint]].reshape(3, 3)
     if appliance == "microwave":  # press the button with closed fingers
         inward = part_R @ np.array([0.0, 1.0, 0.0])
-        R = _rotation(ctx, _tilted(inward), part_R @ np.array([1.0, 0.0, 0.0]))
+        # the hand comes at the button turned BUTTON_APPROACH_YAW away from the door: square on,
+        # its 20 cm width reached over the door's handle beside the panel and met it (164 N),
+        # and the microwave never started
+        approach = rotate_z(inward, BUTTON_APPROACH_YAW)
+        R = _rotation(ctx, _tilted(approach), np.cross(np.array([0.0, 0.0, 1.0]), approach))
         face = k.data.site_xpos[j.handle_site].copy()
         ctx.allowed_geoms = _part_geoms(ctx, part)
         fail = ctx.gripper(True, 0.15) or _via(ctx, [(face - inward * 0.08, R), (face - inward * 0.01, R)])

@@ -111,7 +111,7 @@ def test_a_failed_primitive_brings_the_base_back_to_its_station(kitchen, ex, mon
     assert s.holds("at", "fridge") and s.holds("open", "fridge")
 
 
-@pytest.mark.parametrize("appliance, placement", [("burner_left", STOVE), ("faucet", SINK)])
+@pytest.mark.parametrize("appliance, placement", [("burner_left", STOVE), ("faucet", SINK), ("microwave", MICROWAVE)])
 def test_toggle_on_and_off(kitchen, ex, appliance, placement):
     start(kitchen, placement)
     ok(ex.execute(f"toggle_on({appliance})"))
