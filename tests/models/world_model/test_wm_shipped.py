@@ -14,10 +14,13 @@ def shipped():
     return load_checkpoint(default_checkpoint())
 
 
+#: a shipped checkpoint's directory says what it was trained on
+SHIPPED_DIRS = {"symbolic": "wm_symbolic", "physics": "wm_physics", "physics+symbolic": "wm_mixed"}
+
+
 def test_shipped_checkpoint_is_small_and_labelled(shipped):
     assert shipped.path.stat().st_size < 8 * 1024 * 1024
-    assert shipped.source in ("symbolic", "physics")
-    assert shipped.path.parent.name == f"wm_{shipped.source}"
+    assert shipped.path.parent.name == SHIPPED_DIRS[shipped.source]
     assert shipped.path.is_relative_to(CHECKPOINT_DIR)
     readme = shipped.path.parent / "README.md"
     assert readme.is_file() and shipped.source in readme.read_text()
@@ -26,7 +29,7 @@ def test_shipped_checkpoint_is_small_and_labelled(shipped):
 def test_shipped_checkpoint_predicts_the_symbolic_domain(shipped, tiny_eval):
     from uamcts.models.world_model.inference import NumpyEnsemble
 
-    assert shipped.source == "symbolic", "a physics checkpoint needs its own figures here"
+    assert "symbolic" in shipped.source, "a physics-only checkpoint needs its own figures here"
     d = tiny_eval["unseen_seeds"]
     p = NumpyEnsemble(shipped).predict(d.facts, d.features, d.actions)
     assert (p.next_facts == d.next_facts).all(axis=1).mean() > 0.9
@@ -37,7 +40,7 @@ def test_shipped_checkpoint_answers_every_action_at_expert_states(shipped):
     from uamcts.models.world_model.evaluate import all_action_metrics, all_action_set
     from uamcts.models.world_model.inference import NumpyEnsemble
 
-    assert shipped.source == "symbolic", "a physics checkpoint needs its own figures here"
+    assert "symbolic" in shipped.source, "a physics-only checkpoint needs its own figures here"
     m = all_action_metrics(NumpyEnsemble(shipped), all_action_set(seeds=1, seed=1, layouts=("galley",)))
     assert m["p_success_accuracy"] > 0.95 and m["p_success_auroc"] > 0.97
     assert m["feasible_exact_match"] > 0.9
