@@ -167,7 +167,7 @@ def _validate(net, T: _Tensors, idx: np.ndarray, cfg: TrainConfig, eye, torch) -
     net.eval()
     K = net.cfg.members
     W = net.structure.width
-    tot, exact, n = 0.0, 0, 0
+    tot, disc, exact, n = 0.0, 0.0, 0, 0
     ps_all, succ_all = [], []
     with torch.inference_mode():
         for s in range(0, len(idx), 4096):
@@ -175,8 +175,9 @@ def _validate(net, T: _Tensors, idx: np.ndarray, cfg: TrainConfig, eye, torch) -
             ib = b.unsqueeze(0).expand(K, -1)
             x, cur, cb, tg = _batch(T, ib, eye, W, torch)
             out = net(x, cur, cb)
-            loss, _ = member_losses(out, tg, cfg, torch)
+            loss, parts = member_losses(out, tg, cfg, torch)
             tot += float(loss.mean()) * len(b)
+            disc += (parts["facts"] + cfg.success_weight * parts["success"]) * len(b)
             ok = torch.ones(len(b), dtype=torch.bool)
             if out["cat"].shape[2]:
                 pm = torch.softmax(out["cat"], -1).mean(0)
@@ -189,7 +190,8 @@ def _validate(net, T: _Tensors, idx: np.ndarray, cfg: TrainConfig, eye, torch) -
             n += len(b)
     net.train()
     ps, y = np.concatenate(ps_all), np.concatenate(succ_all)
-    return {"val_loss": tot / max(n, 1), "val_one_step_exact_match": exact / max(n, 1),
+    return {"val_loss": tot / max(n, 1), "val_discrete_loss": disc / max(n, 1),
+            "val_one_step_exact_match": exact / max(n, 1),
             "val_p_success_auroc": _auroc(ps, y)}
 
 
@@ -309,12 +311,19 @@ def _train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_confi
                  "val_loss": (1 - q) * m["val_loss"] + q * mp["val_loss"],
                  "val_one_step_exact_match": (1 - q) * m["val_one_step_exact_match"]
                  + q * mp["val_one_step_exact_match"],
-                 "val_p_success_auroc": m["val_p_success_auroc"]}
+                 "val_p_success_auroc": m["val_p_success_auroc"],
+                 # the state kept is chosen on the losses of the facts and p_success alone: the
+                 # planner reads nothing else (the open loop does not feed predicted features to
+                 # the fact heads). On the total loss, a run at share 0.1 kept step 11.5k of
+                 # 27.9k: the physics rows' loss rose from there while their exact match (and
+                 # the symbolic rows') went on rising to the end
+                 "val_selection_loss": (1 - q) * m["val_discrete_loss"] + q * mp["val_discrete_loss"]}
             curves.setdefault("val_exact_physics", []).append(mp["val_one_step_exact_match"])
         curves["val_step"].append(s)
         curves["val_loss"].append(m["val_loss"])
         curves["val_exact"].append(m["val_one_step_exact_match"])
-        if m["val_loss"] < best["val_loss"]:
+        score = m.get("val_selection_loss", m["val_loss"])
+        if score < best.get("val_selection_loss", best["val_loss"]):
             best.update(m, step=s)
             best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
         if bar:
@@ -394,6 +403,7 @@ def _train(data: Transitions, out, *, config: WMConfig = WMConfig(), train_confi
         "val_one_step_exact_match": best.get("val_one_step_exact_match"),
         "val_p_success_auroc": best.get("val_p_success_auroc"),
         **{k: best[k] for k in sorted(best) if k.endswith(("_physics", "_symbolic"))},
+        "val_selection_loss": best.get("val_selection_loss"),
         "physics_train_transitions": int(data.physics[tr_idx].sum()),
         "physics_val_transitions": int(len(va_phys)),
         "checkpoint_bytes": path.stat().st_size, "torch_threads": torch.get_num_threads(),

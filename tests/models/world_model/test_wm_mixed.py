@@ -115,6 +115,10 @@ def test_train_wm_on_both_sources(two_datasets, tmp_path, capsys):
     assert [d["source"] for d in metrics["dataset"]["datasets"]] == ["symbolic", "physics"]
     if metrics["physics_val_transitions"]:
         assert 0.0 <= metrics["val_one_step_exact_match_physics"] <= 1.0
+        # the state kept is chosen on the facts' and p_success's losses, weighted by the share
+        q = 0.3
+        assert metrics["val_selection_loss"] == pytest.approx(
+            (1 - q) * metrics["val_discrete_loss_symbolic"] + q * metrics["val_discrete_loss_physics"])
     from uamcts.models.world_model.checkpoint import load_checkpoint
 
     assert load_checkpoint(ck).source == "physics+symbolic"
