@@ -36,8 +36,9 @@ from .network import Normaliser, WMConfig, output_layout, structure_for, tower_d
 FORMAT = "uamcts-world-model"
 FORMAT_VERSION = 1
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
-#: shipped checkpoints, best first (the physics one once it has been trained)
-DEFAULT_NAMES = ("wm_physics", "wm_symbolic")
+#: shipped checkpoints, best first: a physics-only one if it is ever trained, the one trained on
+#: physics and symbolic data together (shipped), the symbolic one (kept for comparison)
+DEFAULT_NAMES = ("wm_physics", "wm_mixed", "wm_symbolic")
 
 
 @dataclass
@@ -62,7 +63,7 @@ def resolve_path(path) -> Path:
 
 
 def default_checkpoint() -> Path:
-    """The shipped default checkpoint (``models/checkpoints/wm_physics`` if present, else wm_symbolic)."""
+    """The shipped default checkpoint: the first of :data:`DEFAULT_NAMES` present (``wm_mixed``)."""
     for name in DEFAULT_NAMES:
         p = CHECKPOINT_DIR / name / MODEL_FILE
         if p.is_file():
