@@ -146,16 +146,15 @@ def _mixed_sample(rng: np.random.Generator, data: Transitions, tr_idx: np.ndarra
     and q (physics) of the sample, n_probe = n_traj * p / (1 - p - q), n_physics likewise with q.
     """
     phys = data.physics[tr_idx]
-    probe = data.probe[tr_idx] & ~phys
-    groups = [(tr_idx[~phys & ~probe], None), (tr_idx[phys], tc.physics_fraction)]
+    # probes without a share of their own come along with the trajectory rows
+    probe = data.probe[tr_idx] & ~phys if tc.probe_fraction is not None else np.zeros_like(phys)
+    base = tr_idx[~phys & ~probe]
+    shares = [(tr_idx[phys], tc.physics_fraction)]
     if tc.probe_fraction is not None:
-        groups.append((tr_idx[probe], tc.probe_fraction))
-    else:  # probes as they come: with the trajectory rows
-        groups[0] = (tr_idx[~phys], None)
-    base = groups[0][0]
-    rest = 1.0 - sum(f for _, f in groups[1:])
+        shares.append((tr_idx[probe], tc.probe_fraction))
+    rest = 1.0 - sum(f for _, f in shares)
     out = [rng.choice(base, size=len(base), replace=True) if tc.bootstrap else base]
-    for idx, share in groups[1:]:
+    for idx, share in shares:
         if not len(idx):
             continue
         n = int(round(len(base) * share / rest))
