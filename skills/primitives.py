@@ -843,37 +843,53 @@ def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc, clearan
     (``approach``: see :func:`_plan_approach`; ``detours(R)``: hand positions from which the
     pre-grasp may be reached in a straight line when the direct way to it is blocked). A handle
     turned through a right angle can run the wrist into its roll limit one way round and not
-    the other, or wrap the forearm round the door, which the grasp alone cannot tell."""
-    fail = None
+    the other, or wrap the forearm round the door, which the grasp alone cannot tell.
+
+    The IK starts from the posture seeds; when none of their solutions keeps the arm clear of
+    the door, from the random restart seeds too (``Motion.restart_seeds``). The Panda's posture
+    seeds suffice wherever it has been measured; a UR5e's wrist offsets put its forearm on the
+    door's inner side in every posture-seed branch at the microwave's and the cabinet's doors,
+    and a restart finds the branch with the forearm clear (docs/skills.md, "Robots")."""
     first = _rotation(ctx, approach, closing)
     other = ctx.ik.grasp_rotation(approach, -np.asarray(closing, float))
     if np.allclose(first, other):
         other = ctx.ik.grasp_rotation(approach, np.asarray(closing, float))
-    best, best_clear = None, -np.inf
     start = ctx.k.servo.arm_target.copy()
-    for R in (first, other):
-        candidates = ctx.ik.solve_all(grasp_point, R, ctx.seeds(), max_iters=ctx.cfg.ik_max_iters)
-        if not candidates:
-            fail = MotionFailure(Violation.UNREACHABLE, f"no IK solution at {np.round(grasp_point, 3).tolist()}")
-        cache: dict = {}
-        for cand in candidates:
-            q = cand.q
-            # the way there: a joint-space move to the pre-grasp (or to a detour point and
-            # straight on to it), then straight in (as executed)
-            way = _plan_approach(ctx, start, q, grasp_point, R, detours(R) if detours else (), cache)
-            if isinstance(way, MotionFailure):
-                fail = way
-                continue
-            q = way[2]  # the grasp as the approach reaches it
-            qs = ctx.plan_path(arc(R), start_q=q)
-            if isinstance(qs, MotionFailure):
-                fail = qs
-                continue
-            c = clearance(R, [q] + qs) if clearance else 1.0
-            if c > best_clear:
-                best, best_clear = (R, q, qs, way), c
-            if c >= 2 * ARM_DOOR_CLEARANCE:
-                break
+    caches: dict = {}  # the Cartesian detours of each R, kept across the two rounds of seeds
+
+    def search(seeds):
+        fail, best, best_clear = None, None, -np.inf
+        for key, R in enumerate((first, other)):
+            candidates = ctx.ik.solve_all(grasp_point, R, seeds, max_iters=ctx.cfg.ik_max_iters)
+            if not candidates:
+                fail = MotionFailure(Violation.UNREACHABLE, f"no IK solution at {np.round(grasp_point, 3).tolist()}")
+            cache = caches.setdefault(key, {})
+            for cand in candidates:
+                q = cand.q
+                # the way there: a joint-space move to the pre-grasp (or to a detour point and
+                # straight on to it), then straight in (as executed)
+                way = _plan_approach(ctx, start, q, grasp_point, R, detours(R) if detours else (), cache)
+                if isinstance(way, MotionFailure):
+                    fail = way
+                    continue
+                q = way[2]  # the grasp as the approach reaches it
+                qs = ctx.plan_path(arc(R), start_q=q)
+                if isinstance(qs, MotionFailure):
+                    fail = qs
+                    continue
+                c = clearance(R, [q] + qs) if clearance else 1.0
+                if c > best_clear:
+                    best, best_clear = (R, q, qs, way), c
+                if c >= 2 * ARM_DOOR_CLEARANCE:
+                    break  # clear enough with this finger order: on to the other
+        return fail, best, best_clear
+
+    fail, best, best_clear = search(ctx.seeds())
+    if clearance is not None and best_clear < ARM_DOOR_CLEARANCE:
+        more_fail, more, more_clear = search([start] + ctx.restart_seeds())
+        if more_clear > best_clear:
+            best, best_clear = more, more_clear
+        fail = fail or more_fail
     if best is None:
         return fail
     if best_clear < ARM_DOOR_CLEARANCE:

@@ -279,6 +279,30 @@ def test_the_door_clearance_finds_the_forearm_of_any_arm():
     assert np.isfinite(value)
 
 
+@pytest.mark.slow
+def test_a_door_no_posture_seed_clears_is_opened_from_a_restart(monkeypatch):
+    """A UR5e's wrist offsets put its forearm on the microwave door's inner side at the end of
+    the door's arc in every branch its posture seeds reach; the random restarts find a branch
+    with the forearm clear, and the door opens in physics. Without the restarts it is refused."""
+    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+    from uamcts.skills.executor import Executor
+
+    k = Kitchen(KitchenConfig(robot="UR5e"))
+    microwave = Placement("microwave", {"mug": "counter_sink"})
+    k.reset(microwave, seed=0)
+    ex = Executor(k)
+    k.servo.gripper_closed = False
+    o = ex.execute("open(microwave)")
+    assert o.success, f"{o.violation}: {o.detail}"
+    assert read_state(k).holds("open", "microwave")
+
+    k.reset(microwave, seed=0)
+    monkeypatch.setattr(type(ex.motion), "restart_seeds", lambda self: [])
+    o = ex.execute("open(microwave)")
+    assert not o.success and "clear of the door" in o.detail
+    assert not read_state(k).holds("open", "microwave")
+
+
 def test_a_continuous_joint_keeps_its_target():
     """Kinova3's joints 1, 3, 5 and 7 turn without limits, and MuJoCo gives such a joint the
     range [0, 0]: clipped to it, every target of those joints became 0, and the arm swung out of
