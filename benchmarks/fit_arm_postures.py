@@ -11,6 +11,12 @@ nearest the home.
 
     python benchmarks/fit_arm_postures.py Sawyer
     python benchmarks/fit_arm_postures.py Kinova3 --starts 120
+    python benchmarks/fit_arm_postures.py UR5e --elbow-side right --planning-limit 1,-3.14,0
+
+``--elbow-side right`` keeps the solutions whose upper arm stands to the right of
+the base's centre line (seen from behind). A UR arm's shoulder offset puts its upper arm 19 cm
+to one side at home: on the left (robosuite's own branch) it met the fridge door, which swings
+open towards the robot's left, on the way back to the station after opening it.
 
 Station offsets (``RobotSpec.station_offset``) are not fitted here: they were found by running
 ``benchmarks/expert_sweep.py`` on the arm (docs/skills.md, "Robots").
@@ -59,6 +65,7 @@ class _Arm:
         lo[continuous], hi[continuous] = -np.pi, np.pi
         self.lo, self.hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
         self.shoulder_joint = joints[1]  # the first pitch joint: where the upper arm turns
+        self.joints = joints
 
     def shoulder_height(self, torso: float) -> float:
         d = mujoco.MjData(self.model)
@@ -103,6 +110,20 @@ class _Arm:
         return found
 
 
+    def upper_arm_side(self, q, torso: float, elbow_joints) -> float:
+        """Sideways position (metres, + left) of the upper arm at ``q``: the mean of the
+        collision geoms of the body of the first of ``elbow_joints`` (RobotSpec.elbow_joints),
+        the base at the origin facing +x."""
+        m = self.model
+        d = mujoco.MjData(m)
+        d.qpos[self.torso] = torso
+        d.qpos[self.qpos] = q
+        mujoco.mj_kinematics(m, d)
+        bodies = {int(m.jnt_bodyid[self.joints[elbow_joints[0]]])}
+        geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in bodies and (m.geom_contype[g] or m.geom_conaffinity[g])]
+        return float(np.mean(d.geom_xpos[geoms, 1]))
+
+
 def _fmt(q) -> str:
     return "(" + ", ".join(f"{v:.2f}" for v in q) + ")"
 
@@ -112,9 +133,19 @@ def main(argv=None) -> int:
     ap.add_argument("arm", help="a robosuite arm class, e.g. Sawyer, Kinova3, IIWA, XArm7")
     ap.add_argument("--starts", type=int, default=80, help="random IK starts per pose (default 80)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--elbow-side", choices=("any", "left", "right"), default="any",
+                    help="keep only solutions with the upper arm on this side, seen from behind (default: any)")
+    ap.add_argument("--planning-limit", action="append", default=[], metavar="J,LOW,HIGH",
+                    help="narrow joint J's range to [LOW, HIGH] radians (RobotSpec.planning_limits); repeatable")
     args = ap.parse_args(argv)
     panda_spec = ROBOTS["Panda"]
     panda, arm = _Arm("Panda"), _Arm(args.arm)
+    limits = []  # (joint, low, high): the random starts and the solutions kept stay inside
+    for limit in args.planning_limit:
+        j, low, high = limit.split(",")
+        limits.append((int(j), float(low), float(high)))
+        arm.lo[int(j)], arm.hi[int(j)] = float(low), float(high)
+    elbow_joints = ROBOTS[args.arm].elbow_joints if args.arm in ROBOTS else (2, 3, 4)
     # the torso (inside its travel) that puts this arm's shoulder at the Panda's shoulder height
     target = panda.shoulder_height(panda_spec.torso_height)
     low, high = TORSO_TRAVEL
@@ -125,7 +156,11 @@ def main(argv=None) -> int:
     seeds = []
     for i, q_panda in enumerate((panda_spec.home,) + panda_spec.front_seeds):
         pos, R = panda.hand_pose(np.asarray(q_panda, float), panda_spec.torso_height)
-        found = arm.solutions(pos, R, torso, args.starts, rng)
+        found = [q for q in arm.solutions(pos, R, torso, args.starts, rng)
+                 if all(low - 1e-6 <= q[j] <= high + 1e-6 for j, low, high in limits)]
+        if args.elbow_side != "any":
+            sign = 1.0 if args.elbow_side == "left" else -1.0
+            found = [q for q in found if sign * arm.upper_arm_side(q, torso, elbow_joints) > 0.05]
         if not found:
             print(f"# no IK solution for the Panda's {'home' if i == 0 else f'frontal seed {i}'} pose at {pos.round(3)}")
             continue

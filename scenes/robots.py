@@ -72,13 +72,17 @@ ROBOTS: dict[str, RobotSpec] = {
     ),
     "UR5e": RobotSpec(
         "UR5e", "UR5e", "PandaGripper",
-        home=(-0.56, -2.28, 2.25, -1.63, -1.52, -2.13),
+        # the branch with the upper arm on the right (python benchmarks/fit_arm_postures.py UR5e
+        # --elbow-side right --planning-limit 1,-3.14,0): its shoulder offset puts the upper arm
+        # 19 cm to one side, and on the left (robosuite's own branch) it met the fridge door,
+        # which swings open towards the robot's left, on the way back to the station
+        home=(-2.58, -0.86, -2.23, -1.54, 1.52, -1.02),
         torso_height=0.33,  # its shoulder stands 4 cm below the Panda's
         front_seeds=(
-            (-0.29, -1.43, 1.61, -0.25, -1.86, -3.16),
-            (-0.34, -1.63, 1.54, -0.04, -1.91, -1.61),
-            (-0.37, -1.35, 2.19, -4.06, 1.94, -3.17),
-            (-0.23, -1.08, 1.84, -2.23, -1.59, -1.80),
+            (-2.85, -1.71, -1.59, -2.91, 1.86, -3.12),
+            (-2.80, -1.52, -1.51, -3.12, 1.91, -1.53),
+            (-2.77, -1.48, -1.90, -2.83, 1.94, 0.03),
+            (-2.92, -2.05, -1.83, -0.94, 1.59, -1.35),
         ),
         planning_limits=((1, -3.14, 0.0),),
         elbow_joints=(1, 2, 3),

@@ -847,9 +847,10 @@ def _plan_manipulation(ctx: Motion, grasp_point, approach, closing, arc, clearan
 
     The IK starts from the posture seeds; when none of their solutions keeps the arm clear of
     the door, from the random restart seeds too (``Motion.restart_seeds``). The Panda's posture
-    seeds suffice wherever it has been measured; a UR5e's wrist offsets put its forearm on the
-    door's inner side in every posture-seed branch at the microwave's and the cabinet's doors,
-    and a restart finds the branch with the forearm clear (docs/skills.md, "Robots")."""
+    seeds suffice wherever it has been measured; a UR5e in robosuite's own branch (its upper arm
+    on the left) has its forearm on the microwave's and the cabinet's doors' inner side in every
+    posture-seed branch, and a restart finds one with the forearm clear (docs/skills.md,
+    "Robots")."""
     first = _rotation(ctx, approach, closing)
     other = ctx.ik.grasp_rotation(approach, -np.asarray(closing, float))
     if np.allclose(first, other):

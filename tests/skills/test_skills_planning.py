@@ -279,14 +279,28 @@ def test_the_door_clearance_finds_the_forearm_of_any_arm():
     assert np.isfinite(value)
 
 
+# a UR5e in robosuite's own branch, its upper arm on the left (the spec before it was moved to
+# the right-hand branch): at the end of the microwave door's arc its forearm is on the door's
+# inner side from every one of these posture seeds
+UR5E_LEFT_BRANCH = dict(
+    home=(-0.56, -2.28, 2.25, -1.63, -1.52, -2.13),
+    front_seeds=((-0.29, -1.43, 1.61, -0.25, -1.86, -3.16), (-0.34, -1.63, 1.54, -0.04, -1.91, -1.61),
+                 (-0.37, -1.35, 2.19, -4.06, 1.94, -3.17), (-0.23, -1.08, 1.84, -2.23, -1.59, -1.80)),
+)
+
+
 @pytest.mark.slow
 def test_a_door_no_posture_seed_clears_is_opened_from_a_restart(monkeypatch):
-    """A UR5e's wrist offsets put its forearm on the microwave door's inner side at the end of
-    the door's arc in every branch its posture seeds reach; the random restarts find a branch
-    with the forearm clear, and the door opens in physics. Without the restarts it is refused."""
+    """When no posture seed's IK branch keeps the arm clear of a door along its arc, the random
+    restarts are tried: they find a branch with the forearm clear, and the door opens in
+    physics. Without the restarts it is refused, before anything moves."""
+    import dataclasses
+
+    from uamcts.scenes import robots
     from uamcts.scenes.kitchen import Kitchen, KitchenConfig
     from uamcts.skills.executor import Executor
 
+    monkeypatch.setitem(robots.ROBOTS, "UR5e", dataclasses.replace(robots.ROBOTS["UR5e"], **UR5E_LEFT_BRANCH))
     k = Kitchen(KitchenConfig(robot="UR5e"))
     microwave = Placement("microwave", {"mug": "counter_sink"})
     k.reset(microwave, seed=0)
@@ -299,7 +313,7 @@ def test_a_door_no_posture_seed_clears_is_opened_from_a_restart(monkeypatch):
     k.reset(microwave, seed=0)
     monkeypatch.setattr(type(ex.motion), "restart_seeds", lambda self: [])
     o = ex.execute("open(microwave)")
-    assert not o.success and "clear of the door" in o.detail
+    assert not o.success and o.violation.value == "unreachable" and "clear of the door" in o.detail
     assert not read_state(k).holds("open", "microwave")
 
 
