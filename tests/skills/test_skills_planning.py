@@ -279,6 +279,36 @@ def test_the_door_clearance_finds_the_forearm_of_any_arm():
     assert np.isfinite(value)
 
 
+def test_the_ur5e_stands_with_its_upper_arm_right_of_the_base():
+    """The UR5e's shoulder offset puts its upper arm 19 cm to one side at home. On the left
+    (robosuite's own branch) it met the fridge door, which swings open towards the robot's
+    left, on the way back to the station after opening it; its home and frontal seeds are in
+    the branch with the upper arm on the right, and give the Panda's hand poses."""
+    import mujoco
+
+    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+    from uamcts.skills.executor import Executor
+
+    k = Kitchen(KitchenConfig(robot="UR5e"))
+    k.reset(FRIDGE, seed=0)
+    mo = Executor(k).motion
+    m = mo.ik.config.model
+    upper_arm = m.geom("robot0_upperarm_col").id
+    panda = Kitchen(KitchenConfig())
+    panda.reset(FRIDGE, seed=0)
+    panda_mo = Executor(panda).motion
+    b = k.base_pose()
+    left = np.array([-math.sin(b.yaw), math.cos(b.yaw), 0.0])
+    for q, q_panda in zip((k.robot_spec.home,) + k.robot_spec.front_seeds,
+                          (panda.robot_spec.home,) + panda.robot_spec.front_seeds):
+        pos, R = mo.ik.forward(np.array(q, float))
+        mujoco.mj_kinematics(m, mo.ik.config.data)
+        side = (mo.ik.config.data.geom_xpos[upper_arm] - np.array([b.x, b.y, 0.0])) @ left
+        assert side < -0.08
+        pos_panda, R_panda = panda_mo.ik.forward(np.array(q_panda, float))
+        assert np.linalg.norm(pos - pos_panda) < 0.01 and np.abs(R - R_panda).max() < 0.02
+
+
 # a UR5e in robosuite's own branch, its upper arm on the left (the spec before it was moved to
 # the right-hand branch): at the end of the microwave door's arc its forearm is on the door's
 # inner side from every one of these posture seeds
