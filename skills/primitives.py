@@ -733,15 +733,62 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
     # home posture's top-down hand: it is set down upright, the hand turning with it
     turn = _levelling(ctx, obj)
     R, offset = turn @ R, turn @ offset
+    holds = [(R, offset, turn)]
     if receptacle in ROOFED and R[2, 2] < -0.9:
-        # a top-down hold does not fit under the roof: tilt the hand (and what it holds) to the
-        # frontal approach; the object's offset from the hand turns with it
-        f, _ = _f(ctx)
-        R_new = _rotation(ctx, _tilted(f, ROOFED_TILT), R[:, 0] if abs(R[:, 0] @ f) < 0.5 else R[:, 1])
-        offset = R_new @ R.T @ offset
-        turn = R_new @ R.T @ turn
-        R = R_new
-    spots = _free_spots(ctx, receptacle, obj, offset, turn)  # (point, hand turn about z)
+        holds = _roofed_holds(ctx, R, offset, turn)
+    failures = []
+    for R_hold, offset_hold, turn in holds:
+        found = _plan_put(ctx, receptacle, obj, R_hold, offset_hold, turn)
+        if not isinstance(found, MotionFailure):
+            break
+        failures.append(found)
+    else:
+        return failures[0]  # the first hold's reason: the others are fallbacks
+    plan, waypoints, R = found
+    fail = _run_via(ctx, plan, waypoints[-1][0], speed=ctx.cfg.hand_speed * 0.8)
+    if fail:
+        return fail
+    g.detach_all(k)
+    k.grasped = None
+    ctx.carrying = None
+    fail = ctx.gripper(False, 0.35)
+    if fail:
+        return fail
+    fail = _leave(ctx, receptacle, R, 0.1)
+    if fail:
+        return fail
+    fail = ctx.wait(0.2)
+    if fail:
+        return fail
+    if object_location(k, obj) != receptacle:
+        where = object_location(k, obj)
+        return MotionFailure(Violation.DROP, f"the {obj} ended up {'in ' + where if where else 'elsewhere'}, not in {receptacle}")
+    return _at_station_pose(ctx, spec.station)
+
+
+def _roofed_holds(ctx: Motion, R: np.ndarray, offset: np.ndarray, turn: np.ndarray):
+    """A top-down hold does not fit under a roof: the hand (and what it holds) is tilted to the
+    frontal approach, the object's offset from the hand turning with it. Returned as
+    ``(R, offset, turn)`` for each way of tilting, in the order they are tried: first with the
+    fingers closing across the way in (the hand turns least), then closing along it, the hand
+    turned a quarter about the vertical first. An elongated object held along the way in (the
+    loaf, taken across its middle from the counter in front of it) pitches by the tilt, one end
+    into the roof: on every layout the cabinet refused it so; turned a quarter first, it lies
+    across the way in and stays level."""
+    f, _ = _f(ctx)
+    across, along = (R[:, 0], R[:, 1]) if abs(R[:, 0] @ f) < 0.5 else (R[:, 1], R[:, 0])
+    out = []
+    for closing in (across, along):
+        R_new = _rotation(ctx, _tilted(f, ROOFED_TILT), closing)
+        out.append((R_new, R_new @ R.T @ offset, R_new @ R.T @ turn))
+    return out
+
+
+def _plan_put(ctx: Motion, receptacle: str, obj: str, R_hold: np.ndarray, offset_hold: np.ndarray, turn: np.ndarray):
+    """The spot, the waypoints and the hold to put ``obj`` into ``receptacle`` with, planned:
+    ``(plan, waypoints, R)``, or a failure."""
+    k = ctx.k
+    spots = _free_spots(ctx, receptacle, obj, offset_hold, turn)  # (point, hand turn about z)
     if not spots:
         return MotionFailure(Violation.PRECONDITION, f"no room for the {obj} in {receptacle}")
     if receptacle == "trash_can":  # drop it in from above the opening
@@ -750,7 +797,6 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
         spot[2] = c[2] + half[2] + 0.12
         spots = [(spot, np.eye(3))]
     ctx.allowed_geoms = _support_geoms(ctx, receptacle)
-    R_hold, offset_hold = R, offset
 
     def attempts():
         # (clear of objects, detour, roomy, spot) in the order they are planned. PUT_PASSES: of
@@ -789,29 +835,7 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
             last = plan
         return last
 
-    found = plan_spot()
-    if isinstance(found, MotionFailure):
-        return found
-    plan, waypoints, R = found
-    fail = _run_via(ctx, plan, waypoints[-1][0], speed=ctx.cfg.hand_speed * 0.8)
-    if fail:
-        return fail
-    g.detach_all(k)
-    k.grasped = None
-    ctx.carrying = None
-    fail = ctx.gripper(False, 0.35)
-    if fail:
-        return fail
-    fail = _leave(ctx, receptacle, R, 0.1)
-    if fail:
-        return fail
-    fail = ctx.wait(0.2)
-    if fail:
-        return fail
-    if object_location(k, obj) != receptacle:
-        where = object_location(k, obj)
-        return MotionFailure(Violation.DROP, f"the {obj} ended up {'in ' + where if where else 'elsewhere'}, not in {receptacle}")
-    return _at_station_pose(ctx, spec.station)
+    return plan_spot()
 
 
 # -- articulated fixtures ---------------------------------------------------------------------

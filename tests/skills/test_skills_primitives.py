@@ -203,3 +203,30 @@ def test_navigate_away_with_a_pan_that_rests_on_the_fridge_when_tucked(kitchen, 
     ok(ex.execute("navigate(sink)"))
     ok(ex.execute("put(sink_basin)"))
     assert read_state(kitchen).holds("in", "pan", "sink_basin")
+
+
+def test_the_loaf_goes_into_the_cabinet_level(kitchen, ex, monkeypatch):
+    """Taken across its middle from the counter in front of the cabinet, the loaf lies along
+    the way in; tilted to go under the roof with it, its far end rose into the roof, and the
+    cabinet refused it on every layout. The hand turns it a quarter first: it goes in level,
+    and comes out again. With only the first way of tilting it is refused, before it moves."""
+    from uamcts.skills import primitives as P
+
+    placement = Placement("cabinet", {"bread": "counter_cabinet"}, open=frozenset({"cabinet"}))
+    start(kitchen, placement)
+    ok(ex.execute("pickup(bread)"))
+    ok(ex.execute("put(cabinet)"))
+    s = read_state(kitchen)
+    assert s.holds("in", "bread", "cabinet") and held_object(kitchen) is None
+    loaf = kitchen.km.objects["bread"].geoms[0]
+    long_axis = kitchen.data.geom_xmat[loaf].reshape(3, 3)[:, int(np.argmax(kitchen.model.geom_size[loaf]))]
+    assert abs(long_axis[2]) < 0.2  # level (under 12 degrees)
+    ok(ex.execute("pickup(bread)"))
+
+    start(kitchen, placement)
+    ok(ex.execute("pickup(bread)"))
+    first_only = P._roofed_holds
+    monkeypatch.setattr(P, "_roofed_holds", lambda *a: first_only(*a)[:1])
+    o = ex.execute("put(cabinet)")
+    assert not o.success and o.violation == Violation.COLLISION and "bread" in o.detail
+    assert held_object(kitchen) == "bread"
