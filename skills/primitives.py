@@ -71,6 +71,7 @@ FRONTAL_TILT = math.radians(45)
 ROOFED_TILT = math.radians(60)
 DRAWER_TILT = math.radians(45)
 ROOFED_PITCHES = (80, 70, 60, 50)  # degrees below the horizontal, tried in this order
+ROOFED_YAWS = (0.3, 0.6)  # radians towards the object's side, tried after the straight pitches
 OPEN_TARGET = {"fridge": 1.1, "microwave": 1.6, "cabinet": 1.6, "drawer": 0.32}  # doors swung flat aside
 CLOSED_TARGET = 0.0
 KNOB_TURN = 1.35  # radians turned for on / off
@@ -431,6 +432,16 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
         # reach land on its top)
         f, _ = _f(ctx)
         rotations = [_rotation(ctx, _tilted(f, math.radians(t)), closing) for t in ROOFED_PITCHES]
+        # then the hand turned towards the object's side (the fingers still closing across it):
+        # a UR5e's wrist is bulkier than the Panda's, and straight in to an object on the far
+        # side of the fridge from its station its wrist met the roof or its forearm its hand
+        # (5 of 100 galley expert episodes, every one such a pickup); turned 0.3 rad it reaches
+        b = k.base_pose()
+        rel = k.data.site_xpos[oi.grasp_site][:2] - np.array([b.x, b.y])
+        side = 1.0 if -rel[0] * math.sin(b.yaw) + rel[1] * math.cos(b.yaw) > 0 else -1.0
+        for yaw in ROOFED_YAWS:
+            towards = _axis_rotation((0.0, 0.0, 1.0), side * yaw) @ f
+            rotations += [_rotation(ctx, _tilted(towards, math.radians(t)), closing) for t in ROOFED_PITCHES]
         openings = [1.0] * len(rotations)
     else:
         rotations = [_down_rotation(ctx, closing)]

@@ -425,3 +425,28 @@ def test_the_ik_caches_give_the_same_numbers_as_minks_tasks(kitchen, ex):
         a, b = ik.solve(target, R), plain.solve(target, R)
         assert np.array_equal(a.q, b.q) and a.iterations == b.iterations
         assert a.position_error == b.position_error and a.position_error < 1e-3
+
+
+@pytest.mark.slow
+def test_a_ur5e_takes_an_apple_from_the_far_side_of_the_fridge_with_its_hand_turned(monkeypatch):
+    """T4 seed 3 starts with the apple on the fridge's far side from its station (10 cm left
+    of the middle). Straight in, at every pitch, the UR5e's wrist meets the roof on the way;
+    the hand turned towards the apple's side takes it. The expert's own first three steps."""
+    from uamcts.scenes.env import KitchenEnv
+    from uamcts.skills.executor import resolve_action
+
+    env = KitchenEnv("T4", robot="UR5e")
+
+    def first_steps():
+        env.reset(seed=3)
+        outcomes = [env.step(resolve_action(a).index)[4]["outcome"] for a in ("navigate(fridge)", "open(fridge)", "pickup(apple)")]
+        assert outcomes[0].success and outcomes[1].success
+        return outcomes[2]
+
+    o = first_steps()
+    assert o.success, f"{o.violation}: {o.detail}"
+    assert read_state(env.kitchen).holds("holding", "apple")
+    monkeypatch.setattr(P, "ROOFED_YAWS", ())
+    o = first_steps()
+    assert not o.success and o.violation.value == "collision"
+    env.close()
