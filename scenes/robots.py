@@ -72,6 +72,7 @@ ROBOTS: dict[str, RobotSpec] = {
     ),
     "UR5e": RobotSpec(
         "UR5e", "UR5e", "PandaGripper",
+        validated=True,
         # the branch with the upper arm on the right (python benchmarks/fit_arm_postures.py UR5e
         # --elbow-side right --planning-limit 1,-3.14,0): its shoulder offset puts the upper arm
         # 19 cm to one side, and on the left (robosuite's own branch) it met the fridge door,

@@ -139,13 +139,13 @@ def test_an_arm_the_skills_are_not_validated_on_gets_a_note(capsys):
     arms that work; a validated arm, or the symbolic world, gets none."""
     from uamcts.scenes.robots import ROBOTS, unvalidated_robot_note
 
-    agent_config(_parse(["--robot", "UR5e"]))
+    agent_config(_parse(["--robot", "Kinova3"]))
     err = capsys.readouterr().err
-    assert "not validated on the UR5e" in err and "Panda, Sawyer" in err
-    for argv in (["--robot", "Sawyer"], ["--robot", "UR5e", "--world", "symbolic"]):
+    assert "not validated on the Kinova3" in err and "Panda, UR5e, Sawyer" in err
+    for argv in (["--robot", "Sawyer"], ["--robot", "UR5e"], ["--robot", "Kinova3", "--world", "symbolic"]):
         agent_config(_parse(argv))
         assert capsys.readouterr().err == ""
-    assert {n for n, s in ROBOTS.items() if s.validated} == {"Panda", "Sawyer"}
+    assert {n for n, s in ROBOTS.items() if s.validated} == {"Panda", "Sawyer", "UR5e"}
     assert unvalidated_robot_note("Panda") is None
 
 
