@@ -109,7 +109,6 @@ class _Arm:
                     found.append(q_arm)
         return found
 
-
     def upper_arm_side(self, q, torso: float, elbow_joints) -> float:
         """Sideways position (metres, + left) of the upper arm at ``q``: the mean of the
         collision geoms of the body of the first of ``elbow_joints`` (RobotSpec.elbow_joints),
@@ -119,8 +118,8 @@ class _Arm:
         d.qpos[self.torso] = torso
         d.qpos[self.qpos] = q
         mujoco.mj_kinematics(m, d)
-        bodies = {int(m.jnt_bodyid[self.joints[elbow_joints[0]]])}
-        geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in bodies and (m.geom_contype[g] or m.geom_conaffinity[g])]
+        body = m.jnt_bodyid[self.joints[elbow_joints[0]]]
+        geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body and (m.geom_contype[g] or m.geom_conaffinity[g])]
         return float(np.mean(d.geom_xpos[geoms, 1]))
 
 

@@ -430,15 +430,14 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
         # approach plans clear of the cupboard wins. The fingers close across the object as it
         # lies (a loaf lies turned up to 17 degrees off the reach: fingers closing square to the
         # reach land on its top)
-        f, _ = _f(ctx)
+        f, left = _f(ctx)
         rotations = [_rotation(ctx, _tilted(f, math.radians(t)), closing) for t in ROOFED_PITCHES]
         # then the hand turned towards the object's side (the fingers still closing across it):
         # a UR5e's wrist is bulkier than the Panda's, and straight in to an object on the far
         # side of the fridge from its station its wrist met the roof or its forearm its hand
         # (5 of 100 galley expert episodes, every one such a pickup); turned 0.3 rad it reaches
         b = k.base_pose()
-        rel = k.data.site_xpos[oi.grasp_site][:2] - np.array([b.x, b.y])
-        side = 1.0 if -rel[0] * math.sin(b.yaw) + rel[1] * math.cos(b.yaw) > 0 else -1.0
+        side = 1.0 if (k.data.site_xpos[oi.grasp_site] - np.array([b.x, b.y, 0.0])) @ left > 0 else -1.0
         for yaw in ROOFED_YAWS:
             towards = _axis_rotation((0.0, 0.0, 1.0), side * yaw) @ f
             rotations += [_rotation(ctx, _tilted(towards, math.radians(t)), closing) for t in ROOFED_PITCHES]
