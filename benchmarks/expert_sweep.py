@@ -28,6 +28,8 @@ import time
 import traceback
 from collections import Counter
 
+from uamcts.threads import limit_for_this_process
+
 
 def parse_seeds(text: str) -> list[int]:
     """``"0-4"`` -> [0..4], ``"0,3,7"`` -> [0, 3, 7], mixed: ``"0-2,9"``."""
@@ -135,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     episodes: list[dict] = []
     ctx = mp.get_context("spawn")  # fresh interpreters: no GL or MuJoCo state shared by fork
-    with ctx.Pool(max(1, args.workers), maxtasksperchild=4) as pool:
+    with ctx.Pool(max(1, args.workers), maxtasksperchild=4, initializer=limit_for_this_process) as pool:
         for e in pool.imap_unordered(_episode, jobs):
             episodes.append(e)
             status = "ok" if e["success"] else (e["error"] or f"failed at {e['failure']}")

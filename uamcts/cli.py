@@ -14,6 +14,7 @@ import os
 import sys
 
 from uamcts.errors import UamctsError
+from uamcts.threads import NUMPY_BLAS_VARIABLES, THREAD_VARIABLES, default_to_one_thread
 
 # name -> (module, one-line help). Order is the order of `uamcts --help`.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -61,8 +62,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: commands whose torch training sets its own thread count (--threads); for them only numpy's
+#: BLAS is limited to one thread
+TRAINING_COMMANDS = frozenset({"train-wm", "train-scorer", "train-prior"})
+
+
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose otherwise
+    # before any command imports numpy: one BLAS thread per process (see uamcts.threads)
+    words = sys.argv[1:] if argv is None else argv
+    command = next((w for w in words if not w.startswith("-")), None)
+    default_to_one_thread(NUMPY_BLAS_VARIABLES if command in TRAINING_COMMANDS else THREAD_VARIABLES)
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):

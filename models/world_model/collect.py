@@ -404,7 +404,10 @@ def collect(out, transitions: int, *, workers: int = 1, source: str = "symbolic"
             from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
             ctx = mp.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            # one BLAS thread per worker: the workers are the parallelism (uamcts.threads)
+            from uamcts.threads import limit_for_this_process
+
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=limit_for_this_process) as pool:
                 futures = {pool.submit(run_job, job, str(out)): job for job in todo}
                 try:
                     pending = set(futures)

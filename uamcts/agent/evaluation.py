@@ -29,6 +29,7 @@ from typing import Any
 
 from uamcts.agent.config import AgentConfig
 from uamcts.errors import ConfigError, UamctsError
+from uamcts.threads import limit_for_this_process
 
 RESULTS = "results.jsonl"
 
@@ -164,15 +165,10 @@ def run_spec(config: AgentConfig, spec: EpisodeSpec) -> dict[str, Any]:
 
 def _worker_init() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    # one thread per worker: the workers are the parallelism
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ[var] = "1"
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover
-        pass
+    # one thread per worker: the workers are the parallelism. numpy is already loaded here (this
+    # module imports it before the initializer runs), so setting the environment variables alone
+    # left every worker with two spinning OpenBLAS threads (see uamcts.threads)
+    limit_for_this_process(1)
 
 
 #: how often a pool worker checks that the sweep that started it is still alive
