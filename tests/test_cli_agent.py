@@ -88,12 +88,32 @@ def test_plan_empty_instruction_exits_2(capsys):
     ("--planner", "{oops", "--planner must be a JSON object"),
     ("--planner", '{"bogus": 1}', "unknown planner config field 'bogus'"),
     ("--simulations", "0", "num_simulations must be >= 1"),
+    ("--prior-options", "[1]", "--prior-options must be a JSON object"),
+    ("--prior-options", '{"tempreature": 2}', "unknown option 'tempreature' for the prior 'learned'; valid: "),
+    ("--scorer-options", '{"nosie": 1}', "unknown option 'nosie' for the scorer 'learned'"),
 ])
 def test_plan_bad_values_exit_2_with_one_line(flag, value, needle, capsys):
     argv = ["plan", *SMALL, flag, value]
     assert main(argv) == 2
     line, out = _one_error_line(capsys, "uamcts plan: error:", needle)
     assert out == ""
+
+
+def test_plan_prior_options_reach_the_prior(capsys):
+    # a prior mixed all the way with uniform has the entropy of uniform: u_pi is 1 (normalised)
+    assert main(["plan", "--task", "T2", *SMALL, "--prior-options", '{"mix": 1.0}', "--json", "--trace"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["trace"][0]["u_pi"] == pytest.approx(1.0)
+    assert main(["plan", "--task", "T2", *SMALL, "--json", "--trace"]) == 0
+    assert json.loads(capsys.readouterr().out)["trace"][0]["u_pi"] < 0.9
+
+
+def test_eval_bad_prior_option_exits_2_before_any_episode(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["eval", *SMALL, "--tasks", "T2", "--methods", "full", "--episodes", "1", "--workers", "1",
+                 "--no-progress", "--out", str(out), "--prior-options", '{"mixx": 0.5}']) == 2
+    _one_error_line(capsys, "unknown option 'mixx'")
+    assert not (out / "results.jsonl").exists()
 
 
 def test_plan_missing_world_model_exits_2_before_any_episode(tmp_path, capsys):

@@ -237,4 +237,8 @@ def prior_class(name: str) -> type[Prior]:
 
 def make_prior(name: str, **kwargs: Any) -> Prior:
     """Build a prior by registry name: ``uniform``, ``embedding``, ``openai``, ``hf``, ``llamacpp``."""
-    return prior_class(name)(**kwargs)
+    from uamcts.models.options import check_options
+
+    cls = prior_class(name)
+    check_options("prior", name, cls, kwargs)
+    return cls(**kwargs)

@@ -215,4 +215,8 @@ def scorer_class(name: str) -> type[ProgressScorer]:
 
 def make_scorer(name: str, **kwargs: Any) -> ProgressScorer:
     """Build a progress scorer by registry name: ``oracle``, ``openai``, ``hf``."""
-    return scorer_class(name)(**kwargs)
+    from uamcts.models.options import check_options
+
+    cls = scorer_class(name)
+    check_options("scorer", name, cls, kwargs)
+    return cls(**kwargs)

@@ -32,21 +32,35 @@ def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True)
                         help="primitives per episode (default: 2 x optimal plan + 10)")
     parser.add_argument("--planner", default=None, metavar="JSON",
                         help='planner config overrides, e.g. \'{"horizon": 3}\'')
+    parser.add_argument("--prior-options", default=None, metavar="JSON",
+                        help='keyword options of the prior backend, e.g. \'{"temperature": 3.0}\' or '
+                             '\'{"mix": 0.5}\' (a weaker learned prior)')
+    parser.add_argument("--scorer-options", default=None, metavar="JSON",
+                        help='keyword options of the scorer backend, e.g. \'{"noise": 0.1}\' for the oracle')
+
+
+def _json_object(text: str | None, flag: str, what: str) -> dict:
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ConfigError(f"{flag} must be a JSON object: {err}") from None
+    if not isinstance(value, dict):
+        raise ConfigError(f"{flag} must be a JSON object of {what}")
+    return value
 
 
 def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentConfig:
-    planner = {}
-    if args.planner:
-        try:
-            planner = json.loads(args.planner)
-        except json.JSONDecodeError as err:
-            raise ConfigError(f"--planner must be a JSON object: {err}") from None
-        if not isinstance(planner, dict):
-            raise ConfigError("--planner must be a JSON object of planner config fields")
     config = AgentConfig(
         method=method or getattr(args, "method", "full"), num_simulations=args.simulations,
         max_steps=args.max_steps, world=args.world, layout=args.layout, robot=args.robot,
-        scorer=args.scorer, prior=args.prior, world_model=args.world_model, planner=planner)
+        scorer=args.scorer, prior=args.prior, world_model=args.world_model,
+        planner=_json_object(args.planner, "--planner", "planner config fields"),
+        prior_options=_json_object(getattr(args, "prior_options", None), "--prior-options",
+                                   "the prior backend's keyword options"),
+        scorer_options=_json_object(getattr(args, "scorer_options", None), "--scorer-options",
+                                    "the scorer backend's keyword options"))
     if config.world == "physics":
         note_unvalidated_robot(config.robot)
     return config

@@ -118,6 +118,21 @@ class AgentConfig:
         if int(self.revisit_limit) < 0:
             raise ConfigError(f"revisit_limit must be >= 0, got {self.revisit_limit}")
         self.planner_config()  # validates the overrides
+        self._check_backend_options()
+
+    def _check_backend_options(self) -> None:
+        """Misspelt backend options are an error here, before any episode starts (the backends
+        are built in the worker processes)."""
+        from uamcts.models.options import check_options
+        from uamcts.models.priors.base import prior_class
+        from uamcts.models.scorers.base import scorer_class
+
+        for kind, name, options, cls in (("prior", self.prior, self.prior_options, prior_class),
+                                         ("scorer", self.scorer, self.scorer_options, scorer_class)):
+            if not isinstance(options, dict):
+                raise ConfigError(f"{kind}_options must be a dict of keyword options, got {options!r}")
+            if options:
+                check_options(kind, name, cls(name), options)
 
     def planner_config(self) -> PlannerConfig:
         return preset(self.method, num_simulations=int(self.num_simulations),
