@@ -39,7 +39,8 @@ def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True)
                         help='keyword options of the scorer backend, e.g. \'{"noise": 0.1}\' for the oracle')
 
 
-def _json_object(text: str | None, flag: str, what: str) -> dict:
+def json_object(text: str | None, flag: str, what: str) -> dict:
+    """A command-line JSON object (``{}`` when the flag is absent), or one clear ConfigError."""
     if not text:
         return {}
     try:
@@ -56,10 +57,10 @@ def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentCo
         method=method or getattr(args, "method", "full"), num_simulations=args.simulations,
         max_steps=args.max_steps, world=args.world, layout=args.layout, robot=args.robot,
         scorer=args.scorer, prior=args.prior, world_model=args.world_model,
-        planner=_json_object(args.planner, "--planner", "planner config fields"),
-        prior_options=_json_object(getattr(args, "prior_options", None), "--prior-options",
+        planner=json_object(args.planner, "--planner", "planner config fields"),
+        prior_options=json_object(getattr(args, "prior_options", None), "--prior-options",
                                    "the prior backend's keyword options"),
-        scorer_options=_json_object(getattr(args, "scorer_options", None), "--scorer-options",
+        scorer_options=json_object(getattr(args, "scorer_options", None), "--scorer-options",
                                     "the scorer backend's keyword options"))
     if config.world == "physics":
         note_unvalidated_robot(config.robot)

@@ -26,13 +26,10 @@ def _names(text: str) -> list[str]:
 
 
 def _options(text: str | None, flag: str) -> dict:
-    if not text:
-        return {}
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"{flag} must be JSON {{name: {{option: value}}}}: {e}") from None
-    if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
+    from uamcts.agent.cli_args import json_object
+
+    value = json_object(text, flag, "{name: {option: value}}")
+    if not all(isinstance(v, dict) for v in value.values()):
         raise ConfigError(f"{flag} must be JSON {{name: {{option: value}}}}")
     return value
 
