@@ -18,6 +18,7 @@ training asks for it (``TrainConfig.threads``).
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 
 #: the variables OpenBLAS, MKL and OpenMP read when they are loaded
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -56,6 +57,31 @@ def limit_for_this_process(threads: int = 1) -> None:
     except ImportError:  # pragma: no cover - torch is a dependency
         return
     torch.set_num_threads(threads)
+
+
+@contextmanager
+def one_thread():
+    """Run a block with one BLAS/OpenMP/torch thread, restoring the counts afterwards.
+
+    The sweep's serial path runs in it: OpenBLAS's products split their sums differently with
+    another thread count, and the last bits of a product decide a tie in the tree now and then,
+    so a serial episode must run with the workers' one thread to give their results exactly.
+    """
+    from threadpoolctl import threadpool_limits
+
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a dependency
+        torch = None
+    before = torch.get_num_threads() if torch is not None else None
+    with threadpool_limits(limits=1):
+        if torch is not None:
+            torch.set_num_threads(1)
+        try:
+            yield
+        finally:
+            if torch is not None:
+                torch.set_num_threads(before)
 
 
 def blas_threads() -> int:

@@ -29,7 +29,7 @@ from typing import Any
 
 from uamcts.agent.config import AgentConfig
 from uamcts.errors import ConfigError, UamctsError
-from uamcts.threads import limit_for_this_process
+from uamcts.threads import limit_for_this_process, one_thread
 
 RESULTS = "results.jsonl"
 
@@ -240,8 +240,9 @@ def sweep(config: AgentConfig, specs: Sequence[EpisodeSpec], out_dir: str | os.P
         if use_ray:
             _sweep_ray(config, todo, finish, ray_address)
         elif workers <= 1:
-            for spec in todo:
-                finish(run_spec(config, spec))
+            with one_thread():  # the workers' thread count, so that serial gives their results
+                for spec in todo:
+                    finish(run_spec(config, spec))
         else:
             _sweep_processes(config, todo, finish, workers)
     finally:
