@@ -49,13 +49,10 @@ def limit_for_this_process(threads: int = 1) -> None:
     """
     for var in THREAD_VARIABLES:
         os.environ[var] = str(threads)
+    import torch
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=threads)
-    try:
-        import torch
-    except ImportError:  # pragma: no cover - torch is a dependency
-        return
     torch.set_num_threads(threads)
 
 
@@ -67,21 +64,16 @@ def one_thread():
     another thread count, and the last bits of a product decide a tie in the tree now and then,
     so a serial episode must run with the workers' one thread to give their results exactly.
     """
+    import torch
     from threadpoolctl import threadpool_limits
 
-    try:
-        import torch
-    except ImportError:  # pragma: no cover - torch is a dependency
-        torch = None
-    before = torch.get_num_threads() if torch is not None else None
+    before = torch.get_num_threads()
     with threadpool_limits(limits=1):
-        if torch is not None:
-            torch.set_num_threads(1)
+        torch.set_num_threads(1)
         try:
             yield
         finally:
-            if torch is not None:
-                torch.set_num_threads(before)
+            torch.set_num_threads(before)
 
 
 def blas_threads() -> int:
