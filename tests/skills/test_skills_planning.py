@@ -11,29 +11,30 @@ import pytest
 
 from uamcts.scenes.kitchen import Placement
 from uamcts.scenes.predicates import read_state
-from uamcts.skills import primitives as P
+from uamcts.skills.motion import MotionFailure
+from uamcts.skills.primitives import doors, hand, pick, place
 
 FRIDGE = Placement("fridge", {"apple": "dining_table"})
 
 
 def test_distance_to_a_rectangle():
     u, w = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-    assert P._to_rectangle(np.array([0.05, 0.01, 0.0]), u, w, 0.11, 0.035) == 0.0  # inside
-    assert P._to_rectangle(np.array([0.21, 0.0, 0.0]), u, w, 0.11, 0.035) == pytest.approx(0.10)
-    assert P._to_rectangle(np.array([0.14, 0.075, 0.0]), u, w, 0.11, 0.035) == pytest.approx(0.05)
+    assert place._to_rectangle(np.array([0.05, 0.01, 0.0]), u, w, 0.11, 0.035) == 0.0  # inside
+    assert place._to_rectangle(np.array([0.21, 0.0, 0.0]), u, w, 0.11, 0.035) == pytest.approx(0.10)
+    assert place._to_rectangle(np.array([0.14, 0.075, 0.0]), u, w, 0.11, 0.035) == pytest.approx(0.05)
 
 
 def test_the_pans_footprint_is_a_dish_and_a_thin_handle(kitchen, ex):
     kitchen.reset(FRIDGE, seed=0)
-    circles = P._footprint_circles(ex.motion, "pan")
+    circles = place._footprint_circles(ex.motion, "pan")
     radii = sorted(r for _, r in circles)
     assert radii[-1] == pytest.approx(0.075)  # the dish
     assert all(r < 0.02 for r in radii[:-1])  # the handle: a row of small circles, not one disc
     reach = max(np.linalg.norm(c) + r for c, r in circles)
     assert 0.18 <= reach <= 0.21  # to the handle's end
     # turned by a right angle about its origin, the footprint turns with it
-    Rz = P._axis_rotation((0, 0, 1), math.pi / 2)
-    turned = P._footprint_circles(ex.motion, "pan", Rz)
+    Rz = hand.axis_rotation((0, 0, 1), math.pi / 2)
+    turned = place._footprint_circles(ex.motion, "pan", Rz)
     for (a, ra), (b, rb) in zip(circles, turned):
         assert rb == pytest.approx(ra)
         assert np.allclose(b, (Rz @ np.append(a, 0.0))[:2], atol=1e-9)
@@ -43,13 +44,13 @@ def test_levelling_stands_a_tilted_object_upright(kitchen, ex):
     kitchen.reset(FRIDGE, seed=0)
     oi = kitchen.km.objects["pan"]
     d = kitchen.data
-    assert np.allclose(P._levelling(ex.motion, "pan"), np.eye(3))  # upright already
+    assert np.allclose(place._levelling(ex.motion, "pan"), np.eye(3))  # upright already
     tilt = math.radians(30)
     d.qpos[oi.qpos + 3: oi.qpos + 7] = (math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0)
     import mujoco
 
     mujoco.mj_kinematics(kitchen.model, d)
-    turn = P._levelling(ex.motion, "pan")
+    turn = place._levelling(ex.motion, "pan")
     z = d.xmat[oi.body].reshape(3, 3)[:, 2]
     assert (turn @ z) == pytest.approx([0.0, 0.0, 1.0], abs=1e-9)
     assert math.acos((np.trace(turn) - 1) / 2) == pytest.approx(tilt, abs=1e-9)
@@ -99,11 +100,11 @@ def test_fingers_close_across_a_slices_faces_not_its_diagonal(kitchen, ex):
     kitchen.reset(FRIDGE, seed=0)
     oi = kitchen.km.objects["bread_slice"]
     d = kitchen.data
-    _, left = P._f(ex.motion)
+    _, left = hand.base_axes(ex.motion)
     for yaw in (0.3, math.pi / 4 + 0.05, 2.0):
         d.qpos[oi.qpos + 3: oi.qpos + 7] = yaw_quat(yaw)
         mujoco.mj_kinematics(kitchen.model, d)
-        u = P._object_closing_axis(ex.motion, "bread_slice")
+        u = pick._object_closing_axis(ex.motion, "bread_slice")
         R = d.xmat[oi.body].reshape(3, 3)
         assert max(abs(u @ R[:, 0]), abs(u @ R[:, 1])) == pytest.approx(1.0, abs=1e-6)
         # of the two faces, the pair whose normal is nearer the reach's left
@@ -119,11 +120,11 @@ def test_a_roomy_plan_keeps_more_clearance_and_names_what_blocks(kitchen, ex):
     c, _, half = kitchen.region_frame("counter_fridge")
     top = c.copy()
     top[2] = c[2] - half[2]
-    R = P._down_rotation(mo, np.array([1.0, 0.0, 0.0]))
+    R = hand.down_rotation(mo, np.array([1.0, 0.0, 0.0]))
     band = []
     for h in np.arange(0.15, 0.0, -0.003):
         q = mo.solve_pose(top + np.array([0.0, 0.0, h]), R, check_path=False)
-        assert not isinstance(q, P.MotionFailure), q
+        assert not isinstance(q, MotionFailure), q
         tight = mo.pose_collides(q)
         with mo.roomy():
             assert mo.plan_clearance == mo.ROOMY_CLEARANCE
@@ -153,13 +154,13 @@ def test_roomy_restores_the_clearance_after_an_error(ex):
 def test_an_off_centre_footprint_must_lie_inside_and_clear():
     c, R, half = np.zeros(3), np.eye(3), np.array([0.16, 0.22, 0.1])
     knife = [(np.array([0.0, y]), 0.017) for y in (-0.078, -0.034)] + [(np.array([0.0, 0.108]), 0.003)]
-    assert P._footprint_fits(np.zeros(3), knife, c, R, half, [])
+    assert place._footprint_fits(np.zeros(3), knife, c, R, half, [])
     # the blade's tip within SURFACE_EDGE of the far side (the fridge's wall beside its counter)
-    tip_at = half[1] - P.SURFACE_EDGE / 2 - 0.003
-    assert not P._footprint_fits(np.array([0.0, tip_at - 0.108, 0.0]), knife, c, R, half, [])
+    tip_at = half[1] - place.SURFACE_EDGE / 2 - 0.003
+    assert not place._footprint_fits(np.array([0.0, tip_at - 0.108, 0.0]), knife, c, R, half, [])
     # the handle over a slice lying beside the origin
-    assert not P._footprint_fits(np.zeros(3), knife, c, R, half, [(np.array([0.03, -0.07, 0.0]), 0.05)])
-    assert P._footprint_fits(np.zeros(3), knife, c, R, half, [(np.array([0.12, -0.07, 0.0]), 0.05)])
+    assert not place._footprint_fits(np.zeros(3), knife, c, R, half, [(np.array([0.03, -0.07, 0.0]), 0.05)])
+    assert place._footprint_fits(np.zeros(3), knife, c, R, half, [(np.array([0.12, -0.07, 0.0]), 0.05)])
 
 
 def test_clearance_agrees_with_the_collision_check(kitchen, ex):
@@ -168,7 +169,7 @@ def test_clearance_agrees_with_the_collision_check(kitchen, ex):
     kitchen.reset(FRIDGE, seed=0)
     mo = ex.motion
     c, _, half = kitchen.region_frame("counter_fridge")
-    R = P._down_rotation(mo, np.array([1.0, 0.0, 0.0]))
+    R = hand.down_rotation(mo, np.array([1.0, 0.0, 0.0]))
     seen = []
     for h in np.arange(0.15, 0.0, -0.01):
         q = mo.solve_pose(np.array([c[0], c[1], c[2] - half[2] + h]), R, check_path=False)
@@ -195,11 +196,11 @@ def test_a_plan_clear_of_objects_keeps_the_hand_off_loose_objects(kitchen, ex):
     top = kitchen.object_position("bread")
     loaf = {kitchen.model.geom(int(g)).name for g in kitchen.km.objects["bread"].geoms}
     robot = {kitchen.model.geom(int(g)).name for g in kitchen.km.robot.robot_geoms}
-    R = P._down_rotation(mo, np.array([1.0, 0.0, 0.0]))
+    R = hand.down_rotation(mo, np.array([1.0, 0.0, 0.0]))
     refused_at = None
     for h in np.arange(0.25, 0.0, -0.005):
         q = mo.solve_pose(top + np.array([0.0, 0.0, h]), R, check_path=False)
-        assert not isinstance(q, P.MotionFailure), q
+        assert not isinstance(q, MotionFailure), q
         if mo.pose_collides(q):
             break  # the counter (a fixture) from here down
         with mo.clear_of_objects(touchable=("bread",)):
@@ -273,7 +274,7 @@ def test_the_door_clearance_finds_the_forearm_of_any_arm():
     k = Kitchen(KitchenConfig(robot="IIWA"))
     k.reset(FRIDGE, seed=0)
     mo = Executor(k).motion
-    clearance = P._door_clearance(mo, "fridge.joint", 1.0)
+    clearance = doors._door_clearance(mo, "fridge.joint", 1.0)
     home = np.array(k.robot_spec.home, float)
     value = clearance(np.eye(3), [home, home])
     assert np.isfinite(value)
@@ -446,7 +447,7 @@ def test_a_ur5e_takes_an_apple_from_the_far_side_of_the_fridge_with_its_hand_tur
     o = first_steps()
     assert o.success, f"{o.violation}: {o.detail}"
     assert read_state(env.kitchen).holds("holding", "apple")
-    monkeypatch.setattr(P, "ROOFED_YAWS", ())
+    monkeypatch.setattr(pick, "ROOFED_YAWS", ())
     o = first_steps()
     assert not o.success and o.violation.value == "collision"
     env.close()

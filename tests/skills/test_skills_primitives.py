@@ -101,9 +101,9 @@ def test_close_a_fridge_an_episode_left_wide_open(kitchen, ex):
 def test_a_failed_primitive_brings_the_base_back_to_its_station(kitchen, ex, monkeypatch):
     """The door is worked from 0.4 m back: a failure there used to leave the robot at no
     station, so that every retry was refused until it navigated again."""
-    from uamcts.skills import primitives
+    from uamcts.skills.primitives import doors
 
-    monkeypatch.setattr(primitives, "WIDE_DOOR_BACKOFFS", {})
+    monkeypatch.setattr(doors, "WIDE_DOOR_BACKOFFS", {})
     start(kitchen, FRIDGE_LEFT_OPEN)
     out = ex.execute("close(fridge)")
     assert not out.success and out.violation is Violation.UNREACHABLE
@@ -210,7 +210,7 @@ def test_the_loaf_goes_into_the_cabinet_level(kitchen, ex, monkeypatch):
     the way in; tilted to go under the roof with it, its far end rose into the roof, and the
     cabinet refused it on every layout. The hand turns it a quarter first: it goes in level,
     and comes out again. With only the first way of tilting it is refused, before it moves."""
-    from uamcts.skills import primitives as P
+    from uamcts.skills.primitives import place
 
     placement = Placement("cabinet", {"bread": "counter_cabinet"}, open=frozenset({"cabinet"}))
     start(kitchen, placement)
@@ -225,8 +225,8 @@ def test_the_loaf_goes_into_the_cabinet_level(kitchen, ex, monkeypatch):
 
     start(kitchen, placement)
     ok(ex.execute("pickup(bread)"))
-    first_only = P._roofed_holds
-    monkeypatch.setattr(P, "_roofed_holds", lambda *a: first_only(*a)[:1])
+    first_only = place._roofed_holds
+    monkeypatch.setattr(place, "_roofed_holds", lambda *a: first_only(*a)[:1])
     o = ex.execute("put(cabinet)")
     assert not o.success and o.violation == Violation.COLLISION and "bread" in o.detail
     assert held_object(kitchen) == "bread"
