@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from uamcts.planner.config import PlannerConfig, preset
+from uamcts.planner.config import preset
 from uamcts.planner.search import Planner
 from uamcts.planner.toy import FactWorld, TrivialModel
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from uamcts.errors import ConfigError
 from uamcts.planner.config import PlannerConfig
+from uamcts.planner.imagination import Imagination, SearchCaches
 from uamcts.planner.protocols import NullTask, ProtocolError, default_state_key
 from uamcts.planner.tree import TERM_END, TERM_GOAL, TERM_NONE, Edges, Tree
 from uamcts.planner.ucb import adaptive_phi
@@ -88,36 +89,6 @@ class SearchResult:
         return out
 
 
-def _vec(x: Any, n: int, what: str, who: str) -> list[float]:
-    tx = type(x)
-    if tx is np.ndarray and x.ndim == 1:
-        out = x.tolist()
-    elif tx is list:
-        out = x
-    else:
-        out = np.asarray(x, dtype=np.float64).reshape(-1).tolist()
-    if len(out) != n:
-        raise ProtocolError(f"{who} returned {len(out)} values of {what} for a batch of {n}")
-    return out
-
-
-#: Most states whose every action is memoised (entries hold A next states: about 25 kB each).
-IMAGINED_CACHE_SIZE = 8192
-
-
-class _LRU(dict):
-    """A dict cleared when full (cheap; caches hold small tuples)."""
-
-    def __init__(self, size: int):
-        super().__init__()
-        self.size = size
-
-    def put(self, k, v):
-        if len(self) >= self.size:
-            self.clear()
-        self[k] = v
-
-
 class Planner:
     """Holds a config, and (for subtree reuse and caching) state across real steps.
 
@@ -141,11 +112,7 @@ class Planner:
         """Forget the previous tree and the caches."""
         self._tree: Tree | None = None
         self._models: tuple | None = None
-        self._prior_cache = _LRU(self.config.cache_size)
-        self._score_cache = _LRU(self.config.cache_size)
-        self._feasible_cache = _LRU(self.config.cache_size)
-        # each entry holds A imagined next states: bounded apart from the small-tuple caches
-        self._imagined_cache = _LRU(min(self.config.cache_size, IMAGINED_CACHE_SIZE))
+        self._caches = SearchCaches.sized(self.config.cache_size)
 
     # ------------------------------------------------------------------------------------------
     def search(self, root: Any, world_model: Any, scorer: Any = None, prior: Any = None, *,
@@ -227,22 +194,22 @@ class _Search:
         need_phi = (cfg.beta != 0.0 or cfg.alpha != 0.0 or cfg.lambda_vlm != 0.0
                     or isinstance(cfg.phi, str))
         self.use_scorer = scorer is not None and need_phi
-        self.is_goal = getattr(task, "is_goal", None)
         self.legal_mask = getattr(task, "legal_mask", None)
-        self.prior_batch = getattr(prior, "distributions", None) if use_prior else None
         self.use_keys = cfg.transpositions or cfg.reuse_subtree
-        self.caching = cfg.cache
-        self.uniform = [1.0 / A] * A
-        self.arange = np.arange(A, dtype=np.int64)
+        self.stats = dict(wm_calls=0, wm_transitions=0, scorer_calls=0, scorer_states=0,
+                          prior_calls=0, cache_hits=0, expansions=0, rollout_steps=0)
+        self.im = Imagination(A, wm, scorer, prior, task, use_prior=use_prior,
+                              use_scorer=self.use_scorer, key=self.key,
+                              caches=planner._caches if cfg.cache else None,
+                              feasible_threshold=max(cfg.prune_below, 0.5), stats=self.stats)
+        self.uniform = self.im.uniform  # the same list: expansions tell a uniform prior by identity
+        self.arange = self.im.arange
         self.uniform_x = [cfg.c_puct / A] * A
-        self.zeros_int = [0] * A
         self.zeros_float = [0.0] * A  # shared, never written
         self.beta, self.gamma, self.cp, self.q_init = cfg.beta, cfg.gamma, cfg.c_puct, cfg.q_init
         self.lw, self.lv, self.lp = cfg.lambda_wm, cfg.lambda_vlm, cfg.lambda_pi
         self.c_u_max, self.rho_max = cfg.c_u_max, cfg.rho_max
         self.zero_term = cfg.terminal_potential == "zero"
-        self.stats = dict(wm_calls=0, wm_transitions=0, scorer_calls=0, scorer_states=0,
-                          prior_calls=0, cache_hits=0, expansions=0, rollout_steps=0)
         self.u_sum = 0.0
         self.u_count = 0
         self.split = cfg.split_uncertainty
@@ -254,133 +221,6 @@ class _Search:
         else:
             self.phi_mode = "fixed"
             self.phi_fixed = float(cfg.phi)
-
-    # -- model calls with contract checks and caches ---------------------------------------------
-    def step(self, states: list, actions: np.ndarray):
-        n = len(states)
-        out = self.wm.step(states, actions)
-        try:
-            ns, p, u = out
-        except (TypeError, ValueError):
-            raise ProtocolError("world_model.step must return (next_states, p_success, u_wm)") \
-                from None
-        ns = list(ns)
-        if len(ns) != n:
-            raise ProtocolError(f"world_model.step returned {len(ns)} next states for a batch "
-                                f"of {n}")
-        p = _vec(p, n, "p_success", "world_model.step")
-        if min(p) < 0.0 or max(p) > 1.0:
-            raise ProtocolError("world_model.step returned p_success outside [0, 1]")
-        u = _vec(u, n, "u_wm", "world_model.step")
-        st = self.stats
-        st["wm_calls"] += 1
-        st["wm_transitions"] += n
-        return ns, p, u
-
-    def score(self, states: list):
-        n = len(states)
-        if not self.use_scorer:
-            z = [0.0] * n
-            return z, z
-        if self.caching:
-            cache, key = self.p._score_cache, self.key
-            keys = [key(s) for s in states]
-            phi = [0.0] * n
-            uv = [0.0] * n
-            miss = []
-            for i, k in enumerate(keys):
-                hit = cache.get(k)
-                if hit is None:
-                    miss.append(i)
-                else:
-                    phi[i], uv[i] = hit
-            self.stats["cache_hits"] += n - len(miss)
-            if miss:
-                mp, mu = self._score([states[i] for i in miss])
-                for j, i in enumerate(miss):
-                    phi[i] = mp[j]
-                    uv[i] = mu[j]
-                    cache.put(keys[i], (mp[j], mu[j]))
-            return phi, uv
-        return self._score(states)
-
-    def _score(self, states):
-        n = len(states)
-        out = self.scorer.score(states)
-        try:
-            phi, uv = out
-        except (TypeError, ValueError):
-            raise ProtocolError("scorer.score must return (phi, u_vlm)") from None
-        phi = _vec(phi, n, "phi", "scorer.score")
-        if min(phi) < 0.0 or max(phi) > 1.0:
-            raise ProtocolError("scorer.score returned a progress phi outside [0, 1]")
-        uv = _vec(uv, n, "u_vlm", "scorer.score")
-        self.stats["scorer_calls"] += 1
-        self.stats["scorer_states"] += n
-        return phi, uv
-
-    def priors(self, states: list) -> list[tuple[list[float], float]]:
-        if not self.use_prior:
-            return [(self.uniform, 0.0)] * len(states)
-        if self.caching:
-            cache, key = self.p._prior_cache, self.key
-            keys = [key(s) for s in states]
-            out: list = [cache.get(k) for k in keys]
-            miss = [i for i, o in enumerate(out) if o is None]
-            self.stats["cache_hits"] += len(states) - len(miss)
-            if miss:
-                got = self._priors([states[i] for i in miss])
-                for j, i in enumerate(miss):
-                    out[i] = got[j]
-                    cache.put(keys[i], got[j])
-            return out
-        return self._priors(states)
-
-    def _priors(self, states):
-        A = self.A
-        if self.prior_batch is not None:
-            probs, upi = self.prior_batch(states)
-            probs = np.asarray(probs, dtype=np.float64)
-            if probs.shape != (len(states), A):
-                raise ProtocolError(f"prior.distributions returned shape {probs.shape}, "
-                                    f"expected ({len(states)}, {A})")
-            upi = _vec(upi, len(states), "u_pi", "prior.distributions")
-            rows = [(probs[i], upi[i]) for i in range(len(states))]
-        else:
-            rows = [self.prior.distribution(s) for s in states]
-        self.stats["prior_calls"] += len(states)
-        out = []
-        for probs, upi in rows:
-            pr = np.asarray(probs, dtype=np.float64).reshape(-1)
-            if pr.size != A:
-                raise ProtocolError(f"the prior gave {pr.size} probabilities for {A} actions")
-            if not np.all(np.isfinite(pr)) or pr.min() < 0 or abs(pr.sum() - 1.0) > 1e-4:
-                raise ProtocolError("the prior's probabilities must be finite, >= 0 and sum to 1")
-            upi = float(upi)
-            if not math.isfinite(upi) or upi < 0:
-                raise ProtocolError(f"the prior's u_pi must be finite and >= 0, got {upi}")
-            out.append(((pr / pr.sum()).tolist(), upi))
-        return out
-
-    def outcomes(self, states, actions, next_states):
-        """Task reward and terminal codes (TERM_*) of a batch of transitions, as lists."""
-        task, n = self.task, len(states)
-        r = _vec(task.reward(states, actions, next_states), n, "reward", "task.reward")
-        term = task.is_terminal(next_states)
-        term = term.tolist() if type(term) is np.ndarray else list(term)
-        if len(term) != n:
-            raise ProtocolError(f"task.is_terminal returned {len(term)} values for {n} states")
-        if not any(term):
-            return r, self.zeros_int if n == self.A else [0] * n
-        if self.is_goal is not None:
-            goal = self.is_goal(next_states)
-            goal = goal.tolist() if type(goal) is np.ndarray else list(goal)
-            if len(goal) != n:
-                raise ProtocolError(f"task.is_goal returned {len(goal)} values for {n} states")
-        else:
-            goal = [x > 0 for x in r]
-        return r, [(TERM_GOAL if g else TERM_END) if x else TERM_NONE
-                   for x, g in zip(term, goal)]
 
     # -- the phi of Eq. 5 at a node and the row that depends on it ------------------------------
     def node_phi(self, t: Tree, n: int) -> float:
@@ -414,38 +254,15 @@ class _Search:
                     qb[a] = _NEG_INF
         e.qb = qb
 
-    # -- every action from one state (memoised with ``cache``) ------------------------------------
-    def imagine_all(self, s) -> tuple:
-        """Every action imagined from ``s``: (next states, p_success, u_wm, rewards, codes).
-
-        With ``cache`` on, memoised by the state's key (as prior and scorer calls are): a search
-        expands the same few states again and again (T1 with the ``wm`` method: 2,815 expansions
-        of 292 distinct states), and rollouts read their steps from here as well.
-        """
-        cache = self.p._imagined_cache if self.caching else None
-        if cache is not None:
-            k = self.key(s)
-            hit = cache.get(k)
-            if hit is not None:
-                self.stats["cache_hits"] += 1
-                return hit
-        sb = [s] * self.A
-        ns, ps, uw = self.step(sb, self.arange)
-        rs, codes = self.outcomes(sb, self.arange, ns)
-        row = (ns, ps, uw, rs, codes)
-        if cache is not None:
-            cache.put(k, row)
-        return row
-
     # -- expansion of one node, the common case: no masks, one node (same result as expand) ------
     def expand1(self, t: Tree, n: int) -> None:
         s = t.state[n]
         if self.use_prior:
-            P, upi = self.priors([s])[0]
+            P, upi = self.im.priors([s])[0]
         else:
             P, upi = self.uniform, 0.0
         A = self.A
-        ns, ps, uw, rs, codes = self.imagine_all(s)
+        ns, ps, uw, rs, codes = self.im.imagine_all(s)
         self.stats["expansions"] += 1
         thr = self.cfg.prune_below
         legal_row = None
@@ -457,7 +274,7 @@ class _Search:
                 c = sum(keep)
                 P = [(v / tot if tot > 0 else 1.0 / c) if ok else 0.0 for v, ok in zip(P, keep)]
         if self.use_scorer:
-            phs, uvs = self.score(ns)
+            phs, uvs = self.im.score(ns)
             beta, gamma = self.beta, self.gamma
             if beta != 0.0:
                 ph = t.phi[n]
@@ -522,7 +339,7 @@ class _Search:
         cfg, A = self.cfg, self.A
         states = [t.state[n] for n in nodes]
         nb = len(nodes)
-        pri = self.priors(states)
+        pri = self.im.priors(states)
         masks = None
         if self.legal_mask is not None:
             m = np.asarray(self.legal_mask(states), dtype=bool)
@@ -548,9 +365,9 @@ class _Search:
             sb = states * A if nb == 1 else [s for s in states for _ in range(A)]
             ab = self.arange if nb == 1 else np.tile(self.arange, nb)
             counts = None
-        ns, ps, uw = self.step(sb, ab)
-        phs, uvs = self.score(ns)
-        rs, codes = self.outcomes(sb, ab, ns)
+        ns, ps, uw = self.im.step(sb, ab)
+        phs, uvs = self.im.score(ns)
+        rs, codes = self.im.outcomes(sb, ab, ns)
         beta, gamma = cfg.beta, cfg.gamma
         lw, lv, lp = cfg.lambda_wm, cfg.lambda_vlm, cfg.lambda_pi
         zero_term = cfg.terminal_potential == "zero"
@@ -665,18 +482,18 @@ class _Search:
         for step in range(H):
             m = len(alive)
             if sample_prior:
-                pri = self.priors(states)
+                pri = self.im.priors(states)
                 u01 = rng.random(m)
                 acts = np.array([min(int(np.searchsorted(np.cumsum(P), u01[j], side="right")),
                                      A - 1) for j, (P, _) in enumerate(pri)], dtype=np.int64)
             elif feasible:
-                acts = self.feasible_actions(states, rng)
+                acts = self.im.feasible_actions(states, rng)
             else:
                 acts = rng.integers(0, A, size=m)
-            ns, ps, rs, codes = self.rollout_step(states, acts)
+            ns, ps, rs, codes = self.im.rollout_step(states, acts)
             last = step == H - 1
             if need_phi_each or (last and alpha != 0.0 and self.use_scorer):
-                pn, _ = self.score(ns)
+                pn, _ = self.im.score(ns)
             else:
                 pn = [0.0] * m
             if mode == "sample":
@@ -710,73 +527,11 @@ class _Search:
                 break
         return g
 
-    def rollout_step(self, states: list, acts: np.ndarray) -> tuple[list, list, list, list]:
-        """One imagined step per state: next states, p_success, rewards and terminal codes.
-
-        A state whose every action is memoised (:meth:`imagine_all`) is read from there; the
-        others go to the world model and the task in one batch.
-        """
-        cache = self.p._imagined_cache if self.caching else None
-        if cache is None:
-            ns, ps, _ = self.step(states, acts)
-            rs, codes = self.outcomes(states, acts, ns)
-            return ns, ps, rs, codes
-        m = len(states)
-        key = self.key
-        rows = [cache.get(key(s)) for s in states]
-        ns, ps, rs, codes = [None] * m, [0.0] * m, [0.0] * m, [0] * m
-        miss = []
-        for j, row in enumerate(rows):
-            if row is None:
-                miss.append(j)
-            else:
-                a = int(acts[j])
-                ns[j], ps[j], rs[j], codes[j] = row[0][a], row[1][a], row[3][a], row[4][a]
-        self.stats["cache_hits"] += m - len(miss)
-        if miss:
-            sm = [states[j] for j in miss]
-            am = np.asarray(acts)[miss]
-            mn, mp, _ = self.step(sm, am)
-            mr, mc = self.outcomes(sm, am, mn)
-            for i, j in enumerate(miss):
-                ns[j], ps[j], rs[j], codes[j] = mn[i], mp[i], mr[i], mc[i]
-        return ns, ps, rs, codes
-
-    def feasible_actions(self, states: list, rng: np.random.Generator) -> np.ndarray:
-        """One action per state, uniform over those the world model believes feasible.
-
-        With ``cache`` on, the feasible set of a state is memoised by its key (as prior and scorer
-        calls are): rollouts start again and again from the same few imagined states.
-        """
-        A, m = self.A, len(states)
-        thr = max(self.cfg.prune_below, 0.5)
-        rows: list = [None] * m
-        cache = self.p._feasible_cache if self.caching else None
-        keys = [self.key(s) for s in states] if cache is not None else None
-        if cache is not None:
-            rows = [cache.get(k) for k in keys]
-        miss = [j for j in range(m) if rows[j] is None]
-        if miss:
-            if self.caching:  # the rollout's step then reads its row from the same entry
-                ps = np.array([self.imagine_all(states[j])[1] for j in miss], dtype=np.float64)
-            else:
-                sb = [states[j] for j in miss for _ in range(A)]
-                _, ps, _ = self.step(sb, np.tile(self.arange, len(miss)))
-                ps = np.asarray(ps, dtype=np.float64).reshape(len(miss), A)
-            for i, j in enumerate(miss):
-                ok = np.flatnonzero(ps[i] >= thr)
-                rows[j] = ok if ok.size else self.arange
-                if cache is not None:
-                    cache.put(keys[j], rows[j])
-        u01 = rng.random(m)
-        return np.array([r[min(int(u * r.size), r.size - 1)] for r, u in zip(rows, u01)],
-                        dtype=np.int64)
-
     # -- the search -------------------------------------------------------------------------------
     def new_root(self) -> Tree:
         t = Tree(self.A)
         s = self.root_state
-        phi, uv = self.score([s])
+        phi, uv = self.im.score([s])
         key = self.key(s) if self.use_keys else None
         term = self.task.is_terminal([s])
         term = bool(list(term.tolist() if type(term) is np.ndarray else term)[0])
@@ -831,7 +586,6 @@ class _Search:
             e.x = [v / (1 + c) for v, c in zip(e.cpp, e.n)]
         else:
             P = e.prior
-        self.root_prior = P
         budget = self.budget
         if reused:
             budget = max(0, budget - sum(e.n))
@@ -853,13 +607,11 @@ class _Search:
         """The loop for the common case: one leaf at a time, a tree, phi not adaptive."""
         cfg = self.cfg
         gamma, pen = cfg.gamma, cfg.violation_penalty
-        cp = cfg.c_puct
         max_depth = t.depth[t.root] + cfg.max_depth
         ignore_p = cfg.feasibility == "ignore"
         keyf = self.key if self.use_keys else None
         sqrt = math.sqrt
         root = t.root
-        root_prior = self.root_prior
         visits, value_sum, edges, terminal = t.visits, t.value_sum, t.edges, t.terminal
         depth, tphi = t.depth, t.phi
         add_node = t.add_node
@@ -960,7 +712,6 @@ class _Search:
             return self.loop_fast(t, budget)
         vl = cfg.virtual_loss if K > 1 else 0.0
         gamma, pen, qi = cfg.gamma, cfg.violation_penalty, cfg.q_init
-        cp = cfg.c_puct
         max_depth = t.depth[t.root] + cfg.max_depth  # depth is counted from the first root
         ignore_p = cfg.feasibility == "ignore"
         trans = cfg.transpositions
@@ -969,7 +720,6 @@ class _Search:
         keyf = self.key
         sqrt = math.sqrt
         root = t.root
-        root_prior = self.root_prior
         visits, value_sum, edges, terminal = t.visits, t.value_sum, t.edges, t.terminal
         depth, tphi = t.depth, t.phi
         table = t.table
