@@ -13,7 +13,7 @@ from uamcts.cli import main
 
 SMALL = ["--world", "symbolic", "--simulations", "8", "--max-steps", "3"]
 EVAL_FILES = {"results.jsonl", "table.md", "table.csv", "success.png", "efficiency.png",
-              "violations.png", "config.json", "episodes"}
+              "violations.png", "config.json", "invocations.jsonl", "episodes"}
 
 
 def _one_error_line(capsys, *needles):
@@ -180,6 +180,18 @@ def test_eval_json_is_strict_json(sweep_dir, capsys):
 def test_eval_records_its_command(sweep_dir):
     cfg = json.loads((sweep_dir / "config.json").read_text())
     assert "--tasks T2" in cfg["command"] and "--methods wm,full" in cfg["command"]
+
+
+def test_eval_records_the_code_of_every_episode_and_invocation(sweep_dir):
+    from uamcts.provenance import code_label, code_version
+
+    rows = [json.loads(line) for line in (sweep_dir / "results.jsonl").read_text().splitlines()]
+    assert {r["code"] for r in rows} == {code_label()}
+    cfg = json.loads((sweep_dir / "config.json").read_text())
+    assert cfg["code"] == code_version()
+    runs = [json.loads(line) for line in (sweep_dir / "invocations.jsonl").read_text().splitlines()]
+    assert runs and all(r["code"] == code_version() and "--tasks T2" in r["command"] for r in runs)
+    assert f"Code: {code_label()} (4 episodes)" in (sweep_dir / "table.md").read_text()
 
 
 def test_eval_seeds_and_reworded(tmp_path, capsys):

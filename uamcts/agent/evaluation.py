@@ -4,13 +4,14 @@ tasks, recorded in ``DIR/results.jsonl`` so that a rerun resumes where the last 
 Files in DIR:
 
 - ``results.jsonl``: one finished episode per line (its task, method, seed, success, simulations,
-  violations, steps, backends, config hash, ...). Only the parent process writes it, one line per
+  violations, steps, backends, config hash, the code that ran it, ...). Only the parent process writes it, one line per
   ``write`` on an ``O_APPEND`` descriptor followed by ``fsync``: a SIGKILL loses at most the
   episodes in flight. A torn last line (a kill inside the write) is ignored and cut away on the
   next run; an episode already recorded is never run or written again;
 - ``episodes/<task>_<method>_<seed>.jsonl``: the step-by-step trace of each episode (written
   before its results line, by an atomic rename);
-- ``config.json``: the resolved configuration of the sweep;
+- ``config.json``: the resolved configuration of the sweep (its last invocation), and
+  ``invocations.jsonl``: one line per invocation (time, command, code version, machine);
 - ``table.md``, ``table.csv``, ``*.png``: the report (:mod:`uamcts.agent.report`).
 
 Seeds are fixed per episode and nothing carries over between episodes, so serial, process and
@@ -29,6 +30,7 @@ from typing import Any
 
 from uamcts.agent.config import AgentConfig
 from uamcts.errors import ConfigError, UamctsError
+from uamcts.provenance import code_label
 from uamcts.threads import limit_for_this_process, one_thread
 
 RESULTS = "results.jsonl"
@@ -118,15 +120,21 @@ class ResultsStore:
                           row.get("reworded_instruction"))
         if key in self.keys:
             return
-        self.dir.mkdir(parents=True, exist_ok=True)
-        line = (json.dumps(row, sort_keys=True, default=_json_default) + "\n").encode()
-        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-        try:
-            os.write(fd, line)
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        append_line(self.path, row)
         self._remember(row)
+
+
+def append_line(path: Path, obj: Any) -> None:
+    """``obj`` as one JSON line, in one ``write`` on an ``O_APPEND`` descriptor, then ``fsync``:
+    a kill leaves either the whole line or a torn tail that :meth:`ResultsStore.load` cuts."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    line = (json.dumps(obj, sort_keys=True, default=_json_default) + "\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, line)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _json_default(x: Any):
@@ -222,9 +230,11 @@ def sweep(config: AgentConfig, specs: Sequence[EpisodeSpec], out_dir: str | os.P
     skipped = len(specs) - len(todo)
     t0 = time.perf_counter()
     bar = _progress(len(specs), skipped, progress)
+    code = code_label()  # which code ran each episode: a resumed table may span commits
 
     def finish(row: dict[str, Any]) -> None:
         trace = row.pop("trace", [])
+        row["code"] = code
         name = EpisodeSpec(row["task"], row["method"], row["seed"],
                            row.get("reworded_instruction")).name
         write_atomic(store.dir / "episodes" / f"{name}.jsonl",
@@ -354,5 +364,5 @@ def make_specs(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int
     return specs
 
 
-__all__ = ["EpisodeSpec", "ResultsStore", "SweepReport", "connect_ray", "make_specs",
+__all__ = ["append_line", "EpisodeSpec", "ResultsStore", "SweepReport", "connect_ray", "make_specs",
            "parse_seeds", "run_spec", "sweep"]

@@ -9,6 +9,8 @@ import os
 import platform
 import shlex
 import time
+from collections import Counter
+from datetime import datetime, timezone
 from pathlib import Path
 
 
@@ -37,7 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from uamcts.agent.cli_args import agent_config, check_world_model
     from uamcts.agent.config import METHODS
-    from uamcts.agent.evaluation import connect_ray, make_specs, parse_seeds, sweep, write_atomic
+    from uamcts.agent.evaluation import (
+        append_line, connect_ray, make_specs, parse_seeds, sweep, write_atomic,
+    )
+    from uamcts.provenance import code_version
     from uamcts.agent.metrics import table
     from uamcts.agent.report import write_report
     from uamcts.errors import ConfigError, UnknownNameError
@@ -92,8 +97,12 @@ def run(args: argparse.Namespace) -> int:
         "config_hash": {m: base.replace(method=m).config_hash() for m in methods},
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                     "python": platform.python_version()},
+        "code": code_version(),
     }
     write_atomic(out / "config.json", json.dumps(resolved, indent=2, default=str))
+    append_line(out / "invocations.jsonl", {
+        "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "command": resolved["command"], "code": resolved["code"], "machine": resolved["machine"]})
     t0 = time.perf_counter()
     report = sweep(base, specs, out, workers=workers, use_ray=args.ray is not None,
                    ray_address=args.ray, progress=not args.no_progress)
@@ -102,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
     header = (f"# Table I reproduction\n\nCommand: `{resolved['command']}`  \n"
               f"World: {base.world}; layout {base.layout}; robot {base.robot}; backends: "
               f"{_backends(canonical)}  \nEpisodes run now: {report.ran}, resumed: {report.skipped}; "
-              f"this run took {time.perf_counter() - t0:.0f} s on {os.cpu_count()} CPU cores.")
+              f"this run took {time.perf_counter() - t0:.0f} s on {os.cpu_count()} CPU cores.  \n"
+              f"Code: {_code_counts(canonical)}")
     paths = write_report(canonical, tasks, methods, out, header)
     summary = {"out": str(out), "ran": report.ran, "skipped": report.skipped,
                "wall_time_s": report.wall_time_s,
@@ -135,6 +145,13 @@ def _argv(args) -> list[str]:
         elif value is not False:
             out += [flag, shlex.quote(str(value))]
     return out
+
+
+def _code_counts(rows) -> str:
+    """The code versions the table's episodes ran on, with how many each (rows from before the
+    code was recorded count as "unrecorded")."""
+    counts = Counter(r.get("code", "unrecorded") for r in rows)
+    return ", ".join(f"{label} ({n} episodes)" for label, n in counts.most_common()) or "-"
 
 
 def _backends(rows) -> str:
