@@ -26,13 +26,11 @@ import importlib.metadata
 import importlib.util
 import os
 import platform
-import subprocess
 import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from uamcts.errors import UnknownNameError
@@ -129,21 +127,10 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def _git_commit() -> str | None:
-    root = Path(__file__).resolve().parent.parent
-    if not (root / ".git").exists():
-        return None
-    try:
-        out = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-                             capture_output=True, text=True, timeout=5)
-        return out.stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
 def machine_meta() -> dict[str, Any]:
     """Machine and software description (no heavy imports: versions come from metadata)."""
     from uamcts import __version__
+    from uamcts.provenance import code_label, code_version
 
     try:
         usable = len(os.sched_getaffinity(0))
@@ -154,7 +141,8 @@ def machine_meta() -> dict[str, Any]:
                     "arch": platform.machine(), "os": platform.platform()},
         "python": platform.python_version(),
         "uamcts": __version__,
-        "git_commit": _git_commit(),
+        "git_commit": code_version()["commit"],
+        "code": code_label(),
         "mujoco": _version("mujoco"),
         "torch": _version("torch"),
         "numpy": _version("numpy"),
