@@ -2,7 +2,7 @@
 
 :func:`measure` returns a flat dict of numbers, all on the default layout (galley) and robot:
 
-- ``kitchen_cold_build_s``: :func:`~uamcts.scenes.kitchen.build_kitchen_model` (robosuite
+- ``kitchen_cold_build_s``: :func:`~uamcts.scenes.kitchen_model.build_kitchen_model` (robosuite
   modelling API -> XML -> ``MjModel``) in a fresh ``python`` subprocess, so nothing is cached;
   the imports are timed apart as ``kitchen_import_s`` and are not included. Best of the runs.
 - ``kitchen_warm_build_s``: ``Kitchen()`` once the model is cached (model copy + ``MjData`` +
@@ -38,7 +38,7 @@ import numpy as np
 _COLD_SNIPPET = r"""
 import json, time
 t0 = time.perf_counter()
-from uamcts.scenes.kitchen import build_kitchen_model
+from uamcts.scenes.kitchen_model import build_kitchen_model
 t1 = time.perf_counter()
 km = build_kitchen_model()
 t2 = time.perf_counter()
@@ -92,7 +92,8 @@ def _step_us(kitchen, steps: int, contacts: bool) -> float:
 
 def measure(quick: bool = False) -> dict[str, Any]:
     """Kitchen build, reset, physics, render and state-read figures (see the module doc)."""
-    from uamcts.scenes.kitchen import Kitchen, build_kitchen_model
+    from uamcts.scenes.kitchen import Kitchen
+    from uamcts.scenes.kitchen_model import build_kitchen_model
     from uamcts.scenes.predicates import read_state
     from uamcts.scenes.tasks import get_task
 

@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from uamcts.scenes.geometry import Pose2D, wrap_angle
-from uamcts.scenes.kitchen import TIMESTEP
+from uamcts.scenes.kitchen_model import TIMESTEP
 from uamcts.scenes.outcome import Violation
 from uamcts.skills.config import SkillConfig
 from uamcts.skills.ik import ArmIK

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from uamcts.errors import SceneError, UnknownNameError
-from uamcts.scenes.kitchen import Kitchen, KitchenConfig, Placement, build_kitchen_model
+from uamcts.scenes.kitchen import Kitchen, KitchenConfig, Placement
+from uamcts.scenes.kitchen_model import build_kitchen_model
 from uamcts.scenes.layouts import LAYOUT_NAMES
 from uamcts.scenes.predicates import object_location, read_facts, read_state
 from uamcts.scenes.state import NUM_FEATURES

@@ -1,0 +1,97 @@
+"""The robot's joint servo: the targets the skills move (arm, torso, base, gripper), turned into
+actuator controls before each physics step."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from uamcts.scenes.kitchen import Kitchen
+
+
+def _view_index(indices) -> slice | np.ndarray:
+    """A slice where ``indices`` are consecutive (indexing with it gives a view), else them."""
+    ix = np.asarray(indices, dtype=int)
+    if len(ix) and np.all(np.diff(ix) == 1):
+        return slice(int(ix[0]), int(ix[-1]) + 1)
+    return ix
+
+
+class JointServo:
+    """Holds the robot at target joint values: arm PD + gravity compensation, base velocity
+    servo, torso PD + bias, gripper position actuators. Skills move the targets."""
+
+    # robosuite gives the arm heavy rotor armature (0.7-5 kg m^2): the gains are set for a damping
+    # ratio of about 0.6 on each joint; the wrist joints are torque-limited to 12 N m, so their
+    # feasible speed is about ctrl_limit / kd
+    ARM_KP = np.array([600.0, 600.0, 500.0, 400.0, 200.0, 120.0, 100.0])
+    ARM_KD = np.array([70.0, 50.0, 40.0, 30.0, 25.0, 15.0, 14.0])
+    BASE_GAIN = 6.0  # commanded base velocity per metre (radian) of error
+
+    def __init__(self, kitchen: Kitchen):
+        self.k = kitchen
+        r = kitchen.km.robot
+        n = len(r.arm_qpos)
+        self.kp = np.resize(self.ARM_KP, n)
+        self.kd = np.resize(self.ARM_KD, n)
+        self.arm_target = np.zeros(n)
+        self.arm_velocity = np.zeros(n)  # feed-forward: the target's rate of change
+        self.base_target = np.zeros(3)
+        self.torso_target = 0.0
+        self.gripper_closed = False
+        # how far the open gripper opens: 1 fully, less a part of the way (a hand rolled beside a
+        # wall comes down half open, or its lower finger scrapes the floor)
+        self.gripper_opening = 1.0
+        # apply() runs before every physics step: look the limits up once
+        ctrlrange = kitchen.model.actuator_ctrlrange
+        self._arm_lo, self._arm_hi = ctrlrange[r.arm_actuators, 0].copy(), ctrlrange[r.arm_actuators, 1].copy()
+        self._base_lo, self._base_hi = ctrlrange[r.base_actuators, 0].copy(), ctrlrange[r.base_actuators, 1].copy()
+        self._ix = SimpleNamespace(
+            arm_q=_view_index(r.arm_qpos), arm_v=_view_index(r.arm_dof), arm_u=_view_index(r.arm_actuators),
+            base_q=_view_index(r.base_qpos), base_u=_view_index(r.base_actuators),
+            grip_u=_view_index(r.gripper_actuators),
+        )
+        self._tau, self._vel = np.empty(n), np.empty(n)
+
+    def hold_current(self) -> None:
+        d, r = self.k.data, self.k.km.robot
+        self.arm_target = d.qpos[r.arm_qpos].copy()
+        self.arm_velocity = np.zeros_like(self.arm_target)
+        self.base_target = d.qpos[r.base_qpos].copy()
+        self.torso_target = float(d.qpos[r.torso_qpos])
+
+    def apply(self) -> None:
+        # runs before every physics step (about a tenth of an expert's wall time was spent here):
+        # slices instead of index arrays where the indices are consecutive (views, no copies),
+        # preallocated buffers, np.minimum/np.maximum for clipping; the arithmetic is unchanged
+        d, r = self.k.data, self.k.km.robot
+        ix = self._ix
+        tau, vel = self._tau, self._vel
+        np.subtract(self.arm_target, d.qpos[ix.arm_q], out=tau)
+        tau *= self.kp
+        np.subtract(self.arm_velocity, d.qvel[ix.arm_v], out=vel)
+        vel *= self.kd
+        tau += vel
+        tau += d.qfrc_bias[ix.arm_v]
+        np.maximum(tau, self._arm_lo, out=tau)
+        np.minimum(tau, self._arm_hi, out=tau)
+        d.ctrl[ix.arm_u] = tau
+        err = self.base_target - d.qpos[ix.base_q]
+        err[2] = (err[2] + math.pi) % (2 * math.pi) - math.pi
+        err *= self.BASE_GAIN
+        np.maximum(err, self._base_lo, out=err)
+        np.minimum(err, self._base_hi, out=err)
+        d.ctrl[ix.base_u] = err
+        t_err = self.torso_target - d.qpos[r.torso_qpos]
+        d.ctrl[r.torso_actuator] = 4000.0 * t_err - 200.0 * d.qvel[r.torso_dof] + d.qfrc_bias[r.torso_dof]
+        if self.gripper_closed:
+            d.ctrl[ix.grip_u] = r.gripper_ctrl_closed
+        elif self.gripper_opening >= 1.0:
+            d.ctrl[ix.grip_u] = r.gripper_ctrl_open
+        else:
+            d.ctrl[ix.grip_u] = r.gripper_ctrl_closed + self.gripper_opening * (
+                r.gripper_ctrl_open - r.gripper_ctrl_closed)
