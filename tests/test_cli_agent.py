@@ -194,6 +194,58 @@ def test_eval_records_the_code_of_every_episode_and_invocation(sweep_dir):
     assert f"Code: {code_label()} (4 episodes)" in (sweep_dir / "table.md").read_text()
 
 
+# -- report ---------------------------------------------------------------------------------
+def _copy(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_report_renders_a_stopped_sweep_and_names_what_is_missing(sweep_dir, tmp_path, capsys):
+    d = _copy(sweep_dir, tmp_path / "stopped")
+    lines = (d / "results.jsonl").read_text().splitlines(keepends=True)
+    kept = [line for line in lines if json.loads(line)["method"] != "full"
+            or json.loads(line)["seed"] != 1]
+    # a sweep killed in the middle of a line: the report reads past it and leaves the file alone
+    (d / "results.jsonl").write_text("".join(kept) + '{"task": "T2", "meth')
+    before = (d / "results.jsonl").read_bytes()
+    for name in ("table.md", "table.csv", "success.png"):
+        (d / name).unlink()
+    assert main(["report", str(d), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["finished"] == 3 and s["planned"] == 4 and s["missing"] == ["T2_full_1"]
+    assert s["table"]["full"]["T2"]["episodes"] == 1 and s["table"]["wm"]["T2"]["episodes"] == 2
+    md = (d / "table.md").read_text()
+    assert "3 of 4 planned episodes finished, 1 missing" in md and "| full |" in md
+    assert (d / "table.csv").exists() and _png(d / "success.png")
+    assert (d / "results.jsonl").read_bytes() == before
+
+
+def test_report_of_a_finished_sweep_gives_the_eval_table(sweep_dir, tmp_path, capsys):
+    d = _copy(sweep_dir, tmp_path / "done")
+    assert main(["report", str(d), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["finished"] == 4 and s["missing"] == []
+    assert main(["eval", *SMALL, "--tasks", "T2", "--methods", "wm,full", "--episodes", "2",
+                 "--workers", "1", "--no-progress", "--out", str(d), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["table"] == s["table"]
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda d: None, "no results.jsonl"),
+    (lambda d: (d.mkdir(), (d / "results.jsonl").write_text("")), "no finished episode"),
+    (lambda d: (d.mkdir(), (d / "results.jsonl").write_text(""), (d / "config.json").write_text("{")),
+     "config.json: not readable JSON"),
+])
+def test_report_of_a_directory_that_is_no_sweep_exits_2(make, needle, tmp_path, capsys):
+    d = tmp_path / "nothing"
+    make(d)
+    assert main(["report", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+
+
 def test_eval_seeds_and_reworded(tmp_path, capsys):
     rw = tmp_path / "reworded.json"
     rw.write_text(json.dumps({"T2": "put a slice of bread in the fridge, cold"}))

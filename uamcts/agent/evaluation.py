@@ -85,7 +85,9 @@ class ResultsStore:
         self.rows: list[dict[str, Any]] = []
         self.keys: set[tuple] = set()
 
-    def load(self) -> list[dict[str, Any]]:
+    def load(self, cut_torn_tail: bool = True) -> list[dict[str, Any]]:
+        """Every complete line's row (the first of duplicates). A torn last line is ignored, and
+        cut from the file unless ``cut_torn_tail`` is False (a report only reads)."""
         self.rows, self.keys = [], set()
         if not self.path.exists():
             return self.rows
@@ -100,7 +102,7 @@ class ResultsStore:
                 break
             self._remember(row)
             good += len(line)
-        if good != len(data):
+        if good != len(data) and cut_torn_tail:
             with open(self.path, "r+b") as f:  # cut the torn tail so appends stay line-aligned
                 f.truncate(good)
         return self.rows

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -118,6 +119,33 @@ def plot_metrics(rows, tasks, methods, out_dir: Path) -> list[Path]:
     return paths
 
 
+def code_counts(rows) -> str:
+    """The code versions a table's episodes ran on, with how many each (rows from before the code
+    was recorded count as "unrecorded")."""
+    counts = Counter(r.get("code", "unrecorded") for r in rows)
+    return ", ".join(f"{label} ({n} episodes)" for label, n in counts.most_common()) or "-"
+
+
+def backends_summary(rows) -> str:
+    """Every backend the rows used, by role: "world_model: wm_mixed; prior: learned; ..."."""
+    seen: dict[str, set[str]] = {}
+    for r in rows:
+        for k, v in (r.get("backends") or {}).items():
+            seen.setdefault(k, set()).add(str(v))
+    return "; ".join(f"{k}: {', '.join(sorted(v))}" for k, v in seen.items()) or "n/a"
+
+
+def finite(x):
+    """NaN (a cell without successes has no efficiency) becomes None: JSON has no NaN."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [finite(v) for v in x]
+    return x
+
+
 def write_report(rows, tasks, methods, out_dir, header: str = "") -> dict[str, Path]:
     from uamcts.agent.evaluation import write_atomic
 
@@ -130,4 +158,5 @@ def write_report(rows, tasks, methods, out_dir, header: str = "") -> dict[str, P
     return paths
 
 
-__all__ = ["PAPER_TABLE_I", "plot_metrics", "render_table_csv", "render_table_md", "write_report"]
+__all__ = ["PAPER_TABLE_I", "backends_summary", "code_counts", "finite", "plot_metrics",
+           "render_table_csv", "render_table_md", "write_report"]

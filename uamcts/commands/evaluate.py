@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import shlex
 import time
-from collections import Counter
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -42,10 +40,10 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.agent.evaluation import (
         append_line, connect_ray, make_specs, parse_seeds, sweep, write_atomic,
     )
-    from uamcts.provenance import code_version
     from uamcts.agent.metrics import table
-    from uamcts.agent.report import write_report
+    from uamcts.agent.report import backends_summary, code_counts, finite, write_report
     from uamcts.errors import ConfigError, UnknownNameError
+    from uamcts.provenance import code_version
     from uamcts.scenes.tasks import get_task
 
     tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
@@ -110,9 +108,9 @@ def run(args: argparse.Namespace) -> int:
     canonical = [r for r in rows if not r.get("reworded_instruction")]
     header = (f"# Table I reproduction\n\nCommand: `{resolved['command']}`  \n"
               f"World: {base.world}; layout {base.layout}; robot {base.robot}; backends: "
-              f"{_backends(canonical)}  \nEpisodes run now: {report.ran}, resumed: {report.skipped}; "
+              f"{backends_summary(canonical)}  \nEpisodes run now: {report.ran}, resumed: {report.skipped}; "
               f"this run took {time.perf_counter() - t0:.0f} s on {os.cpu_count()} CPU cores.  \n"
-              f"Code: {_code_counts(canonical)}")
+              f"Code: {code_counts(canonical)}")
     paths = write_report(canonical, tasks, methods, out, header)
     summary = {"out": str(out), "ran": report.ran, "skipped": report.skipped,
                "wall_time_s": report.wall_time_s,
@@ -126,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
                      render_table_md(rw, [t for t in tasks if t in reworded], methods,
                                      "# Reworded instructions"))
     if args.json:
-        print(json.dumps(_finite(summary), indent=2))
+        print(json.dumps(finite(summary), indent=2))
     else:
         print((out / "table.md").read_text())
         print("wrote " + ", ".join(str(p) for p in paths.values()))
@@ -145,29 +143,3 @@ def _argv(args) -> list[str]:
         elif value is not False:
             out += [flag, shlex.quote(str(value))]
     return out
-
-
-def _code_counts(rows) -> str:
-    """The code versions the table's episodes ran on, with how many each (rows from before the
-    code was recorded count as "unrecorded")."""
-    counts = Counter(r.get("code", "unrecorded") for r in rows)
-    return ", ".join(f"{label} ({n} episodes)" for label, n in counts.most_common()) or "-"
-
-
-def _backends(rows) -> str:
-    seen = {}
-    for r in rows:
-        for k, v in (r.get("backends") or {}).items():
-            seen.setdefault(k, set()).add(str(v))
-    return "; ".join(f"{k}: {', '.join(sorted(v))}" for k, v in seen.items()) or "n/a"
-
-
-def _finite(x):
-    """NaN (a cell without successes has no efficiency) becomes null: JSON has no NaN."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite(v) for v in x]
-    return x
