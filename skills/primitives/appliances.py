@@ -109,8 +109,10 @@ def _appliances():
 
 
 def toggle_on(ctx: Motion, appliance: str) -> MotionFailure | None:
+    """Switch ``appliance`` on: press its button, or turn its knob or lever."""
     return _turn(ctx, appliance, True)
 
 
 def toggle_off(ctx: Motion, appliance: str) -> MotionFailure | None:
+    """Switch ``appliance`` off: press its button, or turn its knob or lever back."""
     return _turn(ctx, appliance, False)

@@ -383,9 +383,11 @@ def _release_door(ctx: Motion, feature: str) -> MotionFailure | None:
 
 
 def open_fixture(ctx: Motion, receptacle: str) -> MotionFailure | None:
+    """Open ``receptacle``'s door or drawer to its OPEN_TARGET (doors swung flat aside)."""
     j = ctx.k.km.joints[f"{receptacle}.joint"]
     return _articulate(ctx, receptacle, OPEN_TARGET[receptacle] if receptacle != "drawer" else j.open_value * 0.94)
 
 
 def close_fixture(ctx: Motion, receptacle: str) -> MotionFailure | None:
+    """Close ``receptacle``'s door or drawer (CLOSED_TARGET)."""
     return _articulate(ctx, receptacle, -0.02)

@@ -29,6 +29,7 @@ DRAWER_TILT = math.radians(45)
 
 
 def tilted_approach(inward: np.ndarray, tilt: float = FRONTAL_TILT) -> np.ndarray:
+    """The approach direction along horizontal ``inward``, pitched ``tilt`` below the horizontal."""
     h = np.array([inward[0], inward[1], 0.0])
     h /= np.linalg.norm(h)
     a = h * math.cos(tilt) - np.array([0, 0, 1.0]) * math.sin(tilt)
@@ -36,11 +37,13 @@ def tilted_approach(inward: np.ndarray, tilt: float = FRONTAL_TILT) -> np.ndarra
 
 
 def base_axes(ctx: Motion) -> tuple[np.ndarray, np.ndarray]:
+    """The base's forward and left directions (horizontal unit vectors) in the world frame."""
     yaw = ctx.k.base_pose().yaw
     return np.array([math.cos(yaw), math.sin(yaw), 0.0]), np.array([-math.sin(yaw), math.cos(yaw), 0.0])
 
 
 def down_rotation(ctx: Motion, closing) -> np.ndarray:
+    """A top-down grasp rotation with the fingers closing along ``closing``."""
     return grasp_rotation(ctx, (0, 0, -1), closing)
 
 
@@ -59,6 +62,7 @@ HAND_HALF_WIDTH = 0.035
 
 
 def axis_rotation(axis, angle: float) -> np.ndarray:
+    """The rotation matrix of ``angle`` radians about ``axis`` (Rodrigues)."""
     a = np.asarray(axis, float)
     a = a / np.linalg.norm(a)
     K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])

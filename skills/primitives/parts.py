@@ -12,6 +12,7 @@ from uamcts.skills.primitives.hand import axis_rotation
 
 
 def part_of(feature: str) -> str:
+    """The fixture part a joint moves (``"fridge.joint"`` -> ``"fridge_door"``)."""
     return {
         "fridge.joint": "fridge_door",
         "microwave.joint": "microwave_door",
@@ -25,6 +26,7 @@ def part_of(feature: str) -> str:
 
 
 def part_geoms(ctx: Motion, part: str) -> set[int]:
+    """The geom ids of a part's root body: the contact the hand is allowed to make."""
     m = ctx.k.model
     body = m.body(f"{part}_root").id
     return {gid for gid in range(m.ngeom) if m.geom_bodyid[gid] == body}

@@ -85,6 +85,7 @@ VIA_LIFTS = (0.12, 0.22)  # metres above an approach pose the arm may come to fi
 
 
 def run_via(ctx: Motion, plan, final_pos, speed: float | None = None) -> MotionFailure | None:
+    """Execute a :func:`plan_via` plan: joint-space to its first pose, then its straight path."""
     q, qs = plan
     fail = ctx.move_joints(q, 0.6)
     if fail or not qs:
@@ -201,6 +202,7 @@ def support_geoms(ctx: Motion, receptacle: str | None) -> set[int]:
 
 
 def support_height(ctx: Motion, receptacle: str | None) -> float | None:
+    """The height of ``receptacle``'s support surface (its region's floor), or None."""
     if receptacle is None:
         return None
     c, R, half = ctx.k.region_frame(receptacle)

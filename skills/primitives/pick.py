@@ -106,6 +106,8 @@ def _box_closing_axis(ctx: Motion, obj: str, preferred: np.ndarray) -> np.ndarra
 
 
 def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
+    """PickUp(obj): plan a grasp for the object's shape and surroundings, approach, close until
+    both finger pads touch it, lift and leave; the hand ends at home with the object held."""
     k = ctx.k
     where = object_location(k, obj)
     station = receptacle_spec(where).station if where else None

@@ -218,6 +218,8 @@ def _off_centre_spots(ctx: Motion, receptacle: str, obj: str, hand_offset, other
 
 
 def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
+    """Put(receptacle): set the held object down on a free spot of the receptacle's region,
+    upright, release it and leave; the object must then be found there (else ``drop``)."""
     k = ctx.k
     obj = held_object(k)
     spec = receptacle_spec(receptacle)

@@ -37,6 +37,7 @@ def _offset_pose(b: Pose2D, offset: tuple[float, float]) -> Pose2D:
 
 
 def back_off(ctx: Motion, offset: tuple[float, float]) -> MotionFailure | None:
+    """Move the base ``offset`` = (back, left) metres from where it stands (none for (0, 0))."""
     if offset[0] == 0 and offset[1] == 0:
         return None
     return ctx.move_base([_offset_pose(ctx.k.base_pose(), offset)])
@@ -49,6 +50,7 @@ def station_offset(ctx: Motion, station: str, offset: tuple[float, float]) -> Mo
 
 
 def return_to_station(ctx: Motion, station: str) -> MotionFailure | None:
+    """Drive the base back onto ``station``'s pose."""
     return ctx.move_base([ctx.k.layout.station(station)])
 
 
@@ -66,6 +68,7 @@ def at_station_pose(ctx: Motion, station: str | None) -> MotionFailure | None:
 
 
 def navigate(ctx: Motion, station: str) -> MotionFailure | None:
+    """NavigateTo(station): the arm tucked, the base along the layout's collision-free path."""
     from uamcts.scenes.predicates import current_station
 
     here = current_station(ctx.k)

@@ -22,6 +22,8 @@ from uamcts.planner.tree import TERM_END, TERM_GOAL, TERM_NONE
 
 
 def checked_vector(x: Any, n: int, what: str, who: str) -> list[float]:
+    """One float per item of a batch of ``n`` (a list, a 1-d array or anything array-like), or a
+    ProtocolError naming ``who`` and ``what``."""
     tx = type(x)
     if tx is np.ndarray and x.ndim == 1:
         out = x.tolist()
@@ -46,6 +48,7 @@ class LRU(dict):
         self.size = size
 
     def put(self, k, v):
+        """Store ``v`` under ``k``, emptying the table first when it is full."""
         if len(self) >= self.size:
             self.clear()
         self[k] = v
@@ -88,6 +91,7 @@ class Imagination:
         self.zeros_int = [0] * A
 
     def step(self, states: list, actions: np.ndarray):
+        """``world_model.step`` on a batch: (next states, p_success in [0, 1], u_wm) as lists."""
         n = len(states)
         out = self.wm.step(states, actions)
         try:
@@ -109,6 +113,8 @@ class Imagination:
         return ns, p, u
 
     def score(self, states: list):
+        """(Phi, u_vlm) of a batch of states, as lists; zeros without a scorer (or when the config
+        needs no Phi); memoised by state key with ``cache`` on."""
         n = len(states)
         if not self.use_scorer:
             z = [0.0] * n
@@ -151,6 +157,8 @@ class Imagination:
         return phi, uv
 
     def priors(self, states: list) -> list[tuple[list[float], float]]:
+        """(P(a|s), u_pi) of each state; uniform (the shared list) and 0 without a prior; memoised
+        by state key with ``cache`` on."""
         if not self.use_prior:
             return [(self.uniform, 0.0)] * len(states)
         if self.caching:
