@@ -48,15 +48,15 @@ def parse_seeds(text: str) -> list[int]:
     return out
 
 
-def _episode(job: tuple[str, int, str, str, str]) -> dict:
-    task, seed, layout, robot, grasp = job
+def _episode(job: tuple[str, int, str, str, str, float | None]) -> dict:
+    task, seed, layout, robot, grasp, timestep = job
     os.environ.setdefault("MUJOCO_GL", "egl")
     t0 = time.perf_counter()
     try:
         from uamcts.skills.config import SkillConfig
         from uamcts.skills.expert import run_expert
 
-        r = run_expert(task, seed, layout, robot, SkillConfig(grasp_mode=grasp))
+        r = run_expert(task, seed, layout, robot, SkillConfig(grasp_mode=grasp), timestep=timestep)
         fail = None
         if r.stopped_at is not None:
             last = r.trace[-1] if r.trace else {}
@@ -128,10 +128,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robot", default="Panda", help="comma-separated robots (default: Panda)")
     p.add_argument("--grasp", default="assisted", help="grasp mode: assisted (default) or physical")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default: 2)")
+    p.add_argument("--timestep", type=float, default=None,
+                   help="physics step in seconds (default: the kitchen's, 0.002)")
     p.add_argument("--out", default=None, help="JSON summary file")
     args = p.parse_args(argv)
 
-    jobs = [(t, s, lay, rob, args.grasp)
+    jobs = [(t, s, lay, rob, args.grasp, args.timestep)
             for lay in args.layout.split(",") for rob in args.robot.split(",")
             for t in args.tasks.split(",") for s in parse_seeds(args.seeds)]
     t0 = time.perf_counter()

@@ -16,6 +16,7 @@ task is chosen with ``options={"task": "T1"}`` (a Task or an id) or at construct
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -42,6 +43,7 @@ class KitchenEnv(gym.Env):
         camera: str = "overview",
         skill_config=None,
         render_mode: str | None = None,
+        timestep: float | None = None,
     ):
         from uamcts.scenes.tasks import get_task
         from uamcts.skills.config import SkillConfig
@@ -49,7 +51,10 @@ class KitchenEnv(gym.Env):
         if max_steps <= 0:
             raise ConfigError(f"max_steps must be positive, got {max_steps}")
         self.task = get_task(task) if isinstance(task, str) else task
-        self.kitchen = Kitchen(KitchenConfig(layout=layout, robot=robot))
+        kitchen_config = KitchenConfig(layout=layout, robot=robot)
+        if timestep is not None:  # the physics step (s); None: the validated default
+            kitchen_config = dataclasses.replace(kitchen_config, timestep=timestep)
+        self.kitchen = Kitchen(kitchen_config)
         self.skill_config = skill_config or SkillConfig()
         self.max_steps = int(max_steps)
         self.render_size = render_size

@@ -42,6 +42,9 @@ from uamcts.scenes.vocabulary import OBJECTS, RECEPTACLES
 # crash of the 1,000-episode sweep at T5 seed 111, which needs 8); none needed more than 23
 INITIAL_REDRAWS = 32
 SETTLE_SECONDS = 0.4
+# the physics steps a kitchen accepts (s): below 0.5 ms nothing here needs it; above 10 ms the
+# stiff servo and the contacts go unstable
+MIN_TIMESTEP, MAX_TIMESTEP = 0.0005, 0.01
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,9 @@ class KitchenConfig:
     jitter_pos: float = 0.02  # metres: per-module position noise from the seed
     jitter_yaw: float = 0.015  # radians
     randomise_colours: bool = True
+    # physics step (s). The skills are validated at the default; a longer step is faster and
+    # coarser (the 4 ms probe: docs/skills.md). The motions count steps from it.
+    timestep: float = TIMESTEP
 
 
 @dataclass(frozen=True)
@@ -80,8 +86,12 @@ class Kitchen:
 
     def __init__(self, config: KitchenConfig | None = None):
         self.config = config or KitchenConfig()
+        dt = self.config.timestep
+        if not (isinstance(dt, (int, float)) and MIN_TIMESTEP <= dt <= MAX_TIMESTEP):
+            raise SceneError(f"timestep must be between {MIN_TIMESTEP} and {MAX_TIMESTEP} s, got {dt!r}")
         self.km = build_kitchen_model(self.config.layout, self.config.robot)
         self.model = copy.deepcopy(self.km.model)
+        self.model.opt.timestep = float(dt)
         self.data = mujoco.MjData(self.model)
         self.robot_spec = robot_spec(self.config.robot)
         self.layout: Layout = resolve_layout(self.config.layout, station_offset=self.robot_spec.station_offset)
@@ -203,7 +213,7 @@ class Kitchen:
             self._set_object_pose(o.name, pos, yaw)
         mujoco.mj_forward(m, d)
         self.servo.hold_current()
-        self.step(int(SETTLE_SECONDS / TIMESTEP))
+        self.step(int(SETTLE_SECONDS / self.model.opt.timestep))
         from uamcts.scenes.predicates import object_location
 
         for o, rec in placement.placement.items():

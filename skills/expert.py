@@ -15,6 +15,9 @@ import numpy as np
 from uamcts.scenes.vocabulary import FACTS
 from uamcts.skills.config import SkillConfig
 
+#: simulated seconds between two frames given to ``frame_callback`` (the video's frame spacing)
+FRAME_SECONDS = 0.1
+
 
 @dataclass
 class ExpertResult:
@@ -41,22 +44,24 @@ class ExpertResult:
 
 def run_expert(task="T1", seed: int = 0, layout: str = "galley", robot: str = "Panda",
                skill_config: SkillConfig | None = None, stop_on_failure: bool = True,
-               frame_callback=None) -> ExpertResult:
+               frame_callback=None, timestep: float | None = None) -> ExpertResult:
     """Execute ``task``'s optimal plan from the initial state of ``seed``.
 
     ``stop_on_failure``: a failed primitive ends the episode (the plan no longer applies); else
     the expert goes on with the rest of the plan. ``frame_callback(kitchen)`` is called every
-    few physics steps (video recording).
+    tenth of a simulated second (video recording). ``timestep``: the physics step in seconds
+    (None: the kitchen's validated default, 2 ms).
     """
     from uamcts.scenes.env import KitchenEnv
     from uamcts.scenes.search import search
 
     t0 = time.perf_counter()
-    env = KitchenEnv(task, layout=layout, robot=robot, skill_config=skill_config)
+    env = KitchenEnv(task, layout=layout, robot=robot, skill_config=skill_config, timestep=timestep)
     _, info = env.reset(seed=seed)
     plan = search(info["initial"].facts(), env.task.goal).plan
     if frame_callback is not None:
-        env.set_frame_callback(frame_callback, every=50)
+        every = max(1, round(FRAME_SECONDS / env.kitchen.model.opt.timestep))
+        env.set_frame_callback(frame_callback, every=every)
     kinds: Counter = Counter()
     mism: Counter = Counter()
     match = 0

@@ -18,7 +18,6 @@ import mujoco
 import numpy as np
 
 from uamcts.scenes.geometry import Pose2D, wrap_angle
-from uamcts.scenes.kitchen_model import TIMESTEP
 from uamcts.scenes.outcome import Violation
 from uamcts.skills.config import SkillConfig
 from uamcts.skills.ik import ArmIK
@@ -78,6 +77,7 @@ class Motion:
         self.allowed_geoms: set[int] = set()  # may be touched freely (the handle being grasped)
         self.target_geoms: set[int] = set()  # the action's own fixture: brushing is not a collision
         self.steps = 0  # physics steps taken in the current primitive
+        self.dt = float(kitchen.model.opt.timestep)  # durations below become step counts with it
         self._robot = np.zeros(kitchen.model.ngeom, dtype=bool)
         self._robot[kitchen.km.robot.robot_geoms] = True
         self._fixture = np.zeros(kitchen.model.ngeom, dtype=bool)
@@ -182,12 +182,12 @@ class Motion:
                 fail = self._check()
                 if fail:
                     return fail
-            if self.steps * TIMESTEP > self.cfg.max_primitive_seconds:
+            if self.steps * self.dt > self.cfg.max_primitive_seconds:
                 return MotionFailure(Violation.TIMEOUT, "primitive exceeded its time budget")
         return None
 
     def wait(self, seconds: float) -> MotionFailure | None:
-        return self._step(max(1, int(seconds / TIMESTEP)))
+        return self._step(max(1, int(seconds / self.dt)))
 
     # -- the hand --------------------------------------------------------------------------
     def hand_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -244,14 +244,14 @@ class Motion:
         speed = speed or self.cfg.hand_speed
         servo = self.k.servo
         seconds_per_piece = self.cfg.ik_step / speed
-        steps = max(2, int(seconds_per_piece / TIMESTEP))
+        steps = max(2, int(seconds_per_piece / self.dt))
         start = servo.arm_target.copy()
         for q in qs:
             q = self._clip(q)
             # joint-space speed limit too, so large wrist turns are not whipped, and a path that
             # swings the arm round (near a joint limit) is followed slowly enough to stay on it
-            n = max(steps, int(np.max(np.abs(q - start) / self.path_joint_speed) / TIMESTEP))
-            servo.arm_velocity = (q - start) / (n * TIMESTEP)
+            n = max(steps, int(np.max(np.abs(q - start) / self.path_joint_speed) / self.dt))
+            servo.arm_velocity = (q - start) / (n * self.dt)
             for j in range(1, n + 1):
                 servo.arm_target = start + (j / n) * (q - start)
                 fail = self._step(1)
@@ -265,7 +265,7 @@ class Motion:
     def settle(self, target_pos: np.ndarray | None = None) -> MotionFailure | None:  # noqa: C901
         """Wait for the arm to reach its target (tracking lag), up to ``settle_timeout``."""
         cfg = self.cfg
-        limit = int(cfg.settle_timeout / TIMESTEP)
+        limit = int(cfg.settle_timeout / self.dt)
         r = self.k.km.robot
         for i in range(0, limit, 10):
             fail = self._step(10)
@@ -307,10 +307,10 @@ class Motion:
             # under the plan's clearance (see path_joint_speed)
             speed = np.minimum(speed, self.path_joint_speed)
         seconds = max(seconds, 1.5 * float(np.max(np.abs(delta) / speed)))
-        n = max(2, int(seconds / TIMESTEP))
+        n = max(2, int(seconds / self.dt))
         for j in range(1, n + 1):
             s = j / n
-            servo.arm_velocity = delta * (6 * s * (1 - s)) / (n * TIMESTEP)
+            servo.arm_velocity = delta * (6 * s * (1 - s)) / (n * self.dt)
             s = s * s * (3 - 2 * s)  # smoothstep: gentle start and stop
             servo.arm_target = start + s * delta
             fail = self._step(1)
@@ -547,7 +547,7 @@ class Motion:
             dist = math.hypot(goal.x - current.x, goal.y - current.y)
             dyaw = wrap_angle(goal.yaw - current.yaw)
             seconds = max(dist / cfg.base_speed, abs(dyaw) / cfg.base_turn_speed, 0.05)
-            n = max(2, int(seconds / TIMESTEP))
+            n = max(2, int(seconds / self.dt))
             for j in range(1, n + 1):
                 s = j / n
                 s = s * s * (3 - 2 * s)
@@ -559,7 +559,7 @@ class Motion:
                     return fail
             current = goal
         # converge on the final pose
-        for _ in range(0, int(1.0 / TIMESTEP), 10):
+        for _ in range(0, int(1.0 / self.dt), 10):
             fail = self._step(10)
             if fail:
                 return fail

@@ -120,3 +120,42 @@ def test_expert_seed0_galley_succeeds(task, robot):
     assert r.success, (r.stopped_at, r.trace[-1] if r.trace else None)
     assert r.violations == 0 and r.steps == r.plan_length
     assert r.facts_match_steps == r.steps
+
+
+def test_the_physics_step_is_a_kitchen_setting_the_motions_count_with():
+    """KitchenConfig.timestep sets the model's step; the motions turn durations into steps with
+    it (a second's wait is 500 steps at the default 2 ms, 250 at 4 ms)."""
+    from uamcts.errors import SceneError
+    from uamcts.skills.executor import Executor
+
+    for dt, steps in ((0.002, 500), (0.004, 250)):
+        k = Kitchen(KitchenConfig(timestep=dt))
+        k.reset_task(get_task("T1"), seed=0)
+        assert k.model.opt.timestep == dt
+        motion = Executor(k).motion
+        assert motion.dt == dt
+        motion.steps = 0
+        t0 = k.data.time
+        assert motion.wait(1.0) is None
+        assert motion.steps == steps and k.data.time - t0 == pytest.approx(1.0)
+    with pytest.raises(SceneError, match=r"timestep must be between 0.0005 and 0.01 s"):
+        Kitchen(KitchenConfig(timestep=0.05))
+
+
+def test_expert_with_a_bad_timestep_is_one_line_and_exit_2(capsys):
+    from uamcts.cli import main
+
+    assert main(["expert", "--task", "T1", "--timestep", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "timestep must be between" in err[0]
+
+
+@pytest.mark.slow
+def test_expert_at_a_4ms_step_succeeds():
+    """The longer step the 4 ms probe tried (docs/skills.md): the same plan succeeds, with the
+    episode's simulated time made of 4 ms steps."""
+    from uamcts.skills.expert import run_expert
+
+    r = run_expert("T2", 0, "galley", "Panda", timestep=0.004)
+    assert r.success and r.violations == 0 and r.facts_match_steps == r.steps
+    assert r.sim_time_s / r.physics_steps == pytest.approx(0.004, rel=0.02)

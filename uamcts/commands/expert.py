@@ -20,6 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera", default="follow", help="video camera (default: follow)")
     parser.add_argument("--keep-going", action="store_true", help="go on after a failed primitive")
     parser.add_argument("--trace", action="store_true", help="include the per-step trace in the JSON")
+    parser.add_argument("--timestep", type=float, default=None, metavar="SECONDS",
+                        help="physics step (default 0.002, the one the skills are validated at; "
+                             "0.0005-0.01)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -56,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         result = run_expert(args.task, args.seed, args.layout, args.robot, config,
-                            stop_on_failure=not args.keep_going, frame_callback=callback)
+                            stop_on_failure=not args.keep_going, frame_callback=callback,
+                            timestep=args.timestep)
     finally:
         if "r" in renderer:  # free the GL context before the interpreter tears EGL down
             renderer["r"].close()
