@@ -146,6 +146,17 @@ def finite(x):
     return x
 
 
+def print_summary(summary: dict, out_dir, paths: dict[str, Path], as_json: bool) -> None:
+    """What eval and report print: the summary as strict JSON, or the table and the files."""
+    import json
+
+    if as_json:
+        print(json.dumps(finite(summary), indent=2))
+    else:
+        print((Path(out_dir) / "table.md").read_text())
+        print("wrote " + ", ".join(str(p) for p in paths.values()))
+
+
 def write_report(rows, tasks, methods, out_dir, header: str = "") -> dict[str, Path]:
     from uamcts.agent.evaluation import write_atomic
 
@@ -158,5 +169,5 @@ def write_report(rows, tasks, methods, out_dir, header: str = "") -> dict[str, P
     return paths
 
 
-__all__ = ["PAPER_TABLE_I", "backends_summary", "code_counts", "finite", "plot_metrics",
+__all__ = ["PAPER_TABLE_I", "backends_summary", "code_counts", "finite", "plot_metrics", "print_summary",
            "render_table_csv", "render_table_md", "write_report"]

@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
         append_line, connect_ray, make_specs, parse_seeds, sweep, write_atomic,
     )
     from uamcts.agent.metrics import table
-    from uamcts.agent.report import backends_summary, code_counts, finite, write_report
+    from uamcts.agent.report import backends_summary, code_counts, print_summary, write_report
     from uamcts.errors import ConfigError, UnknownNameError
     from uamcts.provenance import code_version
     from uamcts.scenes.tasks import get_task
@@ -123,11 +123,7 @@ def run(args: argparse.Namespace) -> int:
         write_atomic(out / "table_reworded.md",
                      render_table_md(rw, [t for t in tasks if t in reworded], methods,
                                      "# Reworded instructions"))
-    if args.json:
-        print(json.dumps(finite(summary), indent=2))
-    else:
-        print((out / "table.md").read_text())
-        print("wrote " + ", ".join(str(p) for p in paths.values()))
+    print_summary(summary, out, paths, as_json=args.json)
     return 0
 
 

@@ -22,7 +22,7 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.agent.config import METHODS
     from uamcts.agent.evaluation import RESULTS, ResultsStore, episode_key
     from uamcts.agent.metrics import table
-    from uamcts.agent.report import backends_summary, code_counts, finite, write_report
+    from uamcts.agent.report import backends_summary, code_counts, print_summary, write_report
     from uamcts.errors import ConfigError
 
     out = Path(args.dir)
@@ -59,11 +59,7 @@ def run(args: argparse.Namespace) -> int:
     paths = write_report(canonical, tasks, methods, out, header)
     summary = {"out": str(out), "finished": finished, "planned": planned_n,
                "missing": missing, "table": table(canonical, tasks, methods)}
-    if args.json:
-        print(json.dumps(finite(summary), indent=2))
-    else:
-        print((out / "table.md").read_text())
-        print("wrote " + ", ".join(str(p) for p in paths.values()))
+    print_summary(summary, out, paths, as_json=args.json)
     return 0
 
 
