@@ -201,7 +201,6 @@ class Kitchen:
         # objects: sample in their receptacle regions, non-overlapping
         taken: dict[str, list[tuple[np.ndarray, float]]] = {}
         for i, o in enumerate(OBJECTS):
-            oi = km.objects[o.name]
             rec = placement.placement.get(o.name)
             if rec is None:
                 self._park(o.name, i)

@@ -31,8 +31,6 @@ _CHANGEABLE = tuple(o for o in OBJECTS if o.cleanable or o.heatable or o.coolabl
 def _members(kitchen, receptacles: list[str]) -> dict[str, str]:
     """Which changeable objects lie inside which of ``receptacles`` (region boxes only: an
     object in the basin or on a burner needs no support check for these rules)."""
-    import numpy as np
-
     from uamcts.scenes.geometry import points_in_box
 
     names = [o.name for o in _CHANGEABLE]

@@ -30,3 +30,19 @@ def test_unknown_task_exits_2(capsys):
     assert main(["tasks", "--task", "T9"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown task 'T9'" in err[0]
+
+
+def test_a_reader_that_goes_away_gets_no_traceback():
+    """``uamcts tasks | head -1``: the pipe closes before the output is written; the command
+    ends quietly with 0 instead of a BrokenPipeError traceback."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "uamcts.cli", "tasks", "--plan"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )
+    proc.stdout.close()  # no reader: every write fails with EPIPE
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0, err
+    assert "Traceback" not in err and "BrokenPipeError" not in err

@@ -27,7 +27,7 @@ With ``heads="bernoulli"`` every fact is an independent Bernoulli head (the plai
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 

@@ -28,7 +28,7 @@ from uamcts.errors import ConfigError, DatasetError
 
 from .checkpoint import Checkpoint, save_checkpoint
 from .dataset import Transitions
-from .network import Normaliser, WMConfig, build_network, structure_for
+from .network import Normaliser, WMConfig, build_network
 
 
 @dataclass(frozen=True)

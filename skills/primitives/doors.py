@@ -319,7 +319,7 @@ def _door_detours(ctx: Motion, feature: str, handle: np.ndarray):
     j = k.km.joints[feature]
     body = k.model.jnt_bodyid[j.joint]
     Rd = k.data.xmat[body].reshape(3, 3)
-    outward, along = -Rd[:, 1], Rd[:, 0]
+    along = Rd[:, 0]
     pivot = k.data.xanchor[j.joint]
     width = float((handle - pivot) @ along) + 0.05  # the handle sits 5 cm from the free edge
 

@@ -9,7 +9,7 @@ instruction possibly reworded by the user) to each model for one episode.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np

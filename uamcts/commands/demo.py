@@ -26,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.agent import Agent
     from uamcts.agent.cli_args import agent_config, check_world_model
     from uamcts.agent.evaluation import write_atomic
-    from uamcts.agent.figures import (imagined_line, plot_episode, plot_imagined,
+    from uamcts.agent.figures import (plot_episode, plot_imagined,
                                       plot_root_uncertainty, plot_trees_side_by_side)
     from uamcts.errors import ConfigError, UnknownNameError
     from uamcts.scenes.render import CAMERAS
@@ -135,7 +135,7 @@ def _report(result, files: dict, first, wall: float) -> str:
              f"- world: {result.world} ({result.layout}, {result.robot}); simulated "
              f"{result.sim_time_s:.0f} s; planning {result.plan_wall_s:.1f} s, execution "
              f"{result.exec_wall_s:.1f} s wall; demo {wall:.0f} s in all",
-             f"- backends: " + "; ".join(f"{k}: {v}" for k, v in result.backends.items()), ""]
+             "- backends: " + "; ".join(f"{k}: {v}" for k, v in result.backends.items()), ""]
     if "video" in files:
         lines += ["Video: [episode.mp4](episode.mp4)", ""]
     lines += ["## Steps", "",
