@@ -44,8 +44,10 @@ class SkillConfig:
     collision_force: float = 25.0
     target_force_factor: float = 6.0  # contacts with the action's own fixture count above 6x that
     collision_depth: float = 0.006
-    # monitors run every this many physics steps (contacts, drops, NaN)
-    monitor_every: int = 4
+    # the monitors (contacts, drops, NaN) run this often in simulated time, whatever the physics
+    # step: every 4 steps of 2 ms when the skills were validated, every 2 of the 4 ms step now,
+    # so that a brief knock is caught as often as before
+    monitor_seconds: float = 0.008
     # the grasp: approach and lift distances
     approach_height: float = 0.10  # m above a grasp or place point
     lift_height: float = 0.06  # m lifted after a pick / above the support when carrying

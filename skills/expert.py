@@ -50,7 +50,7 @@ def run_expert(task="T1", seed: int = 0, layout: str = "galley", robot: str = "P
     ``stop_on_failure``: a failed primitive ends the episode (the plan no longer applies); else
     the expert goes on with the rest of the plan. ``frame_callback(kitchen)`` is called every
     tenth of a simulated second (video recording). ``timestep``: the physics step in seconds
-    (None: the kitchen's validated default, 2 ms).
+    (None: the kitchen's default, 4 ms).
     """
     from uamcts.scenes.env import KitchenEnv
     from uamcts.scenes.search import search

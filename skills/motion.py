@@ -53,6 +53,9 @@ def _slerp_matrix(Ra: np.ndarray, Rb: np.ndarray, t: float) -> np.ndarray:
 
 
 class Motion:
+    # the object-state rules (clean, hot, the microwave's latch) are applied this often: every
+    # 10 steps of 2 ms when they were written
+    STATE_UPDATE_SECONDS = 0.02
     PLAN_CLEARANCE = 0.006  # metres a planned pose keeps from fixtures (see _check_model)
     # the clearance a skill asks for first, falling back to PLAN_CLEARANCE where nothing plans
     # with it (see ``roomy``): measured, a forearm planned 6.2 mm under the cabinet's roof met it
@@ -78,6 +81,9 @@ class Motion:
         self.target_geoms: set[int] = set()  # the action's own fixture: brushing is not a collision
         self.steps = 0  # physics steps taken in the current primitive
         self.dt = float(kitchen.model.opt.timestep)  # durations below become step counts with it
+        # monitors and object-state rules run at a fixed simulated cadence, whatever the step
+        self._monitor_every = max(1, round(config.monitor_seconds / self.dt))
+        self._update_every = max(1, round(self.STATE_UPDATE_SECONDS / self.dt))
         self._robot = np.zeros(kitchen.model.ngeom, dtype=bool)
         self._robot[kitchen.km.robot.robot_geoms] = True
         self._fixture = np.zeros(kitchen.model.ngeom, dtype=bool)
@@ -168,14 +174,14 @@ class Motion:
     def _step(self, n: int) -> MotionFailure | None:
         import time
 
-        every = self.cfg.monitor_every
+        every, update_every = self._monitor_every, self._update_every
         for i in range(n):
             t0 = time.perf_counter()
             self.k.servo.apply()
             mujoco.mj_step(self.k.model, self.k.data)
             self.physics_seconds += time.perf_counter() - t0
             self.steps += 1
-            if self.steps % 10 == 0:
+            if self.steps % update_every == 0:
                 self.k.states.update(self.k)
             # counted on the primitive's step total: motions call _step(1) once per step
             if self.steps % every == 0:

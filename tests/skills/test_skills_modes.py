@@ -124,7 +124,7 @@ def test_expert_seed0_galley_succeeds(task, robot):
 
 def test_the_physics_step_is_a_kitchen_setting_the_motions_count_with():
     """KitchenConfig.timestep sets the model's step; the motions turn durations into steps with
-    it (a second's wait is 500 steps at the default 2 ms, 250 at 4 ms)."""
+    it (a second's wait is 500 steps at 2 ms, 250 at the default 4 ms)."""
     from uamcts.errors import SceneError
     from uamcts.skills.executor import Executor
 
@@ -151,11 +151,11 @@ def test_expert_with_a_bad_timestep_is_one_line_and_exit_2(capsys):
 
 
 @pytest.mark.slow
-def test_expert_at_a_4ms_step_succeeds():
-    """The longer step the 4 ms probe tried (docs/skills.md): the same plan succeeds, with the
-    episode's simulated time made of 4 ms steps."""
+def test_expert_at_the_earlier_2ms_step_succeeds():
+    """The step every sweep before the fifteenth session ran at (docs/skills.md): the same plan
+    still succeeds there, with the episode's simulated time made of 2 ms steps."""
     from uamcts.skills.expert import run_expert
 
-    r = run_expert("T2", 0, "galley", "Panda", timestep=0.004)
+    r = run_expert("T2", 0, "galley", "Panda", timestep=0.002)
     assert r.success and r.violations == 0 and r.facts_match_steps == r.steps
-    assert r.sim_time_s / r.physics_steps == pytest.approx(0.004, rel=0.02)
+    assert r.sim_time_s / r.physics_steps == pytest.approx(0.002, rel=0.02)

@@ -30,6 +30,9 @@ def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True)
                         help=f"simulation budget per decision (default: {d.num_simulations})")
     parser.add_argument("--max-steps", type=int, default=None,
                         help="primitives per episode (default: 2 x optimal plan + 10)")
+    parser.add_argument("--timestep", type=float, default=None, metavar="SECONDS",
+                        help="physics step (default 0.004, the validated one; 0.0005-0.01; 0.002 "
+                             "gives the physics of the tables before the fifteenth session)")
     parser.add_argument("--planner", default=None, metavar="JSON",
                         help='planner config overrides, e.g. \'{"horizon": 3}\'')
     parser.add_argument("--prior-options", default=None, metavar="JSON",
@@ -56,7 +59,7 @@ def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentCo
     config = AgentConfig(
         method=method or getattr(args, "method", "full"), num_simulations=args.simulations,
         max_steps=args.max_steps, world=args.world, layout=args.layout, robot=args.robot,
-        scorer=args.scorer, prior=args.prior, world_model=args.world_model,
+        timestep=getattr(args, "timestep", None), scorer=args.scorer, prior=args.prior, world_model=args.world_model,
         planner=json_object(args.planner, "--planner", "planner config fields"),
         prior_options=json_object(getattr(args, "prior_options", None), "--prior-options",
                                    "the prior backend's keyword options"),

@@ -75,6 +75,10 @@ class AgentConfig:
                     times in the episode is masked at the root (breaks go-away-and-back loops;
                     0: off)
     planner         overrides of the method's planner config (field -> value)
+    timestep        the physics step in seconds (None: the kitchen's default, 4 ms; 0.002 gives
+                    the physics of the tables before the fifteenth session). It is resolved into
+                    the hashed configuration, so a directory of 2 ms episodes is never resumed
+                    with 4 ms ones under the same hash
     """
 
     method: str = "full"
@@ -91,6 +95,7 @@ class AgentConfig:
     retry_limit: int = 1
     revisit_limit: int = 2
     planner: dict[str, Any] = field(default_factory=dict)
+    timestep: float | None = None
 
     def __post_init__(self) -> None:
         from uamcts.agent.worlds import WORLDS
@@ -117,6 +122,15 @@ class AgentConfig:
             raise ConfigError(f"retry_limit must be >= 0, got {self.retry_limit}")
         if int(self.revisit_limit) < 0:
             raise ConfigError(f"revisit_limit must be >= 0, got {self.revisit_limit}")
+        if self.timestep is not None:
+            from uamcts.scenes.kitchen import MAX_TIMESTEP, MIN_TIMESTEP
+
+            if not (isinstance(self.timestep, (int, float)) and MIN_TIMESTEP <= self.timestep <= MAX_TIMESTEP):
+                raise ConfigError(f"timestep must be between {MIN_TIMESTEP} and {MAX_TIMESTEP} s, "
+                                  f"got {self.timestep!r}")
+            if self.world != "physics":
+                raise ConfigError(f"timestep is a setting of the physics world; the {self.world} "
+                                  "world has no physics step")
         self.planner_config()  # validates the overrides
         self._check_backend_options()
 
@@ -149,9 +163,18 @@ class AgentConfig:
     def replace(self, **changes: Any) -> "AgentConfig":
         return dataclasses.replace(self, **changes)
 
+    def physics_timestep(self) -> float | None:
+        """The physics step the episode runs at (None in the symbolic world: no physics)."""
+        if self.world != "physics":
+            return None
+        from uamcts.scenes.kitchen_model import TIMESTEP
+
+        return float(TIMESTEP if self.timestep is None else self.timestep)
+
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["planner_resolved"] = self.planner_config().to_dict()
+        d["timestep"] = self.physics_timestep()  # resolved: the default's value is hashed
         return d
 
     def config_hash(self) -> str:

@@ -141,7 +141,7 @@ class Agent:
     def world(self):
         if self._world is None:
             c = self.config
-            self._world = make_world(c.world, c.layout, c.robot)
+            self._world = make_world(c.world, c.layout, c.robot, timestep=c.physics_timestep())
         return self._world
 
     def _imagined_renderer(self, world):

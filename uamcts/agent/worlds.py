@@ -22,11 +22,13 @@ WORLDS = ("physics", "symbolic")
 class PhysicsWorld:
     name = "physics"
 
-    def __init__(self, layout: str = "galley", robot: str = "Panda", skill_config=None):
+    def __init__(self, layout: str = "galley", robot: str = "Panda", skill_config=None,
+                 timestep: float | None = None):
         from uamcts.scenes.env import KitchenEnv
 
         # the agent enforces its own step limit; the environment's is set out of the way
-        self.env = KitchenEnv(layout=layout, robot=robot, max_steps=10_000, skill_config=skill_config)
+        self.env = KitchenEnv(layout=layout, robot=robot, max_steps=10_000, skill_config=skill_config,
+                              timestep=timestep)
         self._renderers: dict[tuple[int, int], object] = {}
 
     def reset(self, task, seed: int) -> State:
@@ -65,7 +67,8 @@ class SymbolicWorld:
 
     name = "symbolic"
 
-    def __init__(self, layout: str = "galley", robot: str = "Panda", skill_config=None):
+    def __init__(self, layout: str = "galley", robot: str = "Panda", skill_config=None,
+                 timestep: float | None = None):
         from uamcts.models.world_model.sources import SymbolicSource
 
         self.layout = layout
@@ -88,9 +91,11 @@ class SymbolicWorld:
         pass
 
 
-def make_world(name: str, layout: str = "galley", robot: str = "Panda", skill_config=None):
+def make_world(name: str, layout: str = "galley", robot: str = "Panda", skill_config=None,
+               timestep: float | None = None):
+    """``timestep``: the physics step (None: the kitchen's default; the symbolic world has none)."""
     if name == "physics":
-        return PhysicsWorld(layout, robot, skill_config)
+        return PhysicsWorld(layout, robot, skill_config, timestep)
     if name == "symbolic":
         return SymbolicWorld(layout, robot, skill_config)
     raise UnknownNameError("world", name, WORLDS)

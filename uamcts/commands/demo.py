@@ -15,8 +15,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     parser.add_argument("--out", default="runs/demo", help="output directory (default: runs/demo)")
     parser.add_argument("--no-video", action="store_true", help="skip episode.mp4 (faster)")
-    parser.add_argument("--video-every", type=int, default=120, metavar="STEPS",
-                        help="physics steps between video frames (default: 120)")
+    parser.add_argument("--video-every", type=int, default=60, metavar="STEPS",
+                        help="physics steps between video frames (default: 60, 0.24 s at the "
+                             "default 4 ms step)")
     parser.add_argument("--camera", default="follow", help="video camera (default: follow)")
     add_agent_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")

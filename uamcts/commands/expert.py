@@ -21,8 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-going", action="store_true", help="go on after a failed primitive")
     parser.add_argument("--trace", action="store_true", help="include the per-step trace in the JSON")
     parser.add_argument("--timestep", type=float, default=None, metavar="SECONDS",
-                        help="physics step (default 0.002, the one the skills are validated at; "
-                             "0.0005-0.01)")
+                        help="physics step (default 0.004, the one the skills are validated at; "
+                             "0.0005-0.01; 0.002 gives the earlier sessions' physics)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
