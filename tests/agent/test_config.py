@@ -54,6 +54,8 @@ def test_replace_validates_too():
     (dict(max_steps=0), "max_steps"),
     (dict(retry_limit=-1), "retry_limit"),
     (dict(planner={"horizon": -1}), "horizon"),
+    (dict(timestep=0.05), "timestep must be between 0.0005 and 0.01 s"),
+    (dict(timestep=0.002, world="symbolic"), "the symbolic world has no physics step"),
 ])
 def test_out_of_range_values_are_config_errors(kw, text):
     with pytest.raises(ConfigError, match=text) as err:
@@ -115,6 +117,19 @@ def test_config_hash_is_stable_and_sensitive():
     assert h not in hashes and len(set(hashes)) == len(hashes)
 
 
+def test_the_physics_step_is_resolved_into_the_hash():
+    """A physics episode's hash holds the step it runs at: the default (None) and the same value
+    written out hash alike, the earlier sessions' 2 ms does not; the symbolic world has none."""
+    from uamcts.scenes.kitchen_model import TIMESTEP
+
+    default = AgentConfig()
+    assert default.physics_timestep() == TIMESTEP == 0.004
+    assert default.to_dict()["timestep"] == TIMESTEP
+    assert AgentConfig(timestep=TIMESTEP).config_hash() == default.config_hash()
+    assert AgentConfig(timestep=0.002).config_hash() != default.config_hash()
+    assert AgentConfig(world="symbolic").to_dict()["timestep"] is None
+
+
 # -- cli_args --------------------------------------------------------------------------------
 def _parse(argv, method=True):
     p = argparse.ArgumentParser()
@@ -125,6 +140,7 @@ def _parse(argv, method=True):
 def test_agent_config_from_arguments():
     args = _parse(["--method", "wm", "--world", "symbolic", "--layout", "island", "--robot", "UR5e",
                    "--simulations", "9", "--max-steps", "3", "--planner", '{"horizon": 2}'])
+    assert agent_config(_parse(["--timestep", "0.002"])).timestep == 0.002
     c = agent_config(args)
     assert (c.method, c.world, c.layout, c.robot, c.num_simulations, c.max_steps) == (
         "wm", "symbolic", "island", "UR5e", 9, 3)

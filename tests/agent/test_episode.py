@@ -303,3 +303,14 @@ def test_physics_episode():
         if s.success:
             assert s.physics_steps > 0, s  # a real motion was executed
     assert sum(s.physics_steps for s in r.trace) > 0
+    assert sum(s.physics_steps for s in r.trace) * 0.004 == pytest.approx(r.sim_time_s, rel=0.01)
+
+
+@pytest.mark.slow
+def test_the_agents_kitchen_steps_at_the_configured_step():
+    for timestep, expected in ((None, 0.004), (0.002, 0.002)):
+        agent = Agent(AgentConfig(world="physics", timestep=timestep))
+        try:
+            assert agent.world().kitchen.model.opt.timestep == expected
+        finally:
+            agent.close()
