@@ -82,8 +82,8 @@ class Motion:
         self.steps = 0  # physics steps taken in the current primitive
         self.dt = float(kitchen.model.opt.timestep)  # durations below become step counts with it
         # monitors and object-state rules run at a fixed simulated cadence, whatever the step
-        self._monitor_every = max(1, round(config.monitor_seconds / self.dt))
-        self._update_every = max(1, round(self.STATE_UPDATE_SECONDS / self.dt))
+        self.monitor_every = max(1, round(config.monitor_seconds / self.dt))
+        self.state_update_every = max(1, round(self.STATE_UPDATE_SECONDS / self.dt))
         self._robot = np.zeros(kitchen.model.ngeom, dtype=bool)
         self._robot[kitchen.km.robot.robot_geoms] = True
         self._fixture = np.zeros(kitchen.model.ngeom, dtype=bool)
@@ -174,7 +174,7 @@ class Motion:
     def _step(self, n: int) -> MotionFailure | None:
         import time
 
-        every, update_every = self._monitor_every, self._update_every
+        every, update_every = self.monitor_every, self.state_update_every
         for i in range(n):
             t0 = time.perf_counter()
             self.k.servo.apply()

@@ -134,6 +134,8 @@ def test_the_physics_step_is_a_kitchen_setting_the_motions_count_with():
         assert k.model.opt.timestep == dt
         motion = Executor(k).motion
         assert motion.dt == dt
+        # the monitors every 8 ms and the object-state rules every 20 ms, at either step
+        assert (motion.monitor_every, motion.state_update_every) == {0.002: (4, 10), 0.004: (2, 5)}[dt]
         motion.steps = 0
         t0 = k.data.time
         assert motion.wait(1.0) is None
