@@ -47,6 +47,14 @@ SETTLE_SECONDS = 0.4
 MIN_TIMESTEP, MAX_TIMESTEP = 0.0005, 0.01
 
 
+def timestep_problem(dt) -> str | None:
+    """What is wrong with ``dt`` as a physics step (None: nothing); the kitchen and the agent's
+    configuration both ask here."""
+    if isinstance(dt, (int, float)) and MIN_TIMESTEP <= dt <= MAX_TIMESTEP:
+        return None
+    return f"timestep must be between {MIN_TIMESTEP} and {MAX_TIMESTEP} s, got {dt!r}"
+
+
 @dataclass(frozen=True)
 class KitchenConfig:
     layout: str = DEFAULT_LAYOUT
@@ -86,12 +94,12 @@ class Kitchen:
 
     def __init__(self, config: KitchenConfig | None = None):
         self.config = config or KitchenConfig()
-        dt = self.config.timestep
-        if not (isinstance(dt, (int, float)) and MIN_TIMESTEP <= dt <= MAX_TIMESTEP):
-            raise SceneError(f"timestep must be between {MIN_TIMESTEP} and {MAX_TIMESTEP} s, got {dt!r}")
+        problem = timestep_problem(self.config.timestep)
+        if problem:
+            raise SceneError(problem)
         self.km = build_kitchen_model(self.config.layout, self.config.robot)
         self.model = copy.deepcopy(self.km.model)
-        self.model.opt.timestep = float(dt)
+        self.model.opt.timestep = float(self.config.timestep)
         self.data = mujoco.MjData(self.model)
         self.robot_spec = robot_spec(self.config.robot)
         self.layout: Layout = resolve_layout(self.config.layout, station_offset=self.robot_spec.station_offset)

@@ -123,11 +123,11 @@ class AgentConfig:
         if int(self.revisit_limit) < 0:
             raise ConfigError(f"revisit_limit must be >= 0, got {self.revisit_limit}")
         if self.timestep is not None:
-            from uamcts.scenes.kitchen import MAX_TIMESTEP, MIN_TIMESTEP
+            from uamcts.scenes.kitchen import timestep_problem
 
-            if not (isinstance(self.timestep, (int, float)) and MIN_TIMESTEP <= self.timestep <= MAX_TIMESTEP):
-                raise ConfigError(f"timestep must be between {MIN_TIMESTEP} and {MAX_TIMESTEP} s, "
-                                  f"got {self.timestep!r}")
+            problem = timestep_problem(self.timestep)
+            if problem:
+                raise ConfigError(problem)
             if self.world != "physics":
                 raise ConfigError(f"timestep is a setting of the physics world; the {self.world} "
                                   "world has no physics step")
