@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--grasp", default="assisted", help="grasp mode: assisted (default) or physical")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default: 2)")
     p.add_argument("--timestep", type=float, default=None,
-                   help="physics step in seconds (default: the kitchen's, 0.002)")
+                   help="physics step in seconds (default: the kitchen's, 0.004)")
     p.add_argument("--out", default=None, help="JSON summary file")
     args = p.parse_args(argv)
 

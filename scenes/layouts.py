@@ -2,8 +2,8 @@
 
 Every layout holds the same fixtures (the vocabulary does not change), arranged differently, so
 generalisation to an unseen layout can be measured. A layout is validated when it is resolved:
-fixtures may not overlap, and the straight base paths between aisle points must clear every
-fixture footprint (the navigation skill drives exactly those paths).
+fixtures may not overlap, and the straight base paths between aisle points (the base turning as
+it travels) must clear every fixture footprint (the navigation skill drives exactly those paths).
 """
 
 from __future__ import annotations
@@ -125,9 +125,14 @@ class Layout:
         elif start_pose is not None:
             pts.append(start_pose)
         a = self.aisle(goal)
-        if pts:
-            # turn in place at the start aisle point, then travel, then approach
+        if start is None and start_pose is not None:
+            # from no station (a recovery), turn in place first: the footprint's way from an
+            # arbitrary pose was never checked while turning and travelling at once
             pts.append(Pose2D(pts[-1].x, pts[-1].y, a.yaw))
+        # from a station's aisle point the base turns while it travels along the aisle (one
+        # segment, no stop to turn in place): the swept footprint is checked like any other
+        # segment when the layout is resolved, and keeps the same 12 cm from every fixture on
+        # the nominal layouts as the turn in place did
         pts += [a, self.station(goal)]
         return pts
 
@@ -173,7 +178,9 @@ def _validate(layout: Layout, paths: bool = True) -> None:
             pts = layout.path(s, g)
             for p, q in zip(pts[:-1], pts[1:]):
                 dyaw = wrap_angle(q.yaw - p.yaw)
-                for t in np.linspace(0, 1, 12):
+                # a pose at least every 10 cm and 0.1 rad of the way (the base turns as it travels)
+                n = max(12, math.ceil(math.hypot(q.x - p.x, q.y - p.y) / 0.1), math.ceil(abs(dyaw) / 0.1))
+                for t in np.linspace(0, 1, n + 1):
                     pose = Pose2D(p.x + t * (q.x - p.x), p.y + t * (q.y - p.y), p.yaw + t * dyaw)
                     fp = base_footprint(pose)
                     for f in placed:

@@ -518,6 +518,22 @@ class Motion:
                 return q
         return self.move_joints(q, seconds or 0.6)
 
+    # the arm counts as tucked and still (nothing for home() to do before the base drives) within
+    # these of the home posture, in rad and rad/s
+    TUCKED_TOLERANCE = 0.02
+    STILL_SPEED = 0.05
+
+    def tucked(self) -> bool:
+        """Whether the arm's target is home and the arm is there, at rest (after a navigation,
+        the next navigation has nothing to tuck)."""
+        q_home = self._clip(np.array(self.k.robot_spec.home, float))
+        r, servo = self.k.km.robot, self.k.servo
+        if np.max(np.abs(servo.arm_target - q_home)) > 1e-9:
+            return False
+        d = self.k.data
+        return (np.max(np.abs(d.qpos[r.arm_qpos] - q_home)) < self.TUCKED_TOLERANCE
+                and np.max(np.abs(d.qvel[r.arm_dof])) < self.STILL_SPEED)
+
     def home(self) -> MotionFailure | None:
         """Back to the tucked home posture. If the straight joint-space way there would sweep
         through a fixture (an open door swings away at a touch, so force alone would not tell),

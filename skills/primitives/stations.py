@@ -75,7 +75,9 @@ def navigate(ctx: Motion, station: str) -> MotionFailure | None:
     if here == station:
         return None
     path = ctx.k.layout.path(here, station, start_pose=None if here else ctx.k.base_pose())
-    fail = ctx.home()
+    # an arm already tucked and at rest (the last primitive was a navigation) is not held at
+    # home for another second: the base drives at once
+    fail = None if ctx.tucked() else ctx.home()
     if fail and fail.violation is Violation.TIMEOUT and here and ctx.k.grasped is not None:
         # an object wider than the hand (the pan picked up beside the fridge) can come to rest
         # on the fixture beside the station when tucked, and hold the arm short of home: every

@@ -50,6 +50,23 @@ def test_navigate_between_two_stations(kitchen, ex):
     assert o.success and o.physics_steps == 0
 
 
+def test_a_navigation_after_a_navigation_does_not_hold_the_tucked_arm(kitchen, ex, monkeypatch):
+    """The arm is tucked and still after a navigation: the next one drives at once instead of
+    holding it at home for a second. After the arm has moved, navigation tucks it first."""
+    start(kitchen, SINK)
+    ok(ex.execute("navigate(stove)"))
+    assert ex.motion.tucked()
+    homes = []
+    real_home = ex.motion.home
+    monkeypatch.setattr(ex.motion, "home", lambda: homes.append(1) or real_home())
+    ok(ex.execute("navigate(microwave)"))
+    assert homes == []
+    kitchen.servo.arm_target = kitchen.servo.arm_target + 0.1
+    assert not ex.motion.tucked()
+    ok(ex.execute("navigate(sink)"))
+    assert homes == [1] and ex.motion.tucked()
+
+
 def test_pickup_then_put_on_a_counter(kitchen, ex):
     start(kitchen, TABLE)
     ok(ex.execute("pickup(apple)"))
