@@ -23,6 +23,15 @@ from uamcts.skills.config import SkillConfig
 from uamcts.skills.ik import ArmIK
 
 
+# The revision of how the motions move the robot in physics. Bump it with any change that moves
+# the robot differently (each validated by an expert sweep, docs/skills.md): it is hashed into a
+# physics episode's configuration (AgentConfig.to_dict), so a results directory of one revision is
+# never resumed with episodes of another under the same hash.
+#   1: every physics table up to the fifteenth session
+#   2: the base turns while it travels along the aisle; a tucked, still arm is not held at home
+MOTION_REVISION = 2
+
+
 @dataclass(frozen=True)
 class MotionFailure:
     violation: Violation

@@ -130,6 +130,21 @@ def test_the_physics_step_is_resolved_into_the_hash():
     assert AgentConfig(world="symbolic").to_dict()["timestep"] is None
 
 
+def test_the_motion_revision_is_hashed_into_physics_episodes(monkeypatch):
+    """A change of how the robot moves (skills.motion.MOTION_REVISION) changes a physics
+    episode's hash, so its rows are never resumed with the earlier motions'; symbolic episodes
+    move no robot and keep their hash."""
+    from uamcts.skills import motion
+
+    physics, symbolic = AgentConfig(), AgentConfig(world="symbolic")
+    assert physics.to_dict()["motion_revision"] == motion.MOTION_REVISION
+    assert symbolic.to_dict()["motion_revision"] is None
+    before = physics.config_hash(), symbolic.config_hash()
+    monkeypatch.setattr(motion, "MOTION_REVISION", motion.MOTION_REVISION + 1)
+    assert physics.config_hash() != before[0]
+    assert symbolic.config_hash() == before[1]
+
+
 # -- cli_args --------------------------------------------------------------------------------
 def _parse(argv, method=True):
     p = argparse.ArgumentParser()

@@ -175,7 +175,17 @@ class AgentConfig:
         d = dataclasses.asdict(self)
         d["planner_resolved"] = self.planner_config().to_dict()
         d["timestep"] = self.physics_timestep()  # resolved: the default's value is hashed
+        d["motion_revision"] = self.motion_revision()
         return d
+
+    def motion_revision(self) -> int | None:
+        """The skills' ``MOTION_REVISION`` the physics episode moves by (None in the symbolic
+        world): hashed, so rows of an earlier revision are run again, not counted as done."""
+        if self.world != "physics":
+            return None
+        from uamcts.skills.motion import MOTION_REVISION
+
+        return MOTION_REVISION
 
     def config_hash(self) -> str:
         """A short hash of everything that changes an episode's result."""
