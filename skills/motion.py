@@ -533,8 +533,8 @@ class Motion:
     STILL_SPEED = 0.05
 
     def tucked(self) -> bool:
-        """Whether the arm's target is home and the arm is there, at rest (after a navigation,
-        the next navigation has nothing to tuck)."""
+        """Whether the arm's target is home and the arm is there, at rest: a navigation then
+        has nothing to tuck."""
         q_home = self._clip(np.array(self.k.robot_spec.home, float))
         r, servo = self.k.km.robot, self.k.servo
         if np.max(np.abs(servo.arm_target - q_home)) > 1e-9:

@@ -75,7 +75,7 @@ def navigate(ctx: Motion, station: str) -> MotionFailure | None:
     if here == station:
         return None
     path = ctx.k.layout.path(here, station, start_pose=None if here else ctx.k.base_pose())
-    # an arm already tucked and at rest (the last primitive was a navigation) is not held at
+    # an arm already tucked and at rest (most primitives end by moving it home) is not held at
     # home for another second: the base drives at once
     fail = None if ctx.tucked() else ctx.home()
     if fail and fail.violation is Violation.TIMEOUT and here and ctx.k.grasped is not None:
