@@ -149,10 +149,22 @@ def _rect_overlap(a: np.ndarray, b: np.ndarray) -> bool:
     return True
 
 
-def base_footprint(pose: Pose2D) -> np.ndarray:
+def base_footprint(pose: Pose2D, pad: float = 0.0) -> np.ndarray:
+    """Corners (4, 2) of the base's footprint at ``pose``, grown by ``pad`` metres on every side."""
     (x0, x1), (y0, y1) = BASE_FOOTPRINT
-    local = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    local = [(x0 - pad, y0 - pad), (x1 + pad, y0 - pad), (x1 + pad, y1 + pad), (x0 - pad, y1 + pad)]
     return np.array([pose.apply((x, y, 0))[:2] for x, y in local])
+
+
+def path_poses(pts: list[Pose2D], step: float = 0.1, turn: float = 0.1, min_per_segment: int = 12):
+    """The poses the base passes through along ``pts`` (each segment straight, the yaw turning
+    with the travel, as ``Motion.move_base`` drives it): at least every ``step`` metres and
+    ``turn`` radians, and ``min_per_segment`` poses a segment, both ends included."""
+    for p, q in zip(pts[:-1], pts[1:]):
+        dyaw = wrap_angle(q.yaw - p.yaw)
+        n = max(min_per_segment, math.ceil(math.hypot(q.x - p.x, q.y - p.y) / step), math.ceil(abs(dyaw) / turn))
+        for t in np.linspace(0, 1, n + 1):
+            yield Pose2D(p.x + t * (q.x - p.x), p.y + t * (q.y - p.y), p.yaw + t * dyaw)
 
 
 def _shrink(corners: np.ndarray, by: float = 0.001) -> np.ndarray:
@@ -171,23 +183,16 @@ def _validate(layout: Layout, paths: bool = True) -> None:
     if not paths:
         return
     names = list(layout.fixtures)
+    footprints = [(f.fixture.name, f.footprint()) for f in placed]
     for s in names:
         for g in names:
             if s == g:
                 continue
-            pts = layout.path(s, g)
-            for p, q in zip(pts[:-1], pts[1:]):
-                dyaw = wrap_angle(q.yaw - p.yaw)
-                # a pose at least every 10 cm and 0.1 rad of the way (the base turns as it travels)
-                n = max(12, math.ceil(math.hypot(q.x - p.x, q.y - p.y) / 0.1), math.ceil(abs(dyaw) / 0.1))
-                for t in np.linspace(0, 1, n + 1):
-                    pose = Pose2D(p.x + t * (q.x - p.x), p.y + t * (q.y - p.y), p.yaw + t * dyaw)
-                    fp = base_footprint(pose)
-                    for f in placed:
-                        if _rect_overlap(fp, f.footprint()):
-                            raise SceneError(
-                                f"layout {layout.name}: path {s}->{g} hits {f.fixture.name}"
-                            )
+            for pose in path_poses(layout.path(s, g)):
+                fp = base_footprint(pose)
+                for name, corners in footprints:
+                    if _rect_overlap(fp, corners):
+                        raise SceneError(f"layout {layout.name}: path {s}->{g} hits {name}")
 
 
 def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | None = None,

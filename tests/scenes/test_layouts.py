@@ -9,23 +9,9 @@ import numpy as np
 import pytest
 
 from uamcts.scenes.geometry import Pose2D, wrap_angle
-from uamcts.scenes.layouts import BASE_FOOTPRINT, LAYOUT_NAMES, _rect_overlap, resolve_layout
+from uamcts.scenes.layouts import LAYOUT_NAMES, _rect_overlap, base_footprint, path_poses, resolve_layout
 
 CLEARANCE = 0.08  # metres every swept footprint keeps from every fixture (12 cm measured)
-
-
-def _padded_footprint(pose: Pose2D, pad: float) -> np.ndarray:
-    (x0, x1), (y0, y1) = BASE_FOOTPRINT
-    local = [(x0 - pad, y0 - pad), (x1 + pad, y0 - pad), (x1 + pad, y1 + pad), (x0 - pad, y1 + pad)]
-    return np.array([pose.apply((x, y, 0))[:2] for x, y in local])
-
-
-def _swept(pts: list[Pose2D], step: float = 0.05, turn: float = 0.05):
-    for p, q in zip(pts[:-1], pts[1:]):
-        dyaw = wrap_angle(q.yaw - p.yaw)
-        n = max(2, math.ceil(math.hypot(q.x - p.x, q.y - p.y) / step), math.ceil(abs(dyaw) / turn))
-        for t in np.linspace(0, 1, n + 1):
-            yield Pose2D(p.x + t * (q.x - p.x), p.y + t * (q.y - p.y), p.yaw + t * dyaw)
 
 
 def _same(poses: list[Pose2D], expected: list[Pose2D]) -> None:
@@ -58,7 +44,22 @@ def test_every_path_sweeps_clear_of_every_fixture(name):
         for g in layout.fixtures:
             if s == g:
                 continue
-            for pose in _swept([layout.station(s)] + layout.path(s, g)):
-                fp = _padded_footprint(pose, CLEARANCE)
+            # twice as fine as the check when a layout is resolved, from the station itself
+            pts = [layout.station(s)] + layout.path(s, g)
+            poses = list(path_poses(pts, step=0.05, turn=0.05, min_per_segment=2))
+            assert len(poses) > sum(math.hypot(q.x - p.x, q.y - p.y) for p, q in zip(pts, pts[1:])) / 0.05
+            for pose in poses:
+                fp = base_footprint(pose, pad=CLEARANCE)
                 hit = [i for i, f in enumerate(fixtures) if _rect_overlap(fp, f)]
                 assert not hit, (name, s, g, pose)
+
+
+def test_a_fixture_moved_into_the_aisle_is_refused():
+    from uamcts.errors import SceneError
+    from uamcts.scenes.layouts import _validate
+
+    layout = resolve_layout("galley")
+    table = layout.fixtures["dining_table"]
+    table.frame = Pose2D(table.frame.x, -1.2, table.frame.yaw)  # from 2.3 m to 1.2 m off the wall
+    with pytest.raises(SceneError, match="hits dining_table"):
+        _validate(layout)
