@@ -53,5 +53,9 @@ class Pose2D:
 
 def points_in_box(points: np.ndarray, center: np.ndarray, xmat: np.ndarray, half: np.ndarray):
     """Which points lie inside an oriented box (site frame: center, 3x3 rotation, half sizes)."""
-    local = (np.atleast_2d(points) - center) @ xmat.reshape(3, 3)
-    return np.all(np.abs(local) <= half, axis=-1)
+    # called every few physics steps by the object-state rules: the method forms of the
+    # reductions (numpy's function forms add a few microseconds of dispatch)
+    if not (isinstance(points, np.ndarray) and points.ndim == 2):
+        points = np.atleast_2d(points)
+    local = (points - center) @ xmat.reshape(3, 3)
+    return (np.abs(local) <= half).all(axis=-1)

@@ -101,6 +101,7 @@ class Kitchen:
         self.model = copy.deepcopy(self.km.model)
         self.model.opt.timestep = float(self.config.timestep)
         self.data = mujoco.MjData(self.model)
+        self._qpos = self.data.qpos  # MjData's buffer: a view for the per-step readers
         self.robot_spec = robot_spec(self.config.robot)
         self.layout: Layout = resolve_layout(self.config.layout, station_offset=self.robot_spec.station_offset)
         self.states = ObjectStates()
@@ -115,6 +116,7 @@ class Kitchen:
         self.model.dof_frictionloss[self.km.robot.base_dof] = 0.0
         yaw_joint = self.model.jnt_qposadr.tolist().index(int(self.km.robot.base_qpos[2]))
         self._yaw_pivot = self.model.jnt_pos[yaw_joint][:2].copy()
+        self._yaw_pivot_xy = (float(self._yaw_pivot[0]), float(self._yaw_pivot[1]))
         self.servo = JointServo(self)
 
     # -- episode lifecycle -----------------------------------------------------------------
@@ -418,10 +420,14 @@ class Kitchen:
     # The base pose is the arm base's planar pose in the world. robosuite's Omron base turns
     # about a hinge 0.21 m behind the arm base, so joint values and pose differ by that lever.
     def pose_to_base_qpos(self, pose: Pose2D) -> np.ndarray:
-        p = self._yaw_pivot
-        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-        rp = np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]])
-        return np.array([pose.x - p[0] + rp[0], pose.y - p[1] + rp[1], pose.yaw])
+        return self.base_qpos(pose.x, pose.y, pose.yaw)
+
+    def base_qpos(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """The base's joint values for the arm base at planar pose (x, y, yaw); plain floats, since
+        a drive sets a new target every physics step."""
+        p0, p1 = self._yaw_pivot_xy
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.array([x - p0 + (c * p0 - s * p1), y - p1 + (s * p0 + c * p1), yaw])
 
     def base_qpos_to_pose(self, q) -> Pose2D:
         p = self._yaw_pivot
@@ -437,8 +443,9 @@ class Kitchen:
 
     def joint_normalised(self, feature: str) -> float:
         j = self.km.joints[feature]
-        # plain floats: this runs several times every tenth physics step (object-state rules)
-        return min(max(float(self.data.qpos[j.qpos]) / j.open_value, 0.0), 1.0)
+        # plain floats, and a view of qpos taken once: this runs several times every few physics
+        # steps (the object-state rules)
+        return min(max(float(self._qpos[j.qpos]) / j.open_value, 0.0), 1.0)
 
     def object_position(self, obj: str) -> np.ndarray:
         return self.data.xpos[self.km.objects[obj].body].copy()

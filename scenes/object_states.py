@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from uamcts.scenes.geometry import points_in_box
 from uamcts.scenes.vocabulary import OBJECTS
 
 # Normalised control values above which an appliance control counts as "on".
@@ -26,14 +27,13 @@ BUTTON_PRESSED = 0.6
 
 
 _CHANGEABLE = tuple(o for o in OBJECTS if o.cleanable or o.heatable or o.coolable)
+_CHANGEABLE_NAMES = tuple(o.name for o in _CHANGEABLE)
 
 
 def _members(kitchen, receptacles: list[str]) -> dict[str, str]:
     """Which changeable objects lie inside which of ``receptacles`` (region boxes only: an
     object in the basin or on a burner needs no support check for these rules)."""
-    from uamcts.scenes.geometry import points_in_box
-
-    names = [o.name for o in _CHANGEABLE]
+    names = _CHANGEABLE_NAMES
     bodies = [kitchen.km.objects[n].body for n in names]
     pos = kitchen.data.xpos[bodies]
     out: dict[str, str] = {}

@@ -55,7 +55,13 @@ class JointServo:
             base_q=_view_index(r.base_qpos), base_u=_view_index(r.base_actuators),
             grip_u=_view_index(r.gripper_actuators),
         )
-        self._tau, self._vel = np.empty(n), np.empty(n)
+        self._vel = np.empty(n)
+        # apply() runs before every physics step: views of the data it reads and writes, taken
+        # once (MjData's buffers live as long as the kitchen; an attribute lookup on MjData
+        # builds a fresh array wrapper each time, a few microseconds a step)
+        d = kitchen.data
+        self._qpos, self._qvel, self._bias, self._ctrl = d.qpos, d.qvel, d.qfrc_bias, d.ctrl
+        self._torso = (int(r.torso_qpos), int(r.torso_dof), int(r.torso_actuator))
 
     def hold_current(self) -> None:
         d, r = self.k.data, self.k.km.robot
@@ -66,32 +72,39 @@ class JointServo:
 
     def apply(self) -> None:
         # runs before every physics step (about a tenth of an expert's wall time was spent here):
-        # slices instead of index arrays where the indices are consecutive (views, no copies),
-        # preallocated buffers, np.minimum/np.maximum for clipping; the arithmetic is unchanged
-        d, r = self.k.data, self.k.km.robot
-        ix = self._ix
-        tau, vel = self._tau, self._vel
-        np.subtract(self.arm_target, d.qpos[ix.arm_q], out=tau)
+        # cached views of MjData, slices where the indices are consecutive (views, no copies),
+        # the arm's torque computed in place in the control vector; the arithmetic, and so the
+        # physics, is unchanged to the bit (checked by fingerprinting whole episodes)
+        qpos, qvel, ctrl, ix = self._qpos, self._qvel, self._ctrl, self._ix
+        if isinstance(ix.arm_u, slice):
+            tau = ctrl[ix.arm_u]
+        else:
+            tau = np.empty(len(self.kp))
+        np.subtract(self.arm_target, qpos[ix.arm_q], out=tau)
         tau *= self.kp
-        np.subtract(self.arm_velocity, d.qvel[ix.arm_v], out=vel)
+        vel = self._vel
+        np.subtract(self.arm_velocity, qvel[ix.arm_v], out=vel)
         vel *= self.kd
         tau += vel
-        tau += d.qfrc_bias[ix.arm_v]
+        tau += self._bias[ix.arm_v]
         np.maximum(tau, self._arm_lo, out=tau)
         np.minimum(tau, self._arm_hi, out=tau)
-        d.ctrl[ix.arm_u] = tau
-        err = self.base_target - d.qpos[ix.base_q]
+        if not isinstance(ix.arm_u, slice):
+            ctrl[ix.arm_u] = tau
+        err = self.base_target - qpos[ix.base_q]
         err[2] = (err[2] + math.pi) % (2 * math.pi) - math.pi
         err *= self.BASE_GAIN
         np.maximum(err, self._base_lo, out=err)
         np.minimum(err, self._base_hi, out=err)
-        d.ctrl[ix.base_u] = err
-        t_err = self.torso_target - d.qpos[r.torso_qpos]
-        d.ctrl[r.torso_actuator] = 4000.0 * t_err - 200.0 * d.qvel[r.torso_dof] + d.qfrc_bias[r.torso_dof]
+        ctrl[ix.base_u] = err
+        tq, tv, tu = self._torso
+        t_err = self.torso_target - qpos[tq]
+        ctrl[tu] = 4000.0 * t_err - 200.0 * qvel[tv] + self._bias[tv]
+        r = self.k.km.robot
         if self.gripper_closed:
-            d.ctrl[ix.grip_u] = r.gripper_ctrl_closed
+            ctrl[ix.grip_u] = r.gripper_ctrl_closed
         elif self.gripper_opening >= 1.0:
-            d.ctrl[ix.grip_u] = r.gripper_ctrl_open
+            ctrl[ix.grip_u] = r.gripper_ctrl_open
         else:
-            d.ctrl[ix.grip_u] = r.gripper_ctrl_closed + self.gripper_opening * (
+            ctrl[ix.grip_u] = r.gripper_ctrl_closed + self.gripper_opening * (
                 r.gripper_ctrl_open - r.gripper_ctrl_closed)

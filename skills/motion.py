@@ -12,11 +12,13 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
+import time
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
+from uamcts.errors import SceneError
 from uamcts.scenes.geometry import Pose2D, wrap_angle
 from uamcts.scenes.outcome import Violation
 from uamcts.skills.config import SkillConfig
@@ -30,6 +32,11 @@ from uamcts.skills.ik import ArmIK
 #   1: every physics table up to the fifteenth session
 #   2: the base turns while it travels along the aisle; a tucked, still arm is not held at home
 MOTION_REVISION = 2
+
+
+# geom kinds for the collision monitor (bit flags: a robot-fixture contact ORs to both)
+_ROBOT, _FIXTURE = 1, 2
+_ROBOT_FIXTURE = _ROBOT | _FIXTURE
 
 
 @dataclass(frozen=True)
@@ -97,6 +104,20 @@ class Motion:
         self._robot[kitchen.km.robot.robot_geoms] = True
         self._fixture = np.zeros(kitchen.model.ngeom, dtype=bool)
         self._fixture[kitchen.km.fixture_geoms] = True
+        # per geom: _ROBOT, _FIXTURE or 0 (an object, the floor); a contact whose two kinds OR to
+        # _ROBOT_FIXTURE is the robot touching a fixture (the monitor's test, see _check)
+        self._geom_kind = np.zeros(kitchen.model.ngeom, dtype=np.int8)
+        self._geom_kind[self._robot] = _ROBOT
+        self._geom_kind[self._fixture] = _FIXTURE
+        if np.any(self._robot & self._fixture):
+            raise SceneError("a geom is counted both as the robot's and as a fixture's")
+        # views of MjData the monitor reads at every check (taken once: an attribute lookup on
+        # MjData builds a fresh wrapper each time)
+        self._data = kitchen.data
+        self._qacc = kitchen.data.qacc
+        self._warnings = kitchen.data.warning.number
+        self._timeout_key: tuple[float, float] | None = None
+        self._timeout_steps = 0
         self.carrying: str | None = None  # object that must stay in the hand (drop monitor)
         # joint targets are kept 0.02 rad inside the limits; a continuous joint (Kinova3's 1, 3,
         # 5 and 7) has jnt_range [0, 0] with jnt_limited 0, so it gets one turn either way
@@ -144,17 +165,21 @@ class Motion:
         m.body_quat[:] = live.body_quat
 
     # -- monitors --------------------------------------------------------------------------
+    _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
     def _check(self) -> MotionFailure | None:
-        d = self.k.data
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(d.qacc).all():
+        # runs every monitor_seconds of simulated time, so a few microseconds matter: the robot /
+        # fixture test is one lookup in _geom_kind per side of each contact, and a contact's
+        # distance and force are read only where that test hits
+        d = self._data
+        if self._warnings[self._BADQACC] > 0 or not np.isfinite(self._qacc).all():
             return MotionFailure(Violation.SIM_UNSTABLE, "simulation became unstable")
-        n = d.ncon
-        if n:
-            g1 = d.contact.geom1[:n]
-            g2 = d.contact.geom2[:n]
-            dist = d.contact.dist[:n]
-            hit = (self._robot[g1] & self._fixture[g2]) | (self._robot[g2] & self._fixture[g1])
+        if d.ncon:
+            contact = d.contact
+            g1, g2 = contact.geom1, contact.geom2
+            hit = (self._geom_kind[g1] | self._geom_kind[g2]) == _ROBOT_FIXTURE
             if hit.any():
+                dist = contact.dist
                 force = np.zeros(6)
                 for i in np.flatnonzero(hit):
                     fixture_geom = int(g2[i] if self._fixture[g2[i]] else g1[i])
@@ -181,25 +206,41 @@ class Motion:
         return None
 
     def _step(self, n: int) -> MotionFailure | None:
-        import time
-
+        # the inner loop of every motion (a Table I runs some 10^7 of these steps): names looked
+        # up once per call, the time budget as a step count (see _timeout_step)
         every, update_every = self.monitor_every, self.state_update_every
-        for i in range(n):
-            t0 = time.perf_counter()
-            self.k.servo.apply()
-            mujoco.mj_step(self.k.model, self.k.data)
-            self.physics_seconds += time.perf_counter() - t0
+        apply, states, kitchen = self.k.servo.apply, self.k.states, self.k
+        model, data, step, clock = self.k.model, self.k.data, mujoco.mj_step, time.perf_counter
+        timeout = self._timeout_step()
+        for _ in range(n):
+            t0 = clock()
+            apply()
+            step(model, data)
+            self.physics_seconds += clock() - t0
             self.steps += 1
-            if self.steps % update_every == 0:
-                self.k.states.update(self.k)
+            steps = self.steps
+            if steps % update_every == 0:
+                states.update(kitchen)
             # counted on the primitive's step total: motions call _step(1) once per step
-            if self.steps % every == 0:
+            if steps % every == 0:
                 fail = self._check()
                 if fail:
                     return fail
-            if self.steps * self.dt > self.cfg.max_primitive_seconds:
+            if steps >= timeout:
                 return MotionFailure(Violation.TIMEOUT, "primitive exceeded its time budget")
         return None
+
+    def _timeout_step(self) -> int:
+        """The first step count whose simulated time exceeds the primitive's budget: the same
+        test as ``steps * dt > max_primitive_seconds``, worked out once for the step loop."""
+        key = (self.cfg.max_primitive_seconds, self.dt)
+        if self._timeout_key != key:
+            budget, dt = key
+            s = max(0, int(budget / dt) - 2)
+            while not s * dt > budget:
+                s += 1
+            self._timeout_key, self._timeout_steps = key, s
+        return self._timeout_steps
 
     def wait(self, seconds: float) -> MotionFailure | None:
         return self._step(max(1, int(seconds / self.dt)))
@@ -582,9 +623,8 @@ class Motion:
             for j in range(1, n + 1):
                 s = j / n
                 s = s * s * (3 - 2 * s)
-                pose = Pose2D(current.x + s * (goal.x - current.x), current.y + s * (goal.y - current.y),
-                              current.yaw + s * dyaw)
-                k.servo.base_target = k.pose_to_base_qpos(pose)
+                k.servo.base_target = k.base_qpos(current.x + s * (goal.x - current.x),
+                                                  current.y + s * (goal.y - current.y), current.yaw + s * dyaw)
                 fail = self._step(1)
                 if fail:
                     return fail
