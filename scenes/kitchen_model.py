@@ -110,6 +110,25 @@ class KitchenModel:
     park_welds: dict[str, int]  # object name -> weld holding it at its parking position
     build_seconds: float = 0.0
     xml: str = field(default="", repr=False)
+    # per geom: its loose object's index in ``object_names``, or -1 (readers of the contact list
+    # map every contact to its objects with one lookup instead of a Python loop)
+    object_names: tuple[str, ...] = field(init=False, repr=False)
+    geom_object: np.ndarray = field(init=False, repr=False)
+    robot_geom_mask: np.ndarray = field(init=False, repr=False)
+    finger_side: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.object_names = tuple(self.objects)
+        body_object = np.full(self.model.nbody, -1, dtype=int)
+        for i, oi in enumerate(self.objects.values()):
+            body_object[oi.body] = i
+        self.geom_object = body_object[self.model.geom_bodyid]
+        # the robot's collision geoms, and the finger pads (1 left, 2 right), as masks per geom
+        self.robot_geom_mask = np.zeros(self.model.ngeom, dtype=bool)
+        self.robot_geom_mask[self.robot.robot_geoms] = True
+        self.finger_side = np.zeros(self.model.ngeom, dtype=np.int8)
+        self.finger_side[self.robot.finger_geoms[1]] = 2
+        self.finger_side[self.robot.finger_geoms[0]] = 1  # a pad listed on both sides counts as left
 
 
 def _world_xml(layout: Layout, robot_name: str, rng: np.random.Generator) -> tuple[str, dict]:

@@ -72,45 +72,51 @@ def held_object(kitchen) -> str | None:
     return next(iter(sorted(both))) if both else None
 
 
+def _contact_geoms(kitchen) -> tuple[np.ndarray, np.ndarray]:
+    """The two geoms of every active contact, as arrays."""
+    d = kitchen.data
+    if not d.ncon:
+        empty = np.zeros(0, dtype=int)
+        return empty, empty
+    contact = d.contact
+    return contact.geom1, contact.geom2
+
+
 def _finger_contacts(kitchen) -> tuple[set[str], set[str]]:
-    d, km = kitchen.data, kitchen.km
-    lset, rset = set(km.robot.finger_geoms[0].tolist()), set(km.robot.finger_geoms[1].tolist())
-    body_to_obj = {oi.body: name for name, oi in km.objects.items()}
+    """The objects each finger pad touches (left, right)."""
+    km = kitchen.km
+    names, side = km.object_names, km.finger_side
     left, right = set(), set()
-    for i in range(d.ncon):
-        c = d.contact[i]
-        for a, b in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
-            obj = body_to_obj.get(int(kitchen.model.geom_bodyid[b]))
-            if obj is None:
-                continue
-            if a in lset:
-                left.add(obj)
-            elif a in rset:
-                right.add(obj)
+    g1, g2 = _contact_geoms(kitchen)
+    for a, b in ((g1, g2), (g2, g1)):
+        obj = km.geom_object[b]
+        touched = obj >= 0
+        left.update(names[i] for i in obj[touched & (side[a] == 1)])
+        right.update(names[i] for i in obj[touched & (side[a] == 2)])
     return left, right
 
 
 def _supported(kitchen) -> set[str]:
     """Objects touching something other than the robot."""
-    d, m, km = kitchen.data, kitchen.model, kitchen.km
-    robot = set(km.robot.robot_geoms.tolist())
-    body_to_obj = {oi.body: name for name, oi in km.objects.items()}
+    km = kitchen.km
+    names, robot = km.object_names, km.robot_geom_mask
     out = set()
-    for i in range(d.ncon):
-        c = d.contact[i]
-        g1, g2 = int(c.geom1), int(c.geom2)
-        o1 = body_to_obj.get(int(m.geom_bodyid[g1]))
-        o2 = body_to_obj.get(int(m.geom_bodyid[g2]))
-        if o1 and g2 not in robot:
-            out.add(o1)
-        if o2 and g1 not in robot:
-            out.add(o2)
+    g1, g2 = _contact_geoms(kitchen)
+    for a, b in ((g1, g2), (g2, g1)):
+        obj = km.geom_object[a]
+        out.update(names[i] for i in obj[(obj >= 0) & ~robot[b]])
     return out
 
 
-def object_location(kitchen, obj: str, supported: set[str] | None = None) -> str | None:
-    """The receptacle whose region holds ``obj`` (containers first), or None."""
-    if not exists(kitchen, obj) or held_object(kitchen) == obj:
+_NOT_READ = object()  # object_location's ``held`` when the caller has not read it
+
+
+def object_location(kitchen, obj: str, supported: set[str] | None = None, held=_NOT_READ) -> str | None:
+    """The receptacle whose region holds ``obj`` (containers first), or None. ``supported`` and
+    ``held`` (``_supported`` and ``held_object`` of the same state) save reading them again."""
+    if held is _NOT_READ:
+        held = held_object(kitchen)
+    if not exists(kitchen, obj) or held == obj:
         return None
     pos = kitchen.object_position(obj)
     for r in CONTAINERS:
@@ -138,7 +144,7 @@ def read_facts(kitchen) -> np.ndarray:
     for o in OBJECTS:
         if o.name == held:
             continue
-        where = object_location(kitchen, o.name, supported)
+        where = object_location(kitchen, o.name, supported, held)
         if where is None:
             continue
         kind = next(r.kind for r in RECEPTACLES if r.name == where)
