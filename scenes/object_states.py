@@ -88,7 +88,7 @@ class ObjectStates:
         if any(active.values()):
             inside = _members(kitchen, [r for r, on in active.items() if on])
             held = getattr(kitchen, "grasped", None)
-            for o in _CHANGEABLE:
+            for o in _CHANGEABLE if inside else ():  # mostly nothing is inside (every 5 steps)
                 if o.name == held:
                     continue
                 where = inside.get(o.name)
