@@ -142,7 +142,9 @@ class Motion:
         self._object_obstacles: np.ndarray | None = None
         self._object_geoms = {name: np.asarray(oi.geoms, int) for name, oi in kitchen.km.objects.items()}
         self._scratch = mujoco.MjData(self._check_model)
-        self.physics_seconds = 0.0  # wall time spent inside mj_step (for the overhead figure)
+        # wall time spent inside mj_step alone (the overhead figure's denominator; until the
+        # seventeenth session it also held the servo's time)
+        self.physics_seconds = 0.0
         # joint speeds the servo follows with its velocity feed-forward (the 12 N m wrist joints
         # are the slowest)
         lim = kitchen.model.actuator_ctrlrange[kitchen.km.robot.arm_actuators, 1]
@@ -213,8 +215,8 @@ class Motion:
         model, data, step, clock = self.k.model, self.k.data, mujoco.mj_step, time.perf_counter
         timeout = self._timeout_step()
         for _ in range(n):
-            t0 = clock()
             apply()
+            t0 = clock()
             step(model, data)
             self.physics_seconds += clock() - t0
             self.steps += 1
