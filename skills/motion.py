@@ -100,8 +100,7 @@ class Motion:
         # monitors and object-state rules run at a fixed simulated cadence, whatever the step
         self.monitor_every = max(1, round(config.monitor_seconds / self.dt))
         self.state_update_every = max(1, round(self.STATE_UPDATE_SECONDS / self.dt))
-        self._robot = np.zeros(kitchen.model.ngeom, dtype=bool)
-        self._robot[kitchen.km.robot.robot_geoms] = True
+        self._robot = kitchen.km.robot_geom_mask  # read only: shared by the kitchen's readers
         self._fixture = np.zeros(kitchen.model.ngeom, dtype=bool)
         self._fixture[kitchen.km.fixture_geoms] = True
         # per geom: _ROBOT, _FIXTURE or 0 (an object, the floor); a contact whose two kinds OR to
