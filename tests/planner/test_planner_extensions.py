@@ -260,3 +260,78 @@ def test_first_play_must_be_a_known_mode():
 
     with pytest.raises(ConfigError, match="first_play"):
         PlannerConfig(first_play="optimistic")
+
+
+# -- final_action "secure" ---------------------------------------------------------------------
+def _misled_bandit(rule: str, sims: int = 40, **extra):
+    """Action 0: the prior's favourite (P = 0.7), worth 0.1; actions 1-5 split the rest of the
+    prior and are worth 0.5 each (valued so before their first visit: first_play "immediate").
+    A search this short follows P: action 0 keeps the plurality of visits while the five better
+    ones share theirs."""
+    from planner_models import Bandit
+    from uamcts.planner.protocols import TablePrior
+
+    m = Bandit([0.1] + [0.5] * 5)
+    prior = TablePrior(lambda s: np.array([0.7] + [0.06] * 5))
+    c = PlannerConfig(**PLAIN, num_simulations=sims, c_puct=1.25, first_play="immediate",
+                      final_action=rule, **extra)
+    return Planner(c).search("root", m, prior=prior, rng=0)
+
+
+def test_most_visited_follows_a_wrong_prior_in_a_short_search():
+    r = _misled_bandit("visits")
+    assert r.action == 0 and r.visits[0] > r.visits[1:].max()
+
+
+def test_secure_final_action_takes_the_better_value_with_enough_visits():
+    r = _misled_bandit("secure")
+    assert r.action in (1, 2, 3, 4, 5)
+    assert r.visits[r.action] > 0
+    # the same search: only the choice differs
+    v = _misled_bandit("visits")
+    np.testing.assert_array_equal(r.visits, v.visits)
+
+
+def test_secure_bound_prefers_visits_when_values_tie():
+    from uamcts.planner.search import _secure_action
+    from uamcts.planner.tree import Edges
+
+    e = Edges(state=[None] * 3, p=[1.0] * 3, uwm=[0.0] * 3, phi=[0.0] * 3, uvlm=[0.0] * 3,
+              reward=[0.0] * 3, r=[0.0] * 3, term=[0] * 3, u=[0.0] * 3, legal=None,
+              prior=[1 / 3] * 3, cpp=[0.4] * 3)
+    e.n, e.qb = [2, 9, 0], [0.3, 0.3, 5.0]  # an unvisited edge never wins, whatever its value
+    assert _secure_action(e, 0.25) == 1
+    e.qb = [0.6, 0.3, 5.0]  # 0.6 - 0.25/sqrt(2) = 0.42 > 0.3 - 0.25/3 = 0.22
+    assert _secure_action(e, 0.25) == 0
+    assert _secure_action(e, 1.0) == 1  # wider bound: 0.6 - 0.71 < 0.3 - 0.33
+    e.legal = [False, True, True]
+    assert _secure_action(e, 0.0) == 1
+    e.n = [0, 0, 0]
+    assert _secure_action(e, 0.25) == 1  # nothing visited: most visited rule (lowest legal)
+
+
+def test_secure_adaptive_stop_waits_for_the_leaders_to_agree():
+    kw = dict(sims=40, adaptive_stop=True, stop_goal_confidence=0.0)
+    visits, secure = _misled_bandit("visits", **kw), _misled_bandit("secure", **kw)
+    # most visited: action 0 can no longer be overtaken in visits, so the search stops on it
+    assert visits.stop_reason == "decided" and visits.action == 0
+    assert visits.simulations_used < 40
+    # secure: the visit leader is not the secure action, so the search spends its budget
+    assert secure.stop_reason == "budget" and secure.simulations_used == 40
+    assert secure.action != 0
+
+
+def test_secure_final_action_keeps_the_fact_world_solved():
+    assert solves_the_fact_world(preset("full", num_simulations=100, horizon=3, violation_penalty=0.5,
+                                        first_play="immediate", final_action="secure"))
+    assert solves_the_fact_world(preset("wm+llm", num_simulations=100, horizon=3,
+                                        violation_penalty=0.5, final_action="secure"))
+
+
+def test_final_action_and_its_width_are_validated():
+    from uamcts.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="final_action"):
+        PlannerConfig(final_action="max_q")
+    with pytest.raises(ConfigError, match="secure_c"):
+        PlannerConfig(secure_c=-0.1)

@@ -74,6 +74,11 @@ class AgentConfig:
     revisit_limit   an action whose imagined next facts the agent has already observed this many
                     times in the episode is masked at the root (breaks go-away-and-back loops;
                     0: off)
+    mask_no_ops     an action whose imagined next facts are the observed facts is masked at the
+                    root: the agent's own model says it changes nothing. A strong prior still
+                    proposes such actions (close(fridge) right after closing it: P 0.5-0.9), and
+                    where the world model doubts them they were most of the violations of the
+                    1,000-episode physics run (docs/agent.md)
     planner         overrides of the method's planner config (field -> value)
     timestep        the physics step in seconds (None: the kitchen's default, 4 ms; 0.002 gives
                     the physics of the tables before the fifteenth session). It is resolved into
@@ -94,6 +99,7 @@ class AgentConfig:
     prior_options: dict[str, Any] = field(default_factory=dict)
     retry_limit: int = 1
     revisit_limit: int = 2
+    mask_no_ops: bool = True
     planner: dict[str, Any] = field(default_factory=dict)
     timestep: float | None = None
 
@@ -120,6 +126,8 @@ class AgentConfig:
             raise ConfigError(f"max_steps must be >= 1, got {self.max_steps}")
         if int(self.retry_limit) < 0:
             raise ConfigError(f"retry_limit must be >= 0, got {self.retry_limit}")
+        if not isinstance(self.mask_no_ops, bool):
+            raise ConfigError(f"mask_no_ops must be true or false, got {self.mask_no_ops!r}")
         if int(self.revisit_limit) < 0:
             raise ConfigError(f"revisit_limit must be >= 0, got {self.revisit_limit}")
         if self.timestep is not None:

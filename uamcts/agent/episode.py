@@ -212,6 +212,8 @@ class Agent:
             # correction only touches actions the root mask excludes, so the chosen action's
             # entry is the network's own belief)
             all_next, all_p, all_u = imagination.step([state] * NUM_ACTIONS, np.arange(NUM_ACTIONS))
+            if cfg.mask_no_ops:
+                legal &= _no_op_mask(all_next, state)
             if cfg.revisit_limit:
                 legal &= _revisit_mask(all_next, observed, cfg.revisit_limit)
             if not legal.any():
@@ -281,6 +283,14 @@ class Agent:
             sim_time_s=sim_steps * _timestep(world), world=world.name, layout=cfg.layout,
             robot=cfg.robot, instruction=view.instruction, backends=self.backends(),
             config_hash=cfg.config_hash(), trace=trace)
+
+
+def _no_op_mask(imagined_next, state) -> np.ndarray:
+    """False for actions whose imagined next facts are the observed ones: by the agent's own
+    model such an action changes nothing, so executing it can only cost time or, where the model
+    doubts it, a violation (closing a door it has just closed). All True if every action is one."""
+    ok = np.array([s.key != state.key for s in imagined_next], dtype=bool)
+    return ok if ok.any() else np.ones(len(ok), dtype=bool)
 
 
 def _revisit_mask(imagined_next, seen: dict, limit: int) -> np.ndarray:

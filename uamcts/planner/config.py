@@ -27,6 +27,7 @@ FEASIBILITY_MODES = ("expected", "sample", "ignore")
 ROLLOUT_POLICIES = ("uniform", "prior", "feasible")
 TERMINAL_POTENTIALS = ("score", "zero")
 FIRST_PLAY_MODES = ("q_init", "immediate")
+FINAL_ACTION_RULES = ("visits", "secure")
 
 
 @dataclass(frozen=True)
@@ -95,6 +96,14 @@ class PlannerConfig:
                          action the model thinks 85% infeasible as soon as one it thinks certain,
                          and the mean backup then drags the node's Q down by the penalties of
                          children a sensible policy would never try (docs/planner.md)
+        final_action     which root action a search returns: ``"visits"`` (the most visited, as
+                         in the paper and AlphaZero) or ``"secure"``: the visited action with
+                         the highest Q + (c_u(phi) - rho(phi)) u - secure_c / sqrt(N), a lower
+                         confidence bound on its value that includes Eq. 5's uncertainty term;
+                         the adaptive stop then also waits until the most visited action is the
+                         secure one. With a confident but wrong prior and tens of simulations
+                         the visits follow P, not Q (docs/planner.md)
+        secure_c         the width of that bound (>= 0; 0: the highest Q among visited actions)
     """
 
     num_simulations: int = 64
@@ -135,6 +144,8 @@ class PlannerConfig:
     split_uncertainty: bool = False
     normalize_q: bool = False
     first_play: str = "q_init"
+    final_action: str = "visits"
+    secure_c: float = 0.25
 
     def __post_init__(self) -> None:
         _int(self, "num_simulations", 1)
@@ -151,7 +162,7 @@ class PlannerConfig:
         if not 0.0 <= a <= 0.3:
             raise ConfigError(f"alpha (terminal bootstrap) must be in [0, 0.3], got {a}")
         for name in ("beta", "lambda_wm", "lambda_vlm", "lambda_pi", "rho_max", "c_u_max",
-                     "c_puct", "violation_penalty", "virtual_loss", "adaptive_gain"):
+                     "c_puct", "violation_penalty", "virtual_loss", "adaptive_gain", "secure_c"):
             v = _num(self, name)
             if v < 0:
                 raise ConfigError(f"{name} must be >= 0 (it is a weight), got {v}")
@@ -176,6 +187,7 @@ class PlannerConfig:
         _choice(self, "rollout_policy", ROLLOUT_POLICIES)
         _choice(self, "terminal_potential", TERMINAL_POTENTIALS)
         _choice(self, "first_play", FIRST_PLAY_MODES)
+        _choice(self, "final_action", FINAL_ACTION_RULES)
         for name in ("use_prior", "transpositions", "reuse_subtree", "adaptive_stop", "cache",
                      "split_uncertainty", "normalize_q"):
             if not isinstance(getattr(self, name), bool):
@@ -251,4 +263,4 @@ def preset(name: str, **overrides: Any) -> PlannerConfig:
 
 
 __all__ = ["PlannerConfig", "PRESETS", "preset", "PHI_MODES", "FEASIBILITY_MODES",
-           "ROLLOUT_POLICIES", "TERMINAL_POTENTIALS"]
+           "ROLLOUT_POLICIES", "TERMINAL_POTENTIALS", "FIRST_PLAY_MODES", "FINAL_ACTION_RULES"]

@@ -543,8 +543,9 @@ class _Search:
         old = self.p._tree
         if old is None or not self.cfg.reuse_subtree:
             return None
-        if self.legal is not None and not bool(np.all(self.legal)):
-            return None  # the old tree's root edges know nothing of this mask: search afresh
+        masked = self.legal is not None and not bool(np.all(self.legal))
+        if masked and self.cfg.transpositions:
+            return None  # a DAG's root edges are shared with other parents: search afresh
         key = self.key(self.root_state)
         if self.cfg.transpositions:
             n = old.table.get(key)
@@ -555,6 +556,8 @@ class _Search:
                     n = c
                     break
         if n is None or old.edges[n] is None:
+            return None
+        if masked and not _mask_reused_root(old, n, self.legal, self.cfg.c_puct):
             return None
         r = old.edges[old.root]  # undo root noise on the old root
         r.cpp = [self.cfg.c_puct * p for p in r.prior]
@@ -596,8 +599,7 @@ class _Search:
             reason = "reused"
         self.p._tree = t if cfg.reuse_subtree else None
         n = np.asarray(e.n, dtype=np.int64)
-        legal = e.legal
-        best = max((a for a in range(A) if legal is None or legal[a]), key=lambda a: (n[a], -a))
+        best = _decide(e, cfg.final_action, cfg.secure_c)
         return SearchResult(
             action=int(best), visits=n, q=t.q(root), u=np.asarray(e.u, dtype=np.float64),
             prior=np.asarray(P, dtype=np.float64), value=t.value(root),
@@ -618,6 +620,7 @@ class _Search:
         expand, rollout = self.expand, self.rollout
         expand1 = self.expand1 if self.legal_mask is None else None
         stop = cfg.adaptive_stop
+        secure = cfg.secure_c if cfg.final_action == "secure" else None
         check_every = cfg.stop_check_every
         alpha = cfg.alpha
         root_e = edges[root]
@@ -695,11 +698,12 @@ class _Search:
                         n1, n2 = x, n1
                     elif x > n2:
                         n2 = x
-                if n1 - n2 > budget - used:
+                if n1 - n2 > budget - used and (secure is None or _leaders_agree(root_e, secure)):
                     reason = "decided"
                     break
                 if (used % check_every == 0 and cfg.stop_goal_confidence > 0.0
-                        and n1 >= cfg.stop_min_visits and self.goal_reached(t)):
+                        and n1 >= cfg.stop_min_visits and self.goal_reached(t)
+                        and (secure is None or _leaders_agree(root_e, secure))):
                     reason = "goal"
                     break
         self.q_bounds = (lo, hi)
@@ -725,6 +729,7 @@ class _Search:
         table = t.table
         add_node = t.add_node
         stop = cfg.adaptive_stop
+        secure = cfg.secure_c if cfg.final_action == "secure" else None
         check_every = cfg.stop_check_every
         alpha = cfg.alpha
         norm = cfg.normalize_q
@@ -843,11 +848,13 @@ class _Search:
                         n1, n2 = x, n1
                     elif x > n2:
                         n2 = x
-                if n1 - n2 > budget - used:
+                if n1 - n2 > budget - used and (secure is None
+                                                 or _leaders_agree(edges[root], secure)):
                     reason = "decided"
                     break
                 if (used % check_every < k and cfg.stop_goal_confidence > 0.0
-                        and n1 >= cfg.stop_min_visits and self.goal_reached(t)):
+                        and n1 >= cfg.stop_min_visits and self.goal_reached(t)
+                        and (secure is None or _leaders_agree(edges[root], secure))):
                     reason = "goal"
                     break
         self.q_bounds = (lo, hi)
@@ -875,6 +882,74 @@ class _Search:
             if node < 0:
                 return False
         return False
+
+
+def _mask_reused_root(t: Tree, n: int, legal, c_puct: float) -> bool:
+    """Apply a root mask to a reused node ``n`` as a fresh root would have it: the masked actions
+    become illegal and forget their visits (the node's N and value sum lose them too), and the
+    prior is renormalised over what stays legal. False (nothing changed) when no action would
+    stay legal: the caller then searches afresh."""
+    e = t.edges[n]
+    A = len(e.n)
+    old = e.legal
+    keep = [bool(legal[a]) and (old is None or old[a]) for a in range(A)]
+    if not any(keep):
+        return False
+    if keep == (old if old is not None else [True] * A):
+        return True
+    for a in range(A):
+        if not keep[a] and e.n[a]:
+            t.visits[n] -= e.n[a]
+            t.value_sum[n] -= e.w[a]
+            e.n[a], e.w[a] = 0, 0.0
+    tot = sum(p for p, k in zip(e.prior, keep) if k)
+    c = sum(keep)
+    e.prior = [(p / tot if tot > 0 else 1.0 / c) if k else 0.0 for p, k in zip(e.prior, keep)]
+    e.cpp = [c_puct * p for p in e.prior]
+    e.x = [v / (1 + m) for v, m in zip(e.cpp, e.n)]
+    e.legal = keep
+    e.u = [u if k else 0.0 for u, k in zip(e.u, keep)]
+    e.qb = [q if k else _NEG_INF for q, k in zip(e.qb, keep)]
+    return True
+
+
+def _most_visited(e: Edges) -> int:
+    """The legal root action with the most visits (ties: the lowest index)."""
+    n, legal = e.n, e.legal
+    return max((a for a in range(len(n)) if legal is None or legal[a]), key=lambda a: (n[a], -a))
+
+
+def _secure_action(e: Edges, c: float) -> int:
+    """The "secure child": the visited legal action with the highest lower confidence bound
+    Q + bias - c / sqrt(N), where bias is Eq. 5's uncertainty term (c_u(phi) - rho(phi)) * u.
+
+    Most visited is the right choice once visits follow Q; with a confident, wrong prior and a
+    budget of tens of simulations they follow P: one action the prior likes keeps the plurality
+    while the visits of several equally good alternatives are split between them. The bound
+    asks for both a good value and enough visits to believe it (ties: more visits, then the
+    lowest index). No visited action: the most visited rule's answer."""
+    n, qb, legal = e.n, e.qb, e.legal
+    best, key = -1, None
+    for a in range(len(n)):
+        na = n[a]
+        if na == 0 or (legal is not None and not legal[a]):
+            continue
+        k = (qb[a] - c / math.sqrt(na), na, -a)
+        if key is None or k > key:
+            best, key = a, k
+    return best if best >= 0 else _most_visited(e)
+
+
+def _decide(e: Edges, rule: str, c: float) -> int:
+    """The root action a search returns, by ``PlannerConfig.final_action``."""
+    return _secure_action(e, c) if rule == "secure" else _most_visited(e)
+
+
+def _leaders_agree(e: Edges, c: float) -> bool:
+    """The adaptive stop's extra condition under ``final_action="secure"``: a decision is only
+    final when the most visited action is also the secure one (otherwise the visits left could
+    still change which one that is, so the search goes on)."""
+    return _most_visited(e) == _secure_action(e, c)
 
 
 def _expand_rows(idx, A, ns, ps, uw, phs, uvs, rs, codes):
