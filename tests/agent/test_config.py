@@ -53,6 +53,7 @@ def test_replace_validates_too():
     (dict(num_simulations=0), "num_simulations"),
     (dict(max_steps=0), "max_steps"),
     (dict(retry_limit=-1), "retry_limit"),
+    (dict(mask_no_ops="yes"), "mask_no_ops must be true or false"),
     (dict(planner={"horizon": -1}), "horizon"),
     (dict(timestep=0.05), "timestep must be between 0.0005 and 0.01 s"),
     (dict(timestep=0.002, world="symbolic"), "the symbolic world has no physics step"),

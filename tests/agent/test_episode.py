@@ -314,3 +314,52 @@ def test_the_agents_kitchen_steps_at_the_configured_step():
             assert agent.world().kitchen.model.opt.timestep == expected
         finally:
             agent.close()
+
+
+# -- actions imagined to change nothing --------------------------------------------------------
+def test_no_op_mask_marks_actions_imagined_to_keep_the_facts():
+    from uamcts.agent.episode import _no_op_mask
+
+    s = SymbolicWorld().reset(get_task("T4"), 0)
+    other = SymbolicWorld().reset(get_task("T1"), 3)
+    assert other.key != s.key
+    np.testing.assert_array_equal(_no_op_mask([s, other, s], s), [False, True, False])
+
+
+@pytest.mark.slow
+def test_no_op_mask_removes_the_double_close_of_t4():
+    # T4 seed 139 at the Table I budget: the learned prior still favours close(fridge) and
+    # close(drawer) right after they succeeded, and the world model gives them p 0.18-0.83; with
+    # the mask off the agent executes such an action (a precondition violation), with it none
+    cfg = AgentConfig(world="symbolic", method="full")
+    results = {}
+    for mask in (False, True):
+        agent = Agent(cfg.replace(mask_no_ops=mask))
+        try:
+            results[mask] = agent.run_episode("T4", 139)
+        finally:
+            agent.close()
+    assert results[False].violation_kinds.get("precondition", 0) >= 1
+    assert results[True].violations == 0 and results[True].success
+
+
+def test_the_agents_masks_narrow_the_choice_but_never_empty_it():
+    from uamcts.agent.episode import _narrowed
+
+    legal = np.array([True, True, False])
+    np.testing.assert_array_equal(_narrowed(legal, np.array([False, True, True])),
+                                  [False, True, False])
+    np.testing.assert_array_equal(_narrowed(legal, np.array([False, False, True])), legal)
+
+
+def test_only_no_ops_left_stay_legal(monkeypatch):
+    # every action fails and keeps the facts: once the changing ones have failed past the retry
+    # limit, the no-ops are still tried (the agent never stops while something is untried)
+    agent = Agent(WM.replace(retry_limit=0, max_steps=NUM_ACTIONS + 5))
+    try:
+        _record(agent, monkeypatch, FailingWorld)
+        r = agent.run_episode("T2", 0)
+    finally:
+        agent.close()
+    tried = [s.action for s in r.trace]
+    assert len(set(tried)) == len(tried) == NUM_ACTIONS

@@ -212,10 +212,12 @@ class Agent:
             # correction only touches actions the root mask excludes, so the chosen action's
             # entry is the network's own belief)
             all_next, all_p, all_u = imagination.step([state] * NUM_ACTIONS, np.arange(NUM_ACTIONS))
+            # the agent's own masks narrow the choice, never empty it: an episode is only
+            # unrecoverable when every action has failed past the retry limit
             if cfg.mask_no_ops:
-                legal &= _no_op_mask(all_next, state)
+                legal = _narrowed(legal, _no_op_mask(all_next, state))
             if cfg.revisit_limit:
-                legal &= _revisit_mask(all_next, observed, cfg.revisit_limit)
+                legal = _narrowed(legal, _revisit_mask(all_next, observed, cfg.revisit_limit))
             if not legal.any():
                 end_reason = "unrecoverable"
                 break
@@ -288,15 +290,19 @@ class Agent:
 def _no_op_mask(imagined_next, state) -> np.ndarray:
     """False for actions whose imagined next facts are the observed ones: by the agent's own
     model such an action changes nothing, so executing it can only cost time or, where the model
-    doubts it, a violation (closing a door it has just closed). All True if every action is one."""
-    ok = np.array([s.key != state.key for s in imagined_next], dtype=bool)
-    return ok if ok.any() else np.ones(len(ok), dtype=bool)
+    doubts it, a violation (closing a door it has just closed)."""
+    return np.array([s.key != state.key for s in imagined_next], dtype=bool)
 
 
 def _revisit_mask(imagined_next, seen: dict, limit: int) -> np.ndarray:
     """False for actions whose imagined next facts have been observed ``limit`` times already."""
-    ok = np.array([seen.get(s.key, 0) < limit for s in imagined_next], dtype=bool)
-    return ok if ok.any() else np.ones(len(ok), dtype=bool)
+    return np.array([seen.get(s.key, 0) < limit for s in imagined_next], dtype=bool)
+
+
+def _narrowed(legal: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``legal & mask``, or ``legal`` unchanged where that would leave no action."""
+    both = legal & mask
+    return both if both.any() else legal
 
 
 def _timestep(world) -> float:
