@@ -335,3 +335,42 @@ def test_final_action_and_its_width_are_validated():
         PlannerConfig(final_action="max_q")
     with pytest.raises(ConfigError, match="secure_c"):
         PlannerConfig(secure_c=-0.1)
+
+
+def test_a_root_mask_keeps_the_reused_subtree_without_the_masked_actions():
+    w, sc, pr = world()
+    c = preset("full", num_simulations=100, horizon=3, reuse_subtree=True)
+    p = Planner(c)
+    r1 = p.search(w.initial(), w, sc, pr, rng=0)
+    s1 = w.apply(w.initial(), r1.action)
+    child = r1.tree.edges[r1.tree.root].child[r1.action]
+    row = list(r1.tree.edges[child].n)
+    masked = max(range(len(row)), key=lambda a: row[a])  # the reused root's favourite
+    assert row[masked] > 0
+    legal = np.ones(len(row), dtype=bool)
+    legal[masked] = False
+    r2 = p.search(s1, w, sc, pr, rng=1, legal=legal)
+    carried = sum(row) - row[masked]
+    assert r2.simulations_used == 100 - carried  # reused, less what the mask took away
+    assert r2.visits[masked] == 0 and r2.action != masked
+    assert r2.visits.sum() == 100
+    assert r2.prior[masked] == 0.0 and r2.prior.sum() == pytest.approx(1.0)
+    e = r2.tree.edges[r2.tree.root]
+    assert r2.tree.visits[r2.tree.root] == 1 + sum(e.n)
+
+
+def test_a_mask_that_leaves_nothing_of_the_reused_root_changes_nothing():
+    from uamcts.planner.search import _mask_reused_root
+
+    w, sc, pr = world()
+    r1 = Planner(preset("full", num_simulations=60, horizon=3)).search(w.initial(), w, sc, pr, rng=0)
+    t = r1.tree
+    child = t.edges[t.root].child[r1.action]
+    e = t.edges[child]
+    A = len(e.n)
+    e.legal = [a != 0 for a in range(A)]  # as if action 0 had been pruned there
+    before = (list(e.n), list(e.prior), t.visits[child])
+    only_0 = np.zeros(A, dtype=bool)
+    only_0[0] = True
+    assert not _mask_reused_root(t, child, only_0, 1.25)
+    assert (list(e.n), list(e.prior), t.visits[child]) == before
