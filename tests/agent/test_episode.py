@@ -238,6 +238,8 @@ def test_failures_are_remembered_per_observed_facts(full_agent, monkeypatch):
 
 @pytest.mark.slow
 def test_every_action_failed_is_unrecoverable(monkeypatch):
+    # every action fails and keeps the facts, so each is tried once: the no-op and revisit
+    # masks only narrow the choice, and the no-ops are tried last, not never
     agent = Agent(WM.replace(retry_limit=0, max_steps=NUM_ACTIONS + 5))
     try:
         _record(agent, monkeypatch, FailingWorld)
@@ -350,16 +352,3 @@ def test_the_agents_masks_narrow_the_choice_but_never_empty_it():
     np.testing.assert_array_equal(_narrowed(legal, np.array([False, True, True])),
                                   [False, True, False])
     np.testing.assert_array_equal(_narrowed(legal, np.array([False, False, True])), legal)
-
-
-def test_only_no_ops_left_stay_legal(monkeypatch):
-    # every action fails and keeps the facts: once the changing ones have failed past the retry
-    # limit, the no-ops are still tried (the agent never stops while something is untried)
-    agent = Agent(WM.replace(retry_limit=0, max_steps=NUM_ACTIONS + 5))
-    try:
-        _record(agent, monkeypatch, FailingWorld)
-        r = agent.run_episode("T2", 0)
-    finally:
-        agent.close()
-    tried = [s.action for s in r.trace]
-    assert len(set(tried)) == len(tried) == NUM_ACTIONS

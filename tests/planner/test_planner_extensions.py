@@ -28,13 +28,21 @@ def test_transpositions_merge_nodes_and_keep_the_plan():
     assert len(keys) == len(set(keys))  # one node per state
 
 
-def test_subtree_reuse_carries_visits_into_the_next_step():
+def _first_step_with_reuse():
+    """A reusing planner after its first search in the fact world: (the world, its scorer and
+    prior, the planner, its config, the next state, the first search's node of that state, the
+    first result). The later searches must use the same models, or the tree is not reused."""
     w, sc, pr = world()
     c = preset("full", num_simulations=100, horizon=3, reuse_subtree=True)
     p = Planner(c)
     r1 = p.search(w.initial(), w, sc, pr, rng=0)
     s1 = w.apply(w.initial(), r1.action)
     child = r1.tree.edges[r1.tree.root].child[r1.action]
+    return w, sc, pr, p, c, s1, child, r1
+
+
+def test_subtree_reuse_carries_visits_into_the_next_step():
+    w, sc, pr, p, c, s1, child, r1 = _first_step_with_reuse()
     carried = sum(r1.tree.edges[child].n)
     assert carried > 0
     r2 = p.search(s1, w, sc, pr, rng=1)
@@ -338,12 +346,7 @@ def test_final_action_and_its_width_are_validated():
 
 
 def test_a_root_mask_keeps_the_reused_subtree_without_the_masked_actions():
-    w, sc, pr = world()
-    c = preset("full", num_simulations=100, horizon=3, reuse_subtree=True)
-    p = Planner(c)
-    r1 = p.search(w.initial(), w, sc, pr, rng=0)
-    s1 = w.apply(w.initial(), r1.action)
-    child = r1.tree.edges[r1.tree.root].child[r1.action]
+    w, sc, pr, p, c, s1, child, r1 = _first_step_with_reuse()
     row = list(r1.tree.edges[child].n)
     masked = max(range(len(row)), key=lambda a: row[a])  # the reused root's favourite
     assert row[masked] > 0
