@@ -14,7 +14,9 @@ sees the observed State and its models.
 Real failures are remembered: an action that failed in the world from some observed facts is not
 chosen again from the same facts more than ``retry_limit`` times (the planner's root mask), and
 the imagination agrees (:class:`uamcts.agent.bindings.ExperiencedWorldModel`: from those facts the
-action is imagined to fail). The network itself is not retrained online.
+action is imagined to fail). The network itself is not retrained online. Two more root masks
+narrow each choice without ever emptying it: an action imagined to change nothing
+(``mask_no_ops``) and one back to facts already observed ``revisit_limit`` times.
 """
 
 from __future__ import annotations
