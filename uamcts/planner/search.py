@@ -270,9 +270,7 @@ class _Search:
             keep = [p >= thr for p in ps]
             if any(keep) and not all(keep):
                 legal_row = keep
-                tot = sum(v for v, ok in zip(P, keep) if ok)
-                c = sum(keep)
-                P = [(v / tot if tot > 0 else 1.0 / c) if ok else 0.0 for v, ok in zip(P, keep)]
+                P = _renormalised(P, keep)
         if self.use_scorer:
             phs, uvs = self.im.score(ns)
             beta, gamma = self.beta, self.gamma
@@ -384,8 +382,7 @@ class _Search:
                 c = counts[i]
                 mk = masks[i].tolist()
                 idx = [a for a in range(A) if mk[a]]
-                tot = sum(P[a] for a in idx)
-                P = [(P[a] / tot if tot > 0 else 1.0 / c) if mk[a] else 0.0 for a in range(A)]
+                P = _renormalised(P, mk)
                 e_state, e_p, e_uw, e_phi, e_uv, e_rw, e_tc = _expand_rows(
                     idx, A, ns[off:off + c], ps[off:off + c], uw[off:off + c],
                     phs[off:off + c], uvs[off:off + c], rs[off:off + c], codes[off:off + c])
@@ -404,9 +401,7 @@ class _Search:
                 base = legal_row if legal_row is not None else [True] * A
                 keep = [ok and p >= prune for ok, p in zip(base, e_p)]
                 if any(keep) and keep != base:
-                    tot = sum(v for v, ok in zip(P, keep) if ok)
-                    c = sum(keep)
-                    P = [(v / tot if tot > 0 else 1.0 / c) if ok else 0.0 for v, ok in zip(P, keep)]
+                    P = _renormalised(P, keep)
                     legal_row = keep
             if beta != 0.0 and use_scorer:
                 ph = t.phi[n]
@@ -884,6 +879,13 @@ class _Search:
         return False
 
 
+def _renormalised(P, keep) -> list[float]:
+    """The prior over the kept actions, summing to 1 (uniform over them if they had none)."""
+    tot = sum(v for v, ok in zip(P, keep) if ok)
+    c = sum(keep)
+    return [(v / tot if tot > 0 else 1.0 / c) if ok else 0.0 for v, ok in zip(P, keep)]
+
+
 def _mask_reused_root(t: Tree, n: int, legal, c_puct: float) -> bool:
     """Apply a root mask to a reused node ``n`` as a fresh root would have it: the masked actions
     become illegal and forget their visits (the node's N and value sum lose them too), and the
@@ -902,9 +904,7 @@ def _mask_reused_root(t: Tree, n: int, legal, c_puct: float) -> bool:
             t.visits[n] -= e.n[a]
             t.value_sum[n] -= e.w[a]
             e.n[a], e.w[a] = 0, 0.0
-    tot = sum(p for p, k in zip(e.prior, keep) if k)
-    c = sum(keep)
-    e.prior = [(p / tot if tot > 0 else 1.0 / c) if k else 0.0 for p, k in zip(e.prior, keep)]
+    e.prior = _renormalised(e.prior, keep)
     e.cpp = [c_puct * p for p in e.prior]
     e.x = [v / (1 + m) for v, m in zip(e.cpp, e.n)]
     e.legal = keep
