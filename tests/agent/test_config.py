@@ -181,6 +181,14 @@ def test_an_arm_the_skills_are_not_validated_on_gets_a_note(capsys):
     assert unvalidated_robot_note("Panda") is None
 
 
+def test_the_agents_masks_and_retries_from_arguments():
+    c = agent_config(_parse(["--retry-limit", "0", "--revisit-limit", "3", "--no-op-mask", "off"]))
+    assert (c.retry_limit, c.revisit_limit, c.mask_no_ops) == (0, 3, False)
+    assert c.config_hash() != AgentConfig().replace(retry_limit=0, revisit_limit=3).config_hash()
+    with pytest.raises(ConfigError, match="revisit_limit must be >= 0"):
+        agent_config(_parse(["--revisit-limit", "-1"]))
+
+
 def test_argument_defaults_are_the_config_defaults():
     c = agent_config(_parse([]))
     assert c == AgentConfig()

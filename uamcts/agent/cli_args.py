@@ -33,6 +33,16 @@ def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True)
     parser.add_argument("--timestep", type=float, default=None, metavar="SECONDS",
                         help="physics step (default 0.004, the validated one; 0.0005-0.01; 0.002 "
                              "gives the physics of the tables before the fifteenth session)")
+    parser.add_argument("--retry-limit", type=int, default=d.retry_limit, metavar="N",
+                        help="tries of an action again after it failed in physics from the same "
+                             f"observed facts (default: {d.retry_limit}; 0: never again)")
+    parser.add_argument("--revisit-limit", type=int, default=d.revisit_limit, metavar="N",
+                        help="mask an action whose imagined next facts were observed N times this "
+                             f"episode (default: {d.revisit_limit}; 0: off)")
+    parser.add_argument("--no-op-mask", choices=("on", "off"),
+                        default="on" if d.mask_no_ops else "off",
+                        help="mask actions the world model imagines to change nothing "
+                             f"(default: {'on' if d.mask_no_ops else 'off'})")
     parser.add_argument("--planner", default=None, metavar="JSON",
                         help='planner config overrides, e.g. \'{"horizon": 3}\'')
     parser.add_argument("--prior-options", default=None, metavar="JSON",
@@ -59,7 +69,9 @@ def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentCo
     config = AgentConfig(
         method=method or getattr(args, "method", "full"), num_simulations=args.simulations,
         max_steps=args.max_steps, world=args.world, layout=args.layout, robot=args.robot,
-        timestep=getattr(args, "timestep", None), scorer=args.scorer, prior=args.prior, world_model=args.world_model,
+        timestep=getattr(args, "timestep", None), scorer=args.scorer, prior=args.prior,
+        world_model=args.world_model, retry_limit=args.retry_limit,
+        revisit_limit=args.revisit_limit, mask_no_ops=args.no_op_mask == "on",
         planner=json_object(args.planner, "--planner", "planner config fields"),
         prior_options=json_object(getattr(args, "prior_options", None), "--prior-options",
                                    "the prior backend's keyword options"),
