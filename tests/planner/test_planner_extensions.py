@@ -345,6 +345,16 @@ def test_final_action_and_its_width_are_validated():
         PlannerConfig(secure_c=-0.1)
 
 
+@pytest.mark.parametrize("bad", [0.0, 1.5, -1.0, "one", True])
+def test_the_shaping_discount_is_validated(bad):
+    from uamcts.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="shaping_gamma"):
+        PlannerConfig(shaping_gamma=bad)
+    assert PlannerConfig(shaping_gamma=1.0).shaping_gamma == 1.0
+    assert PlannerConfig.from_dict({"shaping_gamma": None}).shaping_gamma is None
+
+
 def test_a_root_mask_keeps_the_reused_subtree_without_the_masked_actions():
     w, sc, pr, p, c, s1, child, r1 = _first_step_with_reuse()
     row = list(r1.tree.edges[child].n)

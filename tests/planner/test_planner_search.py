@@ -9,7 +9,8 @@ import pytest
 
 from uamcts.errors import ConfigError
 from uamcts.planner import (Planner, PlannerConfig, ProtocolError, TablePrior, UniformPrior,
-                            hybrid_ucb, preset, search, shaped_return)
+                            hybrid_ucb, preset, search, shaped_return,
+                            shaped_reward)
 from uamcts.planner.toy import ChainMDP, FactWorld, TreeMDP, TrivialModel
 
 from planner_models import Bandit, Counter, HashPotential, TwoBranches
@@ -160,6 +161,40 @@ def test_one_simulation_backs_up_the_shaped_return_of_eq_2():
     g_leaf = shaped_return(rewards[1:], phis[1:], 0.7, 0.9, 0.2)
     expected = rewards[0] + 0.7 * (0.9 * phis[1] - phis[0]) + 0.9 * g_leaf
     assert r.q[a] == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("sg", [None, 0.9, 1.0])
+def test_the_shaping_discount_is_eq_1s_only(sg):
+    """shaping_gamma replaces gamma inside Eq. 1's shaping term and nowhere else: the backed-up
+    value is the shaped return with that term, the return's own discount still gamma."""
+    m = Counter(num_actions=3, length=50)
+    c = cfg(num_simulations=1, horizon=4, beta=0.7, alpha=0.2, gamma=0.9, phi=0.5,
+            shaping_gamma=sg)
+    r = Planner(c).search(0, m, m, rng=0)
+    rewards = [0.1 * s for s in range(1, 6)]
+    phis = [s / 10 for s in range(0, 6)]
+    g_leaf = shaped_return(rewards[1:], phis[1:], 0.7, 0.9, 0.2, shaping_gamma=sg)
+    first = float(shaped_reward(rewards[0], phis[0], phis[1], 0.7, 0.9, shaping_gamma=sg))
+    assert r.q[r.action] == pytest.approx(first + 0.9 * g_leaf)
+    if sg == 1.0:  # the shaping is the sum of discounted progress differences: no leak
+        assert first == pytest.approx(rewards[0] + 0.7 * (phis[1] - phis[0]))
+
+
+def test_with_a_shaping_discount_of_1_progress_is_not_worth_less_deeper():
+    """Eq. 1 as written telescopes to gamma^T Phi(s_T) - Phi(s_0): the same end potential is
+    worth less the longer the path. With shaping_gamma = 1 only the discount of the later
+    differences remains, and a path that stands still costs nothing."""
+    phis_short = [0.5, 0.6]
+    phis_long = [0.5, 0.5, 0.5, 0.5, 0.6]
+    for sg, long_is_worse_by_more_than in ((None, 0.05), (1.0, None)):
+        short = shaped_return([0.0], phis_short, 1.0, 0.95, 0.0, shaping_gamma=sg)
+        long_ = shaped_return([0.0] * 4, phis_long, 1.0, 0.95, 0.0, shaping_gamma=sg)
+        if long_is_worse_by_more_than is not None:
+            assert short - long_ > long_is_worse_by_more_than
+        else:
+            assert long_ == pytest.approx(0.95 ** 3 * 0.1) and short == pytest.approx(0.1)
+    still = shaped_return([0.0] * 3, [0.5] * 4, 1.0, 0.95, 0.0, shaping_gamma=1.0)
+    assert still == 0.0
 
 
 # -- shaping ---------------------------------------------------------------------------------------

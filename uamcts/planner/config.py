@@ -104,6 +104,15 @@ class PlannerConfig:
                          secure one. With a confident but wrong prior and tens of simulations
                          the visits follow P, not Q (docs/planner.md)
         secure_c         the width of that bound (>= 0; 0: the highest Q among visited actions)
+        shaping_gamma    the discount inside Eq. 1's shaping term, beta * (shaping_gamma *
+                         Phi(s') - Phi(s)); None: gamma, Eq. 1 as written. With gamma < 1 the
+                         shaping of a path telescopes to gamma^T Phi(s_T) - Phi(s), so the same
+                         progress is worth less the deeper a simulation ends, and a root action
+                         whose subtree the search has explored deeper is charged more discount
+                         than a barely visited sibling (at Phi 0.5, gamma 0.95: 0.07 between
+                         depths 4 and 8, several progress steps). 1.0 makes the shaping the
+                         discounted sum of progress differences, sum gamma^t (Phi_t+1 - Phi_t),
+                         which does not fall with depth (docs/planner.md)
     """
 
     num_simulations: int = 64
@@ -146,6 +155,7 @@ class PlannerConfig:
     first_play: str = "q_init"
     final_action: str = "visits"
     secure_c: float = 0.25
+    shaping_gamma: float | None = None
 
     def __post_init__(self) -> None:
         _int(self, "num_simulations", 1)
@@ -167,6 +177,10 @@ class PlannerConfig:
             if v < 0:
                 raise ConfigError(f"{name} must be >= 0 (it is a weight), got {v}")
         _num(self, "q_init")
+        if self.shaping_gamma is not None:
+            sg = _num(self, "shaping_gamma")
+            if not 0.0 < sg <= 1.0:
+                raise ConfigError(f"shaping_gamma must be in (0, 1] or null (= gamma), got {sg}")
         da = _num(self, "dirichlet_alpha")
         if da <= 0:
             raise ConfigError(f"dirichlet_alpha must be > 0, got {da}")

@@ -207,6 +207,8 @@ class _Search:
         self.uniform_x = [cfg.c_puct / A] * A
         self.zeros_float = [0.0] * A  # shared, never written
         self.beta, self.gamma, self.cp, self.q_init = cfg.beta, cfg.gamma, cfg.c_puct, cfg.q_init
+        # Eq. 1's discount inside the shaping term (docs/planner.md, "shaping_gamma")
+        self.shaping_gamma = cfg.gamma if cfg.shaping_gamma is None else cfg.shaping_gamma
         self.lw, self.lv, self.lp = cfg.lambda_wm, cfg.lambda_vlm, cfg.lambda_pi
         self.c_u_max, self.rho_max = cfg.c_u_max, cfg.rho_max
         self.zero_term = cfg.terminal_potential == "zero"
@@ -273,14 +275,14 @@ class _Search:
                 P = _renormalised(P, keep)
         if self.use_scorer:
             phs, uvs = self.im.score(ns)
-            beta, gamma = self.beta, self.gamma
+            beta, sg = self.beta, self.shaping_gamma
             if beta != 0.0:
                 ph = t.phi[n]
                 if self.zero_term:
-                    rs_ = [r + beta * (gamma * (0.0 if tc else f) - ph)
+                    rs_ = [r + beta * (sg * (0.0 if tc else f) - ph)
                            for r, f, tc in zip(rs, phs, codes)]
                 else:
-                    rs_ = [r + beta * (gamma * f - ph) for r, f in zip(rs, phs)]
+                    rs_ = [r + beta * (sg * f - ph) for r, f in zip(rs, phs)]
             else:
                 rs_ = rs
         else:
@@ -366,7 +368,7 @@ class _Search:
         ns, ps, uw = self.im.step(sb, ab)
         phs, uvs = self.im.score(ns)
         rs, codes = self.im.outcomes(sb, ab, ns)
-        beta, gamma = cfg.beta, cfg.gamma
+        beta, sg = cfg.beta, self.shaping_gamma
         lw, lv, lp = cfg.lambda_wm, cfg.lambda_vlm, cfg.lambda_pi
         zero_term = cfg.terminal_potential == "zero"
         qi, cp = cfg.q_init, cfg.c_puct
@@ -406,10 +408,10 @@ class _Search:
             if beta != 0.0 and use_scorer:
                 ph = t.phi[n]
                 if zero_term:
-                    e_r = [r + beta * (gamma * (0.0 if tc else f) - ph)
+                    e_r = [r + beta * (sg * (0.0 if tc else f) - ph)
                            for r, f, tc in zip(e_rw, e_phi, e_tc)]
                 else:
-                    e_r = [r + beta * (gamma * f - ph) for r, f in zip(e_rw, e_phi)]
+                    e_r = [r + beta * (sg * f - ph) for r, f in zip(e_rw, e_phi)]
             else:
                 e_r = e_rw
             pu = lp * upi
@@ -462,6 +464,7 @@ class _Search:
         if H == 0:
             return [alpha * t.phi[n] for n in nodes] if alpha else [0.0] * len(nodes)
         A, gamma, beta, pen = self.A, cfg.gamma, cfg.beta, cfg.violation_penalty
+        sg = self.shaping_gamma
         mode = cfg.feasibility
         zero_term = cfg.terminal_potential == "zero"
         rng = self.rng
@@ -497,7 +500,7 @@ class _Search:
             for j in range(m):
                 i = alive[j]
                 f = 0.0 if (zero_term and codes[j]) else pn[j]
-                rsh = rs[j] + beta * (gamma * f - phis[j]) if beta != 0.0 else rs[j]
+                rsh = rs[j] + beta * (sg * f - phis[j]) if beta != 0.0 else rs[j]
                 p = ps[j]
                 if mode == "expected":
                     g[i] += disc[i] * (p * rsh - (1.0 - p) * pen)
