@@ -388,9 +388,11 @@ class TorchEnsemble:
     def predict(self, facts, features, actions, details: bool = False) -> Prediction:
         torch = self.torch
         with torch.inference_mode():
-            f = torch.as_tensor(np.atleast_2d(np.asarray(facts, bool)))
+            # copies (np.array): a read-only input (a cached state's facts) would otherwise be
+            # shared with torch, which warns since it cannot promise not to write it
+            f = torch.from_numpy(np.array(facts, dtype=bool, ndmin=2))
             B = f.shape[0]
-            x = torch.as_tensor(np.asarray(features, np.float32).reshape(B, NUM_FEATURES))
+            x = torch.from_numpy(np.array(features, dtype=np.float32).reshape(B, NUM_FEATURES))
             a = torch.as_tensor(np.asarray(actions, np.int64).reshape(-1))
             ff = f.float()
             inp = torch.cat([ff, (x - self.fm) / self.fs, self.eye[a]], dim=1)
