@@ -118,6 +118,22 @@ def test_config_hash_is_stable_and_sensitive():
     assert h not in hashes and len(set(hashes)) == len(hashes)
 
 
+def test_a_later_planner_field_at_its_old_behaviour_keeps_the_hash():
+    """Fields of HASH_NEUTRAL_DEFAULTS at their default are left out of the hash (a directory
+    written before they existed resumes); set to anything else they change it, and the
+    resolved config written beside the results still names them."""
+    from uamcts.planner.config import HASH_NEUTRAL_DEFAULTS, PlannerConfig
+
+    base = AgentConfig(world="symbolic")
+    for name, default in HASH_NEUTRAL_DEFAULTS.items():
+        assert getattr(PlannerConfig(), name) == default
+        assert name in base.to_dict()["planner_resolved"]
+    assert base.replace(planner={"shaping_gamma": 1.0}).config_hash() != base.config_hash()
+    # the hash of Table I's shipped rows (benchmarks/results/table1_physics18, written before
+    # shaping_gamma existed) is still the default full method's
+    assert AgentConfig(method="full").config_hash() == "ccc28231b136"
+
+
 def test_the_physics_step_is_resolved_into_the_hash():
     """A physics episode's hash holds the step it runs at: the default (None) and the same value
     written out hash alike, the earlier sessions' 2 ms does not; the symbolic world has none."""

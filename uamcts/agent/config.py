@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from uamcts.errors import ConfigError, UnknownNameError
-from uamcts.planner.config import PRESETS, PlannerConfig, preset
+from uamcts.planner.config import PRESETS, PlannerConfig, hashed_fields, preset
 
 METHODS: tuple[str, ...] = tuple(PRESETS)
 
@@ -197,7 +197,11 @@ class AgentConfig:
 
     def config_hash(self) -> str:
         """A short hash of everything that changes an episode's result."""
-        blob = json.dumps(self.to_dict(), sort_keys=True, default=str)
+        d = self.to_dict()
+        # without the planner fields added later that are at their old behaviour, so a run
+        # directory written before them still resumes
+        d["planner_resolved"] = hashed_fields(self.planner_config())
+        blob = json.dumps(d, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 

@@ -253,6 +253,23 @@ def _choice(cfg: PlannerConfig, name: str, valid: tuple[str, ...]) -> None:
         raise UnknownNameError(name, v, valid)
 
 
+#: Fields added after results were recorded, whose default is exactly the behaviour from before
+#: them: at that default they are left out of a run's configuration hash
+#: (:func:`hashed_fields`), so a results directory written before the field existed still
+#: resumes. A field whose default changes behaviour must not be listed.
+HASH_NEUTRAL_DEFAULTS: dict[str, Any] = {"shaping_gamma": None}
+
+
+def hashed_fields(cfg: PlannerConfig) -> dict[str, Any]:
+    """``cfg.to_dict()`` without the :data:`HASH_NEUTRAL_DEFAULTS` fields that are at their
+    default: what a run's configuration hash holds of the planner."""
+    d = cfg.to_dict()
+    for name, default in HASH_NEUTRAL_DEFAULTS.items():
+        if d.get(name, default) == default:
+            d.pop(name, None)
+    return d
+
+
 # The four methods of Table I, defined here and nowhere else.
 _PAPER = dict(num_simulations=64, horizon=5, gamma=0.95, c_puct=1.25)
 PRESETS: dict[str, PlannerConfig] = {
@@ -276,5 +293,5 @@ def preset(name: str, **overrides: Any) -> PlannerConfig:
     return cfg.replace(**overrides) if overrides else cfg
 
 
-__all__ = ["PlannerConfig", "PRESETS", "preset", "PHI_MODES", "FEASIBILITY_MODES",
+__all__ = ["PlannerConfig", "PRESETS", "preset", "HASH_NEUTRAL_DEFAULTS", "hashed_fields", "PHI_MODES", "FEASIBILITY_MODES",
            "ROLLOUT_POLICIES", "TERMINAL_POTENTIALS", "FIRST_PLAY_MODES", "FINAL_ACTION_RULES"]
