@@ -200,7 +200,7 @@ class AgentConfig:
         d = self.to_dict()
         # without the planner fields added later that are at their old behaviour, so a run
         # directory written before them still resumes
-        d["planner_resolved"] = hashed_fields(self.planner_config())
+        d["planner_resolved"] = hashed_fields(d["planner_resolved"])
         blob = json.dumps(d, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 

@@ -260,14 +260,11 @@ def _choice(cfg: PlannerConfig, name: str, valid: tuple[str, ...]) -> None:
 HASH_NEUTRAL_DEFAULTS: dict[str, Any] = {"shaping_gamma": None}
 
 
-def hashed_fields(cfg: PlannerConfig) -> dict[str, Any]:
-    """``cfg.to_dict()`` without the :data:`HASH_NEUTRAL_DEFAULTS` fields that are at their
-    default: what a run's configuration hash holds of the planner."""
-    d = cfg.to_dict()
-    for name, default in HASH_NEUTRAL_DEFAULTS.items():
-        if d.get(name, default) == default:
-            d.pop(name, None)
-    return d
+def hashed_fields(fields: dict[str, Any]) -> dict[str, Any]:
+    """A planner config's fields (``to_dict()``) without the :data:`HASH_NEUTRAL_DEFAULTS` ones
+    at their default: what a run's configuration hash holds of the planner."""
+    return {k: v for k, v in fields.items()
+            if not (k in HASH_NEUTRAL_DEFAULTS and v == HASH_NEUTRAL_DEFAULTS[k])}
 
 
 # The four methods of Table I, defined here and nowhere else.
@@ -293,5 +290,6 @@ def preset(name: str, **overrides: Any) -> PlannerConfig:
     return cfg.replace(**overrides) if overrides else cfg
 
 
-__all__ = ["PlannerConfig", "PRESETS", "preset", "HASH_NEUTRAL_DEFAULTS", "hashed_fields", "PHI_MODES", "FEASIBILITY_MODES",
-           "ROLLOUT_POLICIES", "TERMINAL_POTENTIALS", "FIRST_PLAY_MODES", "FINAL_ACTION_RULES"]
+__all__ = ["PlannerConfig", "PRESETS", "preset", "HASH_NEUTRAL_DEFAULTS", "hashed_fields",
+           "PHI_MODES", "FEASIBILITY_MODES", "ROLLOUT_POLICIES", "TERMINAL_POTENTIALS",
+           "FIRST_PLAY_MODES", "FINAL_ACTION_RULES"]
