@@ -71,6 +71,8 @@ def test_summarise_definitions():
     assert s["success_ci95"] == pytest.approx(list(wilson_interval(2, 3)))
     # efficiency: only successful episodes count (the failed one's 5000 simulations do not)
     assert s["simulations_per_success"] == pytest.approx(200.0)
+    # the search's cost per episode counts every episode, the failed one's 5000 too
+    assert s["simulations_per_episode"] == pytest.approx(5400 / 3)
     # violations: pooled over primitives, not averaged per episode
     assert s["violations"] == 6 and s["primitives"] == 60
     assert s["violation_rate"] == pytest.approx(6 / 60)
@@ -88,7 +90,9 @@ def test_summarise_without_successes_or_rows():
     s = summarise([_row(success=False), _row(success=False)])
     assert s["successes"] == 0 and s["success_rate"] == 0.0
     assert math.isnan(s["simulations_per_success"])
+    assert s["simulations_per_episode"] == 100.0  # what a method that never succeeds spent
     e = summarise([])
+    assert math.isnan(e["simulations_per_episode"])
     assert e["episodes"] == 0 and e["success_ci95"] == [0.0, 1.0]
     assert math.isnan(e["success_rate"]) and math.isnan(e["simulations_per_success"])
     assert e["violation_rate"] == 0.0 and e["primitives"] == 0
@@ -122,6 +126,7 @@ def test_table_cells_and_average():
     assert avg["success_rate"] == pytest.approx(0.75)             # mean of 0.5 and 1.0
     assert avg["simulations_per_success"] == pytest.approx(250)   # mean of 100 and 400
     assert avg["violation_rate"] == pytest.approx(1 / 100)        # pooled: 1 in 100 primitives
+    assert avg["simulations_per_episode"] == pytest.approx(1800 / 4)  # pooled over the episodes
     w = t["wm"]
     assert w["T1"]["episodes"] == 1 and w["T2"]["episodes"] == 0
     assert w["avg"]["success_rate"] == 0.0  # averaged over the tasks that have episodes

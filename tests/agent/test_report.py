@@ -42,6 +42,8 @@ def test_markdown_table(rows):
     assert wm_cells[0].startswith("0% [0-") and wm_cells[0].endswith("/ n/a / 10%")
     assert wm_cells[1] == "-"  # no episodes: no numbers
     assert "Episodes per method: wm 1, full 4." in md
+    # wm never succeeds: its efficiency is n/a, what it spent per episode is still shown
+    assert "Simulations per episode, every episode counted: wm 640, full 455." in md
 
 
 def test_markdown_table_without_header(rows):
@@ -63,6 +65,9 @@ def test_csv_table(rows):
     assert float(by["full", "T2"]["simulations_per_success"]) == 400.0
     assert float(by["full", "avg"]["success_rate"]) == 0.75
     assert by["wm", "T1"]["simulations_per_success"] == ""  # NaN is an empty cell
+    assert float(by["wm", "T1"]["simulations_per_episode"]) == 640.0
+    assert float(by["full", "avg"]["simulations_per_episode"]) == 455.0
+    assert by["wm", "T2"]["simulations_per_episode"] == ""
     assert by["wm", "T2"]["success_rate"] == "" and by["wm", "T2"]["episodes"] == "0"
     assert float(by["full", "T1"]["success_ci95_low"]) < 0.5 < float(by["full", "T1"]["success_ci95_high"])
 

@@ -5,7 +5,9 @@
   all its decisions under the planner's stopping rule), averaged over the successful episodes;
 - feasibility violations: executed primitives with a collision, drop, precondition or
   unreachable violation / executed primitives (pooled over the episodes);
-- also the mean wall time and the mean number of executed primitives per episode.
+- also the mean wall time and the mean number of executed primitives per episode, and the
+  simulations per episode over *every* episode, successful or not: the search's cost where a
+  method never succeeds and planning efficiency has nothing to average.
 """
 
 from __future__ import annotations
@@ -43,6 +45,8 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "success_ci95": [lo, hi],
         "simulations_per_success": (sum(int(r["simulations"]) for r in wins) / len(wins)
                                     if wins else float("nan")),
+        "simulations_per_episode": (sum(int(r["simulations"]) for r in rows) / n
+                                    if n else float("nan")),
         "violation_rate": fv / steps if steps else 0.0,
         "violations": fv,
         "primitives": steps,
@@ -53,7 +57,8 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 def table(rows: Iterable[dict[str, Any]], tasks: Sequence[str], methods: Sequence[str]) -> dict:
     """``{method: {task or "avg": metrics}}``; "avg" is the mean over tasks of the per-task
-    success rates and efficiencies (as the paper averages) and the pooled violation rate."""
+    success rates and efficiencies (as the paper averages) and the pooled violation rate and
+    simulations per episode."""
     rows = list(rows)
     out: dict[str, dict[str, Any]] = {}
     for m in methods:

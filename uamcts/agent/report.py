@@ -53,6 +53,12 @@ def render_table_md(rows: Sequence[dict[str, Any]], tasks: Sequence[str], method
         out.write(f"| {m} | " + " | ".join(cells) + " |\n")
     out.write("\nEpisodes per method: " + ", ".join(
         f"{m} {sum(t[m][c]['episodes'] for c in tasks)}" for m in methods) + ".\n")
+    spent = [m for m in methods if t[m]["avg"]["episodes"]]
+    if spent:
+        # planning efficiency counts successful episodes only, so a method that never succeeds
+        # has none; what its search cost per episode is still worth reading beside the others'
+        out.write("Simulations per episode, every episode counted: " + ", ".join(
+            f"{m} {_num(t[m]['avg']['simulations_per_episode'])}" for m in spent) + ".\n")
     return out.getvalue()
 
 
@@ -62,14 +68,15 @@ def render_table_csv(rows, tasks, methods) -> str:
     w = csv.writer(buf)
     w.writerow(["method", "task", "episodes", "successes", "success_rate", "success_ci95_low",
                 "success_ci95_high", "simulations_per_success", "violation_rate", "primitives",
-                "steps_mean", "wall_time_s_mean"])
+                "steps_mean", "wall_time_s_mean", "simulations_per_episode"])
     for m in methods:
         for c in list(tasks) + ["avg"]:
             s = t[m][c]
             w.writerow([m, c, s["episodes"], s["successes"], _f(s["success_rate"]),
                         _f(s["success_ci95"][0]), _f(s["success_ci95"][1]),
                         _f(s["simulations_per_success"]), _f(s["violation_rate"]), s["primitives"],
-                        _f(s["steps_mean"]), _f(s["wall_time_s_mean"])])
+                        _f(s["steps_mean"]), _f(s["wall_time_s_mean"]),
+                        _f(s["simulations_per_episode"])])
     return buf.getvalue()
 
 
