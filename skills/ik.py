@@ -11,14 +11,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import warnings
+
 import mink
-import qpsolvers
+import mujoco
 import numpy as np
+import qpsolvers
+from quadprog import solve_qp
 
 import uamcts.scenes._robosuite  # noqa: F401
 from robosuite.models import MujocoWorldBase
 
 from uamcts.scenes.robots import build_robot_model
+from uamcts.skills import ik_kernels
 
 
 @dataclass
@@ -30,26 +35,57 @@ class IKResult:
 
 
 class _FrameTask(mink.FrameTask):
-    """mink's FrameTask, its error kept for the configuration it was last computed at. A solve
-    iteration asks for the error twice at the same configuration (the convergence check after
-    integrating, then build_ik's objective): the twist's log map is Python Lie-group code, about
-    a fifth of an IK iteration. Same function, same inputs: the same numbers."""
+    """mink's FrameTask for a site, its error and Jacobian computed by ``ik_kernels`` (mink's
+    arithmetic without its Lie-group objects: the same numbers), and what a solve iteration
+    would compute twice kept: the error at the configuration it was last computed at (the
+    convergence check after integrating, then the QP objective ask for it at the same
+    configuration), the site's pose there, and the target's inverse while the target stands."""
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self._error_key: bytes | None = None
+    def __init__(self, model, site_name: str, **costs):
+        super().__init__(site_name, "site", **costs)
+        self._site = int(model.site(site_name).id)
+        self._target: tuple[np.ndarray, np.ndarray] | None = None
+        self._target_inverse: tuple[np.ndarray, np.ndarray] | None = None
+        self._key: bytes | None = None
+        self._frame: tuple[np.ndarray, np.ndarray] | None = None
         self._error: np.ndarray | None = None
 
     def set_target(self, transform_target_to_world) -> None:
         super().set_target(transform_target_to_world)
-        self._error_key = None
+        wxyz_xyz = self.transform_target_to_world.wxyz_xyz
+        self._target = (wxyz_xyz[:4], wxyz_xyz[4:])
+        self._target_inverse = ik_kernels.pose_inverse(*self._target)
+        self._key = None
+
+    def _at(self, configuration) -> None:
+        key = configuration.q.tobytes()
+        if key != self._key:
+            d = configuration.data
+            xmat = d.site_xmat[self._site]
+            self._frame = (ik_kernels.quat_from_matrix(xmat.reshape(3, 3)), d.site_xpos[self._site].copy())
+            self._error = None
+            self._key = key
 
     def compute_error(self, configuration) -> np.ndarray:
-        key = configuration.q.tobytes()
-        if key != self._error_key:
-            self._error = super().compute_error(configuration)
-            self._error_key = key
+        if self._target is None:
+            raise mink.TargetNotSet(self.__class__.__name__)
+        self._at(configuration)
+        if self._error is None:
+            # target minus frame (mink's rminus): log(T_frame^-1 T_target)
+            self._error = ik_kernels.se3_log(*ik_kernels.pose_multiply(
+                *ik_kernels.pose_inverse(*self._frame), *self._target))
         return self._error.copy()
+
+    def compute_jacobian(self, configuration) -> np.ndarray:
+        if self._target is None:
+            raise mink.TargetNotSet(self.__class__.__name__)
+        self._at(configuration)
+        model, d = configuration.model, configuration.data
+        jac = np.empty((6, model.nv))
+        mujoco.mj_jacSite(model, d, jac[:3], jac[3:], self._site)
+        jac = ik_kernels.body_jacobian_adjoint(d.site_xmat[self._site]) @ jac
+        t_tb = ik_kernels.pose_multiply(*self._target_inverse, *self._frame)
+        return -ik_kernels.se3_jlog(*t_tb) @ jac
 
 
 class _DampingTask(mink.DampingTask):
@@ -64,6 +100,64 @@ class _DampingTask(mink.DampingTask):
         if self._objective is None:
             self._objective = super().compute_qp_objective(configuration)
         return self._objective
+
+
+class _PostureTask(mink.PostureTask):
+    """mink's PostureTask, its constant parts (the weighted identity Jacobian and its Gram
+    matrix) worked out once; the objective is mink's formula, to the bit."""
+
+    def __init__(self, model, cost):
+        super().__init__(model, cost=cost)
+        self._weight = np.diag(self.cost)
+        self._weighted_jacobian: np.ndarray | None = None
+
+    def compute_qp_objective(self, configuration):
+        if self._weighted_jacobian is None:
+            self._weighted_jacobian = self._weight @ self.compute_jacobian(configuration)
+            self._gram = self._weighted_jacobian.T @ self._weighted_jacobian
+            self._eye = np.eye(configuration.model.nv)
+        weighted_error = self._weight @ (-self.gain * self.compute_error(configuration))
+        mu = self.lm_damping * weighted_error @ weighted_error
+        return mink.tasks.Objective(self._gram + mu * self._eye,
+                                    -weighted_error.T @ self._weighted_jacobian)
+
+
+class _ConfigurationLimit(mink.ConfigurationLimit):
+    """mink's ConfigurationLimit, its constant matrix G stacked once; h is mink's, to the bit."""
+
+    _g: np.ndarray | None = None
+
+    def compute_qp_inequalities(self, configuration, dt):
+        if self._g is None or self.projection_matrix is None:
+            constraint = super().compute_qp_inequalities(configuration, dt)
+            self._g = constraint.G
+            return constraint
+        nv = self.model.nv
+        delta_q_max = np.zeros((nv,))
+        mujoco.mj_differentiatePos(m=self.model, qvel=delta_q_max, dt=1.0, qpos1=configuration.q,
+                                   qpos2=self.upper)
+        delta_q_min = np.zeros((nv,))
+        mujoco.mj_differentiatePos(m=self.model, qvel=delta_q_min, dt=1.0, qpos1=self.lower,
+                                   qpos2=configuration.q)
+        h = np.hstack([self.gain * delta_q_max[self.indices], self.gain * delta_q_min[self.indices]])
+        return mink.limits.Constraint(G=self._g, h=h)
+
+
+def _solve_qp(problem_p, problem_q, g, h) -> np.ndarray:
+    """qpsolvers' quadprog call (solve_problem -> quadprog_solve_problem) less its checks and
+    bookkeeping: the same arrays to quadprog.solve_qp, so the same step. A QP without solution
+    raises mink.MinkError, as mink's solve_ik does."""
+    try:
+        if g is None:
+            return solve_qp(problem_p, -problem_q, None, None, 0)[0]
+        return solve_qp(problem_p, -problem_q, -g.T, -h, 0)[0]
+    except ValueError as error:
+        message = str(error)
+        if "matrix G is not positive definite" in message:
+            raise qpsolvers.ProblemError("matrix P is not positive definite") from error
+        if "no solution" not in message:
+            warnings.warn(f"quadprog raised a ValueError: {message}")
+        raise mink.MinkError("the IK quadratic program has no solution") from error
 
 
 class ArmIK:
@@ -87,12 +181,12 @@ class ArmIK:
         self.torso = m.jnt_qposadr[names.index("mobilebase0_joint_torso_height")]
         site_names = [m.site(s).name for s in range(m.nsite)]
         self.site = next(n for n in site_names if n.startswith("gripper0") and n.endswith("grip_site"))
-        self.task = _FrameTask(self.site, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
+        self.task = _FrameTask(m, self.site, position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
         cost = np.full(m.nv, 1e4)
         cost[self.arm_dof] = 0.0
         self.damping = _DampingTask(m, cost)
-        self.posture = mink.PostureTask(m, cost=1e-3)
-        self.limits = [mink.ConfigurationLimit(m)]
+        self.posture = _PostureTask(m, cost=1e-3)
+        self.limits = [_ConfigurationLimit(m)]
         self.solver = solver
         self.closing_axis_site = self._closing_axis()
 
@@ -137,14 +231,35 @@ class ArmIK:
         self.task.set_target(target)
         it = 0
         err = self.task.compute_error(self.config)
+        tasks = (self.task, self.damping, self.posture)
         while it < max_iters and (np.linalg.norm(err[:3]) > pos_tol or np.linalg.norm(err[3:]) > rot_tol):
-            # mink.solve_ik less its check_limits(): a Python loop over every joint of the model
-            # on each iteration, which only logs a warning here (3% of an expert episode's
-            # wall time); the ConfigurationLimit in the QP keeps the solution inside the limits
-            problem = mink.build_ik(self.config, [self.task, self.damping, self.posture], dt, 1e-3, self.limits)
-            dq = qpsolvers.solve_problem(problem, solver=self.solver).x
-            if dq is None:
-                raise mink.MinkError("the IK quadratic program has no solution")
+            # mink.solve_ik less its check_limits() (a Python loop over every joint of the
+            # model on each iteration, which only logs a warning here; the ConfigurationLimit
+            # in the QP keeps the solution inside the limits) and build_ik's qpsolvers.Problem:
+            # the objective and inequalities summed and stacked as mink's build_ik does
+            cfg = self.config
+            if self.solver != "quadprog":  # another qpsolvers backend: mink's own path
+                problem = mink.build_ik(cfg, list(tasks), dt, 1e-3, self.limits)
+                dq = qpsolvers.solve_problem(problem, solver=self.solver).x
+                if dq is None:
+                    raise mink.MinkError("the IK quadratic program has no solution")
+                self.config.integrate_inplace(dq / dt, dt)
+                err = self.task.compute_error(self.config)
+                it += 1
+                continue
+            nv = cfg.model.nv
+            qp_p = np.eye(nv) * 1e-3
+            qp_q = np.zeros(nv)
+            for task in tasks:
+                h_task, c_task = task.compute_qp_objective(cfg)
+                qp_p += h_task
+                qp_q += c_task
+            limits = [c for c in (lim.compute_qp_inequalities(cfg, dt) for lim in self.limits)
+                      if not c.inactive]
+            if limits:
+                dq = _solve_qp(qp_p, qp_q, np.vstack([c.G for c in limits]), np.hstack([c.h for c in limits]))
+            else:
+                dq = _solve_qp(qp_p, qp_q, None, None)
             v = dq / dt
             self.config.integrate_inplace(v, dt)
             err = self.task.compute_error(self.config)

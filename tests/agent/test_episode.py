@@ -60,7 +60,8 @@ def test_result_has_every_field(which, full_result, wm_result):
     assert r.sim_time_s == 0.0  # no physics
     assert r.wall_time_s >= r.plan_wall_s + r.exec_wall_s - 1e-6 > 0
     assert r.backends["world"] == "symbolic" and "world_model" in r.backends
-    assert "referee" in r.backends
+    # the symbolic world is judged on its own facts: no simulator, nothing privileged
+    assert "physics" not in r.backends["referee"] and "privileged" not in r.backends["referee"]
     assert ("scorer" in r.backends) == cfg.uses_scorer and ("prior" in r.backends) == cfg.uses_prior
 
     for i, s in enumerate(r.trace):
@@ -299,6 +300,7 @@ def test_physics_episode():
     finally:
         agent.close()
     assert r.world == "physics" and r.backends["world"] == "physics"
+    assert "privileged" in r.backends["referee"]  # success read from the simulator, and said so
     assert 1 <= r.steps <= 2 and r.sim_time_s > 0
     for s in r.trace:
         assert set(s.to_dict()) == STEP_FIELDS

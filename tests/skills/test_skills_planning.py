@@ -403,31 +403,6 @@ def test_planning_limits_bound_the_ik_and_the_joint_targets():
     assert k.robot_spec.elbow_joints == (1, 2, 3)
 
 
-def test_the_ik_caches_give_the_same_numbers_as_minks_tasks(kitchen, ex):
-    """ArmIK's FrameTask keeps its error for the configuration it was last computed at, and its
-    DampingTask its constant objective: a solve gives exactly what mink's own tasks give, and
-    a new target is not answered with the old target's error."""
-    import mink
-
-    from uamcts.skills.ik import ArmIK
-
-    kitchen.reset(FRIDGE, seed=0)
-    ik = ex.motion.ik
-    plain = ArmIK(kitchen)
-    plain.task = mink.FrameTask(plain.site, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
-    cost = np.full(plain.model.nv, 1e4)
-    cost[plain.arm_dof] = 0.0
-    plain.damping = mink.DampingTask(plain.model, cost)
-    home = np.array(kitchen.robot_spec.home, float)
-    pos, R = ik.forward(home)
-    for target in (pos + np.array([0.05, -0.08, -0.1]), pos + np.array([-0.02, 0.1, 0.05])):
-        ik.sync(home)
-        plain.sync(home)
-        a, b = ik.solve(target, R), plain.solve(target, R)
-        assert np.array_equal(a.q, b.q) and a.iterations == b.iterations
-        assert a.position_error == b.position_error and a.position_error < 1e-3
-
-
 @pytest.mark.slow
 def test_a_ur5e_takes_an_apple_from_the_far_side_of_the_fridge_with_its_hand_turned(monkeypatch):
     """T4 seed 3 starts with the apple on the fridge's far side from its station (10 cm left

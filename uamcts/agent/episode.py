@@ -137,7 +137,11 @@ class Agent:
             out["scorer"] = self.scorer.label
         if self.prior is not None:
             out["prior"] = self.prior.name
-        out["referee"] = "symbolic domain on facts read from physics (privileged, evaluation only)"
+        # success is judged on the world's facts: read from the simulator in physics (privileged
+        # ground truth), the symbolic world's own state otherwise
+        out["referee"] = ("symbolic domain on facts read from physics (privileged, evaluation only)"
+                          if self.config.world == "physics" else
+                          "symbolic domain on the symbolic world's own facts (evaluation only)")
         return out
 
     def world(self):
