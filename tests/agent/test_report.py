@@ -91,6 +91,27 @@ def test_plots_of_a_method_without_success(tmp_path):
     assert all(_is_png(p) for p in paths)
 
 
+def test_the_efficiency_plot_says_where_nothing_succeeded(rows, tmp_path, monkeypatch):
+    """A cell with episodes and no success is labelled, not drawn as a zero; a cell without
+    episodes (wm's T2) is neither; the efficiencies here span under 10x, so the axis is linear."""
+    import matplotlib.axes
+
+    labels, scales = [], []
+    real_text, real_scale = matplotlib.axes.Axes.text, matplotlib.axes.Axes.set_yscale
+    monkeypatch.setattr(matplotlib.axes.Axes, "text",
+                        lambda self, x, y, s, *a, **k: labels.append((round(x, 2), s)) or real_text(self, x, y, s, *a, **k))
+    monkeypatch.setattr(matplotlib.axes.Axes, "set_yscale",
+                        lambda self, v, **k: scales.append(v) or real_scale(self, v, **k))
+    plot_metrics(rows, TASKS, METHODS, tmp_path)
+    # wm is the first of two methods: its bars sit left of each column's centre (T1 0, avg 2)
+    assert labels == [(-0.2, "no success"), (1.8, "no success")]
+    assert scales == []
+    labels.clear()
+    wide = rows + [_row("T2", "wm", True, simulations=5000)]
+    plot_metrics(wide, TASKS, METHODS, tmp_path)
+    assert scales == ["log"] and labels == [(-0.2, "no success")]  # 120 to 5000: a log axis
+
+
 def test_write_report(rows, tmp_path):
     out = tmp_path / "sweep"
     paths = write_report(rows, TASKS, METHODS, out, header="# h")

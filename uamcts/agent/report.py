@@ -103,21 +103,42 @@ def plot_metrics(rows, tasks, methods, out_dir: Path) -> list[Path]:
              ("violations.png", "violation_rate", "feasibility violations per primitive", True)]
     for fname, key, label, frac in specs:
         fig, ax = plt.subplots(figsize=(1.4 * len(cols) + 2, 3.2))
+        efficiency = key == "simulations_per_success"
         for i, m in enumerate(methods):
+            at = x + (i - (len(methods) - 1) / 2) * width
             vals = [t[m][c][key] for c in cols]
-            vals = [0.0 if v is None or (isinstance(v, float) and math.isnan(v)) else v for v in vals]
+            if efficiency:
+                # a cell with episodes but no success has no efficiency: said in the bar's
+                # place, not drawn as a zero that reads like a free search
+                for xi, c in zip(at, cols):
+                    if t[m][c]["episodes"] and not t[m][c]["successes"]:
+                        ax.text(xi, 0.02, "no success", rotation=90, ha="center", va="bottom",
+                                fontsize=6, color="0.35", transform=ax.get_xaxis_transform())
+            missing = float("nan") if efficiency else 0.0  # no bar at all, on a log axis too
+            vals = [missing if v is None or (isinstance(v, float) and math.isnan(v)) else v for v in vals]
             kw = {}
             if key == "success_rate":
                 lo = [t[m][c]["success_ci95"][0] for c in cols]
                 hi = [t[m][c]["success_ci95"][1] for c in cols]
                 kw["yerr"] = [np.maximum(0, np.subtract(vals, lo)), np.maximum(0, np.subtract(hi, vals))]
                 kw["capsize"] = 2
-            ax.bar(x + (i - (len(methods) - 1) / 2) * width, vals, width, label=m, **kw)
+            ax.bar(at, vals, width, label=m, **kw)
         ax.set_xticks(x, [c if c != "avg" else "average" for c in cols])
         ax.set_ylabel(label)
+        positive = [v for v in (t[m][c][key] for m in methods for c in cols)
+                    if isinstance(v, (int, float)) and math.isfinite(v) and v > 0]
+        ax.set_xlim(-0.5, len(cols) - 0.5)
+        if efficiency and not positive:
+            ax.set_ylim(0, 1)  # nothing succeeded: an empty axis, not one centred on zero
+        elif efficiency and max(positive) > 10 * min(positive):
+            # 50 against 2,000 simulations: on a linear axis the methods that matter are slivers
+            ax.set_yscale("log")
+            ax.set_ylabel(label + " (log)")
         if frac:
             ax.set_ylim(0, 1.05 if key == "success_rate" else None)
-        ax.legend(fontsize=7, ncol=len(methods))
+        # above the axes: inside, it covered the tallest bars (the average column's)
+        ax.legend(fontsize=7, ncol=len(methods), loc="lower center", bbox_to_anchor=(0.5, 1.0),
+                  frameon=False)
         fig.tight_layout()
         p = out_dir / fname
         fig.savefig(p, dpi=110)
