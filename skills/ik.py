@@ -9,9 +9,8 @@ solve, so targets are world-frame poses.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import warnings
+from dataclasses import dataclass
 
 import mink
 import mujoco
@@ -104,7 +103,8 @@ class _DampingTask(mink.DampingTask):
 
 class _PostureTask(mink.PostureTask):
     """mink's PostureTask, its constant parts (the weighted identity Jacobian and its Gram
-    matrix) worked out once; the objective is mink's formula, to the bit."""
+    matrix) worked out once; the objective is mink's formula, to the bit. The Jacobian is
+    mink's constant -I, and ArmIK never changes the cost after building the task."""
 
     def __init__(self, model, cost):
         super().__init__(model, cost=cost)
