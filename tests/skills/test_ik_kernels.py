@@ -159,3 +159,26 @@ def test_a_new_target_is_not_answered_with_the_old_targets_error(ik, kitchen):
     assert np.abs(first.compute_error(ik.config)).max() < 1e-9
     first.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot), pos + 0.1))
     assert np.abs(first.compute_error(ik.config)[:3]).max() > 0.05
+
+
+def test_another_qp_backend_goes_through_minks_own_path(kitchen, monkeypatch):
+    """ArmIK(solver=...) other than quadprog builds mink's problem and calls qpsolvers with that
+    backend; routed back to quadprog here, it must give the fast path's joint values."""
+    from uamcts.skills.ik import ArmIK
+
+    asked = []
+    real = qpsolvers.solve_problem
+
+    def solve_problem(problem, solver, **kwargs):
+        asked.append(solver)
+        return real(problem, solver="quadprog", **kwargs)
+
+    monkeypatch.setattr(qpsolvers, "solve_problem", solve_problem)
+    other, fast = ArmIK(kitchen, solver="some_backend"), ArmIK(kitchen)
+    home = np.array(kitchen.robot_spec.home, float)
+    pos, rot = fast.forward(home)
+    for ik in (other, fast):
+        ik.sync(home)
+    a, b = other.solve(pos + np.array([0.06, -0.04, -0.08]), rot), fast.solve(pos + np.array([0.06, -0.04, -0.08]), rot)
+    assert asked and set(asked) == {"some_backend"} and len(asked) == a.iterations
+    assert np.array_equal(a.q, b.q) and a.iterations == b.iterations > 0
