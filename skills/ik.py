@@ -122,27 +122,6 @@ class _PostureTask(mink.PostureTask):
                                     -weighted_error.T @ self._weighted_jacobian)
 
 
-class _ConfigurationLimit(mink.ConfigurationLimit):
-    """mink's ConfigurationLimit, its constant matrix G stacked once; h is mink's, to the bit."""
-
-    _g: np.ndarray | None = None
-
-    def compute_qp_inequalities(self, configuration, dt):
-        if self._g is None or self.projection_matrix is None:
-            constraint = super().compute_qp_inequalities(configuration, dt)
-            self._g = constraint.G
-            return constraint
-        nv = self.model.nv
-        delta_q_max = np.zeros((nv,))
-        mujoco.mj_differentiatePos(m=self.model, qvel=delta_q_max, dt=1.0, qpos1=configuration.q,
-                                   qpos2=self.upper)
-        delta_q_min = np.zeros((nv,))
-        mujoco.mj_differentiatePos(m=self.model, qvel=delta_q_min, dt=1.0, qpos1=self.lower,
-                                   qpos2=configuration.q)
-        h = np.hstack([self.gain * delta_q_max[self.indices], self.gain * delta_q_min[self.indices]])
-        return mink.limits.Constraint(G=self._g, h=h)
-
-
 def _solve_qp(problem_p, problem_q, g, h) -> np.ndarray:
     """qpsolvers' quadprog call (solve_problem -> quadprog_solve_problem) less its checks and
     bookkeeping: the same arrays to quadprog.solve_qp, so the same step. A QP without solution
@@ -186,7 +165,7 @@ class ArmIK:
         cost[self.arm_dof] = 0.0
         self.damping = _DampingTask(m, cost)
         self.posture = _PostureTask(m, cost=1e-3)
-        self.limits = [_ConfigurationLimit(m)]
+        self.limits = [mink.ConfigurationLimit(m)]
         self.solver = solver
         self.closing_axis_site = self._closing_axis()
 
@@ -233,39 +212,40 @@ class ArmIK:
         err = self.task.compute_error(self.config)
         tasks = (self.task, self.damping, self.posture)
         while it < max_iters and (np.linalg.norm(err[:3]) > pos_tol or np.linalg.norm(err[3:]) > rot_tol):
-            # mink.solve_ik less its check_limits() (a Python loop over every joint of the
+            # mink.solve_ik less its check_limits(): a Python loop over every joint of the
             # model on each iteration, which only logs a warning here; the ConfigurationLimit
-            # in the QP keeps the solution inside the limits) and build_ik's qpsolvers.Problem:
-            # the objective and inequalities summed and stacked as mink's build_ik does
-            cfg = self.config
-            if self.solver != "quadprog":  # another qpsolvers backend: mink's own path
-                problem = mink.build_ik(cfg, list(tasks), dt, 1e-3, self.limits)
+            # in the QP keeps the solution inside the limits
+            if self.solver == "quadprog":
+                dq = self._quadprog_step(tasks, dt)
+            else:  # another qpsolvers backend: mink's own problem
+                problem = mink.build_ik(self.config, list(tasks), dt, 1e-3, self.limits)
                 dq = qpsolvers.solve_problem(problem, solver=self.solver).x
                 if dq is None:
                     raise mink.MinkError("the IK quadratic program has no solution")
-                self.config.integrate_inplace(dq / dt, dt)
-                err = self.task.compute_error(self.config)
-                it += 1
-                continue
-            nv = cfg.model.nv
-            qp_p = np.eye(nv) * 1e-3
-            qp_q = np.zeros(nv)
-            for task in tasks:
-                h_task, c_task = task.compute_qp_objective(cfg)
-                qp_p += h_task
-                qp_q += c_task
-            limits = [c for c in (lim.compute_qp_inequalities(cfg, dt) for lim in self.limits)
-                      if not c.inactive]
-            if limits:
-                dq = _solve_qp(qp_p, qp_q, np.vstack([c.G for c in limits]), np.hstack([c.h for c in limits]))
-            else:
-                dq = _solve_qp(qp_p, qp_q, None, None)
             v = dq / dt
             self.config.integrate_inplace(v, dt)
             err = self.task.compute_error(self.config)
             it += 1
         return IKResult(self.config.q[self.arm].copy(), float(np.linalg.norm(err[:3])),
                         float(np.linalg.norm(err[3:])), it)
+
+    def _quadprog_step(self, tasks, dt: float) -> np.ndarray:
+        """One IK step as mink.build_ik and qpsolvers would compute it with quadprog (the
+        objectives summed and the limits stacked in build_ik's order, the same arrays handed to
+        quadprog.solve_qp), without building a qpsolvers.Problem."""
+        cfg = self.config
+        nv = cfg.model.nv
+        qp_p = np.eye(nv) * 1e-3
+        qp_q = np.zeros(nv)
+        for task in tasks:
+            h_task, c_task = task.compute_qp_objective(cfg)
+            qp_p += h_task
+            qp_q += c_task
+        limits = [c for c in (lim.compute_qp_inequalities(cfg, dt) for lim in self.limits)
+                  if not c.inactive]
+        if not limits:
+            return _solve_qp(qp_p, qp_q, None, None)
+        return _solve_qp(qp_p, qp_q, np.vstack([c.G for c in limits]), np.hstack([c.h for c in limits]))
 
     def solve_from_seeds(self, position, rotation, seeds, max_iters: int = 60,
                          pos_tol: float = 1e-3, rot_tol: float = 1e-2, accept=None) -> IKResult:

@@ -16,7 +16,8 @@ import numpy as np
 
 _EPS = 1e-10  # mink's get_epsilon(float64)
 _INVERT = np.array([1.0, -1.0, -1.0, -1.0])
-_EYE3 = np.eye(3)  # read only: every use below makes a new array of it
+_EYE3 = np.eye(3)  # every use below makes a new array of it
+_EYE3.setflags(write=False)
 
 
 def _blocks(top_left, top_right, bottom_right) -> np.ndarray:

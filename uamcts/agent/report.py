@@ -125,15 +125,16 @@ def plot_metrics(rows, tasks, methods, out_dir: Path) -> list[Path]:
             ax.bar(at, vals, width, label=m, **kw)
         ax.set_xticks(x, [c if c != "avg" else "average" for c in cols])
         ax.set_ylabel(label)
-        positive = [v for v in (t[m][c][key] for m in methods for c in cols)
-                    if isinstance(v, (int, float)) and math.isfinite(v) and v > 0]
         ax.set_xlim(-0.5, len(cols) - 0.5)
-        if efficiency and not positive:
-            ax.set_ylim(0, 1)  # nothing succeeded: an empty axis, not one centred on zero
-        elif efficiency and max(positive) > 10 * min(positive):
-            # 50 against 2,000 simulations: on a linear axis the methods that matter are slivers
-            ax.set_yscale("log")
-            ax.set_ylabel(label + " (log)")
+        if efficiency:
+            positive = [v for v in (t[m][c][key] for m in methods for c in cols)
+                        if isinstance(v, (int, float)) and math.isfinite(v) and v > 0]
+            if not positive:
+                ax.set_ylim(0, 1)  # nothing succeeded: an empty axis, not one centred on zero
+            elif max(positive) > 10 * min(positive):
+                # 50 against 2,000 simulations: on a linear axis the methods that matter are slivers
+                ax.set_yscale("log")
+                ax.set_ylabel(label + " (log)")
         if frac:
             ax.set_ylim(0, 1.05 if key == "success_rate" else None)
         # above the axes: inside, it covered the tallest bars (the average column's)
