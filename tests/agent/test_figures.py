@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from uamcts.agent.figures import (imagined_line, plot_episode, plot_imagined,
-                                  plot_root_uncertainty, plot_tree, plot_trees_side_by_side)
+                                  plot_root_uncertainty, plot_tree, plot_trees_side_by_side,
+                                  root_actions)
 from uamcts.scenes.vocabulary import ACTIONS
 
 
@@ -45,6 +46,63 @@ def test_plot_trees_side_by_side(full_episode, wm_episode, tmp_path):
 def test_plot_root_uncertainty(full_episode, tmp_path):
     p = plot_root_uncertainty(full_episode[1], tmp_path / "root.png", top=5)
     assert _png(p)
+
+
+def test_root_actions_are_the_legal_ones_most_visited_first(full_episode, wm_episode):
+    for first in (full_episode[1], wm_episode[1]):
+        legal = first.tree.edges[first.tree.root].legal
+        shown, n_legal = root_actions(first, top=len(legal))
+        assert n_legal == sum(legal) < len(legal)  # T1's first state rules actions out
+        assert sorted(shown.tolist()) == [a for a in range(len(legal)) if legal[a]]
+        visits = first.visits[shown]
+        assert (visits[:-1] >= visits[1:]).all()
+        assert shown[0] == first.action
+        assert len(root_actions(first, top=3)[0]) == 3
+
+
+def _label_boxes(ax):
+    ax.figure.canvas.draw()
+    renderer = ax.figure.canvas.get_renderer()
+    return [t.get_window_extent(renderer) for t in ax.texts]
+
+
+@pytest.fixture(scope="module")
+def wide_wm_search(wm_agent):
+    """T1's first decision searched as the demo's picture does, with the default budget (64
+    simulations): without a prior the visits spread over every navigation."""
+    import numpy as np
+
+    from uamcts.agent.bindings import KitchenTaskModel
+    from uamcts.agent.config import AgentConfig
+    from uamcts.planner import Planner
+    from uamcts.scenes.tasks import get_task
+
+    state = wm_agent.world().reset(get_task("T1"), 0)
+    cfg = AgentConfig(world="symbolic", method="wm").planner_config()
+    return Planner(cfg).search(state, wm_agent.world_model, None, None,
+                               task=KitchenTaskModel(get_task("T1")), rng=np.random.default_rng(0))
+
+
+def test_tree_labels_do_not_print_over_each_other(wide_wm_search):
+    # four children a node: sixteen edges at depth 2
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(11, 4.2))
+    try:
+        plot_tree(wide_wm_search.tree, None, ax=ax)
+        boxes = _label_boxes(ax)
+        assert len(boxes) >= 8
+        overlapping = [(i, j) for i in range(len(boxes)) for j in range(i + 1, len(boxes))
+                       if boxes[i].overlaps(boxes[j])]
+        assert overlapping == []
+        # the crowded row stands upright, the root's row does not
+        rotations = {round(t.get_position()[1], 2): t.get_rotation() for t in ax.texts}
+        assert rotations[-0.5] == 0 and rotations[-1.5] == 90
+    finally:
+        plt.close(fig)
 
 
 def test_imagined_line(full_episode):

@@ -2,7 +2,7 @@
 
 - :func:`plot_tree`: the most visited part of a search tree (node size ~ visits, colour ~ Phi);
   draw the same decision searched by ``wm`` and by ``full`` to see the effect of the prior;
-- :func:`plot_root_uncertainty`: visits, Q, u (Eq. 4) and P over the root's actions;
+- :func:`plot_root_uncertainty`: visits, Q, u (Eq. 4) and P over the root's legal actions;
 - :func:`plot_imagined`: the principal variation imagined by the world model, with Phi and
   p_success along it;
 - :func:`plot_episode`: Phi, checklist progress and the three uncertainties along an episode.
@@ -30,6 +30,20 @@ def _plt():
 
 def _short(a: int) -> str:
     return ACTIONS[a].name.replace("navigate", "go").replace("toggle_", "").replace("pickup", "pick")
+
+
+# an edge label of two 6-point lines ("go(dining_table)", "N=12 Q=-0.11") is about this wide
+LABEL_WIDTH_IN = 0.8
+
+
+def _closest_label_gaps(labels) -> dict[float, float]:
+    """For each row of labels (their y), the smallest horizontal distance between two of them
+    (infinite for a row of one)."""
+    rows: dict[float, list[float]] = {}
+    for x, y, _text in labels:
+        rows.setdefault(y, []).append(x)
+    return {y: float(np.min(np.diff(sorted(xs)))) if len(xs) > 1 else math.inf
+            for y, xs in rows.items()}
 
 
 def plot_tree(tree, path, *, title: str = "search tree", max_children: int = 4,
@@ -65,11 +79,21 @@ def plot_tree(tree, path, *, title: str = "search tree", max_children: int = 4,
     place(tree.root, 0)
     pos = {n: (x, -d) for x, d, n, _v in nodes}
     vmax = max(v for *_r, v in nodes) or 1
-    for p, c, label, nv, q in edges:
+    # labels sit at the edges' midpoints; where siblings are many to a row (a search without a
+    # prior spreads its visits) two neighbouring labels are closer than a label is wide, and
+    # the labels of that depth stand upright so that they do not print over each other
+    width_in = ax.get_position().width * ax.figure.get_figwidth()
+    inches_per_unit = width_in / max(leaves[0], 1)
+    labels = [((pos[p][0] + pos[c][0]) / 2, (pos[p][1] + pos[c][1]) / 2, f"{label}\nN={nv} Q={q:.2f}")
+              for p, c, label, nv, q in edges]
+    upright = {y for y, gap in _closest_label_gaps(labels).items()
+               if gap * inches_per_unit < LABEL_WIDTH_IN}
+    for (p, c, _label, nv, _q), (x, y, text) in zip(edges, labels):
         (x0, y0), (x1, y1) = pos[p], pos[c]
         ax.plot([x0, x1], [y0, y1], color="0.6", lw=0.5 + 3.0 * nv / vmax, zorder=1)
-        ax.text((x0 + x1) / 2, (y0 + y1) / 2, f"{label}\nN={nv} Q={q:.2f}", fontsize=6,
-                ha="center", va="center", bbox=dict(fc="white", ec="none", alpha=0.7, pad=0.5))
+        ax.text(x, y, text, fontsize=6, ha="center", va="center",
+                rotation=90 if y in upright else 0,
+                bbox=dict(fc="white", ec="none", alpha=0.7, pad=0.5))
     xs = [pos[n][0] for _x, _d, n, _v in nodes]
     ys = [pos[n][1] for _x, _d, n, _v in nodes]
     sizes = [30 + 400 * v / vmax for *_r, v in nodes]
@@ -101,10 +125,26 @@ def plot_trees_side_by_side(trees: Sequence[tuple[str, Any]], path) -> Path:
     return Path(path)
 
 
+def root_actions(result, top: int = 12) -> tuple[np.ndarray, int]:
+    """The root actions :func:`plot_root_uncertainty` shows, and how many were legal: the
+    ``top`` most visited (ties: the more probable under the prior, then the lower index) of the
+    actions the search could take at the root. An action the root's expansion ruled out (its
+    precondition fails, or the no-op mask) has neither u nor visits, and a bar of zero beside
+    the others would read as "certain, and ignored"."""
+    tree = result.tree
+    root_edges = tree.edges[tree.root] if tree is not None else None
+    legal = (np.asarray(root_edges.legal, bool) if root_edges is not None
+             else np.ones(result.visits.size, bool))
+    candidates = np.flatnonzero(legal)
+    order = candidates[np.lexsort((candidates, -result.prior[candidates],
+                                   -result.visits[candidates]))]
+    return order[:top], int(candidates.size)
+
+
 def plot_root_uncertainty(result, path, *, top: int = 12, title: str = "root actions") -> Path:
-    """Visits, Q, u and P of the ``top`` most visited root actions of a SearchResult."""
+    """Visits, Q, u and P of the root actions :func:`root_actions` picks."""
     plt = _plt()
-    order = np.argsort(-result.visits, kind="stable")[:top]
+    order, n_legal = root_actions(result, top)
     names = [_short(int(a)) for a in order]
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.4), sharey=True)
     rows = [("visits N", result.visits[order]), ("Q", np.nan_to_num(result.q[order])),
@@ -116,7 +156,8 @@ def plot_root_uncertainty(result, path, *, top: int = 12, title: str = "root act
         ax.tick_params(labelsize=7)
     axes[0].set_yticks(y, names)
     axes[0].invert_yaxis()
-    fig.suptitle(title, fontsize=10)
+    fig.suptitle(f"{title} ({len(order)} of the {n_legal} actions legal at the root, of "
+                 f"{result.visits.size})", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -183,5 +224,5 @@ def plot_episode(trace: Sequence[Any], path, title: str = "episode") -> Path:
     return Path(path)
 
 
-__all__ = ["imagined_line", "plot_episode", "plot_imagined", "plot_root_uncertainty",
+__all__ = ["imagined_line", "plot_episode", "plot_imagined", "plot_root_uncertainty", "root_actions",
            "plot_tree", "plot_trees_side_by_side"]
