@@ -246,6 +246,57 @@ def test_report_of_a_directory_that_is_no_sweep_exits_2(make, needle, tmp_path, 
     assert needle in err and len(err.strip().splitlines()) == 1
 
 
+# -- compare --------------------------------------------------------------------------------
+def test_compare_a_sweep_with_its_copy_finds_every_episode_the_same(sweep_dir, tmp_path, capsys):
+    d = _copy(sweep_dir, tmp_path / "copy")
+    assert main(["compare", str(sweep_dir), str(d), "--json", "--fail-on-difference"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["matched"] == 4 and s["same"] == 4 and s["different"] == 0
+    assert set(s["methods"]) == {"wm", "full"}
+    assert main(["compare", str(sweep_dir), str(d), "--out", str(tmp_path / "cmp.md")]) == 0
+    out = capsys.readouterr().out
+    assert "4 episodes matched: **every matched episode the same**" in out
+    assert (tmp_path / "cmp.md").read_text() == out
+
+
+def test_compare_names_a_changed_episode_and_fails_when_asked(sweep_dir, tmp_path, capsys):
+    d = _copy(sweep_dir, tmp_path / "changed")
+    rows = [json.loads(line) for line in (d / "results.jsonl").read_text().splitlines()]
+    rows[0]["simulations"] += 1
+    (d / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[:-1]))
+    assert main(["compare", str(sweep_dir), str(d)]) == 0  # a report, not a test, by default
+    out = capsys.readouterr().out
+    first = f"{rows[0]['task']} {rows[0]['method']} s{rows[0]['seed']} symbolic"
+    assert "1 of 3 matched episodes differ" in out and f"- {first}: simulations:" in out
+    last = rows[-1]
+    assert f"Only in {sweep_dir}: 1 ({last['task']} {last['method']} s{last['seed']} symbolic)" in out
+    assert main(["compare", str(sweep_dir), str(d), "--fail-on-difference"]) == 1
+
+
+def test_compare_reads_the_gzipped_rows_benchmarks_results_keeps(sweep_dir, tmp_path, capsys):
+    import gzip
+
+    d = tmp_path / "kept"
+    d.mkdir()
+    (d / "results.jsonl.gz").write_bytes(gzip.compress((sweep_dir / "results.jsonl").read_bytes()))
+    assert main(["compare", str(d), str(sweep_dir), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["same"] == 4
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda d: None, "no results.jsonl (or results.jsonl.gz) here"),
+    (lambda d: (d.mkdir(), (d / "results.jsonl").write_text("")), "holds no finished episode"),
+    (lambda d: (d.mkdir(), (d / "results.jsonl.gz").write_bytes(b"not gzip")), "not a readable gzip"),
+])
+def test_compare_with_a_directory_that_is_no_sweep_exits_2(make, needle, sweep_dir, tmp_path, capsys):
+    d = tmp_path / "nothing"
+    make(d)
+    assert main(["compare", str(sweep_dir), str(d)]) == 2
+    captured = capsys.readouterr()
+    assert needle in captured.err and len(captured.err.strip().splitlines()) == 1
+    assert captured.out == ""
+
+
 def test_eval_seeds_and_reworded(tmp_path, capsys):
     rw = tmp_path / "reworded.json"
     rw.write_text(json.dumps({"T2": "put a slice of bread in the fridge, cold"}))

@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("uamcts.commands.plan", "run one planning episode"),
     "eval": ("uamcts.commands.evaluate", "reproduce Table I over tasks, methods and seeds"),
     "report": ("uamcts.commands.report", "tables and plots of an eval directory as it stands"),
+    "compare": ("uamcts.commands.compare", "two eval directories, episode by episode"),
     "collect": ("uamcts.commands.collect", "collect world-model transitions in physics"),
     "train-wm": ("uamcts.commands.train_wm", "train the ensemble world model"),
     "train-scorer": ("uamcts.commands.train_scorer", "train the learned progress scorer"),

@@ -1,0 +1,167 @@
+"""Two eval directories, episode by episode: did a change (of code, machine or configuration)
+change any outcome, and what did it do to the time?
+
+Episodes are matched by what names an episode of a sweep, whatever the configuration it ran
+under: task, method, seed, world, layout, robot and the reworded instruction (if any). A matched
+pair is *the same* when every outcome field is equal (:data:`OUTCOME_FIELDS`: success, why it
+ended, steps, simulations, violations and their kinds, simulated time). Wall times are not
+outcomes; they are summed per method on each side, so a comparison of two machines or two
+versions of the executor reads as "the same rows, this much faster".
+
+Pure functions over result rows (dicts as in ``results.jsonl``); ``uamcts compare`` is the
+command around them.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any, Iterable, Sequence
+
+from uamcts.agent.config import METHODS
+from uamcts.agent.metrics import summarise
+
+# what an episode's row says happened; equal on both sides means the episode was the same
+OUTCOME_FIELDS = ("success", "end_reason", "steps", "simulations", "feasibility_violations",
+                  "violations", "violation_kinds", "sim_time_s")
+# where the time went: compared as sums per method, never as outcomes
+TIME_FIELDS = ("wall_time_s", "plan_wall_s", "exec_wall_s")
+# an episode's identity across configurations
+MATCH_FIELDS = ("task", "method", "seed", "world", "layout", "robot", "reworded_instruction")
+
+
+def match_key(row: dict[str, Any]) -> tuple:
+    return tuple((row.get(f) or "") if f == "reworded_instruction" else row.get(f)
+                 for f in MATCH_FIELDS)
+
+
+def episode_label(row: dict[str, Any]) -> str:
+    """``T1 full s3`` (with the layout, robot or world where they are not the defaults, and
+    ``reworded`` for a reworded instruction)."""
+    extra = [v for f, v, default in (("world", row.get("world"), "physics"),
+                                     ("layout", row.get("layout"), "galley"),
+                                     ("robot", row.get("robot"), "Panda")) if v and v != default]
+    if row.get("reworded_instruction"):
+        extra.append("reworded")
+    return " ".join([str(row["task"]), str(row["method"]), f"s{row['seed']}", *extra])
+
+
+def outcome_differences(a: dict[str, Any], b: dict[str, Any]) -> dict[str, list[Any]]:
+    """``{field: [a's value, b's value]}`` for the outcome fields that differ."""
+    return {f: [a.get(f), b.get(f)] for f in OUTCOME_FIELDS if a.get(f) != b.get(f)}
+
+
+def _by_key(rows: Iterable[dict[str, Any]]) -> dict[tuple, dict[str, Any]]:
+    out: dict[tuple, dict[str, Any]] = {}
+    for r in rows:
+        out.setdefault(match_key(r), r)  # the first of duplicates, as ResultsStore keeps it
+    return out
+
+
+def _methods(rows: Sequence[dict[str, Any]]) -> list[str]:
+    seen = {r["method"] for r in rows}
+    return [m for m in METHODS if m in seen] + sorted(seen - set(METHODS))
+
+
+def _side(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    s = summarise(rows)
+    times = {f: sum(float(r.get(f) or 0.0) for r in rows) for f in TIME_FIELDS}
+    return {"episodes": s["episodes"], "successes": s["successes"],
+            "success_rate": s["success_rate"],
+            "simulations_per_success": s["simulations_per_success"],
+            "violations": s["violations"], "primitives": s["primitives"], **times}
+
+
+def compare_rows(rows_a: Sequence[dict[str, Any]], rows_b: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Match the rows of two sweeps and say what differs.
+
+    Returns ``matched``, ``same`` and ``different`` (counts), ``only_a`` and ``only_b`` (episode
+    labels), ``differences`` (one entry per differing pair: its label and
+    :func:`outcome_differences`), and ``methods``: per method, the summary of the matched
+    episodes on each side (success, simulations per success, violations, summed wall times) and
+    ``wall_ratio`` (b's summed wall time over a's, on the matched episodes).
+    """
+    a, b = _by_key(rows_a), _by_key(rows_b)
+    common = [k for k in a if k in b]
+    differences = []
+    for k in common:
+        diff = outcome_differences(a[k], b[k])
+        if diff:
+            differences.append({"episode": episode_label(a[k]), "fields": diff})
+    per_method: dict[str, dict[str, Any]] = {}
+    grouped: dict[str, list[tuple]] = defaultdict(list)
+    for k in common:
+        grouped[a[k]["method"]].append(k)
+    for m in _methods([a[k] for k in common]):
+        ka = grouped[m]
+        side_a, side_b = _side([a[k] for k in ka]), _side([b[k] for k in ka])
+        same = sum(1 for k in ka if not outcome_differences(a[k], b[k]))
+        per_method[m] = {
+            "episodes": len(ka), "same": same, "a": side_a, "b": side_b,
+            "wall_ratio": (side_b["wall_time_s"] / side_a["wall_time_s"]
+                           if side_a["wall_time_s"] > 0 else float("nan")),
+        }
+    total_a = sum(p["a"]["wall_time_s"] for p in per_method.values())
+    total_b = sum(p["b"]["wall_time_s"] for p in per_method.values())
+    return {
+        "matched": len(common),
+        "same": len(common) - len(differences),
+        "different": len(differences),
+        "only_a": sorted(episode_label(a[k]) for k in a if k not in b),
+        "only_b": sorted(episode_label(b[k]) for k in b if k not in a),
+        "differences": differences,
+        "methods": per_method,
+        "wall_time_s": {"a": total_a, "b": total_b,
+                        "ratio": total_b / total_a if total_a > 0 else float("nan")},
+        "codes": {"a": sorted({str(r.get("code")) for r in rows_a}),
+                  "b": sorted({str(r.get("code")) for r in rows_b})},
+    }
+
+
+def _rate(x: float) -> str:
+    return "-" if x != x else f"{100 * x:.0f}%"
+
+
+def _num(x: float) -> str:
+    return "-" if x != x else f"{x:,.0f}"
+
+
+def render_comparison(result: dict[str, Any], name_a: str, name_b: str, max_listed: int = 20) -> str:
+    """The comparison as Markdown: the verdict, a table per method, the differing episodes."""
+    lines = [f"# {name_a} against {name_b}", ""]
+    verdict = ("every matched episode the same" if result["different"] == 0
+               else f"{result['different']} of {result['matched']} matched episodes differ")
+    lines.append(f"{result['matched']} episodes matched: **{verdict}** (outcome fields: "
+                 f"{', '.join(OUTCOME_FIELDS)}).")
+    for side, name in (("only_a", name_a), ("only_b", name_b)):
+        if result[side]:
+            shown = ", ".join(result[side][:max_listed])
+            more = f" and {len(result[side]) - max_listed} more" if len(result[side]) > max_listed else ""
+            lines.append(f"Only in {name}: {len(result[side])} ({shown}{more}).")
+    lines.append(f"Code: {name_a} {', '.join(result['codes']['a'])}; "
+                 f"{name_b} {', '.join(result['codes']['b'])}.")
+    lines += ["", "Per method, over the matched episodes (A = first directory, B = second):", "",
+              "| method | episodes | same | success A / B | sims per success A / B | "
+              "violations A / B | wall s A / B | B / A |", "|---|---|---|---|---|---|---|---|"]
+    for m, p in result["methods"].items():
+        a, b = p["a"], p["b"]
+        lines.append(
+            f"| {m} | {p['episodes']} | {p['same']} | {_rate(a['success_rate'])} / "
+            f"{_rate(b['success_rate'])} | {_num(a['simulations_per_success'])} / "
+            f"{_num(b['simulations_per_success'])} | {a['violations']} of {a['primitives']:,} / "
+            f"{b['violations']} of {b['primitives']:,} | {_num(a['wall_time_s'])} / "
+            f"{_num(b['wall_time_s'])} | {p['wall_ratio']:.2f} |")
+    w = result["wall_time_s"]
+    lines += ["", f"Summed episode wall time: {_num(w['a'])} s against {_num(w['b'])} s "
+                  f"(B / A = {w['ratio']:.2f}); a sweep's own time also depends on its workers."]
+    if result["differences"]:
+        lines += ["", "Differing episodes (field: A -> B):", ""]
+        for d in result["differences"][:max_listed]:
+            fields = "; ".join(f"{f}: {va} -> {vb}" for f, (va, vb) in d["fields"].items())
+            lines.append(f"- {d['episode']}: {fields}")
+        if len(result["differences"]) > max_listed:
+            lines.append(f"- and {len(result['differences']) - max_listed} more (--json lists all)")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["MATCH_FIELDS", "OUTCOME_FIELDS", "TIME_FIELDS", "compare_rows", "episode_label",
+           "match_key", "outcome_differences", "render_comparison"]

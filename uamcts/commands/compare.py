@@ -1,0 +1,93 @@
+"""`uamcts compare DIR_A DIR_B`: two eval directories, episode by episode.
+
+Says whether the episodes both hold had the same outcomes (success, end reason, steps,
+simulations, violations and their kinds, simulated time), lists those that differ and those
+only one side has, and sums each method's wall times on both sides. For checking that a change
+meant to keep results (a faster step loop, another machine) kept them, and what it saved:
+
+    uamcts compare runs/table1_before runs/table1_after
+    uamcts compare runs/a runs/b --json --fail-on-difference   # exit 1 on any difference
+    uamcts compare benchmarks/results/table1_physics18 runs/my_table1  # against the shipped rows
+
+Reads only; nothing is written unless ``--out FILE`` names where the Markdown goes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dir_a", metavar="DIR_A", help="a directory written by uamcts eval")
+    parser.add_argument("dir_b", metavar="DIR_B", help="another one")
+    parser.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    parser.add_argument("--fail-on-difference", action="store_true",
+                        help="exit 1 if a matched episode differs, or none matched")
+    parser.add_argument("--out", default=None, metavar="FILE",
+                        help="also write the Markdown comparison to FILE")
+    parser.add_argument("--max-listed", type=int, default=20, metavar="N",
+                        help="differing episodes listed in the Markdown (default 20; --json lists all)")
+
+
+def _rows(directory: Path) -> list[dict]:
+    """The finished episodes of ``directory``: its ``results.jsonl``, or the gzipped copy that
+    ``benchmarks/results/`` keeps (``results.jsonl.gz``)."""
+    from uamcts.agent.evaluation import RESULTS, ResultsStore
+    from uamcts.errors import ConfigError
+
+    gz = directory / (RESULTS + ".gz")
+    if (directory / RESULTS).is_file():
+        rows = ResultsStore(directory).load(cut_torn_tail=False)
+    elif gz.is_file():
+        rows = _gzipped_rows(gz)
+    else:
+        raise ConfigError(f"{directory}: no {RESULTS} (or {RESULTS}.gz) here; each DIR must be a "
+                          "directory written by `uamcts eval --out DIR`")
+    if not rows:
+        raise ConfigError(f"{directory}: holds no finished episode")
+    return rows
+
+
+def _gzipped_rows(path: Path) -> list[dict]:
+    import gzip
+    import zlib
+
+    from uamcts.errors import ConfigError
+
+    try:
+        data = gzip.decompress(path.read_bytes())
+    except (OSError, EOFError, zlib.error) as err:
+        raise ConfigError(f"{path}: not a readable gzip file ({err})") from None
+    rows = []
+    for line in data.splitlines(keepends=True):
+        if not line.endswith(b"\n"):
+            break  # a torn last line, as ResultsStore reads it
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return rows
+
+
+def run(args: argparse.Namespace) -> int:
+    from uamcts.agent.compare import compare_rows, render_comparison
+    from uamcts.agent.evaluation import write_atomic
+    from uamcts.errors import ConfigError
+
+    if args.max_listed < 0:
+        raise ConfigError(f"--max-listed must be 0 or more, got {args.max_listed}")
+    a, b = Path(args.dir_a), Path(args.dir_b)
+    result = compare_rows(_rows(a), _rows(b))
+    text = render_comparison(result, str(a), str(b), max_listed=args.max_listed)
+    if args.out:
+        write_atomic(Path(args.out), text)
+    if args.json:
+        print(json.dumps({"a": str(a), "b": str(b), **result}, indent=2,
+                         default=lambda x: None))
+    else:
+        print(text, end="")
+    if args.fail_on_difference and (result["different"] or not result["matched"]):
+        return 1
+    return 0
