@@ -250,7 +250,13 @@ def test_report_of_a_directory_that_is_no_sweep_exits_2(make, needle, tmp_path, 
 def test_compare_a_sweep_with_its_copy_finds_every_episode_the_same(sweep_dir, tmp_path, capsys):
     d = _copy(sweep_dir, tmp_path / "copy")
     assert main(["compare", str(sweep_dir), str(d), "--json", "--fail-on-difference"]) == 0
-    s = json.loads(capsys.readouterr().out)
+
+    def refuse(name):
+        raise ValueError(f"not JSON: {name}")
+
+    # strict JSON: wm never succeeds here, and its efficiency is null, not NaN
+    s = json.loads(capsys.readouterr().out, parse_constant=refuse)
+    assert s["methods"]["wm"]["a"]["simulations_per_success"] is None
     assert s["matched"] == 4 and s["same"] == 4 and s["different"] == 0
     assert set(s["methods"]) == {"wm", "full"}
     assert main(["compare", str(sweep_dir), str(d), "--out", str(tmp_path / "cmp.md")]) == 0

@@ -74,6 +74,7 @@ def _gzipped_rows(path: Path) -> list[dict]:
 def run(args: argparse.Namespace) -> int:
     from uamcts.agent.compare import compare_rows, render_comparison
     from uamcts.agent.evaluation import write_atomic
+    from uamcts.agent.report import finite
     from uamcts.errors import ConfigError
 
     if args.max_listed < 0:
@@ -84,8 +85,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         write_atomic(Path(args.out), text)
     if args.json:
-        print(json.dumps({"a": str(a), "b": str(b), **result}, indent=2,
-                         default=lambda x: None))
+        print(json.dumps(finite({"a": str(a), "b": str(b), **result}), indent=2))
     else:
         print(text, end="")
     if args.fail_on_difference and (result["different"] or not result["matched"]):
