@@ -12,8 +12,20 @@ from uamcts.scenes.robots import note_unvalidated_robot, robot_help
 _DEFAULT = AgentConfig.__dataclass_fields__
 
 
+def agent_field_defaults() -> argparse.Namespace:
+    """AgentConfig's defaults read off its fields, without constructing one: construction
+    validates the names (the layouts' module, and with it robosuite), and that import was 3 of
+    every command's first 4 seconds, only to build the parser."""
+    from dataclasses import MISSING
+
+    return argparse.Namespace(**{
+        name: f.default if f.default is not MISSING else f.default_factory()
+        for name, f in _DEFAULT.items()
+        if f.default is not MISSING or f.default_factory is not MISSING})
+
+
 def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True) -> None:
-    d = AgentConfig()
+    d = agent_field_defaults()
     if method:
         parser.add_argument("--method", default=d.method,
                             help="wm, wm+vlm, wm+llm or full (default: full)")

@@ -10,9 +10,13 @@ from uamcts.errors import ConfigError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from uamcts.scenes.layouts import DEFAULT_LAYOUT
+    # the agent's defaults, which are the kitchen's (tests/test_cli.py): the layouts' module
+    # would import robosuite to build the parser of every command
+    from uamcts.agent.cli_args import agent_field_defaults
     from uamcts.scenes.render import DEFAULT_CAMERA
-    from uamcts.scenes.robots import DEFAULT_ROBOT
+
+    defaults = agent_field_defaults()
+    DEFAULT_LAYOUT, DEFAULT_ROBOT = defaults.layout, defaults.robot
 
     parser.add_argument("--task", default="T1", help="task id (default: T1)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")

@@ -1,0 +1,37 @@
+"""The command line as a whole: what building its parser costs, and the defaults it shows."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+
+def test_building_the_parser_imports_neither_robosuite_nor_torch():
+    # every command builds the whole parser first; robosuite's import alone took 3 s of it
+    code = ("import json, sys\n"
+            "from uamcts.cli import build_parser\n"
+            "build_parser()\n"
+            "print(json.dumps({m: m in sys.modules for m in ('robosuite', 'torch', 'matplotlib')}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {
+        "robosuite": False, "torch": False, "matplotlib": False}
+
+
+def test_the_agent_defaults_the_parser_shows_are_the_kitchens():
+    from uamcts.agent.cli_args import agent_field_defaults
+    from uamcts.agent.config import AgentConfig
+    from uamcts.scenes.kitchen import KitchenConfig
+
+    shown, built = agent_field_defaults(), AgentConfig()
+    assert vars(shown) == {k: getattr(built, k) for k in vars(shown)}
+    assert (shown.layout, shown.robot) == (KitchenConfig().layout, KitchenConfig().robot)
+
+
+def test_render_and_plan_show_the_same_layout_and_robot_defaults():
+    from uamcts.cli import build_parser
+
+    parser = build_parser()
+    render = parser.parse_args(["render", "--out", "x.png"])
+    plan = parser.parse_args(["plan", "--task", "T1"])
+    assert (render.layout, render.robot) == (plan.layout, plan.robot) == ("galley", "Panda")
