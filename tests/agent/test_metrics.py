@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from uamcts.agent.metrics import summarise, table, wilson_interval
+from uamcts.agent.metrics import (mcnemar_exact_p, ordering_pairs, paired_success, summarise, table,
+                                  wilson_interval)
 
 
 @pytest.mark.parametrize("k, n, lo, hi", [
@@ -144,3 +145,43 @@ def test_table_of_nothing():
     t = table([], ["T1"], ["full"])
     assert t["full"]["T1"]["episodes"] == 0
     assert math.isnan(t["full"]["avg"]["success_rate"])
+
+
+# -- paired success -------------------------------------------------------------------------
+@pytest.mark.parametrize("only_a, only_b, p", [
+    (17, 4, 2 * (1 + 21 + 210 + 1330 + 5985) / 2 ** 21),  # 0.0072
+    (9, 0, 2 / 2 ** 9),
+    (0, 9, 2 / 2 ** 9),
+    (5, 5, 1.0),
+    (0, 0, 1.0),
+    (1, 0, 1.0),
+])
+def test_mcnemar_exact_known_values(only_a, only_b, p):
+    assert math.isclose(mcnemar_exact_p(only_a, only_b), p, rel_tol=1e-12)
+
+
+def _ep(method, task, seed, success, reworded=None):
+    return {"method": method, "task": task, "seed": seed, "success": success,
+            "reworded_instruction": reworded}
+
+
+def test_paired_success_counts_the_episodes_both_methods_ran():
+    rows = [_ep("full", "T1", 0, True), _ep("wm+llm", "T1", 0, False),   # only full
+            _ep("full", "T1", 1, True), _ep("wm+llm", "T1", 1, True),    # both
+            _ep("full", "T2", 0, False), _ep("wm+llm", "T2", 0, True),   # only wm+llm
+            _ep("full", "T2", 1, False), _ep("wm+llm", "T2", 1, False),  # neither
+            _ep("full", "T3", 0, True),                                  # unpaired
+            _ep("full", "T1", 0, True, "reworded"),                      # another instruction
+            _ep("wm+llm", "T1", 0, True, "reworded")]
+    ps = paired_success(rows, "full", "wm+llm")
+    assert ps == {"pairs": 5, "both": 2, "neither": 1, "only_a": 1, "only_b": 1, "p": 1.0}
+    assert paired_success(rows, "wm+llm", "full")["only_a"] == 1
+
+
+def test_ordering_pairs_are_the_papers_comparisons_among_the_methods_run():
+    rows = [_ep(m, "T1", s, m != "wm") for m in ("wm", "wm+vlm", "wm+llm", "full") for s in range(3)]
+    all4 = ordering_pairs(rows, ["wm", "wm+vlm", "wm+llm", "full"])
+    assert list(all4) == ["full vs wm+llm", "full vs wm+vlm", "wm+llm vs wm", "wm+vlm vs wm"]
+    assert all4["wm+llm vs wm"]["only_a"] == 3 and all4["full vs wm+llm"]["both"] == 3
+    assert list(ordering_pairs(rows, ["wm+llm", "full"])) == ["full vs wm+llm"]
+    assert ordering_pairs(rows, ["full"]) == {}

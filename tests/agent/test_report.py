@@ -46,6 +46,18 @@ def test_markdown_table(rows):
     assert "Simulations per episode, every episode counted: wm 640, full 455." in md
 
 
+def test_markdown_table_states_the_papers_ordering_pair_by_pair():
+    rows = [_row(t, m, ok, seed=s) for t in TASKS for s in range(5)
+            for m, ok in (("wm", False), ("wm+llm", s < 2), ("full", True))]
+    md = render_table_md(rows, TASKS, ["wm", "wm+llm", "full"])
+    line = next(x for x in md.splitlines() if x.startswith("Paired success"))
+    assert line == ("Paired success (the same task and seed): full vs wm+llm: 10 pairs, only full "
+                    "solved 6, only wm+llm 0 (exact McNemar p = 0.031); wm+llm vs wm: 10 pairs, "
+                    "only wm+llm solved 4, only wm 0 (exact McNemar p = 0.12).")
+    # a sweep of methods the ordering does not compare has no such line
+    assert "Paired success" not in render_table_md(rows, TASKS, ["wm", "full"])
+
+
 def test_markdown_table_without_header(rows):
     md = render_table_md(rows, TASKS, METHODS)
     assert md.startswith("Each cell: success rate [95% Wilson interval]")

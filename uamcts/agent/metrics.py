@@ -7,7 +7,12 @@
   unreachable violation / executed primitives (pooled over the episodes);
 - also the mean wall time and the mean number of executed primitives per episode, and the
   simulations per episode over *every* episode, successful or not: the search's cost where a
-  method never succeeds and planning efficiency has nothing to average.
+  method never succeeds and planning efficiency has nothing to average;
+- paired success of two methods: over the episodes both ran (the same task, seed and
+  instruction), how many only the one solved and how many only the other, with the exact
+  two-sided McNemar p-value (the binomial test on those discordant pairs). Both methods meet
+  the same initial scene in each pair, so this separates them with fewer episodes than two
+  independent success rates would.
 """
 
 from __future__ import annotations
@@ -79,4 +84,47 @@ def table(rows: Iterable[dict[str, Any]], tasks: Sequence[str], methods: Sequenc
     return out
 
 
-__all__ = ["summarise", "table", "wilson_interval"]
+def mcnemar_exact_p(only_a: int, only_b: int) -> float:
+    """Two-sided exact McNemar p-value: twice the smaller binomial(n, 1/2) tail of the
+    discordant pairs, at most 1 (1 when there are none)."""
+    n, k = only_a + only_b, min(only_a, only_b)
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
+    return min(1.0, 2 * tail)
+
+
+def _pair_key(r: dict[str, Any]) -> tuple:
+    return (r["task"], int(r["seed"]), r.get("reworded_instruction") or "")
+
+
+def paired_success(rows: Iterable[dict[str, Any]], method_a: str, method_b: str) -> dict[str, Any]:
+    """``method_a`` against ``method_b`` on the episodes both ran: ``pairs``, ``both``,
+    ``neither``, ``only_a``, ``only_b`` and ``p`` (:func:`mcnemar_exact_p`)."""
+    success: dict[str, dict[tuple, bool]] = {method_a: {}, method_b: {}}
+    for r in rows:
+        if r["method"] in success:
+            success[r["method"]].setdefault(_pair_key(r), bool(r["success"]))
+    a, b = success[method_a], success[method_b]
+    keys = [k for k in a if k in b]
+    only_a = sum(1 for k in keys if a[k] and not b[k])
+    only_b = sum(1 for k in keys if b[k] and not a[k])
+    both = sum(1 for k in keys if a[k] and b[k])
+    return {"pairs": len(keys), "both": both, "neither": len(keys) - both - only_a - only_b,
+            "only_a": only_a, "only_b": only_b, "p": mcnemar_exact_p(only_a, only_b)}
+
+
+# the comparisons the paper's ordering makes: full above each single-model ablation, both
+# above the world model alone
+ORDERING_PAIRS = (("full", "wm+llm"), ("full", "wm+vlm"), ("wm+llm", "wm"), ("wm+vlm", "wm"))
+
+
+def ordering_pairs(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """:func:`paired_success` of each pair of :data:`ORDERING_PAIRS` whose methods both ran,
+    keyed ``"full vs wm+llm"``."""
+    return {f"{a} vs {b}": paired_success(rows, a, b) for a, b in ORDERING_PAIRS
+            if a in methods and b in methods}
+
+
+__all__ = ["ORDERING_PAIRS", "mcnemar_exact_p", "ordering_pairs", "paired_success", "summarise",
+           "table", "wilson_interval"]

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from uamcts.agent.metrics import table
+from uamcts.agent.metrics import ordering_pairs, table
 
 #: Table I of the paper (AI2-THOR), averaged over its tasks: success rate, simulations per
 #: successful episode, feasibility violations. Shown beside ours, never mixed with it.
@@ -59,6 +59,13 @@ def render_table_md(rows: Sequence[dict[str, Any]], tasks: Sequence[str], method
         # has none; what its search cost per episode is still worth reading beside the others'
         out.write("Simulations per episode, every episode counted: " + ", ".join(
             f"{m} {_num(t[m]['avg']['simulations_per_episode'])}" for m in spent) + ".\n")
+    # the paper's ordering, episode by episode: both methods of a pair met the same scene (task
+    # and seed), so the pairs one solved and the other did not carry the comparison
+    lines = [f"{name}: {ps['pairs']} pairs, only {name.split(' vs ')[0]} solved {ps['only_a']}, "
+             f"only {name.split(' vs ')[1]} {ps['only_b']} (exact McNemar p = {ps['p']:.2g})"
+             for name, ps in ordering_pairs(rows, methods).items() if ps["pairs"]]
+    if lines:
+        out.write("Paired success (the same task and seed): " + "; ".join(lines) + ".\n")
     return out.getvalue()
 
 

@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.agent.evaluation import (
         append_line, connect_ray, make_specs, parse_seeds, sweep, write_atomic,
     )
-    from uamcts.agent.metrics import table
+    from uamcts.agent.metrics import ordering_pairs, table
     from uamcts.agent.report import backends_summary, code_counts, print_summary, write_report
     from uamcts.errors import ConfigError, UnknownNameError
     from uamcts.provenance import code_version
@@ -114,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
     paths = write_report(canonical, tasks, methods, out, header)
     summary = {"out": str(out), "ran": report.ran, "skipped": report.skipped,
                "wall_time_s": report.wall_time_s,
-               "table": table(canonical, tasks, methods)}
+               "table": table(canonical, tasks, methods),
+               "paired": ordering_pairs(canonical, methods)}
     if reworded:
         rw = [r for r in rows if r.get("reworded_instruction")]
         summary["reworded_table"] = table(rw, [t for t in tasks if t in reworded], methods)

@@ -21,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from uamcts.agent.config import METHODS
     from uamcts.agent.evaluation import RESULTS, ResultsStore, episode_key
-    from uamcts.agent.metrics import table
+    from uamcts.agent.metrics import ordering_pairs, table
     from uamcts.agent.report import backends_summary, code_counts, print_summary, write_report
     from uamcts.errors import ConfigError
 
@@ -58,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
               f"Backends: {backends_summary(canonical)}  \nCode: {code_counts(canonical)}")
     paths = write_report(canonical, tasks, methods, out, header)
     summary = {"out": str(out), "finished": finished, "planned": planned_n,
-               "missing": missing, "table": table(canonical, tasks, methods)}
+               "missing": missing, "table": table(canonical, tasks, methods),
+               "paired": ordering_pairs(canonical, methods)}
     print_summary(summary, out, paths, as_json=args.json)
     return 0
 
