@@ -279,6 +279,24 @@ def test_compare_names_a_changed_episode_and_fails_when_asked(sweep_dir, tmp_pat
     assert main(["compare", str(sweep_dir), str(d), "--fail-on-difference"]) == 1
 
 
+def test_compare_with_a_sim_time_tolerance(sweep_dir, tmp_path, capsys):
+    d = _copy(sweep_dir, tmp_path / "other_cpu")
+    rows = [json.loads(line) for line in (d / "results.jsonl").read_text().splitlines()]
+    rows[0]["sim_time_s"] += 0.3
+    (d / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert main(["compare", str(sweep_dir), str(d), "--fail-on-difference"]) == 1
+    capsys.readouterr()
+    assert main(["compare", str(sweep_dir), str(d), "--fail-on-difference", "--json",
+                 "--sim-time-tolerance", "0.5"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["same"] == 4 and s["sim_time_tolerance_s"] == 0.5
+    assert abs(s["max_sim_time_gap_s"] - 0.3) < 1e-9
+    for bad in ("-1", "nan", "inf"):
+        assert main(["compare", str(sweep_dir), str(d), "--sim-time-tolerance", bad]) == 2
+        captured = capsys.readouterr()
+        assert "--sim-time-tolerance must be a finite number" in captured.err and captured.out == ""
+
+
 def test_compare_reads_the_gzipped_rows_benchmarks_results_keeps(sweep_dir, tmp_path, capsys):
     import gzip
 

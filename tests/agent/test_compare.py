@@ -82,3 +82,39 @@ def test_the_listing_is_cut_at_max_listed():
     b = [_row(seed=s, simulations=1) for s in range(5)]
     md = render_comparison(compare_rows(a, b), "A", "B", max_listed=2)
     assert md.count("\n- T1 full") == 2 and "and 3 more (--json lists all)" in md
+
+
+def test_a_sim_time_tolerance_reads_small_gaps_as_the_same_and_nothing_else():
+    # another CPU's kernels end a settle loop a few steps off: the discrete outcome is the same
+    a = _row()
+    near = dict(a, sim_time_s=a["sim_time_s"] + 0.9)
+    assert outcome_differences(a, near) == {"sim_time_s": [141.2, near["sim_time_s"]]}
+    assert outcome_differences(a, near, sim_time_tolerance=1.0) == {}
+    assert outcome_differences(a, near, sim_time_tolerance=0.5) == {"sim_time_s": [141.2, near["sim_time_s"]]}
+    # the tolerance is of simulated time only: a step more is a difference whatever it is
+    assert outcome_differences(a, dict(near, steps=19), sim_time_tolerance=1.0) == {"steps": [18, 19]}
+    # a missing time is never within a tolerance
+    assert outcome_differences(a, dict(a, sim_time_s=None), sim_time_tolerance=10.0) == {
+        "sim_time_s": [141.2, None]}
+
+
+def test_compare_rows_reports_the_largest_sim_time_gap_and_the_tolerance_it_used():
+    a = [_row(seed=s) for s in range(3)]
+    b = [dict(a[0]), dict(a[1], sim_time_s=a[1]["sim_time_s"] + 0.25),
+         dict(a[2], sim_time_s=a[2]["sim_time_s"] - 2.0)]
+    exact = compare_rows(a, b)
+    assert exact["different"] == 2 and exact["sim_time_tolerance_s"] == 0.0
+    assert math.isclose(exact["max_sim_time_gap_s"], 2.0)
+    loose = compare_rows(a, b, sim_time_tolerance=0.5)
+    assert loose["different"] == 1 and loose["methods"]["full"]["same"] == 2
+    assert [d["episode"] for d in loose["differences"]] == ["T1 full s2"]
+    md = render_comparison(loose, "A", "B")
+    assert "simulated time within 0.5 s" in md and "differs by up to 2.000 s" in md
+    assert compare_rows(a, a)["max_sim_time_gap_s"] == 0.0
+    for bad in (-0.1, float("nan"), float("inf")):
+        try:
+            compare_rows(a, b, sim_time_tolerance=bad)
+        except ValueError as err:
+            assert "0 or more" in str(err)
+        else:
+            raise AssertionError(f"tolerance {bad} accepted")

@@ -4,9 +4,17 @@ change any outcome, and what did it do to the time?
 Episodes are matched by what names an episode of a sweep, whatever the configuration it ran
 under: task, method, seed, world, layout, robot and the reworded instruction (if any). A matched
 pair is *the same* when every outcome field is equal (:data:`OUTCOME_FIELDS`: success, why it
-ended, steps, simulations, violations and their kinds, simulated time). Wall times are not
+ended, steps, simulations, violations and their kinds, simulated time; the simulated time
+within a tolerance where one is given). Wall times are not
 outcomes; they are summed per method on each side, so a comparison of two machines or two
 versions of the executor reads as "the same rows, this much faster".
+
+The same code on another CPU may not give the same simulated time: MuJoCo and the BLAS pick
+their kernels by the CPU's instruction set (AVX2, AVX-512), the last bits of a motion's
+arithmetic differ, and a settle loop that waits for the arm ends a few steps earlier or later
+(measured: Table I's 200 episodes on an AVX-512 machine, every discrete outcome the same, the
+simulated time of 62 episodes off by 4 ms to 4.2 s). ``sim_time_tolerance`` reads such a run as
+the same; the largest difference of simulated time is reported either way.
 
 Pure functions over result rows (dicts as in ``results.jsonl``); ``uamcts compare`` is the
 command around them.
@@ -45,9 +53,29 @@ def episode_label(row: dict[str, Any]) -> str:
     return " ".join([str(row["task"]), str(row["method"]), f"s{row['seed']}", *extra])
 
 
-def outcome_differences(a: dict[str, Any], b: dict[str, Any]) -> dict[str, list[Any]]:
-    """``{field: [a's value, b's value]}`` for the outcome fields that differ."""
-    return {f: [a.get(f), b.get(f)] for f in OUTCOME_FIELDS if a.get(f) != b.get(f)}
+def _sim_time_gap(a: dict[str, Any], b: dict[str, Any]) -> float | None:
+    """|a - b| of the two rows' simulated times, or None where either lacks a number."""
+    ta, tb = a.get("sim_time_s"), b.get("sim_time_s")
+    if isinstance(ta, bool) or isinstance(tb, bool) or not isinstance(ta, (int, float)) \
+            or not isinstance(tb, (int, float)):
+        return None
+    return abs(float(ta) - float(tb))
+
+
+def outcome_differences(a: dict[str, Any], b: dict[str, Any],
+                        sim_time_tolerance: float = 0.0) -> dict[str, list[Any]]:
+    """``{field: [a's value, b's value]}`` for the outcome fields that differ; simulated times
+    within ``sim_time_tolerance`` seconds of each other count as equal."""
+    out = {}
+    for f in OUTCOME_FIELDS:
+        if a.get(f) == b.get(f):
+            continue
+        if f == "sim_time_s" and sim_time_tolerance > 0:
+            gap = _sim_time_gap(a, b)
+            if gap is not None and gap <= sim_time_tolerance:
+                continue
+        out[f] = [a.get(f), b.get(f)]
+    return out
 
 
 def _by_key(rows: Iterable[dict[str, Any]]) -> dict[tuple, dict[str, Any]]:
@@ -71,20 +99,27 @@ def _side(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "violations": s["violations"], "primitives": s["primitives"], **times}
 
 
-def compare_rows(rows_a: Sequence[dict[str, Any]], rows_b: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Match the rows of two sweeps and say what differs.
+def compare_rows(rows_a: Sequence[dict[str, Any]], rows_b: Sequence[dict[str, Any]],
+                 sim_time_tolerance: float = 0.0) -> dict[str, Any]:
+    """Match the rows of two sweeps and say what differs (simulated times within
+    ``sim_time_tolerance`` seconds counted as equal; 0: exactly).
 
     Returns ``matched``, ``same`` and ``different`` (counts), ``only_a`` and ``only_b`` (episode
     labels), ``differences`` (one entry per differing pair: its label and
     :func:`outcome_differences`), and ``methods``: per method, the summary of the matched
     episodes on each side (success, simulations per success, violations, summed wall times) and
-    ``wall_ratio`` (b's summed wall time over a's, on the matched episodes).
+    ``wall_ratio`` (b's summed wall time over a's, on the matched episodes);
+    ``sim_time_tolerance_s`` and ``max_sim_time_gap_s`` (the largest difference of simulated
+    time over the matched pairs, None where no pair has both).
     """
+    if not sim_time_tolerance >= 0 or sim_time_tolerance == float("inf"):
+        raise ValueError(f"sim_time_tolerance must be a finite number of seconds, 0 or more; got {sim_time_tolerance}")
     a, b = _by_key(rows_a), _by_key(rows_b)
     common = [k for k in a if k in b]
     differences = []
+    gaps = [g for g in (_sim_time_gap(a[k], b[k]) for k in common) if g is not None]
     for k in common:
-        diff = outcome_differences(a[k], b[k])
+        diff = outcome_differences(a[k], b[k], sim_time_tolerance)
         if diff:
             differences.append({"episode": episode_label(a[k]), "fields": diff})
     per_method: dict[str, dict[str, Any]] = {}
@@ -94,7 +129,7 @@ def compare_rows(rows_a: Sequence[dict[str, Any]], rows_b: Sequence[dict[str, An
     for m in _methods([a[k] for k in common]):
         ka = grouped[m]
         side_a, side_b = _side([a[k] for k in ka]), _side([b[k] for k in ka])
-        same = sum(1 for k in ka if not outcome_differences(a[k], b[k]))
+        same = sum(1 for k in ka if not outcome_differences(a[k], b[k], sim_time_tolerance))
         per_method[m] = {
             "episodes": len(ka), "same": same, "a": side_a, "b": side_b,
             "wall_ratio": (side_b["wall_time_s"] / side_a["wall_time_s"]
@@ -109,6 +144,8 @@ def compare_rows(rows_a: Sequence[dict[str, Any]], rows_b: Sequence[dict[str, An
         "only_a": sorted(episode_label(a[k]) for k in a if k not in b),
         "only_b": sorted(episode_label(b[k]) for k in b if k not in a),
         "differences": differences,
+        "sim_time_tolerance_s": float(sim_time_tolerance),
+        "max_sim_time_gap_s": max(gaps) if gaps else None,
         "methods": per_method,
         "wall_time_s": {"a": total_a, "b": total_b,
                         "ratio": total_b / total_a if total_a > 0 else float("nan")},
@@ -130,8 +167,13 @@ def render_comparison(result: dict[str, Any], name_a: str, name_b: str, max_list
     lines = [f"# {name_a} against {name_b}", ""]
     verdict = ("every matched episode the same" if result["different"] == 0
                else f"{result['different']} of {result['matched']} matched episodes differ")
+    tolerance = result.get("sim_time_tolerance_s") or 0.0
+    within = f"; simulated time within {tolerance:g} s" if tolerance > 0 else ""
     lines.append(f"{result['matched']} episodes matched: **{verdict}** (outcome fields: "
-                 f"{', '.join(OUTCOME_FIELDS)}).")
+                 f"{', '.join(OUTCOME_FIELDS)}{within}).")
+    gap = result.get("max_sim_time_gap_s")
+    if gap:
+        lines.append(f"Simulated time differs by up to {gap:.3f} s in a matched pair.")
     for side, name in (("only_a", name_a), ("only_b", name_b)):
         if result[side]:
             shown = ", ".join(result[side][:max_listed])

@@ -8,6 +8,7 @@ meant to keep results (a faster step loop, another machine) kept them, and what 
     uamcts compare runs/table1_before runs/table1_after
     uamcts compare runs/a runs/b --json --fail-on-difference   # exit 1 on any difference
     uamcts compare benchmarks/results/table1_physics18 runs/my_table1  # against the shipped rows
+    uamcts compare benchmarks/results/table1_physics18 runs/my_table1 --sim-time-tolerance 5  # another CPU
 
 Reads only; nothing is written unless ``--out FILE`` names where the Markdown goes.
 """
@@ -27,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="exit 1 if a matched episode differs, or none matched")
     parser.add_argument("--out", default=None, metavar="FILE",
                         help="also write the Markdown comparison to FILE")
+    parser.add_argument("--sim-time-tolerance", type=float, default=0.0, metavar="SECONDS",
+                        help="count simulated times this close as the same (default 0: exactly; "
+                             "another CPU's kernels move a motion's end by a few steps)")
     parser.add_argument("--max-listed", type=int, default=20, metavar="N",
                         help="differing episodes listed in the Markdown (default 20; --json lists all)")
 
@@ -79,8 +83,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.max_listed < 0:
         raise ConfigError(f"--max-listed must be 0 or more, got {args.max_listed}")
+    tolerance = args.sim_time_tolerance
+    if not (tolerance >= 0 and tolerance != float("inf")):
+        raise ConfigError(f"--sim-time-tolerance must be a finite number of seconds, 0 or more; got {tolerance}")
     a, b = Path(args.dir_a), Path(args.dir_b)
-    result = compare_rows(_rows(a), _rows(b))
+    result = compare_rows(_rows(a), _rows(b), sim_time_tolerance=tolerance)
     text = render_comparison(result, str(a), str(b), max_listed=args.max_listed)
     if args.out:
         write_atomic(Path(args.out), text)
