@@ -7,7 +7,8 @@ Order of business for every action:
    violation and nothing moves.
 2. **The motion** runs (``uamcts.skills.primitives``) under the monitors: robot-fixture contact
    outside the target is a ``collision``, a lost grasp a ``drop``, an IK residual above
-   tolerance ``unreachable``, a motion that does not converge ``timeout``, NaN or MuJoCo's
+   tolerance (or an IK step that no joint-limit-respecting solution exists for) ``unreachable``,
+   a motion that does not converge ``timeout``, NaN or MuJoCo's
    bad-acceleration warning ``sim_unstable`` (the world is then restored to where it was before
    the action, so it stays physically consistent).
 3. **The effect** is checked: the facts the symbolic rules say the action changes must have
@@ -33,6 +34,7 @@ from uamcts.scenes.vocabulary import ACTIONS, FACTS, NUM_ACTIONS, Action, Verb
 from uamcts.skills import grasp as g
 from uamcts.skills import primitives as P
 from uamcts.skills.config import SkillConfig
+from uamcts.skills.ik import IKInfeasible
 from uamcts.skills.motion import Motion, MotionFailure
 
 PRIMITIVES = {
@@ -87,6 +89,8 @@ class Executor:
         mo.target_geoms = _target_geoms(k, a)
         try:
             fail = PRIMITIVES[a.verb](mo, a.target)
+        except IKInfeasible as err:  # a target beyond the limits: the world itself is sound
+            fail = MotionFailure(Violation.UNREACHABLE, f"no IK step within the joint limits ({err})")
         except (FloatingPointError, np.linalg.LinAlgError, mink.MinkError) as err:
             fail = MotionFailure(Violation.SIM_UNSTABLE, f"numerical failure: {err}")
         mo.allowed_geoms = set()

@@ -122,10 +122,16 @@ class _PostureTask(mink.PostureTask):
                                     -weighted_error.T @ self._weighted_jacobian)
 
 
+class IKInfeasible(mink.MinkError):
+    """The IK quadratic program has no solution: the joint limits and the step cannot all hold
+    (the arm pushed past a limit, a target beyond them). The target is out of reach from here;
+    nothing numerical went wrong, so the executor calls it ``unreachable``, not ``sim_unstable``."""
+
+
 def _solve_qp(problem_p, problem_q, g, h) -> np.ndarray:
     """qpsolvers' quadprog call (solve_problem -> quadprog_solve_problem) less its checks and
     bookkeeping: the same arrays to quadprog.solve_qp, so the same step. A QP without solution
-    raises mink.MinkError, as mink's solve_ik does."""
+    raises IKInfeasible (a mink.MinkError, as mink's solve_ik raises)."""
     try:
         if g is None:
             return solve_qp(problem_p, -problem_q, None, None, 0)[0]
@@ -136,7 +142,7 @@ def _solve_qp(problem_p, problem_q, g, h) -> np.ndarray:
             raise qpsolvers.ProblemError("matrix P is not positive definite") from error
         if "no solution" not in message:
             warnings.warn(f"quadprog raised a ValueError: {message}")
-        raise mink.MinkError("the IK quadratic program has no solution") from error
+        raise IKInfeasible("the IK quadratic program has no solution") from error
 
 
 class ArmIK:
@@ -221,7 +227,7 @@ class ArmIK:
                 problem = mink.build_ik(self.config, list(tasks), dt, 1e-3, self.limits)
                 dq = qpsolvers.solve_problem(problem, solver=self.solver).x
                 if dq is None:
-                    raise mink.MinkError("the IK quadratic program has no solution")
+                    raise IKInfeasible("the IK quadratic program has no solution")
             v = dq / dt
             self.config.integrate_inplace(v, dt)
             err = self.task.compute_error(self.config)

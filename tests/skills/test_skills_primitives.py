@@ -247,3 +247,37 @@ def test_the_loaf_goes_into_the_cabinet_level(kitchen, ex, monkeypatch):
     o = ex.execute("put(cabinet)")
     assert not o.success and o.violation == Violation.COLLISION and "bread" in o.detail
     assert held_object(kitchen) == "bread"
+
+
+def test_an_ik_program_without_solution_is_unreachable_and_the_world_is_not_rolled_back(kitchen, ex, monkeypatch):
+    """quadprog finding no step within the joint limits is a target out of reach, not a broken
+    simulation: the action is an ``unreachable`` violation (the episode goes on), and the world
+    is not restored to its snapshot as it is after ``sim_unstable``."""
+    from uamcts.scenes.vocabulary import Verb
+    from uamcts.skills import executor
+    from uamcts.skills.ik import IKInfeasible
+
+    restored = []
+    real_restore = kitchen.restore
+    monkeypatch.setattr(kitchen, "restore", lambda snap: restored.append(1) or real_restore(snap))
+    real = executor.PRIMITIVES[Verb.NAVIGATE]
+
+    def drive_then(error):
+        def primitive(ctx, target):
+            real(ctx, target)  # the base really drives to the stove, then the arm's IK fails
+            raise error
+        return primitive
+
+    start(kitchen, SINK)
+    monkeypatch.setitem(executor.PRIMITIVES, Verb.NAVIGATE,
+                        drive_then(IKInfeasible("the IK quadratic program has no solution")))
+    out = ex.execute("navigate(stove)")
+    assert not out.success and out.violation is Violation.UNREACHABLE
+    assert "no IK step within the joint limits" in out.detail and out.physics_steps > 0
+    assert restored == []
+
+    start(kitchen, SINK)
+    monkeypatch.setitem(executor.PRIMITIVES, Verb.NAVIGATE, drive_then(np.linalg.LinAlgError("singular")))
+    out = ex.execute("navigate(stove)")
+    assert out.violation is Violation.SIM_UNSTABLE and "numerical failure" in out.detail
+    assert restored == [1]

@@ -9,12 +9,14 @@ within a tolerance where one is given). Wall times are not
 outcomes; they are summed per method on each side, so a comparison of two machines or two
 versions of the executor reads as "the same rows, this much faster".
 
-The same code on another CPU may not give the same simulated time: MuJoCo and the BLAS pick
-their kernels by the CPU's instruction set (AVX2, AVX-512), the last bits of a motion's
-arithmetic differ, and a settle loop that waits for the arm ends a few steps earlier or later
-(measured: Table I's 200 episodes on an AVX-512 machine, every discrete outcome the same, the
-simulated time of 62 episodes off by 4 ms to 4.2 s). ``sim_time_tolerance`` reads such a run as
-the same; the largest difference of simulated time is reported either way.
+The same code on another CPU may not give the same simulated time: numpy picks its kernels by
+the CPU's instruction set at run time (its AVX-512 ones where the CPU has them), the last bits of
+the skills' arithmetic differ, and a loop that waits for the arm to settle ends a few steps
+earlier or later (measured: Table I's 200 episodes on an AVX-512 machine, every discrete outcome
+the same, the simulated time of 62 episodes off by 4 ms to 4.2 s; with numpy's AVX-512 features
+switched off, ``NPY_DISABLE_CPU_FEATURES``, the same machine gave the kept times exactly).
+``sim_time_tolerance`` reads such a run as the same; the largest difference of simulated time
+is reported either way.
 
 Pure functions over result rows (dicts as in ``results.jsonl``); ``uamcts compare`` is the
 command around them.
