@@ -27,14 +27,13 @@ vocabulary and the station-receptacle map are the same in all of them.
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 from dataclasses import dataclass
 
 import numpy as np
 
 from uamcts.errors import SceneError, UnknownNameError
 from uamcts.scenes.domain import CAPACITY
+from uamcts.scenes.layout_names import LAYOUT_NAMES
 from uamcts.scenes.state import NUM_FEATURES, State
 from uamcts.scenes.tasks import COUNTERS, Task
 from uamcts.scenes.vocabulary import (
@@ -48,15 +47,10 @@ from uamcts.scenes.vocabulary import (
     receptacle_spec,
 )
 
-_FALLBACK_LAYOUTS = ("galley", "l_shape", "island")
-
-
 def layout_names() -> tuple[str, ...]:
-    """The physics kitchen's layouts (``uamcts.scenes.layouts.LAYOUT_NAMES`` once it exists)."""
-    if importlib.util.find_spec("uamcts.scenes.layouts") is None:
-        return _FALLBACK_LAYOUTS
-    mod = importlib.import_module("uamcts.scenes.layouts")
-    return tuple(getattr(mod, "LAYOUT_NAMES", _FALLBACK_LAYOUTS))
+    """The physics kitchen's layouts (read from ``uamcts.scenes.layout_names``, which builds
+    nothing: the layouts module itself imports robosuite)."""
+    return LAYOUT_NAMES
 
 
 def check_layout(layout: str) -> str:

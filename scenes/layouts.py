@@ -17,6 +17,8 @@ import numpy as np
 from uamcts.errors import ConfigError, SceneError, UnknownNameError
 from uamcts.scenes.fixtures import FIXTURE_BUILDERS, Fixture, Style
 from uamcts.scenes.geometry import Pose2D, wrap_angle
+from uamcts.scenes.layout_names import DEFAULT_LAYOUT
+from uamcts.scenes.layout_names import LAYOUT_NAMES as _NAMES
 
 # How far behind its station the robot's arm base stops in the aisle before travelling: enough
 # for the wheeled base (0.55 m behind the arm) to turn without touching the counter.
@@ -67,7 +69,9 @@ LAYOUTS: dict[str, LayoutSpec] = {
     ),
 }
 LAYOUT_NAMES: tuple[str, ...] = tuple(LAYOUTS)
-DEFAULT_LAYOUT = "galley"
+if LAYOUT_NAMES != _NAMES or DEFAULT_LAYOUT not in LAYOUTS:
+    raise SceneError(f"uamcts.scenes.layout_names lists {_NAMES}, the layouts here are {LAYOUT_NAMES}: "
+                     "keep the two the same")
 
 
 @dataclass

@@ -18,6 +18,25 @@ def test_building_the_parser_imports_neither_robosuite_nor_torch():
         "robosuite": False, "torch": False, "matplotlib": False}
 
 
+def test_the_tasks_listing_and_a_symbolic_config_do_not_import_robosuite():
+    # they need the layouts' names only (uamcts.scenes.layout_names), not the layouts
+    code = ("import json, sys\n"
+            "from uamcts.commands.tasks import rows\n"
+            "from uamcts.agent.config import AgentConfig\n"
+            "rows('l_shape'); AgentConfig(world='symbolic', layout='island')\n"
+            "print(json.dumps('robosuite' in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) is False
+
+
+def test_the_layout_names_are_the_layouts():
+    from uamcts.scenes import layout_names, layouts
+    from uamcts.scenes.kitchen import KitchenConfig
+
+    assert layout_names.LAYOUT_NAMES == tuple(layouts.LAYOUTS) == layouts.LAYOUT_NAMES
+    assert layout_names.DEFAULT_LAYOUT == layouts.DEFAULT_LAYOUT == KitchenConfig().layout
+
+
 def test_the_agent_defaults_the_parser_shows_are_the_kitchens():
     from uamcts.agent.cli_args import agent_field_defaults
     from uamcts.agent.config import AgentConfig

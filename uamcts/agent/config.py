@@ -106,7 +106,7 @@ class AgentConfig:
     def __post_init__(self) -> None:
         from uamcts.agent.worlds import WORLDS
         from uamcts.models import PRIOR_NAMES, SCORER_NAMES
-        from uamcts.scenes.layouts import LAYOUT_NAMES
+        from uamcts.scenes.layout_names import LAYOUT_NAMES
         from uamcts.scenes.robots import robot_spec
 
         if self.method not in METHODS:

@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uamcts.scenes.layouts import LAYOUT_NAMES
+    from uamcts.scenes.layout_names import LAYOUT_NAMES
     from uamcts.scenes.render import CAMERAS
     from uamcts.scenes.robots import note_unvalidated_robot, robot_spec
     from uamcts.scenes.tasks import get_task
