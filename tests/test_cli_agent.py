@@ -321,6 +321,44 @@ def test_compare_with_a_directory_that_is_no_sweep_exits_2(make, needle, sweep_d
     assert captured.out == ""
 
 
+# -- trend --------------------------------------------------------------------------------
+def _with_mix(src: Path, dst: Path, mix: float) -> Path:
+    d = _copy(src, dst)
+    config = json.loads((d / "config.json").read_text())
+    for agent in config["agent"].values():
+        agent["prior_options"] = {"mix": mix}
+    (d / "config.json").write_text(json.dumps(config))
+    return d
+
+
+def test_trend_puts_sweeps_side_by_side_by_a_setting(sweep_dir, tmp_path, capsys):
+    weak = _with_mix(sweep_dir, tmp_path / "weak", 0.96)
+    out = tmp_path / "trend"
+    assert main(["trend", str(weak), str(sweep_dir), "--by", "prior_options.mix", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "# Success against `prior_options.mix`" in text
+    assert text.index("| default |") < text.index("| 0.96 |")  # the default first
+    assert {p.name for p in out.iterdir()} == {"trend.md", "trend.json", "trend.png"}
+    assert main(["trend", str(weak), str(sweep_dir), "--by", "prior_options.mix", "--json",
+                 "--methods", "full"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["values"] == ["default", 0.96] and s["methods"] == ["full"]
+    assert s["points"][1]["methods"]["full"]["episodes"] == 2
+
+
+def test_trend_refuses_two_sweeps_at_one_value_a_sweep_without_config_and_unknown_methods(
+        sweep_dir, tmp_path, capsys):
+    twin = _copy(sweep_dir, tmp_path / "twin")
+    assert main(["trend", str(sweep_dir), str(twin), "--by", "prior_options.mix"]) == 2
+    _one_error_line(capsys, "two sweeps have the same value", "one sweep per value")
+    bare = _copy(sweep_dir, tmp_path / "bare")
+    (bare / "config.json").unlink()
+    assert main(["trend", str(bare), "--by", "prior_options.mix"]) == 2
+    _one_error_line(capsys, "cannot read the sweep's configuration")
+    assert main(["trend", str(sweep_dir), "--by", "prior_options.mix", "--methods", "wm,best"]) == 2
+    _one_error_line(capsys, "best")
+
+
 def test_eval_seeds_and_reworded(tmp_path, capsys):
     rw = tmp_path / "reworded.json"
     rw.write_text(json.dumps({"T2": "put a slice of bread in the fridge, cold"}))

@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("uamcts.commands.evaluate", "reproduce Table I over tasks, methods and seeds"),
     "report": ("uamcts.commands.report", "tables and plots of an eval directory as it stands"),
     "compare": ("uamcts.commands.compare", "two eval directories, episode by episode"),
+    "trend": ("uamcts.commands.trend", "sweeps that differ in one setting, side by side"),
     "collect": ("uamcts.commands.collect", "collect world-model transitions in physics"),
     "train-wm": ("uamcts.commands.train_wm", "train the ensemble world model"),
     "train-scorer": ("uamcts.commands.train_scorer", "train the learned progress scorer"),

@@ -126,6 +126,38 @@ class ResultsStore:
         self._remember(row)
 
 
+def read_rows(directory: str | os.PathLike) -> list[dict[str, Any]]:
+    """The finished episodes of a sweep directory: its ``results.jsonl``, or the gzipped copy
+    ``benchmarks/results/`` keeps (``results.jsonl.gz``); a torn last line is skipped. A
+    directory with neither, or with no finished episode, is a ConfigError."""
+    import gzip
+    import zlib
+
+    directory = Path(directory)
+    gz = directory / (RESULTS + ".gz")
+    if (directory / RESULTS).is_file():
+        rows = ResultsStore(directory).load(cut_torn_tail=False)
+    elif gz.is_file():
+        try:
+            data = gzip.decompress(gz.read_bytes())
+        except (OSError, EOFError, zlib.error) as err:
+            raise ConfigError(f"{gz}: not a readable gzip file ({err})") from None
+        rows = []
+        for line in data.splitlines(keepends=True):
+            if not line.endswith(b"\n"):
+                break  # a torn last line, as ResultsStore reads it
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                break
+    else:
+        raise ConfigError(f"{directory}: no {RESULTS} (or {RESULTS}.gz) here; each DIR must be a "
+                          "directory written by `uamcts eval --out DIR`")
+    if not rows:
+        raise ConfigError(f"{directory}: holds no finished episode")
+    return rows
+
+
 def append_line(path: Path, obj: Any) -> None:
     """``obj`` as one JSON line, in one ``write`` on an ``O_APPEND`` descriptor, then ``fsync``:
     a kill leaves either the whole line or a torn tail that :meth:`ResultsStore.load` cuts."""
@@ -366,5 +398,5 @@ def make_specs(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int
     return specs
 
 
-__all__ = ["append_line", "EpisodeSpec", "ResultsStore", "SweepReport", "connect_ray", "make_specs",
+__all__ = ["append_line", "read_rows", "EpisodeSpec", "ResultsStore", "SweepReport", "connect_ray", "make_specs",
            "parse_seeds", "run_spec", "sweep"]

@@ -35,49 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="differing episodes listed in the Markdown (default 20; --json lists all)")
 
 
-def _rows(directory: Path) -> list[dict]:
-    """The finished episodes of ``directory``: its ``results.jsonl``, or the gzipped copy that
-    ``benchmarks/results/`` keeps (``results.jsonl.gz``)."""
-    from uamcts.agent.evaluation import RESULTS, ResultsStore
-    from uamcts.errors import ConfigError
-
-    gz = directory / (RESULTS + ".gz")
-    if (directory / RESULTS).is_file():
-        rows = ResultsStore(directory).load(cut_torn_tail=False)
-    elif gz.is_file():
-        rows = _gzipped_rows(gz)
-    else:
-        raise ConfigError(f"{directory}: no {RESULTS} (or {RESULTS}.gz) here; each DIR must be a "
-                          "directory written by `uamcts eval --out DIR`")
-    if not rows:
-        raise ConfigError(f"{directory}: holds no finished episode")
-    return rows
-
-
-def _gzipped_rows(path: Path) -> list[dict]:
-    import gzip
-    import zlib
-
-    from uamcts.errors import ConfigError
-
-    try:
-        data = gzip.decompress(path.read_bytes())
-    except (OSError, EOFError, zlib.error) as err:
-        raise ConfigError(f"{path}: not a readable gzip file ({err})") from None
-    rows = []
-    for line in data.splitlines(keepends=True):
-        if not line.endswith(b"\n"):
-            break  # a torn last line, as ResultsStore reads it
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            break
-    return rows
-
-
 def run(args: argparse.Namespace) -> int:
     from uamcts.agent.compare import compare_rows, render_comparison
-    from uamcts.agent.evaluation import write_atomic
+    from uamcts.agent.evaluation import read_rows, write_atomic
     from uamcts.agent.report import finite
     from uamcts.errors import ConfigError
 
@@ -87,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     if not (tolerance >= 0 and tolerance != float("inf")):
         raise ConfigError(f"--sim-time-tolerance must be a finite number of seconds, 0 or more; got {tolerance}")
     a, b = Path(args.dir_a), Path(args.dir_b)
-    result = compare_rows(_rows(a), _rows(b), sim_time_tolerance=tolerance)
+    result = compare_rows(read_rows(a), read_rows(b), sim_time_tolerance=tolerance)
     text = render_comparison(result, str(a), str(b), max_listed=args.max_listed)
     if args.out:
         write_atomic(Path(args.out), text)
