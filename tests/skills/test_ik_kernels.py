@@ -182,3 +182,15 @@ def test_another_qp_backend_goes_through_minks_own_path(kitchen, monkeypatch):
     a, b = other.solve(pos + np.array([0.06, -0.04, -0.08]), rot), fast.solve(pos + np.array([0.06, -0.04, -0.08]), rot)
     assert asked and set(asked) == {"some_backend"} and len(asked) == a.iterations
     assert np.array_equal(a.q, b.q) and a.iterations == b.iterations > 0
+
+
+def test_a_quadratic_program_without_solution_raises_ik_infeasible():
+    # x <= -1 and x >= 1 (G x <= h): no step satisfies both, as when the arm stands past a limit
+    from uamcts.skills.ik import IKInfeasible, _solve_qp
+
+    P, q = np.eye(1), np.zeros(1)
+    with pytest.raises(IKInfeasible, match="no solution"):
+        _solve_qp(P, q, np.array([[1.0], [-1.0]]), np.array([-1.0, -1.0]))
+    assert isinstance(IKInfeasible("x"), mink.MinkError)  # callers catching mink's errors still do
+    # a feasible one is solved: min x^2 subject to x >= 1
+    assert np.allclose(_solve_qp(P, q, np.array([[-1.0]]), np.array([-1.0])), [1.0])
