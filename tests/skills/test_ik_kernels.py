@@ -174,6 +174,11 @@ def test_another_qp_backend_goes_through_minks_own_path(kitchen, monkeypatch):
         return real(problem, solver="quadprog", **kwargs)
 
     monkeypatch.setattr(qpsolvers, "solve_problem", solve_problem)
+    # the kitchen as an episode has it. Never reset, the base stands at the origin and the torso
+    # at 0 m (0.2 m after a reset), and there quadprog found no solution to mink's problem for
+    # this target: run alone the test failed, after the ``ik`` fixture's reset it passed, so it
+    # passed or failed with the order xdist gave the module's tests
+    kitchen.reset_task(get_task("T1"), 0)
     other, fast = ArmIK(kitchen, solver="some_backend"), ArmIK(kitchen)
     home = np.array(kitchen.robot_spec.home, float)
     pos, rot = fast.forward(home)
