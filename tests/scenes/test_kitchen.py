@@ -35,18 +35,27 @@ def holds(kitchen, pred, *args) -> bool:
 
 
 @pytest.fixture(scope="module")
-def kitchen():
+def kitchen_and_start():
     k = Kitchen(KitchenConfig())
     k.reset(BASIC, seed=0)
-    return k
+    return k, k.snapshot()
+
+
+@pytest.fixture(scope="module")
+def kitchen(kitchen_and_start):
+    return kitchen_and_start[0]
 
 
 @pytest.fixture
-def fresh(kitchen):
-    """The module kitchen, reset to its start snapshot after each test."""
-    snap = kitchen.snapshot()
+def fresh(kitchen_and_start):
+    """The module kitchen at its start (BASIC, seed 0) for each test, whatever the tests before
+    it did: it used to snapshot the kitchen as the last test left it, so a test that ran after
+    one resetting the kitchen to another placement saw that placement (they passed in file
+    order only)."""
+    kitchen, start = kitchen_and_start
+    kitchen.restore(start)
     yield kitchen
-    kitchen.restore(snap)
+    kitchen.restore(start)
 
 
 @pytest.mark.parametrize("layout", LAYOUT_NAMES)
@@ -69,8 +78,8 @@ def test_unknown_names_list_valid_choices():
         build_kitchen_model("galley", "R2D2")
 
 
-def test_initial_state_matches_placement(kitchen):
-    facts = read_state(kitchen).true_facts()
+def test_initial_state_matches_placement(fresh):
+    facts = read_state(fresh).true_facts()
     assert "in(mug,cabinet)" in facts and "in(knife,drawer)" in facts
     assert "on(cup,dining_table)" in facts
     assert not any(f.startswith("open(") for f in facts)  # everything starts closed

@@ -117,6 +117,9 @@ def test_a_roomy_plan_keeps_more_clearance_and_names_what_blocks(kitchen, ex):
     roomily too, and a refusal names the fixture and the robot geom that meet."""
     kitchen.reset(FRIDGE, seed=0)
     mo = ex.motion
+    # as the executor does before every action: the check model's fixtures to this episode's
+    # jittered places (without it the test checked against whatever episode ran before it)
+    mo.sync_check_model()
     c, _, half = kitchen.region_frame("counter_fridge")
     top = c.copy()
     top[2] = c[2] - half[2]
@@ -168,6 +171,9 @@ def test_clearance_agrees_with_the_collision_check(kitchen, ex):
     exactly where the check refuses the pose; it shrinks as the hand comes down on the counter."""
     kitchen.reset(FRIDGE, seed=0)
     mo = ex.motion
+    # as the executor does before every action: the check model's fixtures to this episode's
+    # jittered places (without it the test checked against whatever episode ran before it)
+    mo.sync_check_model()
     c, _, half = kitchen.region_frame("counter_fridge")
     R = hand.down_rotation(mo, np.array([1.0, 0.0, 0.0]))
     seen = []
