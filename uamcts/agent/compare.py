@@ -27,8 +27,9 @@ from __future__ import annotations
 from collections import defaultdict
 from typing import Any, Iterable, Sequence
 
-from uamcts.agent.config import METHODS
+from uamcts.agent.config import methods_in_order
 from uamcts.agent.metrics import summarise
+from uamcts.agent.report import count_or_dash, rate_or_dash
 
 # what an episode's row says happened; equal on both sides means the episode was the same
 OUTCOME_FIELDS = ("success", "end_reason", "steps", "simulations", "feasibility_violations",
@@ -87,11 +88,6 @@ def _by_key(rows: Iterable[dict[str, Any]]) -> dict[tuple, dict[str, Any]]:
     return out
 
 
-def _methods(rows: Sequence[dict[str, Any]]) -> list[str]:
-    seen = {r["method"] for r in rows}
-    return [m for m in METHODS if m in seen] + sorted(seen - set(METHODS))
-
-
 def _side(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     s = summarise(rows)
     times = {f: sum(float(r.get(f) or 0.0) for r in rows) for f in TIME_FIELDS}
@@ -118,20 +114,17 @@ def compare_rows(rows_a: Sequence[dict[str, Any]], rows_b: Sequence[dict[str, An
         raise ValueError(f"sim_time_tolerance must be a finite number of seconds, 0 or more; got {sim_time_tolerance}")
     a, b = _by_key(rows_a), _by_key(rows_b)
     common = [k for k in a if k in b]
-    differences = []
     gaps = [g for g in (_sim_time_gap(a[k], b[k]) for k in common) if g is not None]
-    for k in common:
-        diff = outcome_differences(a[k], b[k], sim_time_tolerance)
-        if diff:
-            differences.append({"episode": episode_label(a[k]), "fields": diff})
+    diffs = {k: outcome_differences(a[k], b[k], sim_time_tolerance) for k in common}
+    differences = [{"episode": episode_label(a[k]), "fields": diffs[k]} for k in common if diffs[k]]
     per_method: dict[str, dict[str, Any]] = {}
     grouped: dict[str, list[tuple]] = defaultdict(list)
     for k in common:
         grouped[a[k]["method"]].append(k)
-    for m in _methods([a[k] for k in common]):
+    for m in methods_in_order(a[k]["method"] for k in common):
         ka = grouped[m]
         side_a, side_b = _side([a[k] for k in ka]), _side([b[k] for k in ka])
-        same = sum(1 for k in ka if not outcome_differences(a[k], b[k], sim_time_tolerance))
+        same = sum(1 for k in ka if not diffs[k])
         per_method[m] = {
             "episodes": len(ka), "same": same, "a": side_a, "b": side_b,
             "wall_ratio": (side_b["wall_time_s"] / side_a["wall_time_s"]
@@ -154,14 +147,6 @@ def compare_rows(rows_a: Sequence[dict[str, Any]], rows_b: Sequence[dict[str, An
         "codes": {"a": sorted({str(r.get("code")) for r in rows_a}),
                   "b": sorted({str(r.get("code")) for r in rows_b})},
     }
-
-
-def _rate(x: float) -> str:
-    return "-" if x != x else f"{100 * x:.0f}%"
-
-
-def _num(x: float) -> str:
-    return "-" if x != x else f"{x:,.0f}"
 
 
 def render_comparison(result: dict[str, Any], name_a: str, name_b: str, max_listed: int = 20) -> str:
@@ -189,13 +174,13 @@ def render_comparison(result: dict[str, Any], name_a: str, name_b: str, max_list
     for m, p in result["methods"].items():
         a, b = p["a"], p["b"]
         lines.append(
-            f"| {m} | {p['episodes']} | {p['same']} | {_rate(a['success_rate'])} / "
-            f"{_rate(b['success_rate'])} | {_num(a['simulations_per_success'])} / "
-            f"{_num(b['simulations_per_success'])} | {a['violations']} of {a['primitives']:,} / "
-            f"{b['violations']} of {b['primitives']:,} | {_num(a['wall_time_s'])} / "
-            f"{_num(b['wall_time_s'])} | {p['wall_ratio']:.2f} |")
+            f"| {m} | {p['episodes']} | {p['same']} | {rate_or_dash(a['success_rate'])} / "
+            f"{rate_or_dash(b['success_rate'])} | {count_or_dash(a['simulations_per_success'])} / "
+            f"{count_or_dash(b['simulations_per_success'])} | {a['violations']} of {a['primitives']:,} / "
+            f"{b['violations']} of {b['primitives']:,} | {count_or_dash(a['wall_time_s'])} / "
+            f"{count_or_dash(b['wall_time_s'])} | {p['wall_ratio']:.2f} |")
     w = result["wall_time_s"]
-    lines += ["", f"Summed episode wall time: {_num(w['a'])} s against {_num(w['b'])} s "
+    lines += ["", f"Summed episode wall time: {count_or_dash(w['a'])} s against {count_or_dash(w['b'])} s "
                   f"(B / A = {w['ratio']:.2f}); a sweep's own time also depends on its workers."]
     if result["differences"]:
         lines += ["", "Differing episodes (field: A -> B):", ""]

@@ -18,6 +18,13 @@ from uamcts.planner.config import PRESETS, PlannerConfig, hashed_fields, preset
 
 METHODS: tuple[str, ...] = tuple(PRESETS)
 
+
+def methods_in_order(names) -> list[str]:
+    """``names`` (any iterable, repeats allowed) once each: Table I's methods in their order,
+    then any other names sorted."""
+    seen = set(names)
+    return [m for m in METHODS if m in seen] + sorted(seen - set(METHODS))
+
 #: Planner settings the agent uses for every method (the same search machinery and stopping rule
 #: for all, so that "simulations per successful episode" compares like with like; the methods
 #: still differ exactly where the paper's ablations differ):
@@ -205,4 +212,4 @@ class AgentConfig:
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
-__all__ = ["AGENT_PLANNER_DEFAULTS", "AgentConfig", "METHODS"]
+__all__ = ["AGENT_PLANNER_DEFAULTS", "AgentConfig", "METHODS", "methods_in_order"]

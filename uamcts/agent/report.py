@@ -28,6 +28,16 @@ def _num(x: float) -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.0f}"
 
 
+def rate_or_dash(x: float) -> str:
+    """A rate as a whole percent, "-" for NaN (compare's and trend's tables)."""
+    return "-" if x != x else f"{100 * x:.0f}%"
+
+
+def count_or_dash(x: float) -> str:
+    """A count with thousands separators, "-" for NaN."""
+    return "-" if x != x else f"{x:,.0f}"
+
+
 def render_table_md(rows: Sequence[dict[str, Any]], tasks: Sequence[str], methods: Sequence[str],
                     header: str = "") -> str:
     t = table(rows, tasks, methods)
@@ -205,5 +215,5 @@ def write_report(rows, tasks, methods, out_dir, header: str = "") -> dict[str, P
     return paths
 
 
-__all__ = ["PAPER_TABLE_I", "backends_summary", "code_counts", "finite", "plot_metrics", "print_summary",
+__all__ = ["PAPER_TABLE_I", "backends_summary", "code_counts", "count_or_dash", "finite", "plot_metrics", "print_summary", "rate_or_dash",
            "render_table_csv", "render_table_md", "write_report"]

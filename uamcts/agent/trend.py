@@ -17,8 +17,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from uamcts.agent.config import METHODS
+from uamcts.agent.config import methods_in_order
 from uamcts.agent.metrics import ordering_pairs, summarise
+from uamcts.agent.report import count_or_dash, rate_or_dash
 
 DEFAULT = "default"  # the value shown where a sweep left the setting at the agent's default
 
@@ -63,8 +64,7 @@ def trend(points: Sequence[tuple[Any, Sequence[dict[str, Any]]]],
     simulations per success and per episode, violations per primitive) and ``paired``, the
     exact McNemar test of each ordering pair both of whose methods the sweep ran (the same task
     and seed)."""
-    seen = {r["method"] for _, rows in points for r in rows}
-    methods = list(methods) if methods else [m for m in METHODS if m in seen] + sorted(seen - set(METHODS))
+    methods = list(methods) if methods else methods_in_order(r["method"] for _, rows in points for r in rows)
     ordered = sorted(points, key=lambda p: _sort_key(p[0]))
     values = [v for v, _ in ordered]
     if len(set(map(str, values))) != len(values):
@@ -81,14 +81,6 @@ def trend(points: Sequence[tuple[Any, Sequence[dict[str, Any]]]],
         worlds = sorted({str(r.get("world")) for r in rows})
         out_points.append({"value": value, "worlds": worlds, "methods": per_method, "paired": paired})
     return {"values": values, "methods": methods, "points": out_points}
-
-
-def _pct(x: float) -> str:
-    return "-" if x != x else f"{100 * x:.0f}%"
-
-
-def _num(x: float) -> str:
-    return "-" if x is None or x != x else f"{x:,.0f}"
 
 
 def _p(p: float) -> str:
@@ -120,8 +112,8 @@ def render_trend_md(result: dict[str, Any], key: str, sources: Sequence[str] = (
                 cells.append("")
                 continue
             lo, hi = s["success_ci95"]
-            cells.append(f"{_pct(s['success_rate'])} [{100 * lo:.0f}-{100 * hi:.0f}] / "
-                         f"{_num(s['simulations_per_success'])} / {100 * s['violation_rate']:.1f}%")
+            cells.append(f"{rate_or_dash(s['success_rate'])} [{100 * lo:.0f}-{100 * hi:.0f}] / "
+                         f"{count_or_dash(s['simulations_per_success'])} / {100 * s['violation_rate']:.1f}%")
         paired = "; ".join(f"{name}: {p['only_a']} / {p['only_b']} (p = {_p(p['p'])})"
                            for name, p in point["paired"].items())
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {paired} |")
