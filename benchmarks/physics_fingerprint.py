@@ -48,7 +48,7 @@ def fingerprint_case(task: str, layout: str, robot: str, seed: int) -> list[str]
     """One line per primitive: ``action:success:physics_steps:sim_hash-state_hash``."""
     import numpy as np
 
-    from uamcts.scenes.env import KitchenEnv
+    from uamcts.skills.env import KitchenEnv
     from uamcts.scenes.search import search
     from uamcts.scenes.vocabulary import ACTIONS
 

@@ -6,7 +6,7 @@ row's facts but which failed in physics is a place where the skills (or the rule
 This groups them by (action, layout, where the object was or what the hand held) and prints
 the groups, most failures first, with the successes of the same group beside them:
 
-    python benchmarks/physics_mismatch.py runs/wm11/physics_train [--top 30] [--json]
+    python benchmarks/physics_mismatch.py DATASET_DIR [--top 30] [--json]
 
 An exploration policy retries a failing action, so one stuck configuration can count several
 times; ``episodes`` says in how many episodes a group failed.

@@ -8,9 +8,12 @@ Public API::
     scorer = make_scorer("oracle")                   # oracle (privileged), openai, hf
     phi, u_vlm = scorer.score([Observation(state)], task)
 
-Heavy backends (torch, transformers, llama.cpp) are imported only when built.
+Every backend derives from :class:`~uamcts.models.backend.ModelBackend` (cache, circuit
+breaker, counted fallbacks, ``usage()``, ``strict``). Heavy backends (torch, transformers,
+llama.cpp) are imported only when built.
 """
 
+from uamcts.models.backend import BackendFallbackError, ModelBackend, usage_delta
 from uamcts.models.cache import CallCache, call_key
 from uamcts.models.observation import Observation, action_text, as_observation, describe, task_instruction
 from uamcts.models.priors import PRIOR_NAMES, Prior, make_prior
@@ -23,7 +26,9 @@ from uamcts.models.scorers import (
 )
 
 __all__ = [
+    "BackendFallbackError",
     "CallCache",
+    "ModelBackend",
     "Observation",
     "PRIOR_NAMES",
     "Prior",
@@ -37,5 +42,6 @@ __all__ = [
     "make_prior",
     "make_scorer",
     "task_instruction",
+    "usage_delta",
     "voc",
 ]

@@ -14,10 +14,13 @@ backend answers repeated questions from here. The key is a digest of
 from __future__ import annotations
 
 import hashlib
+import numbers
 import threading
 from collections import OrderedDict
 from collections.abc import Iterable
 from typing import Any
+
+from uamcts.errors import ConfigError
 
 
 def call_key(state_key: bytes | str, task_text: str, actions: Iterable[str] = (), extra: str = "") -> str:
@@ -35,9 +38,9 @@ class CallCache:
     """Least-recently-used cache of answers; ``maxsize=0`` disables it."""
 
     def __init__(self, maxsize: int = 4096):
-        if maxsize < 0:
-            raise ValueError("maxsize must be >= 0")
-        self.maxsize = maxsize
+        if isinstance(maxsize, bool) or not isinstance(maxsize, numbers.Integral) or maxsize < 0:
+            raise ConfigError(f"cache_size must be an integer >= 0, got {maxsize!r}")
+        self.maxsize = int(maxsize)
         self._data: OrderedDict[str, Any] = OrderedDict()
         self._lock = threading.Lock()
         self.hits = 0

@@ -1,8 +1,23 @@
 """The project's checkpoint files: safetensors whose metadata holds a JSON header.
 
 One writer and one reader for every kind (world model, learned scorer and prior): the same atomic
-write, the same tensor checksum, and "missing", "not safetensors", "no header" and "header not
-JSON" refused the same way, with the file named.
+write, the same checksums, and "missing", "not safetensors", "no header" and "header not JSON"
+refused the same way, with the file named.
+
+Two checksums cover every number a model computes with:
+
+* ``tensors_sha256``: sha256 over the tensors' names, dtypes, shapes and bytes;
+* ``header_sha256``: sha256 over the canonical JSON (sorted keys, no spaces) of the whole header
+  without this field, so the numbers kept in the header (the world model's normalisation, every
+  config value) are covered, and through ``tensors_sha256`` the tensors too. A flipped digit
+  anywhere is refused.
+
+:func:`verify_checksums` also refuses tensors holding NaN or infinite values. A file written
+before ``header_sha256`` existed has nothing covering its header numbers: it loads only when its
+header is one recorded in :data:`KNOWN_UNCHECKSUMMED_HEADERS` (the shipped checkpoints as they
+were), otherwise it is refused with the way to vouch for it:
+``python -m uamcts.models.safetensors_io --add-header-checksum PATH`` (which checks the tensor
+checksum and rewrites the header with its checksum, leaving every tensor byte as it was).
 """
 
 from __future__ import annotations
@@ -18,6 +33,17 @@ from uamcts.errors import CheckpointError
 
 
 MODEL_FILE = "model.safetensors"
+HEADER_DIGEST = "header_sha256"
+TENSORS_DIGEST = "tensors_sha256"
+
+#: header_digest() of the headers of the checkpoints shipped before header checksums existed
+#: (verified then by their tensor checksum and their evaluation): copies of them still load
+KNOWN_UNCHECKSUMMED_HEADERS: dict[str, str] = {
+    "cb9faea333b184b703144f4ed26a65db4cb755e3c99dea546ccb46d346bc53c7": "models/checkpoints/prior_learned",
+    "e5544fec52d68d88f61ddb90b331f8bfc61d898c3a82a25b018d6f54a91148e7": "models/checkpoints/scorer_learned",
+    "cf7ea6b4e9e3dc6877ecabf3dc27b7b5235829208a23c544571db06f0abcde5d": "models/checkpoints/wm_mixed",
+    "ae20a9820676d4ffd5972fdf619bf73650b1867b3cd321e90194634336d31f50": "models/checkpoints/wm_symbolic",
+}
 
 
 def tensors_digest(tensors: dict[str, np.ndarray]) -> str:
@@ -30,9 +56,20 @@ def tensors_digest(tensors: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
+def canonical_json(obj) -> bytes:
+    """The one byte form of a JSON value the header checksum is taken over."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True).encode()
+
+
+def header_digest(header: dict) -> str:
+    """sha256 over the canonical JSON of ``header`` without its own ``header_sha256``."""
+    return hashlib.sha256(canonical_json({k: v for k, v in header.items() if k != HEADER_DIGEST})).hexdigest()
+
+
 def write_checkpoint_file(path, tensors: dict[str, np.ndarray], header: dict) -> Path:
-    """Write float32 ``tensors`` and ``header`` (plus their tensors_sha256) atomically to ``path``:
-    a ``.safetensors`` file, or a directory that gets ``model.safetensors``."""
+    """Write float32 ``tensors`` and ``header`` (plus its tensors_sha256 and header_sha256)
+    atomically to ``path``: a ``.safetensors`` file, or a directory that gets
+    ``model.safetensors``. Checksums already in ``header`` are replaced."""
     from safetensors.numpy import save_file
 
     p = Path(path)
@@ -42,7 +79,9 @@ def write_checkpoint_file(path, tensors: dict[str, np.ndarray], header: dict) ->
     else:
         p.parent.mkdir(parents=True, exist_ok=True)
     tensors = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in tensors.items()}
-    header = {**header, "tensors_sha256": tensors_digest(tensors)}
+    header = {k: v for k, v in header.items() if k not in (HEADER_DIGEST, TENSORS_DIGEST)}
+    header[TENSORS_DIGEST] = tensors_digest(tensors)
+    header[HEADER_DIGEST] = header_digest(header)
     tmp = p.with_name(p.name + f".tmp{os.getpid()}")
     save_file(tensors, str(tmp), metadata={"uamcts": json.dumps(header)})
     os.chmod(tmp, 0o644)
@@ -72,4 +111,57 @@ def read_checkpoint_file(p: Path, what: str) -> tuple[dict, dict[str, np.ndarray
     return header, tensors
 
 
-__all__ = ["MODEL_FILE", "read_checkpoint_file", "tensors_digest", "write_checkpoint_file"]
+def verify_checksums(p: Path, what: str, header: dict, tensors: dict[str, np.ndarray]) -> None:
+    """CheckpointError unless the tensors and every header number are what was written (see the
+    module docstring) and every tensor value is finite."""
+    if header.get(TENSORS_DIGEST) != tensors_digest(tensors):
+        raise CheckpointError(f"{what} {p} is damaged: the tensor checksum does not match")
+    if HEADER_DIGEST in header:
+        if header[HEADER_DIGEST] != header_digest(header):
+            raise CheckpointError(f"{what} {p} is damaged: the header checksum does not match (a number "
+                                  "or setting in its header was changed)")
+    elif header_digest(header) not in KNOWN_UNCHECKSUMMED_HEADERS:
+        raise CheckpointError(
+            f"{what} {p} was written without a header checksum, so the numbers in its header "
+            "(normalisation, configuration) cannot be verified; if you trust the file, add one with "
+            f"python -m uamcts.models.safetensors_io --add-header-checksum {p}")
+    for name in sorted(tensors):
+        if not np.all(np.isfinite(tensors[name])):
+            raise CheckpointError(f"{what} {p} is damaged: tensor {name} holds NaN or infinite values")
+
+
+def add_header_checksum(path) -> Path:
+    """Give a checkpoint written before header checksums its ``header_sha256`` (you vouch for
+    its header numbers); its tensor checksum must match. Tensors are rewritten byte for byte."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / MODEL_FILE
+    header, tensors = read_checkpoint_file(p, "checkpoint")
+    if header.get(TENSORS_DIGEST) != tensors_digest(tensors):
+        raise CheckpointError(f"checkpoint {p} is damaged: the tensor checksum does not match")
+    return write_checkpoint_file(p, tensors, header)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m uamcts.models.safetensors_io",
+                                     description="checkpoint file maintenance")
+    parser.add_argument("--add-header-checksum", nargs="+", metavar="PATH", required=True,
+                        help="add header_sha256 to checkpoints written before it existed")
+    args = parser.parse_args(argv)
+    for path in args.add_header_checksum:
+        try:
+            print(add_header_checksum(path))
+        except CheckpointError as err:
+            print(f"error: {err}")
+            return 2
+    return 0
+
+
+__all__ = ["HEADER_DIGEST", "KNOWN_UNCHECKSUMMED_HEADERS", "MODEL_FILE", "add_header_checksum", "canonical_json",
+           "header_digest", "read_checkpoint_file", "tensors_digest", "verify_checksums", "write_checkpoint_file"]
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -149,9 +149,32 @@ def _choose(rng: np.random.Generator, options: list[str]) -> str:
     return options[int(rng.integers(len(options)))]
 
 
+#: draws of a goal-built task before its start is given up as always meeting the goal
+GOAL_UNMET_DRAWS = 32
+
+
 def sample_initial(task: Task, layout: str, rng: np.random.Generator) -> InitialConditions:
-    """Draw the initial conditions of ``task`` in ``layout`` (see the module docstring)."""
+    """Draw the initial conditions of ``task`` in ``layout`` (see the module docstring).
+
+    A task made from a goal (:func:`uamcts.scenes.goals.goal_task`) never starts with its goal
+    met: such a draw is redrawn from the same generator (deterministic), up to
+    :data:`GOAL_UNMET_DRAWS` times. The task family and T1-T5 cannot start met (their scenarios
+    keep the object away from its target), so their draws are untouched.
+    """
+    from uamcts.scenes.goals import GOAL_TEMPLATE
+
     check_layout(layout)
+    if task.template != GOAL_TEMPLATE:
+        return _sample_once(task, layout, rng)
+    for _ in range(GOAL_UNMET_DRAWS):
+        ic = _sample_once(task, layout, rng)
+        if not task.is_success(ic.facts()):
+            return ic
+    raise SceneError(f"task {task.id}: its goal already holds in every start drawn "
+                     f"({GOAL_UNMET_DRAWS} draws): give it a scenario that leaves something to do")
+
+
+def _sample_once(task: Task, layout: str, rng: np.random.Generator) -> InitialConditions:
     sc = task.scenario
     count = {r: 0 for r in CAPACITY}
     place: dict[str, str] = {}

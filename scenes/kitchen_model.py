@@ -27,10 +27,10 @@ from uamcts.scenes.parts import PlacedPart
 from uamcts.scenes.robots import DEFAULT_ROBOT, build_robot_model, robot_spec
 from uamcts.scenes.vocabulary import APPLIANCES, OBJECTS, OPENABLES, RECEPTACLES, ReceptacleKind
 
-# The physics step. 4 ms since the fifteenth session: it halves the steps of every motion (the
-# physics is most of an evaluation's time) and was validated over three arms x three layouts x
-# T1-T5 with the expert (docs/skills.md, "The physics step"); every sweep before that ran at 2 ms,
-# which ``KitchenConfig(timestep=0.002)`` / ``--timestep 0.002`` still give
+# The physics step, 4 ms: half the steps of a 2 ms step for every motion (the physics is most of
+# an evaluation's time), validated over three arms x three layouts x T1-T5 with the expert
+# (docs/skills.md, "The physics step"). ``KitchenConfig(timestep=0.002)`` / ``--timestep 0.002``
+# give the 2 ms physics the results before commit ee7c9c0 ran at (CHANGELOG.md)
 TIMESTEP = 0.004
 # Objects that do not exist yet (slices before their loaf is cut) rest on the floor out here,
 # far outside every region: they take part in physics but in no fact.

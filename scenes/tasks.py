@@ -409,9 +409,15 @@ _BY_ID = {t.id.lower(): t for t in TASKS}
 
 
 def get_task(task_id: str) -> Task:
-    """T1..T5 by id (case-insensitive); :class:`UnknownNameError` otherwise."""
+    """T1..T5 by id (case-insensitive), or a suite's task as ``<suite>/<id>`` (``unseen/U01``,
+    see :mod:`uamcts.scenes.suites`); :class:`UnknownNameError` otherwise."""
+    key = str(task_id)
+    if "/" in key:
+        from uamcts.scenes.suites import suite_task
+
+        return suite_task(key)
     try:
-        return _BY_ID[str(task_id).lower()]
+        return _BY_ID[key.lower()]
     except KeyError:
         raise UnknownNameError("task", task_id, TASK_IDS) from None
 

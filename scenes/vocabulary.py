@@ -221,7 +221,7 @@ def fact_index(predicate: str, *args: str) -> int:
 
 
 # --------------------------------------------------------------------------------------------
-# Actions: the type-legal action list. NOT filtered by the current state (see DESIGN.md):
+# Actions: the type-legal action list. NOT filtered by the current state (see docs/design.md):
 # learning what is infeasible where is the world model's job.
 # --------------------------------------------------------------------------------------------
 

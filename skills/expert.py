@@ -52,7 +52,7 @@ def run_expert(task="T1", seed: int = 0, layout: str = "galley", robot: str = "P
     tenth of a simulated second (video recording). ``timestep``: the physics step in seconds
     (None: the kitchen's default, 4 ms).
     """
-    from uamcts.scenes.env import KitchenEnv
+    from uamcts.skills.env import KitchenEnv
     from uamcts.scenes.search import search
 
     t0 = time.perf_counter()

@@ -29,7 +29,7 @@ from uamcts.skills.ik import ArmIK
 # the robot differently (each validated by an expert sweep, docs/skills.md): it is hashed into a
 # physics episode's configuration (AgentConfig.to_dict), so a results directory of one revision is
 # never resumed with episodes of another under the same hash.
-#   1: every physics table up to the fifteenth session
+#   1: the base stops at the aisle and turns in place (the physics tables before commit 277621d)
 #   2: the base turns while it travels along the aisle; a tucked, still arm is not held at home
 MOTION_REVISION = 2
 
@@ -141,8 +141,7 @@ class Motion:
         self._object_obstacles: np.ndarray | None = None
         self._object_geoms = {name: np.asarray(oi.geoms, int) for name, oi in kitchen.km.objects.items()}
         self._scratch = mujoco.MjData(self._check_model)
-        # wall time spent inside mj_step alone (the overhead figure's denominator; until the
-        # seventeenth session it also held the servo's time)
+        # wall time spent inside mj_step alone (the overhead figure's denominator)
         self.physics_seconds = 0.0
         # joint speeds the servo follows with its velocity feed-forward (the 12 N m wrist joints
         # are the slowest)

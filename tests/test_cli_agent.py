@@ -59,7 +59,8 @@ def test_plan_trace_and_out_file(tmp_path, capsys):
 def test_plan_text(capsys):
     assert main(["plan", "--task", "T2", "--method", "wm", *SMALL]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[0].lstrip().startswith("1. ")
+    assert out[0].startswith("understood (rules, confidence 1.00): in(bread_slice,fridge), tidy")
+    assert out[1].lstrip().startswith("1. ")
     summary = next(line for line in out if line.startswith("T2 seed 0 [wm, symbolic]"))
     assert "simulations" in summary and "feasibility violations" in summary
     assert out[-1].lstrip().startswith("backends:")
@@ -373,7 +374,10 @@ def test_eval_seeds_and_reworded(tmp_path, capsys):
     assert sorted((r["seed"], bool(r["reworded_instruction"])) for r in rows) == [
         (3, False), (3, True), (5, False), (5, True)]
     assert (out / "table_reworded.md").is_file()
-    assert (out / "episodes" / "T2_wm_5_reworded.jsonl").is_file()
+    from uamcts.agent.evaluation import EpisodeSpec
+
+    name = EpisodeSpec("T2", "wm", 5, "put a slice of bread in the fridge, cold").name
+    assert (out / "episodes" / f"{name}.jsonl").is_file()
 
 
 @pytest.mark.parametrize("extra, needle", [
@@ -469,3 +473,171 @@ def test_demo_physics(tmp_path, capsys):
     assert "Video: [episode.mp4](episode.mp4)" in (out / "report.md").read_text()
     trace = [json.loads(line) for line in (out / "episode.jsonl").read_text().splitlines()]
     assert len(trace) == s["steps"] and any(t["physics_steps"] > 0 for t in trace)
+
+
+# -- results that survive damage, one sweep per directory, what is written --------------------
+def _eval_argv(out, *extra, tasks="T2", methods="wm", episodes="1"):
+    return ["eval", *SMALL, "--tasks", tasks, "--methods", methods, "--episodes", episodes,
+            "--workers", "1", "--no-progress", "--out", str(out), *extra]
+
+
+def test_eval_resume_after_a_blank_first_line_keeps_all_six_episodes(tmp_path, capsys):
+    """A finished 6-episode directory whose first line is blank: the rerun resumes all six
+    (before: it cut the file at line 1 and ran them all again), sets the line aside and says
+    so in one warning; report reads past such a line too."""
+    out = tmp_path / "six"
+    argv = _eval_argv(out, "--json", methods="wm,full", episodes="3")
+    assert main(argv) == 0
+    capsys.readouterr()
+    rows = (out / "results.jsonl").read_bytes()
+    assert len(rows.splitlines()) == 6
+    (out / "results.jsonl").write_bytes(b"\n" + rows)
+    assert main(["report", str(out), "--json"]) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["finished"] == 6
+    assert [line for line in cap.err.splitlines() if "warning" in line][0].count("blank line") == 1
+    assert (out / "results.jsonl").read_bytes() == b"\n" + rows  # report only reads
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    s = json.loads(cap.out)
+    assert s["ran"] == 0 and s["skipped"] == 6
+    assert (out / "results.jsonl").read_bytes() == rows
+    rejected = [json.loads(line) for line in (out / "results.rejected.jsonl").read_text().splitlines()]
+    assert [(r["line_no"], r["reason"], r["line"]) for r in rejected] == [(1, "blank line", "")]
+    warnings = [line for line in cap.err.splitlines() if "warning" in line]
+    assert len(warnings) == 1 and "moved to" in warnings[0]
+
+
+def test_compare_and_trend_read_past_invalid_rows(sweep_dir, tmp_path, capsys):
+    d = _copy(sweep_dir, tmp_path / "damaged")
+    lines = (d / "results.jsonl").read_text().splitlines(keepends=True)
+    bad = json.loads(lines[0])
+    bad["simulations"] = -1
+    (d / "results.jsonl").write_text(json.dumps(bad) + "\n" + "".join(lines[1:]))
+    assert main(["compare", str(sweep_dir), str(d), "--json"]) == 0
+    cap = capsys.readouterr()
+    s = json.loads(cap.out)
+    assert s["matched"] == 3 and s["same"] == 3 and len(s["only_a"]) == 1
+    assert "line 1: simulations" in cap.err
+    assert main(["trend", str(d), "--by", "num_simulations", "--json"]) == 0
+    assert sum(p["episodes"] for p in json.loads(capsys.readouterr().out)["points"][0]["methods"].values()) == 3
+
+
+def test_eval_on_a_directory_another_sweep_holds_exits_2_naming_its_pid(tmp_path, capsys):
+    import subprocess
+    import sys
+
+    out = tmp_path / "busy"
+    hold = ("import sys, time\nfrom uamcts.agent.dirlock import hold_directory\n"
+            "with hold_directory(sys.argv[1]):\n    print('held', flush=True)\n    time.sleep(60)\n")
+    p = subprocess.Popen([sys.executable, "-c", hold, str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "held"
+        assert main(_eval_argv(out)) == 2
+        _one_error_line(capsys, "uamcts eval: error:", f"process {p.pid} is running a sweep there")
+        assert not (out / "config.json").exists() and not (out / "results.jsonl").exists()
+    finally:
+        p.kill()
+        p.wait(timeout=30)
+    assert main(_eval_argv(out)) == 0  # released with its holder
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda d: d.write_text("x"), "is a file, not a directory"),
+    (lambda d: None, "/proc is not writable"),
+])
+def test_eval_bad_output_paths_exit_2_before_any_work(make, needle, tmp_path, capsys):
+    out = tmp_path / "file"
+    make(out)
+    target = out if out.exists() else Path("/proc/nope")
+    assert main(_eval_argv(target)) == 2
+    _one_error_line(capsys, "uamcts eval: error:", f"--out {target}", needle)
+
+
+def test_eval_under_a_file_exits_2(tmp_path, capsys):
+    (tmp_path / "f").write_text("x")
+    assert main(_eval_argv(tmp_path / "f" / "sub")) == 2
+    _one_error_line(capsys, "is a file, not a directory")
+
+
+def test_eval_refuses_a_directory_that_holds_no_sweep(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("mine")
+    assert main(_eval_argv(tmp_path)) == 2
+    _one_error_line(capsys, "not empty and holds no results.jsonl or config.json or .lock")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+def test_eval_runs_a_repeated_name_once_with_a_note(tmp_path, capsys):
+    out = tmp_path / "dup"
+    assert main(_eval_argv(out, "--json", tasks="T2,T2", methods="wm,wm")) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["ran"] == 1
+    assert "--tasks names T2 more than once; each runs once" in cap.err
+    assert "--methods names wm more than once" in cap.err
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["tasks"] == ["T2"] and cfg["methods"] == ["wm"]
+
+
+@pytest.mark.parametrize("text", ["", "   "])
+def test_eval_refuses_an_empty_reworded_instruction(text, tmp_path, capsys):
+    rw = tmp_path / "rw.json"
+    rw.write_text(json.dumps({"T2": text}))
+    out = tmp_path / "never"
+    assert main(_eval_argv(out, "--reworded", str(rw))) == 2
+    _one_error_line(capsys, "the instruction for T2 is empty")
+    assert not out.exists()
+
+
+def test_eval_says_workers_are_ignored_with_ray(tmp_path, capsys):
+    pytest.importorskip("ray")
+    assert main(_eval_argv(tmp_path / "never", "--ray", "127.0.0.1:1")) == 2
+    err = capsys.readouterr().err
+    assert "--workers is ignored with --ray" in err and "cannot connect to the Ray cluster" in err
+
+
+def test_eval_planner_budget_override_exits_2_with_one_line(tmp_path, capsys):
+    assert main(_eval_argv(tmp_path / "never", "--planner", '{"num_simulations": 8}')) == 2
+    _one_error_line(capsys, "uamcts eval: error:", "'num_simulations' is an AgentConfig field")
+
+
+def test_eval_strict_backends_is_recorded_and_hashed(tmp_path, capsys):
+    from uamcts.agent import AgentConfig
+
+    out = tmp_path / "strict"
+    assert main(_eval_argv(out, "--strict-backends")) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["agent"]["wm"]["strict_backends"] is True and "--strict-backends" in cfg["command"]
+    plain = AgentConfig(world="symbolic", method="wm", num_simulations=8, max_steps=3)
+    assert cfg["config_hash"]["wm"] == plain.replace(strict_backends=True).config_hash()
+    assert cfg["config_hash"]["wm"] != plain.config_hash()
+    row = json.loads((out / "results.jsonl").read_text())
+    assert row["config_hash"] == cfg["config_hash"]["wm"]
+
+
+def test_eval_writes_no_secret_into_config_invocations_or_table(tmp_path, capsys, monkeypatch):
+    """Options the model layer should have refused (here let through, and never used: wm
+    builds no prior) are redacted in every file the sweep writes about its configuration."""
+    from uamcts.agent.config import AgentConfig
+
+    monkeypatch.setattr(AgentConfig, "_check_backend_options", lambda self: None)
+    out = tmp_path / "secret"
+    options = json.dumps({"extra_params": {"api_key": "sk-live-SECRET"},
+                          "headers": {"Authorization": "Bearer SECRET2"}, "mix": 0.5})
+    assert main(_eval_argv(out, "--prior-options", options)) == 0
+    for name in ("config.json", "invocations.jsonl", "table.md"):
+        text = (out / name).read_text()
+        assert "SECRET" not in text, name
+        assert "***redacted***" in text, name
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["agent"]["wm"]["prior_options"]["mix"] == 0.5
+    # the hash is of the real options: the rows' hash is config.json's
+    row = json.loads((out / "results.jsonl").read_text())
+    assert row["config_hash"] == cfg["config_hash"]["wm"]
+
+
+def test_trend_by_an_unknown_key_exits_2_listing_the_valid_keys(sweep_dir, tmp_path, capsys):
+    twin = _copy(sweep_dir, tmp_path / "twin")
+    assert main(["trend", str(sweep_dir), str(twin), "--by", "nope.nope"]) == 2
+    line, _ = _one_error_line(capsys, "unknown setting 'nope.nope'", "prior_options.<option>",
+                              "num_simulations")
+    assert "same value" not in line

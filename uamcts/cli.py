@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "tasks": ("uamcts.commands.tasks", "list the tasks with their optimal plan lengths"),
     "render": ("uamcts.commands.render", "render the initial scene of a task to a PNG"),
     "expert": ("uamcts.commands.expert", "execute the optimal symbolic plan in physics"),
+    "ground": ("uamcts.commands.ground", "the goal an instruction is understood to ask for"),
     "plan": ("uamcts.commands.plan", "run one planning episode"),
     "eval": ("uamcts.commands.evaluate", "reproduce Table I over tasks, methods and seeds"),
     "report": ("uamcts.commands.report", "tables and plots of an eval directory as it stands"),
@@ -33,6 +34,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train-prior": ("uamcts.commands.train_prior", "train the learned action prior"),
     "eval-wm": ("uamcts.commands.eval_wm", "evaluate a world-model checkpoint"),
     "eval-models": ("uamcts.commands.eval_models", "quality report of scorers and priors"),
+    "eval-grounders": ("uamcts.commands.eval_grounders", "how well each goal grounder reads instructions"),
     "bench": ("uamcts.commands.bench", "measure speed (--json)"),
 }
 

@@ -1,6 +1,6 @@
 """Which code produced a result: the package version and, in a source checkout, its git commit.
 
-A results directory is resumed across sessions and machines; what it must not do silently is
+A results directory is resumed across runs, commits and machines; what it must not do silently is
 mix episodes of two versions of the physics or the planner in one table. Every row of an
 evaluation carries :func:`code_label`, and the report lists the labels it found.
 

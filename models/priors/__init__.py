@@ -2,7 +2,8 @@
 
 ``uniform``, ``embedding`` (all-MiniLM-L6-v2), ``openai`` (any OpenAI-compatible endpoint),
 ``hf`` (SayCan-style scoring with a local causal LM), ``llamacpp`` (a local llama.cpp server),
-``learned`` (a small network trained here on the task family: :mod:`.learned`).
+``learned`` (a small network trained here on the task family: :mod:`.learned`), ``saycan``
+(a language model's likelihood times an affordance: :mod:`.saycan`).
 Backend modules load lazily: importing this package imports neither torch nor llama.cpp.
 """
 

@@ -1,6 +1,6 @@
 """The action prior P(a | s, T) and its registry.
 
-Contract (DESIGN.md): ``Prior.distribution(observation, task, actions) -> (probs[A], u_pi)``.
+Contract (docs/design.md): ``Prior.distribution(observation, task, actions) -> (probs[A], u_pi)``.
 
 * ``observation``: an :class:`~uamcts.models.observation.Observation` (or a bare State).
 * ``task``: any object with ``.instruction: str`` (or the instruction itself).
@@ -9,12 +9,15 @@ Contract (DESIGN.md): ``Prior.distribution(observation, task, actions) -> (probs
   legal action possible), summing to 1.
 * ``u_pi``: the entropy of ``probs`` in nats (``entropy="normalized"``: divided by log A).
 
-Every backend goes through :meth:`Prior.distribution`, which caches answers by state, task and
-action set, and turns any :class:`~uamcts.errors.BackendError` (timeouts, HTTP errors, refusals,
-malformed answers) into the documented fallback: the uniform distribution with maximal u_pi,
-counted in ``prior.stats["fallbacks"]`` and ``prior.stats["fallback_reasons"]``. Fallbacks are
-not cached. After ``max_failures`` consecutive failures the backend is skipped for
-``cooldown_s`` seconds (a circuit breaker), so a dead server costs one timeout, not one a node.
+Every backend goes through :meth:`Prior.distribution`, which asks its question through
+:class:`~uamcts.models.backend.ModelBackend` (the shared base of the priors, the scorers and the
+grounders): answers are cached by state, task and action set, and any
+:class:`~uamcts.errors.BackendError` (timeouts, HTTP errors, refusals, malformed answers) ends in
+the documented fallback: the uniform distribution with maximal u_pi, counted in
+``prior.usage()`` (and ``prior.stats["fallbacks"]`` / ``["fallback_reasons"]``), never cached;
+``strict=True`` raises :class:`~uamcts.models.backend.BackendFallbackError` instead. The circuit
+breaker skips a failing backend for ``cooldown_s`` seconds (after one transport failure, or
+``max_failures`` other ones in a row), so a dead server costs one timeout, not one a node.
 """
 
 from __future__ import annotations
@@ -22,15 +25,15 @@ from __future__ import annotations
 import importlib
 import logging
 import string
-import time
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from uamcts.errors import BackendError, ConfigError, UnknownNameError
-from uamcts.models.cache import CallCache, call_key
+from uamcts.models.backend import CircuitBreaker, ModelBackend
+from uamcts.models.cache import call_key
 from uamcts.models.observation import (
     Observation,
     action_text,
@@ -41,7 +44,7 @@ from uamcts.models.observation import (
 
 log = logging.getLogger(__name__)
 
-#: Single-character answer labels, in order; 62 of them (the action list has 54 entries).
+#: Single-character answer labels, in order; 62 of them (the action list has 51 entries).
 LABELS = string.ascii_uppercase + string.ascii_lowercase + string.digits
 
 SYSTEM_PROMPT = (
@@ -77,33 +80,14 @@ def entropy(p: np.ndarray) -> float:
     return float(-(nz * np.log(nz)).sum())
 
 
-class CircuitBreaker:
-    """Skip a backend for ``cooldown_s`` after ``max_failures`` consecutive failures."""
+class Prior(ModelBackend):
+    """Base of every action prior; subclasses implement :meth:`_probabilities`.
 
-    def __init__(self, max_failures: int = 3, cooldown_s: float = 30.0, clock=time.monotonic):
-        self.max_failures = int(max_failures)
-        self.cooldown_s = float(cooldown_s)
-        self._clock = clock
-        self.consecutive = 0
-        self.open_until = 0.0
+    Options: ``mix`` (the weight of uniform mixed in), ``entropy_unit``, and those of
+    :class:`~uamcts.models.backend.ModelBackend` (``cache_size``, the breaker's, ``strict``).
+    """
 
-    @property
-    def is_open(self) -> bool:
-        return self.max_failures > 0 and self._clock() < self.open_until
-
-    def success(self) -> None:
-        self.consecutive = 0
-
-    def failure(self) -> None:
-        self.consecutive += 1
-        if self.max_failures > 0 and self.consecutive >= self.max_failures:
-            self.open_until = self._clock() + self.cooldown_s
-            self.consecutive = 0
-
-
-class Prior(ABC):
-    """Base of every action prior; subclasses implement :meth:`_probabilities`."""
-
+    kind = "prior"
     #: registry name
     name: str = "base"
     #: whether the backend reads the observation's RGB frame
@@ -111,30 +95,15 @@ class Prior(ABC):
     #: whether the backend reads privileged simulator state beyond the description
     privileged: bool = False
 
-    def __init__(
-        self,
-        *,
-        mix: float = 0.05,
-        entropy_unit: str = "nats",
-        cache_size: int = 4096,
-        max_failures: int = 3,
-        cooldown_s: float = 30.0,
-    ):
-        if not 0.0 <= mix <= 1.0:
-            raise ConfigError(f"mix must be in [0, 1], got {mix}")
+    NUMBER_OPTIONS = {"mix": (False, 0.0, 1.0)}
+
+    def __init__(self, *, mix: float = 0.05, entropy_unit: str = "nats", **kw: Any):
+        self.check_option_values({"mix": mix})
         if entropy_unit not in ("nats", "normalized"):
             raise UnknownNameError("entropy unit", entropy_unit, ("nats", "normalized"))
+        super().__init__(**kw)
         self.mix = float(mix)
         self.entropy_unit = entropy_unit
-        self.cache = CallCache(cache_size)
-        self.breaker = CircuitBreaker(max_failures, cooldown_s)
-        self.stats: dict[str, Any] = {
-            "calls": 0,
-            "cache_hits": 0,
-            "backend_calls": 0,
-            "fallbacks": 0,
-            "fallback_reasons": {},
-        }
 
     # -- public --------------------------------------------------------------------------------
     def distribution(
@@ -146,30 +115,14 @@ class Prior(ABC):
         n = len(texts)
         if n == 0:
             raise ConfigError("a prior needs at least one candidate action")
-        self.stats["calls"] += 1
         key = call_key(observation_key(obs), instruction, texts, self._cache_extra())
-        hit = self.cache.get(key)
-        if hit is not None:
-            self.stats["cache_hits"] += 1
-            return hit[0].copy(), hit[1]
-
-        if self.breaker.is_open:
-            return self._fallback(n, "circuit_open")
-        try:
-            self.stats["backend_calls"] += 1
-            p = np.asarray(self._probabilities(obs, instruction, texts), dtype=np.float64)
-            if p.shape != (n,) or not np.all(np.isfinite(p)) or np.any(p < 0) or p.sum() <= 0:
-                raise BackendError(f"{self.name} prior returned an invalid distribution")
-        except BackendError as e:
-            self.breaker.failure()
-            return self._fallback(n, getattr(e, "kind", None) or "malformed", e)
-        self.breaker.success()
-        p = p / p.sum()
-        p = (1.0 - self.mix) * p + self.mix / n
-        p = p / p.sum()
-        out = (p, self._uncertainty(p))
-        self.cache.put(key, out)
-        return p.copy(), out[1]
+        p, u = self._guarded(
+            key,
+            compute=lambda: self._probabilities(obs, instruction, texts),
+            fallback=lambda reason, err: self._uniform(n),
+            validate=lambda raw: self._finish(raw, n),
+        )
+        return p.copy(), u  # the cached array stays the cache's
 
     def info(self) -> dict[str, Any]:
         """What results record about this prior (never a key or a secret)."""
@@ -181,36 +134,33 @@ class Prior(ABC):
             "accepts_images": self.accepts_images,
         }
 
-    def close(self) -> None:
-        """Release processes or models; the base has none."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
     # -- for subclasses ------------------------------------------------------------------------
     @abstractmethod
     def _probabilities(self, obs: Observation, instruction: str, texts: list[str]) -> np.ndarray:
         """Unnormalised non-negative weights over ``texts``; raise BackendError on failure."""
 
-    def _cache_extra(self) -> str:
-        return self.name
-
     # -- internals -----------------------------------------------------------------------------
+    def _finish(self, raw: Any, n: int) -> tuple[np.ndarray, float]:
+        """Checked weights -> (probabilities mixed with uniform, u_pi); BackendError if invalid."""
+        try:
+            p = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise BackendError(f"{self.name} prior returned no array of weights") from None
+        if p.shape != (n,) or not np.all(np.isfinite(p)) or np.any(p < 0) or p.sum() <= 0:
+            raise BackendError(f"{self.name} prior returned an invalid distribution")
+        p = p / p.sum()
+        p = (1.0 - self.mix) * p + self.mix / n
+        p = p / p.sum()
+        return p, self._uncertainty(p)
+
     def _uncertainty(self, p: np.ndarray) -> float:
         h = entropy(p)
         if self.entropy_unit == "normalized":
             return h / np.log(len(p)) if len(p) > 1 else 0.0
         return h
 
-    def _fallback(self, n: int, reason: str, err: Exception | None = None) -> tuple[np.ndarray, float]:
-        self.stats["fallbacks"] += 1
-        reasons = self.stats["fallback_reasons"]
-        reasons[reason] = reasons.get(reason, 0) + 1
-        if err is not None:
-            log.warning("%s prior fell back to uniform (%s): %s", self.name, reason, err)
+    def _uniform(self, n: int) -> tuple[np.ndarray, float]:
+        """The fallback: every action equally likely, maximal u_pi."""
         p = np.full(n, 1.0 / n)
         return p, self._uncertainty(p)
 
@@ -223,9 +173,13 @@ _REGISTRY: dict[str, str] = {
     "hf": "uamcts.models.priors.hf_prior:HFPrior",
     "llamacpp": "uamcts.models.priors.llamacpp:LlamaCppPrior",
     "learned": "uamcts.models.priors.learned:LearnedPrior",
+    "saycan": "uamcts.models.priors.saycan:SayCanPrior",
 }
 
 PRIOR_NAMES: tuple[str, ...] = tuple(_REGISTRY)
+
+__all__ = ["CircuitBreaker", "LABELS", "PRIOR_NAMES", "Prior", "SYSTEM_PROMPT", "build_prior_prompt",
+           "entropy", "labels_for", "make_prior", "prior_class"]
 
 
 def prior_class(name: str) -> type[Prior]:
@@ -236,7 +190,8 @@ def prior_class(name: str) -> type[Prior]:
 
 
 def make_prior(name: str, **kwargs: Any) -> Prior:
-    """Build a prior by registry name: ``uniform``, ``embedding``, ``openai``, ``hf``, ``llamacpp``."""
+    """Build a prior by registry name: ``uniform``, ``embedding``, ``openai``, ``hf``, ``llamacpp``,
+    ``learned``, ``saycan``."""
     from uamcts.models.options import check_options
 
     cls = prior_class(name)

@@ -6,12 +6,18 @@ penalised); the prior is ``softmax(score / temperature)``. The prompt is the ins
 scene description and the (unlabelled) list of candidates; with a chat template the question is
 a user turn and the action is the assistant's answer, else the action follows "Next action:".
 
+The prompt is evaluated once per question: its ``past_key_values`` are kept and every action's
+continuation is scored from them in batches of ``batch_size`` (``stats["prefix_passes"]`` counts
+the prompt passes), instead of running prompt + action from scratch for each of the A actions.
+
 ``model_dir`` must be a local directory (config.json, weights, tokenizer): it is never taken for
 a hub id, and loading runs with ``HF_HUB_OFFLINE=1`` and ``local_files_only``.
 """
 
 from __future__ import annotations
 
+import copy
+import inspect
 import os
 import threading
 from typing import Any
@@ -77,6 +83,11 @@ class HFPrior(Prior):
             getattr(self.tokenizer, "chat_template", None)
         )
         self._lock = threading.Lock()
+        self.stats.update({"prefix_passes": 0})
+        # the forward argument that takes a KV cache: ``cache`` in transformers >= 5.x (where
+        # ``past_key_values`` is deprecated), ``past_key_values`` before
+        params = inspect.signature(self.model.forward).parameters
+        self._cache_arg = "cache" if "cache" in params else "past_key_values"
 
     def prefix(self, obs: Observation, instruction: str, texts: list[str]) -> tuple[list[int], str]:
         """Token ids of the prompt, and the separator put before each action text."""
@@ -89,7 +100,14 @@ class HFPrior(Prior):
         return tok(prompt + "\nNext action:", add_special_tokens=True)["input_ids"], " "
 
     def action_scores(self, obs: Observation, instruction: str, texts: list[str]) -> np.ndarray:
-        """Length-normalised log-likelihood of each action text after the prompt."""
+        """Length-normalised log-likelihood of each action text after the prompt.
+
+        The prompt's forward pass runs once (its ``past_key_values`` kept); every action's
+        continuation is then scored from that cache, ``batch_size`` continuations at a time (the
+        cache repeated along the batch, the continuations right-padded and masked). The first
+        token of every action is read from the prompt's last logits, so a continuation of L
+        tokens costs L - 1 positions of the batched pass.
+        """
         torch = self._torch
         prefix, sep = self.prefix(obs, instruction, texts)
         conts = [self.tokenizer(sep + t, add_special_tokens=False)["input_ids"] for t in texts]
@@ -98,24 +116,41 @@ class HFPrior(Prior):
         pad = self.tokenizer.pad_token_id
         if pad is None:
             pad = self.tokenizer.eos_token_id if self.tokenizer.eos_token_id is not None else 0
+        n_prefix = len(prefix)
         scores = np.zeros(len(texts))
         with self._lock, torch.inference_mode():
+            out = self.model(input_ids=torch.tensor([prefix], device=self.device), use_cache=True)
+            cache = getattr(out, "cache", None)  # transformers >= 5.x; before: past_key_values
+            if cache is None:
+                cache = out.past_key_values
+            first = torch.log_softmax(out.logits[0, -1].float(), dim=-1)  # P(first action token)
+            self.stats["prefix_passes"] += 1
             for start in range(0, len(texts), self.batch_size):
                 chunk = conts[start : start + self.batch_size]
-                seqs = [prefix + c for c in chunk]
-                width = max(len(s) for s in seqs)
-                ids = torch.full((len(seqs), width), pad, dtype=torch.long)
-                mask = torch.zeros((len(seqs), width), dtype=torch.long)
-                for i, s in enumerate(seqs):
-                    ids[i, : len(s)] = torch.tensor(s)
-                    mask[i, : len(s)] = 1
-                logits = self.model(input_ids=ids.to(self.device), attention_mask=mask.to(self.device)).logits
-                logp = torch.log_softmax(logits.float(), dim=-1)
-                for i, c in enumerate(chunk):
-                    pos = torch.arange(len(prefix) - 1, len(prefix) - 1 + len(c))
-                    tgt = torch.tensor(c)
-                    lp = logp[i, pos, tgt].sum().item()
-                    scores[start + i] = lp / len(c) if self.length_norm else lp
+                lps = [[first[c[0]].item()] for c in chunk]
+                width = max(len(c) for c in chunk) - 1  # the last token of each is only a target
+                if width > 0:
+                    b = len(chunk)
+                    ids = torch.full((b, width), pad, dtype=torch.long)
+                    mask = torch.zeros((b, n_prefix + width), dtype=torch.long)
+                    mask[:, :n_prefix] = 1
+                    for i, c in enumerate(chunk):
+                        ids[i, : len(c) - 1] = torch.tensor(c[:-1])
+                        mask[i, n_prefix : n_prefix + len(c) - 1] = 1
+                    past = copy.deepcopy(cache)  # the forward pass grows it: each chunk its own copy
+                    past.batch_repeat_interleave(b)
+                    pos = torch.arange(n_prefix, n_prefix + width).expand(b, width)
+                    logits = self.model(input_ids=ids.to(self.device), attention_mask=mask.to(self.device),
+                                        position_ids=pos.to(self.device), use_cache=True,
+                                        **{self._cache_arg: past}).logits
+                    logp = torch.log_softmax(logits.float(), dim=-1)
+                    for i, c in enumerate(chunk):
+                        if len(c) > 1:
+                            steps = torch.arange(len(c) - 1)
+                            lps[i] += logp[i, steps, torch.tensor(c[1:])].tolist()
+                for i, (c, lp) in enumerate(zip(chunk, lps)):
+                    total = float(sum(lp))
+                    scores[start + i] = total / len(c) if self.length_norm else total
         return scores
 
     def _probabilities(self, obs: Observation, instruction: str, texts: list[str]) -> np.ndarray:

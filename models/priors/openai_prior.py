@@ -22,6 +22,7 @@ data URL. Failures of every kind end in the base class's counted uniform fallbac
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from typing import Any
@@ -31,6 +32,7 @@ import numpy as np
 from uamcts.errors import BackendError, ConfigError, UnknownNameError
 from uamcts.models.http import ChatClient, HttpError, choice_text, user_message
 from uamcts.models.observation import Observation
+from uamcts.models.options import refuse_secrets
 from uamcts.models.priors.base import SYSTEM_PROMPT, Prior, build_prior_prompt, labels_for
 
 _STRIP = " \t\n\r()[]{}.:,;*'\"`"
@@ -42,6 +44,10 @@ def _words(text: str) -> str:
 
 class OpenAIPrior(Prior):
     name = "openai"
+    NUMBER_OPTIONS = {"timeout": (False, 0.001, math.inf), "retries": (True, 0, 100),
+                      "backoff": (False, 0.0, 3600.0), "top_logprobs": (True, 1, 20),
+                      "answer_tokens": (True, 1, math.inf), "samples": (True, 1, math.inf),
+                      "temperature": (False, 0.0, math.inf), "max_answer_tokens": (True, 1, math.inf)}
 
     def __init__(
         self,
@@ -79,6 +85,7 @@ class OpenAIPrior(Prior):
             raise ConfigError("samples and answer_tokens must be >= 1")
         if floor is not None and not 0 < floor < 1:
             raise ConfigError("floor must be in (0, 1)")
+        refuse_secrets("extra_params", extra_params)
         self.chat = ChatClient(
             base_url, model or "", api_key_env=api_key_env, timeout=timeout, retries=retries, backoff=backoff
         )

@@ -21,11 +21,14 @@ whose metadata key ``uamcts`` holds a JSON header::
     config            the network configuration (LearnedConfig)
     training          provenance: dataset counts, command, time, final losses
     tensors_sha256    sha256 over every tensor's name, dtype, shape and bytes, in name order
+    header_sha256     sha256 over the canonical JSON of all the above (the config included): see
+                      :mod:`uamcts.models.safetensors_io`
 
 Loading refuses (:class:`~uamcts.errors.CheckpointError`, naming the file and the reason) a
 missing file, a file that is not safetensors, a missing or non-JSON header, another format,
-kind or version, another scene vocabulary, a tensor checksum mismatch (a flipped byte in the
-data) and tensor shapes that do not fit the config. No pickle anywhere.
+kind or version, another scene vocabulary, a tensor or header checksum mismatch (a flipped byte
+in the data, a changed digit in the header), NaN or infinite tensor values and tensor shapes
+that do not fit the config. No pickle anywhere.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from uamcts.errors import CheckpointError
-from uamcts.models.safetensors_io import MODEL_FILE, tensors_digest, write_checkpoint_file
+from uamcts.models.safetensors_io import MODEL_FILE, verify_checksums, write_checkpoint_file
 from uamcts.scenes.vocabulary import vocabulary_hash
 
 FORMAT = "uamcts-learned-model"
@@ -141,8 +144,7 @@ def load_checkpoint(path=None, kind: str = "scorer") -> LearnedCheckpoint:
         raise CheckpointError(
             f"{what} {p} was trained for scene vocabulary {header.get('vocabulary_hash')}, but this scene's "
             f"vocabulary is {vocabulary_hash()}; retrain it (uamcts train-scorer)")
-    if header.get("tensors_sha256") != tensors_digest(tensors):
-        raise CheckpointError(f"{what} {p} is damaged: the tensor checksum does not match")
+    verify_checksums(p, what, header, tensors)
     try:
         cfg = LearnedConfig.from_dict(header["config"])
     except Exception as err:  # noqa: BLE001

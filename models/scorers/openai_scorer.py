@@ -12,21 +12,31 @@ their 11-bin histogram). The answer format is requested by the capability flag
 rejects ``json_schema`` but constrains JSON mode to a schema by grammar) or ``"none"`` (prompt
 only).
 
-Observations of a batch are asked concurrently (``max_workers`` threads).
+Observations of a batch are asked concurrently (``max_workers`` threads), each within one
+``timeout`` (all its samples and retries together). Once an observation of the batch fails in a
+way that opens the circuit breaker (a transport failure: the service is down or hung), no
+further observation of that batch is sent (they fall back as ``circuit_open``): a batch against
+a hung service costs one ``timeout`` (the observations in flight wait it out together), not one
+per observation. The batch that probes a half-open breaker sends one observation first, and the
+others only if it succeeded.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
 from uamcts.errors import BackendError, ConfigError, UnknownNameError
+from uamcts.models.backend import CIRCUIT_OPEN, failure_kind
 from uamcts.models.http import ChatClient, HttpError, choice_text, user_message
 from uamcts.models.observation import Observation
+from uamcts.models.options import refuse_secrets
 from uamcts.models.scorers.base import ProgressScorer, histogram_entropy
 
 RESPONSE_FORMATS = ("json_schema", "json_object", "json_object+schema", "none")
@@ -102,6 +112,10 @@ def parse_lenient(text: str) -> float | None:
 
 class OpenAIScorer(ProgressScorer):
     name = "openai"
+    NUMBER_OPTIONS = {"timeout": (False, 0.001, math.inf), "retries": (True, 0, 100),
+                      "backoff": (False, 0.0, 3600.0), "samples": (True, 1, math.inf),
+                      "max_workers": (True, 1, 64), "temperature": (False, 0.0, math.inf),
+                      "max_tokens": (True, 1, math.inf)}
 
     def __init__(
         self,
@@ -132,6 +146,7 @@ class OpenAIScorer(ProgressScorer):
             raise UnknownNameError("response format", response_format, RESPONSE_FORMATS)
         if samples < 1 or max_workers < 1:
             raise ConfigError("samples and max_workers must be >= 1")
+        refuse_secrets("extra_params", extra_params)
         self.chat = ChatClient(
             base_url, model or "", api_key_env=api_key_env, timeout=timeout, retries=retries, backoff=backoff
         )
@@ -218,10 +233,24 @@ class OpenAIScorer(ProgressScorer):
             return HttpError("malformed", f"malformed answer: {type(e).__name__}: {e}")
 
     def _score_batch(self, observations: list[Observation], task: object, instruction: str):
+        stop = threading.Event()  # set by a failure that opens the breaker: ask no more
+
+        def one(o: Observation):
+            if stop.is_set():
+                return HttpError(CIRCUIT_OPEN, "not asked: an earlier observation of this batch failed")
+            r = self._one(o, instruction)
+            if isinstance(r, BackendError) and self.breaker.trips_on(failure_kind(r)):
+                stop.set()
+            return r
+
         if len(observations) == 1 or self.max_workers == 1:
-            return [self._one(o, instruction) for o in observations]
+            return [one(o) for o in observations]
+        first: list = []
+        if self.breaker.probing:  # half-open: one observation alone decides, then the others
+            first = [one(observations[0])]
+            observations = observations[1:]
         with ThreadPoolExecutor(min(self.max_workers, len(observations))) as pool:
-            return list(pool.map(lambda o: self._one(o, instruction), observations))
+            return first + list(pool.map(one, observations))
 
     def _cache_extra(self) -> str:
         return "|".join(map(str, (self.name, self.chat.model, self.samples, self.temperature, self.vision,

@@ -28,6 +28,7 @@ hidden objects will lower the VOC there.
 from __future__ import annotations
 
 import hashlib
+import math
 import re
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
@@ -150,6 +151,7 @@ class OracleScorer(ProgressScorer):
 
     name = "oracle"
     privileged = True
+    NUMBER_OPTIONS = {"noise": (False, 0.0, math.inf), "hidden_gain": (False, 0.0, math.inf)}
 
     def __init__(
         self,

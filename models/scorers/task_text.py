@@ -171,4 +171,59 @@ def spec_encoding(spec: TaskSpec) -> np.ndarray:
     return out
 
 
-__all__ = ["TEMPLATES", "TaskSpec", "parse_instruction", "spec_encoding"]
+def goal_specs(goal) -> list[TaskSpec]:
+    """The :class:`TaskSpec` of each object goal of ``goal`` (a grounded
+    :class:`uamcts.scenes.search.Goal`), in the goal's order: what a model trained on the
+    single-object family reads, one object goal at a time. A goal that names no object (only
+    doors and switches) has one spec that names nothing."""
+    from uamcts.scenes.goals import object_goal_spec, object_goals
+
+    specs = [TaskSpec(*object_goal_spec(og)) for og in object_goals(goal)]
+    return specs or [TaskSpec("place", None, None)]
+
+
+def active_spec(goal, facts: np.ndarray) -> tuple[TaskSpec, int, int]:
+    """(spec, k, n): the first object goal whose literals do not all hold in ``facts`` (the last
+    one when all hold: what is left is the tidying), how many come before it, and how many
+    there are."""
+    from uamcts.scenes.goals import object_goals
+    from uamcts.scenes.vocabulary import FACT_INDEX
+
+    facts = np.asarray(facts, dtype=bool)
+    ogs = object_goals(goal)
+    specs = goal_specs(goal)
+    for k, og in enumerate(ogs):
+        if not all(facts[FACT_INDEX[lit]] for lit in og.literals):
+            return specs[k], k, len(specs)
+    return specs[-1], len(specs) - 1, len(specs)
+
+
+def understood_goal(task: object):
+    """The goal a model should read for ``task``: the agent's grounded goal where the task view
+    carries one (``understood_goal``), else the ``rules`` grounder's reading of its instruction
+    (a plain string or any object with ``.instruction``); None when nothing is understood.
+    Never a task's own goal literals."""
+    goal = getattr(task, "understood_goal", None)
+    if goal is not None:
+        return goal
+    from uamcts.models.observation import task_instruction
+
+    return _rules_goal(task_instruction(task))
+
+
+@lru_cache(maxsize=1024)
+def _rules_goal(instruction: str):
+    from uamcts.models.grounders.rules import RulesGrounder
+
+    return RulesGrounder(cache_size=0).ground(instruction).goal
+
+
+def goal_label(goal) -> str:
+    """A short, order-free text of a goal for cache keys."""
+    if goal is None:
+        return "-"
+    return ";".join(goal.true) + "|" + ";".join(sorted(goal.false))
+
+
+__all__ = ["TEMPLATES", "TaskSpec", "active_spec", "goal_label", "goal_specs",
+           "parse_instruction", "spec_encoding", "understood_goal"]

@@ -10,11 +10,14 @@ The safetensors metadata holds one key, ``uamcts``, a JSON object::
     source            "symbolic" or "physics": where the training transitions came from
     dataset, training free-form provenance (manifest counts, command, time, steps)
     tensors_sha256    sha256 over every tensor's name, dtype, shape and bytes, in name order
+    header_sha256     sha256 over the canonical JSON of all the above (the normalisation and the
+                      config included): see :mod:`uamcts.models.safetensors_io`
 
 Loading checks, in order: the file exists; it parses as safetensors; the header is there and is
-JSON of this format; the vocabulary hash equals the scene's; the tensor checksum matches (a
-flipped byte in the data section is caught too); the tensor shapes fit the config. Any failure is
-a :class:`CheckpointError` naming the file and the reason.
+JSON of this format; the vocabulary hash equals the scene's; the tensor and header checksums
+match (a flipped byte in the data section or a changed digit in the header is caught) and every
+tensor value is finite; the normalisation is finite with every standard deviation > 0; the tensor
+shapes fit the config. Any failure is a :class:`CheckpointError` naming the file and the reason.
 
 A checkpoint path may be the ``.safetensors`` file or the directory that holds ``model.safetensors``.
 """
@@ -28,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from uamcts.errors import CheckpointError
-from uamcts.models.safetensors_io import MODEL_FILE, tensors_digest, write_checkpoint_file
+from uamcts.models.safetensors_io import MODEL_FILE, verify_checksums, write_checkpoint_file
 from uamcts.scenes.vocabulary import vocabulary_hash
 
 from .network import Normaliser, WMConfig, output_layout, structure_for, tower_dims
@@ -112,8 +115,7 @@ def load_checkpoint(path=None) -> Checkpoint:
         raise CheckpointError(
             f"world-model checkpoint {p} was trained for scene vocabulary {header.get('vocabulary_hash')}, "
             f"but this scene's vocabulary is {vocabulary_hash()}; retrain it (uamcts train-wm)")
-    if header.get("tensors_sha256") != tensors_digest(tensors):
-        raise CheckpointError(f"world-model checkpoint {p} is damaged: the tensor checksum does not match")
+    verify_checksums(p, "world-model checkpoint", header, tensors)
     try:
         cfg = WMConfig.from_dict(header["config"])
         norm = Normaliser.from_dict(header["normalisation"])

@@ -32,7 +32,7 @@ as the truth: ``p_success_auroc``, ``p_success_accuracy`` (at 0.5), ``p_success_
 ``feasible_exact_match`` (next facts of the feasible actions), ``infeasible_exact_match`` (an
 infeasible action leaves the facts unchanged), ``u_wm_error_auroc`` and the worst actions.
 
-The top-level keys of :func:`evaluate` are those of ``unseen_seeds`` (the issue's targets are set
+The top-level keys of :func:`evaluate` are those of ``unseen_seeds`` (the model's quality is judged
 on unseen seeds), except ``u_wm_error_auroc`` which pools every subset (errors are rare on any one
 of them); each subset's own numbers are under ``subsets``.
 """

@@ -162,6 +162,10 @@ class Normaliser:
         for k, v in arrs.items():
             if v.shape != (NUM_FEATURES,) or not np.isfinite(v).all():
                 raise ValueError(f"normalisation {k} has shape {v.shape} or non-finite values")
+            if k.endswith("_std") and not (v > 0).all():
+                # a zero std divides the features by zero: NaN p_success on every state
+                bad = int(np.flatnonzero(~(v > 0))[0])
+                raise ValueError(f"normalisation {k}[{bad}] is {float(v[bad])!r}; a standard deviation must be > 0")
         return cls(**arrs)
 
 

@@ -15,7 +15,7 @@ Outcome, done)``.
     from it are labelled ``source: symbolic``.
 ``physics``
     The same exploration policy executed in physics through the gymnasium environment
-    ``uamcts.scenes.env.KitchenEnv``: ``KitchenEnv(layout=...)``, ``reset(seed=..., options={"task":
+    ``uamcts.skills.env.KitchenEnv``: ``KitchenEnv(layout=...)``, ``reset(seed=..., options={"task":
     task})`` whose observation has ``facts`` and ``features``, and ``step(action_index)`` whose info
     has ``outcome`` (an Outcome) and ``state`` (a State).
 """
@@ -173,10 +173,10 @@ class SymbolicSource:
 
 
 class PhysicsSource:
-    """The physics kitchen through ``uamcts.scenes.env.KitchenEnv`` (see the module docstring)."""
+    """The physics kitchen through ``uamcts.skills.env.KitchenEnv`` (see the module docstring)."""
 
     name = "physics"
-    MODULE = "uamcts.scenes.env"
+    MODULE = "uamcts.skills.env"
 
     def __init__(self, **env_kwargs):
         try:

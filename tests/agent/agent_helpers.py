@@ -14,7 +14,9 @@ FULL = AgentConfig(world="symbolic", method="full", num_simulations=8, max_steps
 WM = AgentConfig(world="symbolic", method="wm", num_simulations=8, max_steps=4)
 
 #: measured, not part of what happened: never compared
-EPISODE_WALL = ("wall_time_s", "plan_wall_s", "exec_wall_s")
+#: fields that depend on the machine's speed or on what the process did before (the backends'
+#: cache hits and calls depend on the episodes the worker ran earlier), not on the episode
+EPISODE_WALL = ("wall_time_s", "plan_wall_s", "exec_wall_s", "backend_usage")
 STEP_WALL = ("plan_wall_s", "exec_wall_s")
 
 

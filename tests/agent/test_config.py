@@ -129,14 +129,14 @@ def test_a_later_planner_field_at_its_old_behaviour_keeps_the_hash():
         assert getattr(PlannerConfig(), name) == default
         assert name in base.to_dict()["planner_resolved"]
     assert base.replace(planner={"shaping_gamma": 1.0}).config_hash() != base.config_hash()
-    # the hash of Table I's shipped rows (benchmarks/results/table1_physics18, written before
+    # the hash of Table I's shipped rows (benchmarks/results/table1, written before
     # shaping_gamma existed) is still the default full method's
     assert AgentConfig(method="full").config_hash() == "ccc28231b136"
 
 
 def test_the_physics_step_is_resolved_into_the_hash():
     """A physics episode's hash holds the step it runs at: the default (None) and the same value
-    written out hash alike, the earlier sessions' 2 ms does not; the symbolic world has none."""
+    written out hash alike, the earlier 2 ms does not; the symbolic world has none."""
     from uamcts.scenes.kitchen_model import TIMESTEP
 
     default = AgentConfig()
@@ -257,3 +257,62 @@ def test_symbolic_world_has_no_frames_and_is_seeded():
     state, outcome = w.step(0)
     assert outcome.physics_steps == 0
     w.close()
+
+
+# -- strict_backends and field checking ------------------------------------------------------
+def test_strict_backends_is_in_the_config_and_its_hash_only_when_true():
+    """Off (the default), the field is neither in to_dict (config.json) nor in the hash, so every
+    configuration from before it keeps its hash: the kept Table I rows' (ccc28231b136) and a
+    symbolic one's, both computed before the field existed."""
+    default = AgentConfig(method="full")
+    assert "strict_backends" not in default.to_dict()
+    assert default.config_hash() == "ccc28231b136"
+    assert AgentConfig(world="symbolic", num_simulations=8, max_steps=3).config_hash() == SYMBOLIC_HASH
+    strict = default.replace(strict_backends=True)
+    assert strict.to_dict()["strict_backends"] is True
+    assert strict.config_hash() != default.config_hash()
+    assert strict.replace(strict_backends=False).config_hash() == default.config_hash()
+
+
+#: AgentConfig(world="symbolic", num_simulations=8, max_steps=3).config_hash() before
+#: strict_backends existed
+SYMBOLIC_HASH = "7109d7e70b65"
+
+
+def test_a_planner_override_of_the_budget_is_a_config_error_not_a_type_error():
+    with pytest.raises(ConfigError, match="'num_simulations' is an AgentConfig field") as err:
+        AgentConfig(world="symbolic", planner={"num_simulations": 8})
+    assert not isinstance(err.value, TypeError)
+
+
+def test_an_unknown_field_is_an_unknown_name_listing_the_fields():
+    with pytest.raises(UnknownNameError, match="unknown AgentConfig field 'simulations'") as err:
+        AgentConfig(world="symbolic", simulations=8)
+    assert "num_simulations" in str(err.value) and "strict_backends" in str(err.value)
+    with pytest.raises(UnknownNameError, match="'bogus'"):
+        AgentConfig(world="symbolic").replace(bogus=1)
+
+
+@pytest.mark.parametrize("kw, text", [
+    (dict(num_simulations="8"), "num_simulations must be an integer, got '8'"),
+    (dict(num_simulations=8.0), "num_simulations must be an integer"),
+    (dict(max_steps=True), "max_steps must be an integer or None"),
+    (dict(retry_limit=None), "retry_limit must be an integer"),
+    (dict(planner="horizon=3"), "planner must be a dict"),
+    (dict(prior_options=None), "prior_options must be a dict"),
+    (dict(strict_backends="yes"), "strict_backends must be true or false"),
+    (dict(mask_no_ops=1), "mask_no_ops must be true or false"),
+    (dict(world=None), "world must be a string"),
+    (dict(timestep="0.004"), "timestep must be a number or None"),
+])
+def test_ill_typed_fields_are_config_errors_naming_the_field(kw, text):
+    with pytest.raises(ConfigError, match=re.escape(text)):
+        AgentConfig(**{"world": "symbolic", **kw})
+
+
+def test_numpy_integers_and_paths_are_still_accepted(tmp_path):
+    import numpy as np
+
+    c = AgentConfig(world="symbolic", num_simulations=np.int64(8), max_steps=np.int32(3))
+    assert c.planner_config().num_simulations == 8
+    assert AgentConfig(world="symbolic", world_model=tmp_path / "wm").world_model == tmp_path / "wm"

@@ -172,6 +172,7 @@ class _Spy:
 
 
 def test_instruction_reaches_the_models_but_success_is_the_tasks(full_agent, monkeypatch):
+    # the agent plans for what it was told (a hot apple); the referee judges T2's goal
     text = "please heat the apple in the microwave"
     prior, scorer = _Spy(full_agent.prior), _Spy(full_agent.scorer)
     monkeypatch.setattr(full_agent, "prior", prior)
@@ -182,6 +183,7 @@ def test_instruction_reaches_the_models_but_success_is_the_tasks(full_agent, mon
     assert prior.seen and set(prior.seen) == {text}
     assert scorer.seen and set(scorer.seen) == {text}
     assert r.instruction == text and r.task == "T2"
+    assert r.goal["true"] == ["hot(apple)"] and r.goal_correct is False
     # judged by T2's goal and checklist on the observed facts, never by the text
     assert r.success == task.is_success(w.steps[-1][3])
     assert [s.progress for s in r.trace] == [task.checklist_progress(a) for *_x, a in w.steps]
@@ -194,14 +196,32 @@ def test_instruction_changes_what_the_prior_says(full_agent, full_result):
 
 
 def test_reworded_instruction_can_succeed(wm_agent):
-    # a task one navigate away: the instruction text does not decide success, the goal does
+    # a task one navigate away, told in other words: the agent plans for the goal it reads
     seed = 2
     here = initial_station(SymbolicWorld().reset(get_task("T2"), seed))
     there = "sink" if here != "sink" else "fridge"
-    r = wm_agent.run_episode(station_task(there), seed, instruction="go somewhere nice")
+    text = f"head over to the {there} and wait there"
+    r = wm_agent.run_episode(station_task(there), seed, instruction=text)
     assert r.success and r.end_reason == "success" and r.trace[-1].progress == 1.0
     assert r.trace[-1].action_name == f"navigate({there})"
-    assert r.instruction == "go somewhere nice"
+    assert r.instruction == text and r.goal_correct is True
+
+
+def test_an_instruction_not_understood_ends_the_episode_at_once(wm_agent):
+    r = wm_agent.run_episode("T2", 0, instruction="go somewhere nice")
+    assert r.end_reason == "not_understood" and r.steps == 0 and r.goal is None
+    assert not r.success and r.goal_confidence == 0.0
+
+
+def test_the_agent_stops_when_it_believes_it_is_done(wm_agent):
+    # it is told to be at the sink, the referee wants the fridge: once at the sink it stops
+    seed = 2
+    here = initial_station(SymbolicWorld().reset(get_task("T2"), seed))
+    told, truth = ("sink", "fridge") if here not in ("sink", "fridge") else (
+        ("drawer", "cabinet") if here not in ("drawer", "cabinet") else ("stove", "cabinet"))
+    r = wm_agent.run_episode(station_task(truth), seed, instruction=f"go to the {told}")
+    assert r.end_reason == "believed_done" and not r.success
+    assert r.trace[-1].action_name == f"navigate({told})"
 
 
 def test_success_at_reset_takes_no_step(wm_agent):

@@ -16,9 +16,9 @@ import pytest
 
 from agent_helpers import strip_wall
 from uamcts.agent import AgentConfig, StepRecord
-from uamcts.agent.evaluation import (RESULTS, EpisodeSpec, ResultsStore, episode_key, make_specs,
-                                     parse_seeds, run_spec, sweep)
-from uamcts.errors import ConfigError
+from uamcts.agent.evaluation import (REJECTED, RESULTS, EpisodeSpec, ResultsStore, episode_key,
+                                     make_specs, parse_seeds, read_rows, run_spec, sweep)
+from uamcts.errors import BackendError, ConfigError
 
 CFG = AgentConfig(world="symbolic", num_simulations=8, max_steps=3)
 SPECS = make_specs(["T2", "T3"], ["wm", "full"], [0, 1])
@@ -72,7 +72,15 @@ def test_make_specs_is_seed_major_with_reworded_copies():
     assert {s.instruction for s in reworded} == {"reworded"}
     assert len({s.name for s in specs}) == len(specs)
     assert EpisodeSpec("T2", "wm+vlm", 3).name == "T2_wm+vlm_3"
-    assert EpisodeSpec("T2", "wm", 3, "x").name == "T2_wm_3_reworded"
+    assert EpisodeSpec("T2", "wm", 3, "x").name == "T2_wm_3_reworded-11f6ad8e"
+    # every rewording its own file, a suite's task id a file name
+    assert EpisodeSpec("T2", "wm", 3, "y").name != EpisodeSpec("T2", "wm", 3, "x").name
+    assert EpisodeSpec("unseen/U01", "wm", 3).name == "unseen__U01_wm_3"
+
+
+def test_make_specs_runs_every_rewording_of_a_task():
+    specs = make_specs(["T2"], ["wm"], [0], {"T2": ["one", "two"]})
+    assert [s.instruction for s in specs] == [None, "one", "two"]
 
 
 def test_episode_key():
@@ -84,7 +92,8 @@ def test_episode_key():
 # -- ResultsStore ----------------------------------------------------------------------------
 def _row(seed, task="T1", method="wm", h="h1", **kw):
     return {"task": task, "method": method, "seed": seed, "config_hash": h, "success": False,
-            "reworded_instruction": None, **kw}
+            "steps": 3, "simulations": 24, "violations": 0, "feasibility_violations": 0,
+            "end_reason": "step_limit", "wall_time_s": 0.5, "reworded_instruction": None, **kw}
 
 
 def test_store_append_and_load_round_trip(tmp_path):
@@ -107,21 +116,88 @@ def test_store_keeps_the_first_of_duplicate_lines(tmp_path):
     assert len(rows) == 1 and rows[0]["v"] == 1
 
 
-@pytest.mark.parametrize("tail", ["half", "no_newline"])
-def test_torn_last_line_is_ignored_and_cut(tmp_path, tail):
+def test_a_torn_last_line_is_set_aside_and_cut(tmp_path, capsys):
     s = ResultsStore(tmp_path)
     s.append(_row(0))
     s.append(_row(1))
     whole = s.path.read_bytes()
     line = json.dumps(_row(2), sort_keys=True).encode()
-    torn = line[: len(line) // 2] if tail == "half" else line  # a kill inside the write
     with open(s.path, "ab") as f:
-        f.write(torn)
+        f.write(line[: len(line) // 2])  # a kill inside the write
     t = ResultsStore(tmp_path)
     assert [r["seed"] for r in t.load()] == [0, 1]
     assert s.path.read_bytes() == whole  # the torn tail is cut away: appends stay line-aligned
+    rejected = _lines(tmp_path / REJECTED)
+    assert len(rejected) == 1 and rejected[0]["line_no"] == 3
+    assert rejected[0]["reason"].startswith("torn last line")
+    assert rejected[0]["line"] == line[: len(line) // 2].decode()  # not silently lost
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "1 unreadable or invalid line" in err[0] and REJECTED in err[0]
     t.append(_row(2))
     assert [r["seed"] for r in _lines(s.path)] == [0, 1, 2]
+
+
+def test_a_whole_last_row_without_its_newline_is_kept(tmp_path, capsys):
+    s = ResultsStore(tmp_path)
+    s.append(_row(0))
+    with open(s.path, "ab") as f:
+        f.write(json.dumps(_row(1), sort_keys=True).encode())  # a file edited by hand
+    t = ResultsStore(tmp_path)
+    assert [r["seed"] for r in t.load()] == [0, 1]
+    assert s.path.read_bytes().endswith(b"}\n") and not (tmp_path / REJECTED).exists()
+    assert capsys.readouterr().err == ""
+    t.append(_row(2))
+    assert [r["seed"] for r in _lines(s.path)] == [0, 1, 2]
+
+
+BAD_LINES = [b"\n", b"{not json\n", b'{"task": "T1", "method": "wm", "config_hash": "h1"}\n',
+             json.dumps(_row(7, simulations=-3)).encode() + b"\n",
+             json.dumps(_row(8)).replace('"wall_time_s": 0.5', '"wall_time_s": NaN').encode() + b"\n",
+             json.dumps({**_row(9), "seed": "9"}).encode() + b"\n", b"[1, 2, 3]\n"]
+
+
+def test_invalid_lines_anywhere_are_set_aside_and_every_valid_row_kept(tmp_path, capsys):
+    good = [json.dumps(_row(i), sort_keys=True).encode() + b"\n" for i in range(4)]
+    # bad lines at the top, between the rows and at the end
+    data = BAD_LINES[0] + good[0] + BAD_LINES[1] + BAD_LINES[2] + good[1] + BAD_LINES[3] \
+        + good[2] + BAD_LINES[4] + BAD_LINES[5] + good[3] + BAD_LINES[6]
+    (tmp_path / RESULTS).write_bytes(data)
+    s = ResultsStore(tmp_path)
+    assert [r["seed"] for r in s.load()] == [0, 1, 2, 3]
+    assert (tmp_path / RESULTS).read_bytes() == b"".join(good)  # rewritten: valid rows only
+    rejected = _lines(tmp_path / REJECTED)
+    assert [r["line"].encode() + b"\n" for r in rejected] == BAD_LINES
+    reasons = [r["reason"] for r in rejected]
+    assert reasons[0] == "blank line" and reasons[1].startswith("not JSON")
+    assert "seed: missing" in reasons[2] and "simulations" in reasons[3]
+    assert "NaN" in reasons[4] and "seed" in reasons[5] and "not a JSON object" in reasons[6]
+    assert all(r["file"] == RESULTS and r["set_aside"] for r in rejected)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "7 unreadable or invalid lines" in err[0] and "4 rows kept" in err[0]
+    # the next load finds a clean file: nothing more set aside, nothing said
+    assert [r["seed"] for r in ResultsStore(tmp_path).load()] == [0, 1, 2, 3]
+    assert len(_lines(tmp_path / REJECTED)) == 7 and capsys.readouterr().err == ""
+
+
+def test_a_read_only_load_skips_bad_lines_and_leaves_the_file(tmp_path, capsys):
+    data = b"\n" + json.dumps(_row(0)).encode() + b"\n{bad\n" + json.dumps(_row(1)).encode() + b"\n"
+    (tmp_path / RESULTS).write_bytes(data)
+    rows = ResultsStore(tmp_path).load(repair=False)
+    assert [r["seed"] for r in rows] == [0, 1]
+    assert (tmp_path / RESULTS).read_bytes() == data and not (tmp_path / REJECTED).exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "2 unreadable or invalid lines" in err[0] and "skipped" in err[0]
+
+
+def test_read_rows_validates_the_gzipped_copy_too(tmp_path, capsys):
+    import gzip
+
+    data = json.dumps(_row(0)).encode() + b"\n" + json.dumps(_row(1, steps=-1)).encode() + b"\n" \
+        + json.dumps(_row(2)).encode() + b"\n"
+    (tmp_path / (RESULTS + ".gz")).write_bytes(gzip.compress(data))
+    assert [r["seed"] for r in read_rows(tmp_path)] == [0, 2]
+    err = capsys.readouterr().err
+    assert "line 2: steps" in err and len(err.strip().splitlines()) == 1
 
 
 def test_store_keeps_unicode_and_non_json_values(tmp_path):
@@ -202,7 +278,7 @@ def test_reworded_and_plain_episodes_are_different_rows(tmp_path):
     specs = make_specs(["T2"], ["wm"], [0], {"T2": "heat it"})
     rep = sweep(CFG, specs, tmp_path, workers=1, progress=False)
     assert rep.ran == 2 and len({_key(r) for r in rep.rows}) == 2
-    assert (tmp_path / "episodes" / "T2_wm_0_reworded.jsonl").is_file()
+    assert (tmp_path / "episodes" / f"{EpisodeSpec('T2', 'wm', 0, 'heat it').name}.jsonl").is_file()
     assert sweep(CFG, specs, tmp_path, workers=1, progress=False).ran == 0
 
 
@@ -407,3 +483,150 @@ def test_a_failing_episode_stops_the_process_sweep_without_running_the_queue(tmp
     # all but the first and those the pool had already handed to its workers (a few per worker)
     assert sum(cancelled) > len(specs) // 2
     assert len(_lines(tmp_path / RESULTS)) == 1
+
+
+# -- resuming past damaged lines ------------------------------------------------------------
+def test_a_blank_line_at_the_top_of_a_finished_sweep_reruns_nothing(serial, tmp_path, capsys):
+    """The first line of a finished directory damaged: before, the rerun stopped reading there,
+    cut the file to nothing and ran every episode again."""
+    out, rep = serial
+    d = tmp_path / "blank"
+    d.mkdir()
+    rows = (out / RESULTS).read_bytes()
+    (d / RESULTS).write_bytes(b"\n" + rows)
+    seen = []
+    again = sweep(CFG, SPECS, d, workers=1, progress=False, on_result=seen.append)
+    assert again.ran == 0 and again.skipped == len(SPECS) and seen == []
+    assert (d / RESULTS).read_bytes() == rows
+    assert [r["reason"] for r in _lines(d / REJECTED)] == ["blank line"]
+    assert _comparable(again.rows) == _comparable(rep.rows)
+    err = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(err) == 1 and "1 unreadable or invalid line (line 1: blank line)" in err[0]
+
+
+def test_every_row_a_sweep_writes_is_valid(serial):
+    from uamcts.agent.rows import row_problem
+
+    out, _rep = serial
+    assert [row_problem(r) for r in _lines(out / RESULTS)] == [None] * len(SPECS)
+
+
+# -- backend errors ---------------------------------------------------------------------------
+def test_a_backend_error_ends_its_episode_as_a_row_not_the_sweep(tmp_path, monkeypatch):
+    """An episode whose backend raised (with strict_backends, a refused fallback) is recorded
+    as failed with end_reason backend_error and the message; the other episodes run; the next
+    sweep runs it again and its new row supersedes the error's."""
+    from uamcts.agent import evaluation
+    from uamcts.agent.episode import Agent
+    from uamcts.agent.rows import row_problem
+
+    real = Agent.run_episode
+
+    def flaky(self, task, seed, **kw):
+        if seed == 1:
+            raise BackendError("prior endpoint http://127.0.0.1:9/v1: connection refused")
+        return real(self, task, seed, **kw)
+
+    monkeypatch.setattr(Agent, "run_episode", flaky)
+    monkeypatch.setattr(evaluation, "_AGENTS", {})
+    specs = make_specs(["T2"], ["wm"], [0, 1, 2])
+    rep = sweep(CFG, specs, tmp_path, workers=1, progress=False)
+    assert rep.ran == 3
+    by_seed = {r["seed"]: r for r in _lines(tmp_path / RESULTS)}
+    bad = by_seed[1]
+    assert bad["end_reason"] == "backend_error" and bad["success"] is False
+    assert bad["error"] == ("BackendError: prior endpoint http://127.0.0.1:9/v1: "
+                            "connection refused")
+    assert bad["steps"] == 0 and bad["config_hash"] == CFG.replace(method="wm").config_hash()
+    assert row_problem(bad) is None
+    assert "backend_error" not in {by_seed[0]["end_reason"], by_seed[2]["end_reason"]}
+    assert _lines(tmp_path / "episodes" / "T2_wm_1.jsonl") == []
+    # the backend is back: only the episode that failed runs again, and its row counts
+    monkeypatch.setattr(Agent, "run_episode", real)
+    again = sweep(CFG, specs, tmp_path, workers=1, progress=False)
+    assert again.ran == 1 and again.skipped == 2
+    assert {r["seed"]: r["end_reason"] != "backend_error" for r in again.rows} == {
+        0: True, 1: True, 2: True}
+    assert len(_lines(tmp_path / RESULTS)) == 4  # the error's row stays on file, superseded
+    assert [r["seed"] for r in ResultsStore(tmp_path).load()] == [0, 1, 2]
+    assert sweep(CFG, specs, tmp_path, workers=1, progress=False).ran == 0
+
+
+def test_the_first_row_counts_but_a_backend_errors_row_is_superseded(tmp_path):
+    s = ResultsStore(tmp_path)
+    s.append(_row(0, end_reason="backend_error", error="BackendError: x"))
+    assert not s.done(_key(_row(0)))
+    s.append(_row(0, v=1))
+    s.append(_row(0, v=2))  # a finished episode is never written again
+    assert [r.get("v") for r in ResultsStore(tmp_path).load()] == [1]
+    assert len(_lines(s.path)) == 2
+
+
+# -- one sweep per directory --------------------------------------------------------------------
+HOLD = """
+import sys, time
+from uamcts.agent.dirlock import hold_directory
+with hold_directory(sys.argv[1]):
+    print("held", flush=True)
+    time.sleep(60)
+"""
+
+
+@pytest.fixture
+def held_dir(tmp_path):
+    """A directory whose lock another process holds; yields (dir, that process's pid)."""
+    d = tmp_path / "busy"
+    p = subprocess.Popen([sys.executable, "-c", HOLD, str(d)], env=_env(), stdout=subprocess.PIPE,
+                         text=True, start_new_session=True)
+    try:
+        assert p.stdout.readline().strip() == "held"
+        yield d, p.pid
+    finally:
+        p.kill()
+        p.wait(timeout=30)
+
+
+def test_a_second_sweep_on_a_held_directory_fails_at_once_naming_the_holder(held_dir):
+    from uamcts.agent.dirlock import DirectoryBusyError
+
+    d, pid = held_dir
+    t0 = time.monotonic()
+    with pytest.raises(DirectoryBusyError, match=f"process {pid} is running a sweep there"):
+        sweep(CFG, SPECS[:1], d, workers=1, progress=False)
+    assert time.monotonic() - t0 < 5 and not (d / RESULTS).exists()
+
+
+def test_the_lock_is_released_with_its_holder_and_reentrant_in_one_process(tmp_path):
+    from uamcts.agent.dirlock import PID, hold_directory, holder_pid
+
+    d = tmp_path / "d"
+    with hold_directory(d):
+        assert holder_pid(d) == os.getpid()
+        with hold_directory(d):  # the command holds it, and sweep() takes it again
+            pass
+        assert holder_pid(d) == os.getpid()
+    assert not (d / PID).exists()
+    # a holder killed outright leaves no stale lock: the OS released it
+    p = subprocess.Popen([sys.executable, "-c", HOLD, str(d)], env=_env(), stdout=subprocess.PIPE,
+                         text=True)
+    assert p.stdout.readline().strip() == "held"
+    p.kill()
+    p.wait(timeout=30)
+    with hold_directory(d):
+        assert holder_pid(d) == os.getpid()
+
+
+def test_a_start_that_cannot_be_built_is_a_failed_row_and_the_sweep_goes_on(tmp_path):
+    # a suite task whose goal holds in every start the sampler can draw: SceneError at reset
+    suite = tmp_path / "suite.json"
+    suite.write_text(json.dumps({"tasks": [
+        {"id": "met", "instruction": "close the fridge", "goal": ["not open(fridge)"]}]}))
+    bad = f"{suite}/met"
+    specs = make_specs([bad, "T2"], ["wm"], [0])
+    rep = sweep(CFG, specs, tmp_path / "out", workers=1, progress=False)
+    rows = {r["task"]: r for r in rep.rows}
+    assert rows[bad]["end_reason"] == "scene_error" and not rows[bad]["success"]
+    assert "already holds" in rows[bad]["error"]
+    assert rows["T2"]["end_reason"] != "scene_error"
+    # finished: a second sweep runs nothing again
+    assert sweep(CFG, specs, tmp_path / "out", workers=1, progress=False).ran == 0

@@ -185,3 +185,36 @@ def test_ordering_pairs_are_the_papers_comparisons_among_the_methods_run():
     assert all4["wm+llm vs wm"]["only_a"] == 3 and all4["full vs wm+llm"]["both"] == 3
     assert list(ordering_pairs(rows, ["wm+llm", "full"])) == ["full vs wm+llm"]
     assert ordering_pairs(rows, ["full"]) == {}
+
+
+def test_fallback_table_counts_episodes_fallbacks_reasons_and_backend_errors():
+    from uamcts.agent.metrics import episode_fallbacks, fallback_table
+
+    def row(task, method, usage=None, end="success"):
+        r = {"task": task, "method": method, "seed": 0, "success": end == "success",
+             "end_reason": end}
+        if usage is not None:
+            r["backend_usage"] = usage
+        return r
+
+    rows = [row("T1", "full", {"prior": {"fallbacks": 3, "fallback_reasons": {"timeout": 2,
+                                                                               "bad_json": 1}}}),
+            row("T1", "full", {"prior": {"fallbacks": 1, "fallback_reasons": {"timeout": 1}},
+                               "scorer": {"fallbacks": 2}}),
+            row("T2", "full", {"prior": {"fallbacks": 0, "fallback_reasons": {}}}),
+            row("T2", "full", end="backend_error"),
+            row("T1", "wm")]
+    assert episode_fallbacks(rows[1]) == {"prior": {"timeout": 1}, "scorer": {"unspecified": 2}}
+    assert episode_fallbacks(rows[2]) == {} and episode_fallbacks(rows[4]) == {}
+    fb = fallback_table(rows, ["T1", "T2"], ["wm", "full"])
+    full = fb["full"]
+    assert (full["episodes"], full["fell_back"], full["fallbacks"], full["backend_errors"]) == (4, 2, 6, 1)
+    assert full["reasons"] == {"prior": {"timeout": 3, "bad_json": 1}, "scorer": {"unspecified": 2}}
+    assert full["tasks"]["T1"]["fell_back"] == 2 and full["tasks"]["T2"]["fell_back"] == 0
+    assert full["tasks"]["T2"]["backend_errors"] == 1
+    assert fb["wm"] == {"episodes": 1, "fell_back": 0, "fallbacks": 0, "reasons": {},
+                        "backend_errors": 0,
+                        "tasks": {"T1": {"episodes": 1, "fell_back": 0, "fallbacks": 0,
+                                         "reasons": {}, "backend_errors": 0},
+                                  "T2": {"episodes": 0, "fell_back": 0, "fallbacks": 0,
+                                         "reasons": {}, "backend_errors": 0}}}

@@ -134,3 +134,51 @@ def test_write_report(rows, tmp_path):
     assert (out / "table.md").read_text() == render_table_md(rows, TASKS, METHODS, "# h")
     assert not list(out.glob("*.tmp*"))  # written atomically, nothing left behind
 
+
+
+# -- backend fallbacks ------------------------------------------------------------------------
+def _usage(prior_fallbacks=0, scorer_fallbacks=0, **reasons):
+    return {"prior": {"calls": 40, "backend_calls": 10, "cache_hits": 30,
+                      "fallbacks": prior_fallbacks, "fallback_reasons": reasons,
+                      "breaker_open_s": 0.0},
+            "scorer": {"calls": 40, "fallbacks": scorer_fallbacks, "fallback_reasons": {}}}
+
+
+def test_a_cell_whose_episodes_fell_back_is_marked_with_a_footnote(rows):
+    rows[0]["backend_usage"] = _usage(3, timeout=2, http_503=1)
+    rows[1]["backend_usage"] = _usage(0)
+    rows[2]["backend_usage"] = _usage(0, 2)  # the scorer, without reasons
+    md = render_table_md(rows, TASKS, METHODS)
+    full = next(line for line in md.splitlines() if line.startswith("| full |"))
+    cells = [c.strip() for c in full.strip("|").split("|")][1:]
+    assert all(c.endswith("†") for c in cells)  # T1, T2 and the average
+    wm = next(line for line in md.splitlines() if line.startswith("| wm |"))
+    assert "†" not in wm
+    assert "- full, T1: 1 of 2 episodes fell back on a backend: prior timeout 2, http_503 1" in md
+    assert "- full, T2: 1 of 2 episodes fell back on a backend: scorer unspecified 2" in md
+
+
+def test_episodes_ended_by_a_backend_error_are_marked_too(rows):
+    rows.append(_row("T2", "wm", False, 0, 0, 0, seed=5) | {"end_reason": "backend_error",
+                                                           "error": "BackendError: gone"})
+    md = render_table_md(rows, TASKS, METHODS)
+    assert "- wm, T2: 1 of 1 episodes ended on a backend error" in md
+    wm = next(line for line in md.splitlines() if line.startswith("| wm |"))
+    assert [c.strip().endswith("†") for c in wm.strip("|").split("|")][1:] == [False, True, True]
+
+
+def test_a_table_without_fallbacks_is_as_it_was(rows):
+    """No dagger and no footnote: the tables of sweeps without backend_usage (every kept one)
+    render exactly as before the marking existed."""
+    for r in rows[:2]:
+        r["backend_usage"] = _usage(0)
+    assert render_table_md(rows, TASKS, METHODS) == render_table_md(
+        [{k: v for k, v in r.items() if k != "backend_usage"} for r in rows], TASKS, METHODS)
+    assert "†" not in render_table_md(rows, TASKS, METHODS)
+
+
+def test_write_report_redacts_the_header(rows, tmp_path):
+    header = "# T\n\nCommand: `uamcts eval --prior-options '{\"api_key\": \"sk-9\"}'`"
+    write_report(rows, TASKS, METHODS, tmp_path, header)
+    md = (tmp_path / "table.md").read_text()
+    assert "sk-9" not in md and '"api_key": "***redacted***"' in md

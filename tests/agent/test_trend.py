@@ -55,3 +55,23 @@ def test_sweeps_of_different_worlds_say_so_and_the_plot_is_written(tmp_path):
     assert "Worlds: physics, symbolic" in md
     path = plot_trend(res, "prior_options.mix", tmp_path / "t" / "trend.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_an_unknown_setting_is_an_unknown_name_listing_the_valid_keys():
+    from uamcts.agent.trend import check_setting_key, setting_keys
+    from uamcts.errors import UnknownNameError
+
+    for key in ("nope.nope", "nope", "num_simulations.x", "planner.nope", "prior_options",
+                "planner_resolved"):
+        with pytest.raises(UnknownNameError, match=f"unknown setting {key!r}") as err:
+            setting_value(_config(full={}), key)
+        assert "num_simulations" in str(err.value) and "prior_options.<option>" in str(err.value)
+    for key in ("prior_options.mix", "scorer_options.noise", "num_simulations", "world",
+                "planner.horizon", "planner_resolved.c_u_max", "motion_revision", "timestep"):
+        check_setting_key(key)
+    assert "strict_backends" in setting_keys()
+
+
+def test_a_nested_option_value_is_compared_by_its_json():
+    config = _config(full={"extra": {"b": 1, "a": [1, 2]}})
+    assert setting_value(config, "prior_options.extra") == '{"a": [1, 2], "b": 1}'

@@ -7,6 +7,8 @@ temporary folder, and loaded back by ``HFPrior`` / ``HFScorer`` offline.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -135,6 +137,72 @@ def test_hf_prior_without_chat_template_and_all_actions(causal_dir, obs):
     p = make_prior("hf", model_dir=causal_dir, use_chat_template=False, batch_size=32)
     probs, _ = p.distribution(obs, TASK, ACTIONS)
     assert probs.shape == (len(ACTIONS),) and probs.sum() == pytest.approx(1)
+
+
+def _recompute_scores(p, obs, task, texts, batch_size=16):
+    """The hf prior's scoring before the cached prefix (the reference): for each action the whole
+    prompt + action sequence from scratch, right-padded batches, one forward pass per batch."""
+    prefix, sep = p.prefix(obs, task, texts)
+    conts = [p.tokenizer(sep + t, add_special_tokens=False)["input_ids"] for t in texts]
+    pad = p.tokenizer.pad_token_id
+    scores = np.zeros(len(texts))
+    with torch.inference_mode():
+        for start in range(0, len(texts), batch_size):
+            chunk = conts[start : start + batch_size]
+            seqs = [prefix + c for c in chunk]
+            width = max(len(s) for s in seqs)
+            ids = torch.full((len(seqs), width), pad, dtype=torch.long)
+            mask = torch.zeros((len(seqs), width), dtype=torch.long)
+            for i, s in enumerate(seqs):
+                ids[i, : len(s)] = torch.tensor(s)
+                mask[i, : len(s)] = 1
+            logp = torch.log_softmax(p.model(input_ids=ids, attention_mask=mask).logits.float(), dim=-1)
+            for i, c in enumerate(chunk):
+                pos = torch.arange(len(prefix) - 1, len(prefix) - 1 + len(c))
+                lp = logp[i, pos, torch.tensor(c)].sum().item()
+                scores[start + i] = lp / len(c) if p.length_norm else lp
+    return scores
+
+
+def _softmax(s):
+    e = np.exp(s - s.max())
+    return e / e.sum()
+
+
+@pytest.mark.parametrize("chat, length_norm, batch_size", [(True, True, 16), (False, True, 7), (True, False, 64)])
+def test_cached_prefix_equals_recomputing_the_prompt(causal_dir, obs, chat, length_norm, batch_size):
+    """One prompt pass, every action scored from its cache: the same probabilities (to 1e-5) as
+    recomputing prompt + action for each of the 51 actions."""
+    p = make_prior("hf", model_dir=causal_dir, mix=0.0, use_chat_template=chat, length_norm=length_norm,
+                   batch_size=batch_size)
+    texts = [a.text for a in ACTIONS]
+    assert len({len(p.tokenizer(t, add_special_tokens=False)["input_ids"]) for t in texts}) > 2  # ragged
+    ref = _recompute_scores(p, obs, TASK, texts)
+    np.testing.assert_allclose(p.action_scores(obs, TASK, texts), ref, rtol=0, atol=1e-5)
+    probs, _ = p.distribution(obs, TASK, ACTIONS)
+    np.testing.assert_allclose(probs, _softmax(ref), rtol=0, atol=1e-5)
+    assert p.stats["prefix_passes"] == 2 and p.stats["fallbacks"] == 0  # one prompt pass a question
+
+
+def test_cached_prefix_is_faster_than_recomputing(causal_dir, obs):
+    """The speed-up on the tiny model, 51 actions (printed; the docs quote it)."""
+    p = make_prior("hf", model_dir=causal_dir, mix=0.0)
+    texts = [a.text for a in ACTIONS]
+    p.action_scores(obs, TASK, texts), _recompute_scores(p, obs, TASK, texts)  # warm-up
+
+    def best(f, k=3):
+        times = []
+        for _ in range(k):
+            t0 = time.perf_counter()
+            f()
+            times.append(time.perf_counter() - t0)
+        return min(times)
+
+    old = best(lambda: _recompute_scores(p, obs, TASK, texts))
+    new = best(lambda: p.action_scores(obs, TASK, texts))
+    print(f"hf prior, tiny model, 51 actions: recompute {old * 1e3:.0f} ms, cached prefix {new * 1e3:.0f} ms, "
+          f"{old / new:.1f}x")
+    assert new < old
 
 
 def test_hf_needs_a_local_directory(tmp_path):

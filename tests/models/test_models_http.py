@@ -42,11 +42,34 @@ def test_500_is_retried_then_succeeds(fake_openai):
 
 def test_429_honours_retry_after_within_cap(fake_openai):
     R = fake_openai.Reply
-    fake_openai.replies = [R({"e": "slow down"}, 429, {"Retry-After": "3"}), R({"ok": 1})]
+    fake_openai.replies = [R({"e": "slow down"}, 429, {"Retry-After": "1"}), R({"ok": 1})]
     sleeps = []
     c = client(fake_openai.url, backoff=0.01, max_retry_after=2.0, sleep=sleeps.append)
     assert c.post_json("x", {}) == {"ok": 1}
-    assert sleeps == [pytest.approx(2.0)]
+    assert sleeps == [pytest.approx(1.0)]
+
+
+def test_429_asking_for_more_than_the_cap_or_the_deadline_fails_at_once(fake_openai):
+    R = fake_openai.Reply
+    sleeps = []
+    for wait, cap in (("3", 2.0), ("5", 60.0)):  # over max_retry_after; over the 2 s timeout
+        fake_openai.replies = [R({"e": "slow down"}, 429, {"Retry-After": wait}), R({"ok": 1})]
+        fake_openai.requests.clear()
+        c = client(fake_openai.url, backoff=0.01, max_retry_after=cap, sleep=sleeps.append)
+        with pytest.raises(HttpError) as e:
+            c.post_json("x", {})
+        assert e.value.kind == "http_429" and e.value.retry_after == float(wait)
+        assert len(fake_openai.requests) == 1
+    assert sleeps == []
+
+
+def test_retry_after_as_an_http_date():
+    from email.utils import formatdate
+
+    from uamcts.models.http import parse_retry_after
+
+    assert parse_retry_after(formatdate(time.time() + 100, usegmt=True)) == pytest.approx(100, abs=2)
+    assert parse_retry_after("soon") is None and parse_retry_after("-5") == 0.0
 
 
 def test_persistent_5xx_and_429_end_in_typed_errors(fake_openai):
@@ -155,3 +178,21 @@ def test_chat_client_samples_n_and_seed_loop(fake_openai):
     assert e.value.kind == "refusal"
     with pytest.raises(ConfigError):
         ChatClient(fake_openai.url, "")
+
+
+def test_an_endpoint_query_is_kept_but_secrets_in_it_are_refused(fake_openai):
+    fake_openai.replies = [fake_openai.Reply({"ok": 1})]
+    c = client(fake_openai.url + "?api-version=2024-02-01")
+    assert c.post_json("chat/completions", {}) == {"ok": 1}
+    assert fake_openai.requests[0][0] == "/v1/chat/completions?api-version=2024-02-01"
+    for q in ("key=AIzaSy123", "api_key=x", "access_token=x", "sig=abc"):
+        with pytest.raises(ConfigError, match="api_key_env") as e:
+            client(fake_openai.url + "?" + q)
+        assert q.split("=")[1] not in str(e.value)
+
+
+def test_a_key_in_a_header_option_is_refused():
+    for name in ("Authorization", "X-Api-Key", "api-key", "Cookie"):
+        with pytest.raises(ConfigError, match="api_key_env"):
+            HttpClient("http://127.0.0.1:9/v1", headers={name: "v"})
+    assert HttpClient("http://127.0.0.1:9/v1", headers={"X-Title": "uamcts"})._headers == {"X-Title": "uamcts"}

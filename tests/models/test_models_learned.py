@@ -245,7 +245,11 @@ def test_train_prior_command_runs_dagger_rounds(tmp_path, capsys):
 def test_bad_dagger_arguments_exit_2(tmp_path):
     from uamcts.cli import main
 
-    assert main(["train-prior", "--dagger-rounds", "-1", "--out", str(tmp_path / "x")]) == 2
+    try:  # refused by argparse (SystemExit 2) or by the command (return 2): exit code 2 either way
+        code = main(["train-prior", "--dagger-rounds", "-1", "--out", str(tmp_path / "x")])
+    except SystemExit as e:
+        code = e.code
+    assert code == 2
 
 
 def test_the_blended_progress_label_moves_with_every_optimal_action():

@@ -22,7 +22,7 @@ def fast(**kw):
 
 
 def test_registry_names_and_unknown():
-    assert PRIOR_NAMES == ("uniform", "embedding", "openai", "hf", "llamacpp", "learned")
+    assert PRIOR_NAMES == ("uniform", "embedding", "openai", "hf", "llamacpp", "learned", "saycan")
     with pytest.raises(UnknownNameError) as e:
         make_prior("gpt5")
     assert "uniform" in str(e.value)
@@ -174,7 +174,8 @@ def test_server_down_falls_back(dead_url, state, task):
 )
 def test_faults_end_in_counted_fallback(fake_openai, state, task, reply, reason):
     fake_openai.replies = [fake_openai.Reply(**reply)]
-    p = make_prior("openai", base_url=fake_openai.url, model="m", **fast(timeout=0.3))
+    # max_failures=0: no circuit breaker (a transport failure would open it), to see that
+    p = make_prior("openai", base_url=fake_openai.url, model="m", max_failures=0, **fast(timeout=0.3))
     probs, u = p.distribution(state, task, FEW)
     _assert_fallback(p, probs, u, reason)
     # fallbacks are not cached: the next call asks again

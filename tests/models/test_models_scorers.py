@@ -267,7 +267,10 @@ def test_openai_scorer_faults(fake_openai, state, task, reply, reason):
     phi, u = s.score([state, State.from_facts(["at(fridge)"])], task)
     np.testing.assert_allclose(phi, 0.5)
     np.testing.assert_allclose(u, 0.25)
-    assert s.stats["fallbacks"] == 2 and s.stats["fallback_reasons"][reason] == 2
+    reasons = s.stats["fallback_reasons"]
+    assert s.stats["fallbacks"] == 2 and reasons[reason] >= 1
+    # a transport failure opens the breaker at once: an observation not yet sent is not sent
+    assert set(reasons) <= {reason, "circuit_open"}, reasons
 
 
 def test_openai_scorer_unparsable_refused_and_down(fake_openai, dead_url, state, task):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from uamcts.scenes.env import KitchenEnv
+from uamcts.skills.env import KitchenEnv
 from uamcts.scenes.imagine import ImaginedRenderer
 from uamcts.scenes.state import FEATURE_INDEX, State
 from uamcts.scenes.vocabulary import FACT_INDEX

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from uamcts.scenes import predicates
-from uamcts.scenes.env import KitchenEnv
+from uamcts.skills.env import KitchenEnv
 from uamcts.scenes.search import search
 
 

@@ -147,14 +147,16 @@ def test_the_physics_step_is_a_kitchen_setting_the_motions_count_with():
 def test_expert_with_a_bad_timestep_is_one_line_and_exit_2(capsys):
     from uamcts.cli import main
 
-    assert main(["expert", "--task", "T1", "--timestep", "0"]) == 2
+    with pytest.raises(SystemExit) as e:  # refused by the argument's type, before any work
+        main(["expert", "--task", "T1", "--timestep", "0"])
+    assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "timestep must be between" in err[0]
+    assert "--timestep" in err[-1] and "'0'" in err[-1] and "Traceback" not in "".join(err), err
 
 
 @pytest.mark.slow
 def test_expert_at_the_earlier_2ms_step_succeeds():
-    """The step every sweep before the fifteenth session ran at (docs/skills.md): the same plan
+    """The step the sweeps kept before commit ee7c9c0 ran at (docs/skills.md): the same plan
     still succeeds there, with the episode's simulated time made of 2 ms steps."""
     from uamcts.skills.expert import run_expert
 

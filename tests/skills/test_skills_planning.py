@@ -414,7 +414,7 @@ def test_a_ur5e_takes_an_apple_from_the_far_side_of_the_fridge_with_its_hand_tur
     """T4 seed 3 starts with the apple on the fridge's far side from its station (10 cm left
     of the middle). Straight in, at every pitch, the UR5e's wrist meets the roof on the way;
     the hand turned towards the apple's side takes it. The expert's own first three steps."""
-    from uamcts.scenes.env import KitchenEnv
+    from uamcts.skills.env import KitchenEnv
     from uamcts.skills.executor import resolve_action
 
     env = KitchenEnv("T4", robot="UR5e")

@@ -30,6 +30,9 @@ class TaskView:
 
     task: Task
     instruction: str
+    #: the goal the agent's grounder read from the instruction (None: not grounded); learned
+    #: backends read it instead of parsing the text themselves
+    understood_goal: Any = None
 
     def checklist_progress(self, state) -> float:  # the oracle's privileged channel
         return self.task.checklist_progress(state)
@@ -39,29 +42,36 @@ class TaskView:
         return self.task.id
 
     def __getattr__(self, name: str) -> Any:
-        if name.startswith("__") or name == "task":
+        if name.startswith("__") or name in ("task", "understood_goal"):
             raise AttributeError(name)
         # relevant-object lookups of the oracle's noise model (goal literals, scenario) go to the
         # task; nothing here is used by non-privileged backends.
         return getattr(self.task, name)
 
 
-def task_view(task: Task, instruction: str | None = None) -> TaskView:
-    return TaskView(task, instruction if instruction else task.instruction)
+def task_view(task: Task, instruction: str | None = None, understood_goal=None) -> TaskView:
+    return TaskView(task, instruction if instruction else task.instruction, understood_goal)
 
 
 class KitchenTaskModel:
     """The planner's ``TaskModel``: reward 1 on the transition that reaches the goal, terminal there.
 
-    The goal test is the task's own success check on the (imagined) facts: the reward the paper's
-    MCTS maximises. Progress shaping comes from the scorer, not from here.
+    The goal is the one the agent understood from the instruction (a
+    :class:`uamcts.scenes.search.Goal`), tested on the (imagined) facts: the reward the paper's
+    MCTS maximises. It is never the task's own goal, which only the referee knows. Progress
+    shaping comes from the scorer, not from here.
     """
 
-    def __init__(self, task: Task):
-        self.task = task
+    def __init__(self, goal, uncertainty: float = 0.0):
+        from uamcts.scenes.tasks import Task as _Task
+
+        self.goal = goal.goal if isinstance(goal, _Task) else goal
+        #: u_goal, read by a planner with lambda_goal > 0
+        self.uncertainty = float(uncertainty)
 
     def _goal(self, states: Sequence[State]) -> np.ndarray:
-        return np.fromiter((self.task.is_success(s) for s in states), dtype=bool, count=len(states))
+        g = self.goal
+        return np.fromiter((g.satisfied(s.facts) for s in states), dtype=bool, count=len(states))
 
     def reward(self, states, actions, next_states) -> np.ndarray:
         before = self._goal(states)
@@ -92,7 +102,8 @@ class BoundScorer:
     def score(self, states: Sequence[State]) -> tuple[np.ndarray, np.ndarray]:
         from uamcts.models.observation import Observation
 
-        if self.renderer is None:
+        # a scorer whose breaker is open answers by its fallback: rendering its frames is wasted
+        if self.renderer is None or not getattr(self.scorer, "available", True):
             return self.scorer.score([Observation(s) for s in states], self.view)
         obs = [Observation(s, rgb=self.renderer.render(s, self.camera)) for s in states]
         return self.scorer.score(obs, self.view)

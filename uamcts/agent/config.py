@@ -10,7 +10,9 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 from dataclasses import dataclass, field
+from numbers import Integral, Real
 from typing import Any
 
 from uamcts.errors import ConfigError, UnknownNameError
@@ -88,9 +90,23 @@ class AgentConfig:
                     1,000-episode physics run (docs/agent.md)
     planner         overrides of the method's planner config (field -> value)
     timestep        the physics step in seconds (None: the kitchen's default, 4 ms; 0.002 gives
-                    the physics of the tables before the fifteenth session). It is resolved into
+                    the physics of the tables kept before commit ee7c9c0). It is resolved into
                     the hashed configuration, so a directory of 2 ms episodes is never resumed
                     with 4 ms ones under the same hash
+    strict_backends a backend that falls back (an endpoint that failed, answered garbage or
+                    whose circuit breaker is open) raises instead of answering with its
+                    fallback: the episode ends with ``end_reason: "backend_error"`` rather than
+                    planning on a uniform prior unnoticed. In config.json and the hash only when
+                    True, so every configuration from before the field keeps its hash
+    grounder        the goal grounder that reads the instruction
+                    (:func:`uamcts.models.grounders.make_grounder`: ``rules``, ``embedding``,
+                    ``openai``, ``llamacpp``); the planner's reward and terminal test are the
+                    goal it understood, never the task's own. ``grounder_options`` are its
+                    keyword options (``{"threshold": 0.5}``). Both in config.json and the hash
+                    only when not at their defaults
+
+    Fields are checked by type on construction: an unknown or ill-typed one is a
+    :class:`ConfigError` naming it (and the valid fields), never a bare TypeError.
     """
 
     method: str = "full"
@@ -109,9 +125,14 @@ class AgentConfig:
     mask_no_ops: bool = True
     planner: dict[str, Any] = field(default_factory=dict)
     timestep: float | None = None
+    strict_backends: bool = False
+    grounder: str = "rules"
+    grounder_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from uamcts.agent.worlds import WORLDS
+
+        self._check_types()
         from uamcts.models import PRIOR_NAMES, SCORER_NAMES
         from uamcts.scenes.layout_names import LAYOUT_NAMES
         from uamcts.scenes.robots import robot_spec
@@ -127,6 +148,10 @@ class AgentConfig:
             raise UnknownNameError("scorer", self.scorer, SCORER_NAMES)
         if self.prior not in PRIOR_NAMES:
             raise UnknownNameError("prior", self.prior, PRIOR_NAMES)
+        from uamcts.models.grounders import GROUNDER_NAMES
+
+        if self.grounder not in GROUNDER_NAMES:
+            raise UnknownNameError("grounder", self.grounder, GROUNDER_NAMES)
         if int(self.num_simulations) < 1:
             raise ConfigError(f"num_simulations must be >= 1, got {self.num_simulations}")
         if self.max_steps is not None and int(self.max_steps) < 1:
@@ -148,6 +173,27 @@ class AgentConfig:
                                   "world has no physics step")
         self.planner_config()  # validates the overrides
         self._check_backend_options()
+
+    def _check_types(self) -> None:
+        """Each field's value against its annotation: first, so that the checks below (and
+        the planner's ``**`` of the overrides) never meet a string for a number."""
+        for f in dataclasses.fields(self):
+            kinds = _FIELD_TYPES.get(f.name)
+            if kinds is None:  # a field without an entry yet is checked where it is used
+                continue
+            v = getattr(self, f.name)
+            ok = any(v is None if k is None else
+                     (isinstance(v, k) and not (k in _NUMBERS and isinstance(v, bool)))
+                     for k in kinds)
+            if not ok:
+                wanted = " or ".join(_TYPE_WORDS[k] for k in kinds)
+                raise ConfigError(f"AgentConfig field {f.name} must be {wanted}, got {v!r}")
+        clash = sorted(set(self.planner) & _OWN_FIELDS)
+        if clash:
+            raise ConfigError(
+                f"planner override {clash[0]!r} is an AgentConfig field, not a planner override: "
+                f"give it as {clash[0]}=... (on the command line --simulations); the planner "
+                f"overrides are the other fields of PlannerConfig")
 
     def _check_backend_options(self) -> None:
         """Misspelt backend options are an error here, before any episode starts (the backends
@@ -188,6 +234,12 @@ class AgentConfig:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
+        for name, default in (("strict_backends", False), ("grounder", "rules"),
+                              ("grounder_options", {})):
+            if d[name] == default:
+                # left out at its default, so config.json and the hash of every configuration
+                # written before the field existed stay as they were
+                del d[name]
         d["planner_resolved"] = self.planner_config().to_dict()
         d["timestep"] = self.physics_timestep()  # resolved: the default's value is hashed
         d["motion_revision"] = self.motion_revision()
@@ -210,6 +262,46 @@ class AgentConfig:
         d["planner_resolved"] = hashed_fields(d["planner_resolved"])
         blob = json.dumps(d, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+#: each field's accepted types (None: the value None). Integral and Real, not int and float:
+#: numpy's integers are no ``int`` and were always accepted; a bool is never a number here
+_FIELD_TYPES: dict[str, tuple] = {
+    "method": (str,), "num_simulations": (Integral,), "max_steps": (Integral, None),
+    "world": (str,), "layout": (str,), "robot": (str,), "scorer": (str,), "prior": (str,),
+    "world_model": (str, os.PathLike, None), "scorer_options": (dict,), "prior_options": (dict,),
+    "retry_limit": (Integral,), "revisit_limit": (Integral,), "mask_no_ops": (bool,),
+    "planner": (dict,), "timestep": (Real, None), "strict_backends": (bool,),
+    "grounder": (str,), "grounder_options": (dict,),
+}
+_NUMBERS = (Integral, Real)
+_TYPE_WORDS = {str: "a string", Integral: "an integer", Real: "a number",
+               bool: "true or false", dict: "a dict", os.PathLike: "a path", None: "None"}
+#: what the agent sets on the planner itself: never an override (the planner's preset would be
+#: given the same keyword twice)
+_OWN_FIELDS = frozenset({"num_simulations"})
+
+
+def _refuse_unknown_fields(init):
+    """AgentConfig's generated ``__init__``, with an unknown keyword a ConfigError naming it and
+    the valid fields (``dataclasses.replace`` goes through here too)."""
+    import functools
+
+    @functools.wraps(init)
+    def checked(self, *args, **kwargs):
+        names = [f.name for f in dataclasses.fields(AgentConfig)]
+        unknown = sorted(set(kwargs) - set(names))
+        if unknown:
+            raise UnknownNameError("AgentConfig field", unknown[0], names)
+        if len(args) > len(names):
+            raise ConfigError(f"AgentConfig takes at most {len(names)} positional fields, "
+                              f"got {len(args)}")
+        init(self, *args, **kwargs)
+
+    return checked
+
+
+AgentConfig.__init__ = _refuse_unknown_fields(AgentConfig.__init__)  # type: ignore[method-assign]
 
 
 __all__ = ["AGENT_PLANNER_DEFAULTS", "AgentConfig", "METHODS", "methods_in_order"]

@@ -62,6 +62,7 @@ class StepRecord:
     exec_wall_s: float
     physics_steps: int
     imagined_match: bool       # the observed next facts equal the world model's prediction
+    u_goal: float | None = None  # 1 - the grounder's confidence in the goal it planned for
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -78,7 +79,8 @@ class EpisodeResult:
     violations: int
     feasibility_violations: int
     violation_kinds: dict[str, int]
-    end_reason: str            # success | step_limit | unrecoverable
+    end_reason: str            # success | step_limit | unrecoverable | believed_done |
+                               # not_understood | backend_error
     wall_time_s: float
     plan_wall_s: float
     exec_wall_s: float
@@ -90,6 +92,15 @@ class EpisodeResult:
     backends: dict[str, Any]
     config_hash: str
     trace: list[StepRecord] = field(default_factory=list)
+    #: the goal the agent understood and planned for (``uamcts.scenes.goals.goal_to_dict``), the
+    #: grounder's confidence, and whether it is the task's true goal (REFEREE: only the
+    #: evaluation knows the true goal)
+    goal: dict[str, Any] | None = None
+    goal_confidence: float | None = None
+    goal_correct: bool | None = None
+    grounder: str | None = None
+    #: per backend kind (prior, scorer, grounder): calls, fallbacks by reason, ... this episode
+    backend_usage: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self, trace: bool = True) -> dict[str, Any]:
         d = asdict(self)
@@ -121,9 +132,15 @@ class Agent:
         self.config = config or AgentConfig()
         cfg = self.config
         self.world_model = load_world_model(cfg.world_model)
-        self.scorer = make_scorer(cfg.scorer, **cfg.scorer_options) if cfg.uses_scorer else None
-        self.prior = (make_prior(cfg.prior, **{"entropy_unit": "normalized", **cfg.prior_options})
+        strict = {"strict": True} if cfg.strict_backends else {}
+        self.scorer = (make_scorer(cfg.scorer, **{**cfg.scorer_options, **strict})
+                       if cfg.uses_scorer else None)
+        self.prior = (make_prior(cfg.prior, **{"entropy_unit": "normalized", **cfg.prior_options,
+                                               **strict})
                       if cfg.uses_prior else None)
+        from uamcts.models.grounders import make_grounder
+
+        self.grounder = make_grounder(cfg.grounder, **{**cfg.grounder_options, **strict})
         self._world = None
         self.initial_state = None
         self.first_search = None
@@ -137,6 +154,7 @@ class Agent:
             out["scorer"] = self.scorer.label
         if self.prior is not None:
             out["prior"] = self.prior.name
+        out["grounder"] = self.grounder.name
         # success is judged on the world's facts: read from the simulator in physics (privileged
         # ground truth), the symbolic world's own state otherwise
         out["referee"] = ("symbolic domain on facts read from physics (privileged, evaluation only)"
@@ -168,33 +186,51 @@ class Agent:
         if self._world is not None:
             self._world.close()
             self._world = None
-        for m in (self.scorer, self.prior):
+        for m in (self.scorer, self.prior, self.grounder):
             close = getattr(m, "close", None)
             if close:
                 close()
 
     # ------------------------------------------------------------------------------------------
+    def ground(self, instruction: str, observation=None):
+        """What the agent's grounder understands ``instruction`` to ask for (a
+        :class:`uamcts.models.grounders.Grounding`)."""
+        return self.grounder.ground(instruction, observation)
+
     def run_episode(self, task, seed: int, *, instruction: str | None = None,
                     on_step: StepCallback | None = None, keep_trees: bool = False) -> EpisodeResult:
         """Play one episode of ``task`` (a Task or an id) from ``seed``; never raises for a failed
-        primitive (every failure is a recorded outcome)."""
+        primitive (every failure is a recorded outcome).
+
+        The agent is told ``instruction`` (the task's own text unless given) and plans for the
+        goal its grounder reads from it and from the first observation; the task's true goal
+        is the REFEREE's, used only to judge success and to end an unrecoverable episode. An
+        instruction from which no goal is read ends the episode at once (``not_understood``);
+        when the agent's own goal holds but the true one does not, it has nothing left to do
+        (``believed_done``)."""
         from uamcts.planner import Planner
+        from uamcts.scenes.goals import goal_to_dict, same_goal
         from uamcts.scenes.tasks import get_task
 
         task = get_task(task) if isinstance(task, str) else task
         cfg = self.config
         pcfg = cfg.planner_config()
-        view = task_view(task, instruction)
-        task_model = KitchenTaskModel(task)
         world = self.world()
-        scorer = (BoundScorer(self.scorer, view, self._imagined_renderer(world))
-                  if self.scorer is not None else None)
-        prior = BoundPrior(self.prior, view) if self.prior is not None else None
+        usage_before = self._usage()
         max_steps = cfg.max_steps or (2 * _optimal_length(task, cfg.layout, seed) + 10)
         planner = Planner(pcfg)
         rng = np.random.default_rng([int(seed), 104729])
         t_start = time.perf_counter()
         state = world.reset(task, int(seed))
+        told = instruction if instruction else task.instruction
+        grounding = self.ground(told, state)
+        goal = grounding.goal
+        u_goal = grounding.u_goal
+        view = task_view(task, instruction, understood_goal=goal)
+        task_model = KitchenTaskModel(goal, u_goal) if goal is not None else None
+        scorer = (BoundScorer(self.scorer, view, self._imagined_renderer(world))
+                  if self.scorer is not None else None)
+        prior = BoundPrior(self.prior, view) if self.prior is not None else None
         if scorer is not None and scorer.renderer is not None and hasattr(world, "kitchen"):
             scorer.renderer.copy_episode(world.kitchen)
         self.initial_state = state
@@ -209,7 +245,12 @@ class Agent:
         sim_steps = 0
         if task.is_success(state):
             end_reason = "success"
-        for step in range(max_steps if end_reason != "success" else 0):
+        elif goal is None:
+            end_reason = "not_understood"
+        for step in range(max_steps if end_reason == "step_limit" else 0):
+            if goal.satisfied(state.facts):
+                end_reason = "believed_done"  # the agent's goal holds; the referee's does not
+                break
             legal = np.ones(NUM_ACTIONS, dtype=bool)
             for a, n in failed.get(state.key, {}).items():
                 if n > cfg.retry_limit:
@@ -265,7 +306,8 @@ class Agent:
                 q=None if not np.isfinite(q) else float(q), visits=int(result.visits[a]),
                 progress=float(task.checklist_progress(next_state)), plan_wall_s=t1 - t0,
                 exec_wall_s=t2 - t1, physics_steps=int(outcome.physics_steps),
-                imagined_match=bool(np.array_equal(all_next[a].facts, next_state.facts)))
+                imagined_match=bool(np.array_equal(all_next[a].facts, next_state.facts)),
+                u_goal=u_goal)
             trace.append(rec)
             if on_step is not None:
                 on_step(rec, world)
@@ -290,7 +332,29 @@ class Agent:
             wall_time_s=time.perf_counter() - t_start, plan_wall_s=plan_s, exec_wall_s=exec_s,
             sim_time_s=sim_steps * _timestep(world), world=world.name, layout=cfg.layout,
             robot=cfg.robot, instruction=view.instruction, backends=self.backends(),
-            config_hash=cfg.config_hash(), trace=trace)
+            config_hash=cfg.config_hash(), trace=trace,
+            goal=None if goal is None else goal_to_dict(goal),
+            goal_confidence=float(grounding.confidence),
+            goal_correct=None if goal is None else bool(same_goal(goal, task.goal)),
+            grounder=grounding.grounder, backend_usage=_usage_delta(usage_before, self._usage()))
+
+    def _usage(self) -> dict[str, Any]:
+        """Each backend's counters now (calls, fallbacks by reason, ...)."""
+        out = {}
+        for kind, m in (("prior", self.prior), ("scorer", self.scorer), ("grounder", self.grounder)):
+            if m is None:
+                continue
+            usage = getattr(m, "usage", None)  # a user's own backend may count nothing
+            if callable(usage):
+                out[kind] = usage()
+        return out
+
+
+def _usage_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
+    """What each backend kind counted during one episode."""
+    from uamcts.models.backend import usage_delta
+
+    return {kind: usage_delta(before.get(kind, {}), u) for kind, u in after.items()}
 
 
 def _no_op_mask(imagined_next, state) -> np.ndarray:

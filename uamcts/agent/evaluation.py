@@ -4,10 +4,17 @@ tasks, recorded in ``DIR/results.jsonl`` so that a rerun resumes where the last 
 Files in DIR:
 
 - ``results.jsonl``: one finished episode per line (its task, method, seed, success, simulations,
-  violations, steps, backends, config hash, the code that ran it, ...). Only the parent process writes it, one line per
-  ``write`` on an ``O_APPEND`` descriptor followed by ``fsync``: a SIGKILL loses at most the
-  episodes in flight. A torn last line (a kill inside the write) is ignored and cut away on the
-  next run; an episode already recorded is never run or written again;
+  violations, steps, backends, config hash, the code that ran it, ...; the schema is
+  :mod:`uamcts.agent.rows`). Only the parent process writes it, holding the directory's lock
+  (:mod:`uamcts.agent.dirlock`), one line per ``write`` on an ``O_APPEND`` descriptor followed
+  by ``fsync``: a SIGKILL loses at most the episodes in flight. An episode already recorded is
+  never run or written again (one that ended on a backend error is run again);
+- ``results.rejected.jsonl``: the lines of results.jsonl that were no row (a torn last line
+  from a kill, a blank or damaged line, a row with a missing or ill-typed field), each with its
+  line number, the reason and the line itself, set aside by the next sweep, which rewrites
+  results.jsonl atomically with the valid rows only; every valid row is kept wherever it
+  stands, and the readers (``uamcts report``, ``compare``, ``trend``) skip such lines with one
+  warning;
 - ``episodes/<task>_<method>_<seed>.jsonl``: the step-by-step trace of each episode (written
   before its results line, by an atomic rename);
 - ``config.json``: the resolved configuration of the sweep (its last invocation), and
@@ -22,18 +29,25 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 from uamcts.agent.config import AgentConfig
-from uamcts.errors import ConfigError, UamctsError
+from uamcts.agent.rows import BACKEND_ERROR, Rejected, rejection_summary, split_lines
+from uamcts.errors import BackendError, ConfigError, SceneError, UamctsError
 from uamcts.provenance import code_label
 from uamcts.threads import limit_for_this_process, one_thread
 
 RESULTS = "results.jsonl"
+#: the end of an episode whose start could not be built (a recorded failure, not a crash)
+SCENE_ERROR = "scene_error"
+#: where the lines of results.jsonl that are no row go (each with its reason and the line)
+REJECTED = "results.rejected.jsonl"
 
 
 @dataclass(frozen=True)
@@ -45,8 +59,14 @@ class EpisodeSpec:
 
     @property
     def name(self) -> str:
-        tag = "" if self.instruction is None else "_reworded"
-        return f"{self.task}_{self.method}_{self.seed}{tag}"
+        tag = ""
+        if self.instruction is not None:
+            # one task may have several rewordings: each its own trace file
+            import hashlib
+
+            tag = "_reworded-" + hashlib.sha1(self.instruction.encode()).hexdigest()[:8]
+        # a suite's task id (unseen/U01) is no file name
+        return f"{self.task.replace('/', '__')}_{self.method}_{self.seed}{tag}"
 
 
 def episode_key(task: str, method: str, seed: int, config_hash: str,
@@ -77,79 +97,124 @@ def parse_seeds(text: str) -> list[int]:
 
 
 class ResultsStore:
-    """``DIR/results.jsonl``: load what is finished, append what finishes (see the module doc)."""
+    """``DIR/results.jsonl``: load what is finished, append what finishes (see the module doc).
+
+    Every line is checked against the row schema (:mod:`uamcts.agent.rows`); a line that is no
+    row (unreadable, torn, or a row with a missing or ill-typed field) never hides the rows
+    after it. Of duplicate rows the first counts, except that a row which ended on a backend
+    error (``end_reason`` ``"backend_error"``) is no finished episode: the episode runs again
+    on the next sweep, and its new row supersedes the error's.
+    """
 
     def __init__(self, directory: str | os.PathLike):
         self.dir = Path(directory)
         self.path = self.dir / RESULTS
+        self.rejected_path = self.dir / REJECTED
         self.rows: list[dict[str, Any]] = []
         self.keys: set[tuple] = set()
+        self.rejected: list[Rejected] = []
+        self._by_key: dict[tuple, dict[str, Any]] = {}
 
-    def load(self, cut_torn_tail: bool = True) -> list[dict[str, Any]]:
-        """Every complete line's row (the first of duplicates). A torn last line is ignored, and
-        cut from the file unless ``cut_torn_tail`` is False (a report only reads)."""
-        self.rows, self.keys = [], set()
+    def load(self, repair: bool = True, warn: bool = True) -> list[dict[str, Any]]:
+        """Every valid row (of duplicates, the one the class doc says), wherever it stands.
+
+        With ``repair`` (a sweep resuming, holding the directory's lock) the lines that are no
+        row are appended to ``results.rejected.jsonl`` (each with its line number, the reason
+        and the line itself) and ``results.jsonl`` is rewritten, atomically, with the valid
+        lines only, so that appends stay line-aligned; without it (a report, a comparison) the
+        file is only read. ``warn``: one line on stderr says how many lines were set aside."""
         if not self.path.exists():
+            self._take(b"")
             return self.rows
         data = self.path.read_bytes()
-        good = 0
-        for line in data.splitlines(keepends=True):
-            if not line.endswith(b"\n"):
-                break  # a torn last line: the episode was in flight
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError:
-                break
-            self._remember(row)
-            good += len(line)
-        if good != len(data) and cut_torn_tail:
-            with open(self.path, "r+b") as f:  # cut the torn tail so appends stay line-aligned
-                f.truncate(good)
+        good = self._take(data)
+        clean = b"".join(line for _row, line in good)
+        if repair and clean != data:
+            # the rejected lines first: a crash between the two steps leaves them in both files
+            # (set aside twice on the next load), never in neither
+            if self.rejected:
+                stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+                append_lines(self.rejected_path,
+                             [{**r.to_dict(), "file": RESULTS, "set_aside": stamp}
+                              for r in self.rejected])
+            write_bytes_atomic(self.path, clean)
+        if warn and self.rejected:
+            where = (f"moved to {self.rejected_path}" if repair else
+                     f"skipped (`uamcts eval` on this directory moves them to {REJECTED})")
+            print(f"uamcts: warning: {self.path}: {rejection_summary(self.rejected)} {where}; "
+                  f"{len(good)} rows kept", file=sys.stderr)
         return self.rows
 
+    def load_bytes(self, data: bytes, source: str | os.PathLike, warn: bool = True) -> list[dict[str, Any]]:
+        """:meth:`load` (read only) of a results file's contents held elsewhere (a gzipped copy)."""
+        good = self._take(data)
+        if warn and self.rejected:
+            print(f"uamcts: warning: {source}: {rejection_summary(self.rejected)} skipped; "
+                  f"{len(good)} rows kept", file=sys.stderr)
+        return self.rows
+
+    def _take(self, data: bytes) -> list[tuple[dict[str, Any], bytes]]:
+        """Forget what was loaded, then remember the valid rows of ``data``; returns them with
+        their lines (:func:`uamcts.agent.rows.split_lines`)."""
+        self.rows, self.keys, self._by_key = [], set(), {}
+        good, self.rejected = split_lines(data)
+        for row, _line in good:
+            self._remember(row)
+        return good
+
+    @staticmethod
+    def key(row: dict[str, Any]) -> tuple:
+        return episode_key(row["task"], row["method"], row["seed"], row["config_hash"],
+                           row.get("reworded_instruction"))
+
     def _remember(self, row: dict[str, Any]) -> None:
-        key = episode_key(row["task"], row["method"], row["seed"], row["config_hash"],
-                          row.get("reworded_instruction"))
-        if key not in self.keys:
+        key = self.key(row)
+        old = self._by_key.get(key)
+        if old is None:
             self.keys.add(key)
+            self._by_key[key] = row
             self.rows.append(row)
+        elif _supersedes(row, old):
+            self.rows[next(i for i, r in enumerate(self.rows) if r is old)] = row
+            self._by_key[key] = row
 
     def done(self, key: tuple) -> bool:
-        return key in self.keys
+        row = self._by_key.get(key)
+        return row is not None and row.get("end_reason") != BACKEND_ERROR
 
     def append(self, row: dict[str, Any]) -> None:
-        key = episode_key(row["task"], row["method"], row["seed"], row["config_hash"],
-                          row.get("reworded_instruction"))
-        if key in self.keys:
+        old = self._by_key.get(self.key(row))
+        if old is not None and not _supersedes(row, old):
             return
         append_line(self.path, row)
         self._remember(row)
 
 
+def _supersedes(new: dict[str, Any], old: dict[str, Any]) -> bool:
+    """A finished episode's row replaces one that ended on a backend error; nothing else is
+    replaced (the first of duplicates counts)."""
+    return old.get("end_reason") == BACKEND_ERROR and new.get("end_reason") != BACKEND_ERROR
+
+
 def read_rows(directory: str | os.PathLike) -> list[dict[str, Any]]:
     """The finished episodes of a sweep directory: its ``results.jsonl``, or the gzipped copy
-    ``benchmarks/results/`` keeps (``results.jsonl.gz``); a torn last line is skipped. A
-    directory with neither, or with no finished episode, is a ConfigError."""
+    ``benchmarks/results/`` keeps (``results.jsonl.gz``), read as :meth:`ResultsStore.load`
+    reads (lines that are no row skipped with one warning; nothing written). A directory with
+    neither, or with no finished episode, is a ConfigError."""
     import gzip
     import zlib
 
     directory = Path(directory)
     gz = directory / (RESULTS + ".gz")
+    store = ResultsStore(directory)
     if (directory / RESULTS).is_file():
-        rows = ResultsStore(directory).load(cut_torn_tail=False)
+        rows = store.load(repair=False)
     elif gz.is_file():
         try:
             data = gzip.decompress(gz.read_bytes())
         except (OSError, EOFError, zlib.error) as err:
             raise ConfigError(f"{gz}: not a readable gzip file ({err})") from None
-        rows = []
-        for line in data.splitlines(keepends=True):
-            if not line.endswith(b"\n"):
-                break  # a torn last line, as ResultsStore reads it
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                break
+        rows = store.load_bytes(data, gz)
     else:
         raise ConfigError(f"{directory}: no {RESULTS} (or {RESULTS}.gz) here; each DIR must be a "
                           "directory written by `uamcts eval --out DIR`")
@@ -160,15 +225,44 @@ def read_rows(directory: str | os.PathLike) -> list[dict[str, Any]]:
 
 def append_line(path: Path, obj: Any) -> None:
     """``obj`` as one JSON line, in one ``write`` on an ``O_APPEND`` descriptor, then ``fsync``:
-    a kill leaves either the whole line or a torn tail that :meth:`ResultsStore.load` cuts."""
+    a kill leaves either the whole line or a torn tail that :meth:`ResultsStore.load` sets aside."""
+    append_lines(path, [obj])
+
+
+def append_lines(path: Path, objs: Sequence[Any]) -> None:
+    """:func:`append_line` of several objects, in one ``write``."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    line = (json.dumps(obj, sort_keys=True, default=_json_default) + "\n").encode()
+    data = "".join(json.dumps(o, sort_keys=True, default=_json_default) + "\n" for o in objs)
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
-        os.write(fd, line)
+        _write_all(fd, data.encode("utf-8", "surrogateescape"))
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Replace ``path`` by ``data`` in one rename, synced first: a kill leaves the old file or
+    the new one, never a mix (the rows of a results file are never lost to a rewrite)."""
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        _write_all(fd, data)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)
+    dfd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dfd)  # the rename itself
+    finally:
+        os.close(dfd)
 
 
 def _json_default(x: Any):
@@ -179,10 +273,15 @@ def _json_default(x: Any):
 
 
 def write_atomic(path: Path, text: str) -> None:
+    """``text`` into ``path`` through a temporary file beside it, removed if the write fails."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 # -- running one episode (in whatever process) ---------------------------------------------------
@@ -191,18 +290,63 @@ _AGENTS: dict[str, Any] = {}
 
 def run_spec(config: AgentConfig, spec: EpisodeSpec) -> dict[str, Any]:
     """Run one episode and return its result as a dict (trace included); agents are cached per
-    process by configuration so that models load once per worker."""
+    process by configuration so that models load once per worker.
+
+    A backend that raises (:class:`uamcts.errors.BackendError`: an endpoint gone, or with
+    ``strict_backends`` a fallback the agent refused) ends that episode, not the sweep: its
+    row says ``end_reason: "backend_error"`` with the error's message, and the next sweep on
+    the directory runs it again (:class:`ResultsStore`)."""
     from uamcts.agent.episode import Agent
 
     cfg = config.replace(method=spec.method)
     key = cfg.config_hash()
+    t0 = time.perf_counter()
     agent = _AGENTS.get(key)
-    if agent is None:
-        agent = _AGENTS[key] = Agent(cfg)
-    result = agent.run_episode(spec.task, spec.seed, instruction=spec.instruction)
+    try:
+        if agent is None:
+            agent = _AGENTS[key] = Agent(cfg)
+        result = agent.run_episode(spec.task, spec.seed, instruction=spec.instruction)
+    except BackendError as err:
+        # the agent may be mid-episode with a half-used backend: the next episode builds afresh
+        failed = _AGENTS.pop(key, None)
+        backends = {}
+        if failed is not None:
+            backends = failed.backends()
+            failed.close()
+        return backend_error_row(cfg, spec, err, backends, time.perf_counter() - t0)
+    except SceneError as err:
+        # a start the physics kitchen cannot build for this task and seed (every redraw failed):
+        # deterministic, so the episode is finished, failed, and the sweep goes on
+        row = backend_error_row(cfg, spec, err, agent.backends() if agent else {},
+                                time.perf_counter() - t0)
+        row["end_reason"] = SCENE_ERROR
+        return row
     d = result.to_dict(trace=True)
     d["reworded_instruction"] = spec.instruction
+    if "/" in spec.task:
+        d["suite"] = spec.task.rpartition("/")[0]
     return d
+
+
+def backend_error_row(cfg: AgentConfig, spec: EpisodeSpec, err: BaseException,
+                      backends: dict[str, Any], wall_time_s: float) -> dict[str, Any]:
+    """The row of an episode that an error ended before or during its run: failed, nothing
+    executed, the error's message in ``error`` (the fields of every row, so every reader takes
+    it as it is)."""
+    from uamcts.scenes.tasks import get_task
+
+    task = get_task(spec.task)
+    return {
+        "task": spec.task, "method": spec.method, "seed": int(spec.seed), "success": False,
+        "steps": 0, "simulations": 0, "violations": 0, "feasibility_violations": 0,
+        "violation_kinds": {}, "end_reason": BACKEND_ERROR,
+        "error": f"{type(err).__name__}: {err}",
+        "wall_time_s": float(wall_time_s), "plan_wall_s": 0.0, "exec_wall_s": 0.0,
+        "sim_time_s": 0.0, "world": cfg.world, "layout": cfg.layout, "robot": cfg.robot,
+        "instruction": spec.instruction or task.instruction, "backends": backends,
+        "config_hash": cfg.config_hash(), "trace": [],
+        "reworded_instruction": spec.instruction,
+    }
 
 
 def _worker_init() -> None:
@@ -255,7 +399,19 @@ class SweepReport:
 def sweep(config: AgentConfig, specs: Sequence[EpisodeSpec], out_dir: str | os.PathLike, *,
           workers: int = 1, ray_address: str | None = None, use_ray: bool = False,
           progress: bool = True, on_result: Callable[[dict], None] | None = None) -> SweepReport:
-    """Run every spec not yet in ``out_dir/results.jsonl``; return all rows of this sweep."""
+    """Run every spec not yet in ``out_dir/results.jsonl``; return all rows of this sweep.
+
+    The directory's lock (:mod:`uamcts.agent.dirlock`) is held throughout: a second sweep on
+    the same directory fails at once (:class:`uamcts.agent.dirlock.DirectoryBusyError`)."""
+    from uamcts.agent.dirlock import hold_directory
+
+    with hold_directory(out_dir):
+        return _sweep_locked(config, specs, out_dir, workers=workers, ray_address=ray_address,
+                             use_ray=use_ray, progress=progress, on_result=on_result)
+
+
+def _sweep_locked(config, specs, out_dir, *, workers, ray_address, use_ray, progress,
+                  on_result) -> SweepReport:
     store = ResultsStore(out_dir)
     store.load()
     hashes = {m: config.replace(method=m).config_hash() for m in {s.method for s in specs}}
@@ -292,9 +448,7 @@ def sweep(config: AgentConfig, specs: Sequence[EpisodeSpec], out_dir: str | os.P
     finally:
         bar.close()
     wanted = {episode_key(s.task, s.method, s.seed, hashes[s.method], s.instruction) for s in specs}
-    rows = [r for r in store.rows
-            if episode_key(r["task"], r["method"], r["seed"], r["config_hash"],
-                           r.get("reworded_instruction")) in wanted]
+    rows = [r for r in store.rows if store.key(r) in wanted]
     return SweepReport(rows, len(todo), skipped, time.perf_counter() - t0)
 
 
@@ -388,13 +542,15 @@ def _sweep_ray(config, todo, finish, address: str | None) -> None:
 
 
 def make_specs(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
-               instructions: dict[str, str] | None = None) -> list[EpisodeSpec]:
-    """Episodes in a fixed order (seed-major, so that a partial sweep covers every cell)."""
+               instructions: dict[str, str | list[str]] | None = None) -> list[EpisodeSpec]:
+    """Episodes in a fixed order (seed-major, so that a partial sweep covers every cell);
+    ``instructions`` adds, per task, an episode for each rewording (a text or a list)."""
     tasks, methods, seeds = list(tasks), list(methods), list(seeds)
     specs = [EpisodeSpec(t, m, s) for s in seeds for t in tasks for m in methods]
     if instructions:
-        specs += [EpisodeSpec(t, m, s, instructions[t]) for s in seeds for t in tasks
-                  for m in methods if t in instructions]
+        texts = {t: [v] if isinstance(v, str) else list(v) for t, v in instructions.items()}
+        specs += [EpisodeSpec(t, m, s, text) for s in seeds for t in tasks
+                  for text in texts.get(t, ()) for m in methods]
     return specs
 
 

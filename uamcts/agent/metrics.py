@@ -126,5 +126,85 @@ def ordering_pairs(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> di
             if a in methods and b in methods}
 
 
-__all__ = ["ORDERING_PAIRS", "mcnemar_exact_p", "ordering_pairs", "paired_success", "summarise",
+# -- backend fallbacks --------------------------------------------------------------------------
+def episode_fallbacks(row: dict[str, Any]) -> dict[str, dict[str, int]]:
+    """The fallbacks of one episode's backends (its ``backend_usage``): backend kind -> reason ->
+    count, only for kinds that fell back; fallbacks counted without reasons are "unspecified"."""
+    out: dict[str, dict[str, int]] = {}
+    for kind, usage in (row.get("backend_usage") or {}).items():
+        if not isinstance(usage, dict):
+            continue
+        reasons = {str(k): int(v) for k, v in (usage.get("fallback_reasons") or {}).items() if v}
+        total = int(usage.get("fallbacks") or 0)
+        if total > sum(reasons.values()):
+            reasons["unspecified"] = total - sum(reasons.values())
+        if reasons:
+            out[str(kind)] = reasons
+    return out
+
+
+def _fallback_cell(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    from uamcts.agent.rows import BACKEND_ERROR
+
+    reasons: dict[str, dict[str, int]] = {}
+    fell_back = 0
+    for r in rows:
+        used = episode_fallbacks(r)
+        fell_back += bool(used)
+        for kind, rs in used.items():
+            mine = reasons.setdefault(kind, {})
+            for reason, n in rs.items():
+                mine[reason] = mine.get(reason, 0) + n
+    return {"episodes": len(rows), "fell_back": fell_back,
+            "fallbacks": sum(n for rs in reasons.values() for n in rs.values()),
+            "reasons": {k: dict(sorted(v.items(), key=lambda kv: (-kv[1], kv[0])))
+                        for k, v in sorted(reasons.items())},
+            "backend_errors": sum(1 for r in rows if r.get("end_reason") == BACKEND_ERROR)}
+
+
+def fallback_table(rows: Iterable[dict[str, Any]], tasks: Sequence[str],
+                   methods: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Per method, over its episodes of ``tasks``: ``episodes``, ``fell_back`` (episodes in
+    which a backend answered with its fallback at least once), ``fallbacks`` (how many times),
+    ``reasons`` (backend kind -> reason -> count), ``backend_errors`` (episodes ended by a
+    backend error), and ``tasks``: the same per task. A cell with ``fell_back`` or
+    ``backend_errors`` did not plan on its models alone, and the table says so."""
+    rows = list(rows)
+    out: dict[str, dict[str, Any]] = {}
+    for m in methods:
+        mine = [r for r in rows if r["method"] == m and r["task"] in tasks]
+        out[m] = {**_fallback_cell(mine),
+                  "tasks": {t: _fallback_cell([r for r in mine if r["task"] == t]) for t in tasks}}
+    return out
+
+
+def grounding_table(rows: Iterable[dict[str, Any]]) -> dict[str, Any]:
+    """How often the agent understood the true goal: per method, episodes whose grounded goal
+    is the true one, another one, or none (rows from before goals were recorded are left out)."""
+    out: dict[str, Any] = {}
+    for r in rows:
+        if "goal_correct" not in r:
+            continue
+        m = out.setdefault(r["method"], {"episodes": 0, "correct": 0, "wrong": 0, "none": 0})
+        m["episodes"] += 1
+        g = r.get("goal_correct")
+        m["correct" if g is True else "wrong" if g is False else "none"] += 1
+    for m in out.values():
+        m["accuracy"] = m["correct"] / m["episodes"] if m["episodes"] else None
+    return out
+
+
+def grounding_line(rows: Sequence[dict[str, Any]]) -> str:
+    """One line for a table's header: how many episodes read the true goal, by which grounder."""
+    rows = [r for r in rows if "goal_correct" in r]
+    if not rows:
+        return "not recorded"
+    correct = sum(1 for r in rows if r.get("goal_correct") is True)
+    none = sum(1 for r in rows if r.get("goal") is None)
+    grounders = sorted({str(r.get("grounder")) for r in rows})
+    return (f"{correct} of {len(rows)} episodes read the true goal"
+            + (f", {none} read none" if none else "") + f" (grounder {', '.join(grounders)})")
+
+
+__all__ = ["grounding_line", "grounding_table", "ORDERING_PAIRS", "episode_fallbacks", "fallback_table", "mcnemar_exact_p", "ordering_pairs", "paired_success", "summarise",
            "table", "wilson_interval"]

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from uamcts.agent.metrics import ordering_pairs, table
+from uamcts.agent.metrics import fallback_table, ordering_pairs, table
 
 #: Table I of the paper (AI2-THOR), averaged over its tasks: success rate, simulations per
 #: successful episode, feasibility violations. Shown beside ours, never mixed with it.
@@ -41,6 +41,7 @@ def count_or_dash(x: float) -> str:
 def render_table_md(rows: Sequence[dict[str, Any]], tasks: Sequence[str], methods: Sequence[str],
                     header: str = "") -> str:
     t = table(rows, tasks, methods)
+    fb = fallback_table(rows, tasks, methods)
     cols = list(tasks) + ["avg"]
     out = io.StringIO()
     if header:
@@ -58,9 +59,16 @@ def render_table_md(rows: Sequence[dict[str, Any]], tasks: Sequence[str], method
                 continue
             lo, hi = s["success_ci95"]
             ci = f" [{100 * lo:.0f}-{100 * hi:.0f}]" if c != "avg" else ""
+            f = fb[m] if c == "avg" else fb[m]["tasks"][c]
+            mark = f" {DAGGER}" if f["fell_back"] or f["backend_errors"] else ""
             cells.append(f"{_pct(s['success_rate'])}{ci} / {_num(s['simulations_per_success'])}"
-                         f" / {_pct(s['violation_rate'])}")
+                         f" / {_pct(s['violation_rate'])}{mark}")
         out.write(f"| {m} | " + " | ".join(cells) + " |\n")
+    notes = fallback_notes(fb, tasks, methods)
+    if notes:
+        out.write(f"\n{DAGGER} Not on the models alone: where a backend failed it answered with its "
+                  "fallback (a uniform prior, a neutral score), or the episode ended on a backend "
+                  "error (a failure here):\n\n" + "".join(f"- {n}\n" for n in notes))
     out.write("\nEpisodes per method: " + ", ".join(
         f"{m} {sum(t[m][c]['episodes'] for c in tasks)}" for m in methods) + ".\n")
     spent = [m for m in methods if t[m]["avg"]["episodes"]]
@@ -77,6 +85,32 @@ def render_table_md(rows: Sequence[dict[str, Any]], tasks: Sequence[str], method
     if lines:
         out.write("Paired success (the same task and seed): " + "; ".join(lines) + ".\n")
     return out.getvalue()
+
+
+#: marks a cell of table.md some of whose episodes did not plan on their models alone
+DAGGER = "†"
+
+
+def fallback_notes(fb: dict[str, dict[str, Any]], tasks: Sequence[str],
+                   methods: Sequence[str]) -> list[str]:
+    """One line per marked cell of :func:`uamcts.agent.metrics.fallback_table`:
+    ``"full, T2: 3 of 10 episodes fell back on a backend: prior timeout 5, http 2"``."""
+    notes = []
+    for m in methods:
+        for t in tasks:
+            f = fb[m]["tasks"][t]
+            parts = []
+            if f["fell_back"]:
+                reasons = "; ".join(f"{kind} " + ", ".join(f"{r} {n}" for r, n in rs.items())
+                                    for kind, rs in f["reasons"].items())
+                parts.append(f"{f['fell_back']} of {f['episodes']} episodes fell back on a "
+                             f"backend: {reasons}")
+            if f["backend_errors"]:
+                parts.append(f"{f['backend_errors']} of {f['episodes']} episodes ended on a "
+                             "backend error")
+            if parts:
+                notes.append(f"{m}, {t}: " + "; ".join(parts))
+    return notes
 
 
 def render_table_csv(rows, tasks, methods) -> str:
@@ -204,16 +238,18 @@ def print_summary(summary: dict, out_dir, paths: dict[str, Path], as_json: bool)
 
 
 def write_report(rows, tasks, methods, out_dir, header: str = "") -> dict[str, Path]:
+    """table.md (secrets redacted: its header holds the command line), table.csv, the plots."""
     from uamcts.agent.evaluation import write_atomic
+    from uamcts.agent.redact import redact
 
     out_dir = Path(out_dir)
     paths = {"table.md": out_dir / "table.md", "table.csv": out_dir / "table.csv"}
-    write_atomic(paths["table.md"], render_table_md(rows, tasks, methods, header))
+    write_atomic(paths["table.md"], redact(render_table_md(rows, tasks, methods, header)))
     write_atomic(paths["table.csv"], render_table_csv(rows, tasks, methods))
     for p in plot_metrics(rows, tasks, methods, out_dir):
         paths[p.name] = p
     return paths
 
 
-__all__ = ["PAPER_TABLE_I", "backends_summary", "code_counts", "count_or_dash", "finite", "plot_metrics", "print_summary", "rate_or_dash",
+__all__ = ["DAGGER", "PAPER_TABLE_I", "backends_summary", "fallback_notes", "code_counts", "count_or_dash", "finite", "plot_metrics", "print_summary", "rate_or_dash",
            "render_table_csv", "render_table_md", "write_report"]

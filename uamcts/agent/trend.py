@@ -24,11 +24,49 @@ from uamcts.agent.report import count_or_dash, rate_or_dash
 DEFAULT = "default"  # the value shown where a sweep left the setting at the agent's default
 
 
+#: settings holding free-form options: any option name may follow (``prior_options.mix``)
+_OPTIONS = ("prior_options", "scorer_options")
+#: settings holding planner fields: a PlannerConfig field follows (``planner_resolved.horizon``)
+_PLANNER = ("planner", "planner_resolved")
+
+
+def setting_keys() -> list[str]:
+    """The keys ``--by`` accepts: the agent config's settings (as config.json writes them),
+    with ``<option>`` and ``<field>`` standing for any backend option and planner field."""
+    import dataclasses
+
+    from uamcts.agent.config import AgentConfig
+
+    plain = [f.name for f in dataclasses.fields(AgentConfig)
+             if f.name not in _OPTIONS + _PLANNER] + ["motion_revision"]
+    return plain + [f"{k}.<option>" for k in _OPTIONS] + [f"{k}.<field>" for k in _PLANNER]
+
+
+def check_setting_key(key: str) -> None:
+    """An UnknownNameError (listing :func:`setting_keys`) unless ``key`` names a setting."""
+    import dataclasses
+
+    from uamcts.errors import UnknownNameError
+    from uamcts.planner.config import PlannerConfig
+
+    head, _, rest = key.partition(".")
+    if head in _OPTIONS:
+        ok = bool(rest)
+    elif head in _PLANNER:
+        ok = rest in {f.name for f in dataclasses.fields(PlannerConfig)}
+    else:
+        ok = not rest and head in setting_keys()
+    if not ok:
+        raise UnknownNameError("setting", key, setting_keys())
+
+
 def setting_value(config: dict[str, Any], key: str) -> Any:
     """The value of ``key`` (dotted: ``prior_options.mix``, ``num_simulations``) in a sweep's
     ``config.json``: read from each method's agent config; :data:`DEFAULT` where none sets it.
-    A setting that differs between the methods of one sweep is a ValueError (the sweep is then
-    no single point of the trend)."""
+    A key that names no setting is an UnknownNameError (:func:`check_setting_key`); a setting
+    that differs between the methods of one sweep is a ValueError (the sweep is then no single
+    point of the trend)."""
+    check_setting_key(key)
     agents = config.get("agent") or {}
     values = set()
     for agent in agents.values():
@@ -44,7 +82,13 @@ def setting_value(config: dict[str, Any], key: str) -> Any:
 
 
 def _hashable(v: Any) -> Any:
-    return tuple(v) if isinstance(v, list) else v
+    if isinstance(v, list):
+        return tuple(_hashable(x) for x in v)
+    if isinstance(v, dict):  # a nested option: compared as its JSON text
+        import json
+
+        return json.dumps(v, sort_keys=True)
+    return v
 
 
 def _sort_key(value: Any) -> tuple:
@@ -169,4 +213,4 @@ def plot_trend(result: dict[str, Any], key: str, path: str | Path) -> Path:
     return path
 
 
-__all__ = ["DEFAULT", "plot_trend", "render_trend_md", "setting_value", "trend"]
+__all__ = ["DEFAULT", "check_setting_key", "plot_trend", "setting_keys", "render_trend_md", "setting_value", "trend"]

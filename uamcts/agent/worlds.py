@@ -1,7 +1,7 @@
 """Where the agent's actions are executed: the physics kitchen, or the symbolic domain.
 
 ``physics`` is the execution domain of the paper's evaluation (the "real world"): every action is
-a real motion in MuJoCo through :class:`uamcts.scenes.env.KitchenEnv`, and its failures are
+a real motion in MuJoCo through :class:`uamcts.skills.env.KitchenEnv`, and its failures are
 feasibility violations. ``symbolic`` executes the same actions in the symbolic domain
 (:mod:`uamcts.scenes.domain`, features synthesised): no physics, for fast planner studies and
 tests. Every result records which world it ran in.
@@ -24,7 +24,7 @@ class PhysicsWorld:
 
     def __init__(self, layout: str = "galley", robot: str = "Panda", skill_config=None,
                  timestep: float | None = None):
-        from uamcts.scenes.env import KitchenEnv
+        from uamcts.skills.env import KitchenEnv
 
         # the agent enforces its own step limit; the environment's is set out of the way
         self.env = KitchenEnv(layout=layout, robot=robot, max_steps=10_000, skill_config=skill_config,

@@ -10,10 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
-from pathlib import Path
 
 from uamcts.errors import ConfigError
 
@@ -27,30 +24,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", action="append", default=None, metavar="SECTION[,SECTION]",
                         help=f"run only these sections (repeatable; valid: {', '.join(SECTIONS)})")
     parser.add_argument("--out", default=None, metavar="FILE.json",
-                        help="also write the JSON object to this file")
+                        help="also write the JSON object to this file (missing parent directories are "
+                             "created)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-
-
-def _write_json(path: Path, obj: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=1)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def run(args: argparse.Namespace) -> int:
     from uamcts.benchmarks import format_table, resolve_sections, run_benchmarks
 
+    from uamcts.agent.cli_args import check_output_file, write_output_text
+
+    for item in args.only or ():
+        if not str(item).replace(",", "").strip():
+            raise ConfigError(f"--only must name at least one section, got {item!r}")
     sections = resolve_sections(args.only)  # unknown name -> UnknownNameError -> exit 2
-    out = Path(args.out) if args.out else None
-    if out is not None and out.suffix.lower() != ".json":
-        raise ConfigError(f"--out must name a .json file, got {args.out!r}")
+    out = None if args.out is None else check_output_file(args.out, "--out", suffix=".json")
 
     def progress(line: str) -> None:
         if not args.quiet:
@@ -62,8 +50,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(obj, indent=1))
     else:
         print(format_table(result))
-    if out is not None:
-        _write_json(out, obj)
+    if out is not None:  # after the figures are printed: a failed write does not lose them
+        write_output_text(out, json.dumps(obj, indent=1) + "\n")
     for name, err in result.errors.items():
         print(f"uamcts bench: section {name}: {err}", file=sys.stderr)
     return 0 if result.ok else 1

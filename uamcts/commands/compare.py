@@ -7,8 +7,8 @@ meant to keep results (a faster step loop, another machine) kept them, and what 
 
     uamcts compare runs/table1_before runs/table1_after
     uamcts compare runs/a runs/b --json --fail-on-difference   # exit 1 on any difference
-    uamcts compare benchmarks/results/table1_physics18 runs/my_table1  # against the shipped rows
-    uamcts compare benchmarks/results/table1_physics18 runs/my_table1 --sim-time-tolerance 5  # another CPU
+    uamcts compare benchmarks/results/table1 runs/my_table1  # against the shipped rows
+    uamcts compare benchmarks/results/table1 runs/my_table1 --sim-time-tolerance 5  # another CPU
 
 Reads only; nothing is written unless ``--out FILE`` names where the Markdown goes.
 """
@@ -36,6 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from uamcts.agent.cli_args import check_output_file
     from uamcts.agent.compare import compare_rows, render_comparison
     from uamcts.agent.evaluation import read_rows, write_atomic
     from uamcts.agent.report import finite
@@ -46,6 +47,8 @@ def run(args: argparse.Namespace) -> int:
     tolerance = args.sim_time_tolerance
     if not (tolerance >= 0 and tolerance != float("inf")):
         raise ConfigError(f"--sim-time-tolerance must be a finite number of seconds, 0 or more; got {tolerance}")
+    if args.out is not None:
+        check_output_file(args.out, "--out")  # before the rows are read
     a, b = Path(args.dir_a), Path(args.dir_b)
     result = compare_rows(read_rows(a), read_rows(b), sim_time_tolerance=tolerance)
     text = render_comparison(result, str(a), str(b), max_listed=args.max_listed)

@@ -4,29 +4,32 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from uamcts.errors import ConfigError
 from uamcts.scenes.robots import robot_help
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from uamcts.agent.cli_args import SEED_HELP, seed_arg, timestep_arg
+
     parser.add_argument("--task", default="T1", help="task id (default: T1)")
-    parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    parser.add_argument("--seed", type=seed_arg(), default=0, help=f"episode seed, {SEED_HELP} (default: 0)")
     parser.add_argument("--layout", default="galley", help="kitchen layout (default: galley)")
     parser.add_argument("--robot", default="Panda", help=robot_help())
     parser.add_argument("--grasp", default="assisted", help="grasp mode: assisted (default) or physical")
-    parser.add_argument("--video", default=None, metavar="FILE.mp4", help="record the episode")
+    parser.add_argument("--video", default=None, metavar="FILE.mp4",
+                        help="record the episode (missing parent directories are created)")
     parser.add_argument("--camera", default="follow", help="video camera (default: follow)")
     parser.add_argument("--keep-going", action="store_true", help="go on after a failed primitive")
     parser.add_argument("--trace", action="store_true", help="include the per-step trace in the JSON")
-    parser.add_argument("--timestep", type=float, default=None, metavar="SECONDS",
-                        help="physics step (default 0.004, the one the skills are validated at; "
-                             "0.0005-0.01; 0.002 gives the earlier sessions' physics)")
+    parser.add_argument("--timestep", type=timestep_arg, default=None, metavar="SECONDS",
+                        help="physics step, 0.0005-0.01 (default 0.004, the one the skills are "
+                             "validated at; a shorter step is slower and closer to continuous "
+                             "physics)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
 def run(args: argparse.Namespace) -> int:
+    from uamcts.agent.cli_args import check_output_file, output_file
     from uamcts.scenes.layout_names import LAYOUT_NAMES
     from uamcts.scenes.render import CAMERAS
     from uamcts.scenes.robots import note_unvalidated_robot, robot_spec
@@ -46,9 +49,8 @@ def run(args: argparse.Namespace) -> int:
     frames = []
     callback = None
     renderer = {}
-    if args.video:
-        if Path(args.video).suffix.lower() != ".mp4":
-            raise ConfigError(f"--video must name an .mp4 file, got {args.video!r}")
+    if args.video is not None:  # before the episode: a bad path must not cost one
+        check_output_file(args.video, "--video", suffix=".mp4")
 
         def callback(kitchen):
             from uamcts.scenes.render import KitchenRenderer
@@ -64,11 +66,6 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if "r" in renderer:  # free the GL context before the interpreter tears EGL down
             renderer["r"].close()
-    if args.video and frames:
-        import imageio.v2 as imageio
-
-        Path(args.video).parent.mkdir(parents=True, exist_ok=True)
-        imageio.mimsave(args.video, frames, fps=20, macro_block_size=1)
     out = result.to_dict()
     if not args.trace:
         out.pop("trace")
@@ -79,4 +76,9 @@ def run(args: argparse.Namespace) -> int:
               f"{'success' if result.success else 'FAILED at ' + str(result.stopped_at)}; "
               f"{result.steps}/{result.plan_length} steps, {result.violations} violations "
               f"{result.violation_kinds or ''}, {result.sim_time_s:.1f} s simulated in {result.wall_time_s:.1f} s")
+    if args.video is not None and frames:  # after the result is printed: a failed write does not lose it
+        import imageio.v2 as imageio
+
+        with output_file(args.video, "--video") as tmp:
+            imageio.mimsave(tmp, frames, fps=20, macro_block_size=1)
     return 0  # a failed episode is a result, not an error (see "success" and "stopped_at")

@@ -21,16 +21,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from uamcts.agent.config import METHODS
     from uamcts.agent.evaluation import RESULTS, ResultsStore, episode_key
-    from uamcts.agent.metrics import ordering_pairs, table
+    from uamcts.agent.metrics import fallback_table, ordering_pairs, table
     from uamcts.agent.report import backends_summary, code_counts, print_summary, write_report
     from uamcts.errors import ConfigError
 
+    if not args.dir.strip():  # Path("") is the working directory: never what was meant
+        raise ConfigError(f"DIR must name a directory written by `uamcts eval --out DIR`, got {args.dir!r}")
     out = Path(args.dir)
     if not (out / RESULTS).is_file():
         raise ConfigError(f"{out}: no {RESULTS} here; DIR must be a directory written by "
                           "`uamcts eval --out DIR`")
     store = ResultsStore(out)
-    rows = store.load(cut_torn_tail=False)
+    # read only: lines that are no row are skipped with one warning, the file left as it is
+    # (a sweep may be appending to it; the next `uamcts eval` sets them aside)
+    rows = store.load(repair=False)
     config = _config(out)
     canonical = [r for r in rows if not r.get("reworded_instruction")]
     if config is not None:
@@ -59,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     paths = write_report(canonical, tasks, methods, out, header)
     summary = {"out": str(out), "finished": finished, "planned": planned_n,
                "missing": missing, "table": table(canonical, tasks, methods),
-               "paired": ordering_pairs(canonical, methods)}
+               "paired": ordering_pairs(canonical, methods),
+               "fallbacks": fallback_table(canonical, tasks, methods)}
     print_summary(summary, out, paths, as_json=args.json)
     return 0
 

@@ -20,43 +20,69 @@ KIND = "scorer"
 DAGGER_ROUNDS = {"scorer": 3, "prior": 6}
 
 
+#: bounds of the data, network and training flags (far above the shipped checkpoints' values)
+MAX_TASKS, MAX_PER_TASK, MAX_WALK, MAX_ROUNDS = 100_000, 1_000, 100, 100
+MAX_MEMBERS, MAX_HIDDEN, MAX_EPOCHS, MAX_BATCH = 64, 4096, 10_000, 65_536
+MAX_LR, MAX_TIME_BUDGET_S, MAX_THREADS, MAX_TEMPERATURE = 10.0, 7 * 24 * 3600, 256, 1000.0
+
+
 def add_common_arguments(parser: argparse.ArgumentParser, kind: str) -> None:
+    from uamcts.agent.cli_args import SEED_HELP, float_arg, int_arg, seed_arg
     from uamcts.models.scorers.learned_net import CHECKPOINT_DIR
 
     members, epochs = (5, 30) if kind == "scorer" else (1, 30)
     parser.add_argument("--out", default=str(CHECKPOINT_DIR / f"{kind}_learned"), metavar="DIR",
-                        help="checkpoint directory (default: the shipped %(default)s)")
-    parser.add_argument("--tasks", type=int, default=192, help="training tasks of the family (default 192)")
-    parser.add_argument("--task-seed", type=int, default=0, help="seed of training_tasks (default 0)")
-    parser.add_argument("--seeds-per-task", type=int, default=2, help="initial states per task (default 2)")
-    parser.add_argument("--walks", type=int, default=2, help="random walks per expert state (default 2)")
-    parser.add_argument("--walk-len", type=int, default=4, help="longest random walk (default 4)")
-    parser.add_argument("--replan-fraction", type=float, default=0.25,
-                        help="share of perturbed states replanned for a next-action label (default 0.25)")
-    parser.add_argument("--dagger-rounds", type=int, default=DAGGER_ROUNDS[kind], metavar="N",
+                        help="checkpoint directory (new, empty, or holding a checkpoint, which is "
+                             "replaced) or FILE.safetensors (default: the shipped %(default)s)")
+    parser.add_argument("--tasks", type=int_arg("--tasks", 1, MAX_TASKS), default=192,
+                        help=f"training tasks of the family, 1-{MAX_TASKS} (default 192)")
+    parser.add_argument("--task-seed", type=seed_arg("--task-seed"), default=0,
+                        help=f"seed of training_tasks, {SEED_HELP} (default 0)")
+    parser.add_argument("--seeds-per-task", type=int_arg("--seeds-per-task", 1, MAX_PER_TASK), default=2,
+                        help=f"initial states per task, 1-{MAX_PER_TASK} (default 2)")
+    parser.add_argument("--walks", type=int_arg("--walks", 0, MAX_WALK), default=2,
+                        help=f"random walks per expert state, 0-{MAX_WALK} (default 2)")
+    parser.add_argument("--walk-len", type=int_arg("--walk-len", 0, MAX_WALK), default=4,
+                        help=f"longest random walk, 0-{MAX_WALK} (default 4)")
+    parser.add_argument("--replan-fraction", type=float_arg("--replan-fraction", 0.0, 1.0), default=0.25,
+                        help="share of perturbed states replanned for a next-action label, 0-1 (default 0.25)")
+    parser.add_argument("--dagger-rounds", type=int_arg("--dagger-rounds", 0, MAX_ROUNDS),
+                        default=DAGGER_ROUNDS[kind], metavar="N",
                         help="DAgger rounds: roll out the prior on the training tasks, label the states it "
-                             f"visits with A*, train again (default {DAGGER_ROUNDS[kind]})")
-    parser.add_argument("--dagger-seeds", type=int, default=3, help="rollouts per task per round (default 3)")
-    parser.add_argument("--dagger-temperature", type=float, default=2.0,
-                        help="temperature of the rolled-out prior (default 2)")
-    parser.add_argument("--dagger-explore", type=float, default=0.15,
-                        help="chance of a random applicable action in a rollout (default 0.15)")
+                             f"visits with A*, train again, 0-{MAX_ROUNDS} (default {DAGGER_ROUNDS[kind]})")
+    parser.add_argument("--dagger-seeds", type=int_arg("--dagger-seeds", 1, MAX_PER_TASK), default=3,
+                        help=f"rollouts per task per round, 1-{MAX_PER_TASK} (default 3)")
+    parser.add_argument("--dagger-temperature",
+                        type=float_arg("--dagger-temperature", 0.0, MAX_TEMPERATURE, lo_open=True),
+                        default=2.0, help=f"temperature of the rolled-out prior, > 0 and <= "
+                                          f"{MAX_TEMPERATURE:g} (default 2)")
+    parser.add_argument("--dagger-explore", type=float_arg("--dagger-explore", 0.0, 1.0), default=0.15,
+                        help="chance of a random applicable action in a rollout, 0-1 (default 0.15)")
     if kind == "scorer":
         parser.add_argument("--progress-label", default="blend", choices=("blend", "checklist"),
                             help="training target: the checklist blended with the remaining optimal plan "
                                  "length (default), or the checklist alone (docs/models.md)")
         parser.add_argument("--dagger-prior", default=None, metavar="PATH",
                             help="the prior whose rollouts add states (default: the shipped prior)")
-    parser.add_argument("--members", type=int, default=members, help=f"ensemble size (default {members})")
-    parser.add_argument("--hidden", type=int, default=64, help="hidden width (default 64)")
+    parser.add_argument("--members", type=int_arg("--members", 1, MAX_MEMBERS), default=members,
+                        help=f"ensemble size, 1-{MAX_MEMBERS} (default {members})")
+    parser.add_argument("--hidden", type=int_arg("--hidden", 1, MAX_HIDDEN), default=64,
+                        help=f"hidden width, 1-{MAX_HIDDEN} (default 64)")
     parser.add_argument("--raw-facts", action="store_true", help="also read the whole fact vector")
-    parser.add_argument("--epochs", type=int, default=epochs, help=f"epochs (default {epochs})")
-    parser.add_argument("--batch-size", type=int, default=256, help="batch size (default 256)")
-    parser.add_argument("--lr", type=float, default=3e-3, help="peak learning rate (default 3e-3)")
-    parser.add_argument("--time-budget", type=float, default=240.0, metavar="S",
-                        help="stop after the epoch that passes this many seconds (default 240)")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the data and training (default 0)")
+    parser.add_argument("--epochs", type=int_arg("--epochs", 1, MAX_EPOCHS), default=epochs,
+                        help=f"epochs, 1-{MAX_EPOCHS} (default {epochs})")
+    parser.add_argument("--batch-size", type=int_arg("--batch-size", 1, MAX_BATCH), default=256,
+                        help=f"batch size, 1-{MAX_BATCH} (default 256)")
+    parser.add_argument("--lr", type=float_arg("--lr", 0.0, MAX_LR, lo_open=True), default=3e-3,
+                        help=f"peak learning rate, > 0 and <= {MAX_LR:g} (default 3e-3)")
+    parser.add_argument("--time-budget", type=float_arg("--time-budget", 0.0, MAX_TIME_BUDGET_S, lo_open=True),
+                        default=240.0, metavar="S",
+                        help="stop after the epoch that passes this many seconds, > 0 and at most a "
+                             "week (default 240)")
+    parser.add_argument("--threads", type=int_arg("--threads", 1, MAX_THREADS), default=1,
+                        help=f"torch threads, 1-{MAX_THREADS} (default 1)")
+    parser.add_argument("--seed", type=seed_arg(), default=0,
+                        help=f"seed of the data and training, {SEED_HELP} (default 0)")
     parser.add_argument("--eval", action="store_true", help="evaluate on the T1-T5 expert trajectories (seeds 0-4)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
@@ -67,6 +93,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_kind(args: argparse.Namespace, kind: str) -> int:
+    from uamcts.agent.cli_args import write_output_text
     from uamcts.errors import ConfigError
     from uamcts.models.scorers.learned_data import add_policy_states, build_dataset
     from uamcts.models.scorers.learned_net import LearnedConfig, TrainSettings, save_checkpoint, train_model
@@ -77,6 +104,11 @@ def run_kind(args: argparse.Namespace, kind: str) -> int:
             or not 0.0 <= args.dagger_explore <= 1.0:
         raise ConfigError("--dagger-rounds must be >= 0, --dagger-seeds >= 1, --dagger-temperature > 0 "
                           "and --dagger-explore in [0, 1]")
+    check_output(args.out)
+    if kind == "scorer" and args.dagger_rounds:  # the prior of the rollouts, before the data
+        from uamcts.models.scorers.learned_net import load_checkpoint
+
+        prior = load_checkpoint(args.dagger_prior, kind="prior")
     progress = not args.no_progress
     data = build_dataset(args.tasks, task_seed=args.task_seed, seeds_per_task=args.seeds_per_task,
                          walks_per_state=args.walks, walk_len=args.walk_len,
@@ -89,9 +121,6 @@ def run_kind(args: argparse.Namespace, kind: str) -> int:
     rollout = dict(seeds_per_task=args.dagger_seeds, temperature=args.dagger_temperature,
                    explore=args.dagger_explore, progress=progress)
     if kind == "scorer" and args.dagger_rounds:
-        from uamcts.models.scorers.learned_net import load_checkpoint
-
-        prior = load_checkpoint(args.dagger_prior, kind="prior")
         for r in range(args.dagger_rounds):
             data = add_policy_states(data, prior, seed=args.seed + r + 1, **rollout)
     rounds = args.dagger_rounds if kind == "prior" else 0
@@ -122,9 +151,13 @@ def run_kind(args: argparse.Namespace, kind: str) -> int:
         r.pop("info", None)
         metrics["t1_t5"] = r
     out = Path(path).parent
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    (out / "config.json").write_text(json.dumps({"config": cfg.to_dict(), "settings": ts.__dict__,
-                                                 "dataset": data.meta}, indent=2) + "\n")
+    try:
+        write_output_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+        write_output_text(out / "config.json", json.dumps({"config": cfg.to_dict(), "settings": ts.__dict__,
+                                                           "dataset": data.meta}, indent=2) + "\n")
+    except ConfigError:  # the checkpoint is written: its metrics are printed, then the error
+        print(json.dumps(metrics, indent=2, default=str))
+        raise
     if args.json:
         print(json.dumps(metrics, indent=2))
     else:
@@ -139,6 +172,17 @@ def run_kind(args: argparse.Namespace, kind: str) -> int:
             print(f"T1-T5: VOC {r['voc']:.3f}, MAE {r['mae']:.3f}" if kind == "scorer"
                   else f"T1-T5: expert mass {r['expert_mass']:.3f}, top-1 {r['top1']:.3f}")
     return 0
+
+
+def check_output(out: str) -> None:
+    """``--out``: a ``.safetensors`` file, or a checkpoint directory (new, empty or holding one)."""
+    from uamcts.agent.cli_args import check_output_dir, check_output_file
+    from uamcts.models.safetensors_io import MODEL_FILE
+
+    if str(out).endswith(".safetensors"):
+        check_output_file(out, "--out")
+    else:
+        check_output_dir(out, "--out", must_be_empty_or_resumable=MODEL_FILE)
 
 
 def run(args: argparse.Namespace) -> int:

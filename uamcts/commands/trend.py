@@ -6,8 +6,7 @@ config.json (KEY dotted, as in the agent's config: `prior_options.mix`, `num_sim
 per success / violations per method at each value, and the exact McNemar test of the paper's
 ordering pairs); `--out DIR` also writes trend.md, trend.json and trend.png there:
 
-    uamcts trend runs/prior22/sym_mix0.95 runs/prior22/sym_mix0.96 runs/prior22/sym_mix0.98 \\
-        --by prior_options.mix --out runs/prior22/trend
+    uamcts trend DIR_MIX_0.95 DIR_MIX_0.96 DIR_MIX_0.98 --by prior_options.mix --out DIR
 
 Reads the sweeps only; writes nothing but what `--out` names.
 """
@@ -35,7 +34,8 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.agent.config import METHODS
     from uamcts.agent.evaluation import read_rows, write_atomic
     from uamcts.agent.report import finite
-    from uamcts.agent.trend import plot_trend, render_trend_md, setting_value, trend
+    from uamcts.agent.trend import (check_setting_key, plot_trend, render_trend_md,
+                                    setting_value, trend)
     from uamcts.errors import ConfigError, UnknownNameError
 
     methods = None
@@ -44,6 +44,11 @@ def run(args: argparse.Namespace) -> int:
         for m in methods:
             if m not in METHODS:
                 raise UnknownNameError("method", m, METHODS)
+    check_setting_key(args.by)  # before any directory is read: a typo is no "same value" twice
+    if args.out is not None:
+        from uamcts.agent.cli_args import check_output_dir
+
+        check_output_dir(args.out, "--out")
     points = []
     for d in map(Path, args.dirs):
         rows = read_rows(d)
@@ -55,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
                               "each DIR must be a directory written by `uamcts eval --out DIR`") from None
         try:
             value = setting_value(config, args.by)
+        except UnknownNameError:
+            raise
         except ValueError as err:
             raise ConfigError(f"{d}: {err}") from None
         points.append((value, rows))

@@ -41,6 +41,10 @@ class PlannerConfig:
         beta             shaping weight of Eq. 1 (>= 0; 0 disables shaping)
         alpha            terminal bootstrap weight of Eq. 2, in [0, 0.3]
         lambda_wm, lambda_vlm, lambda_pi   uncertainty weights of Eq. 4 (>= 0)
+        lambda_goal      beyond the paper (opt-in, default 0): weight of the task's own
+                         uncertainty ``task.uncertainty`` (the agent's u_goal = 1 - the goal
+                         grounder's confidence) added to every edge's u of Eq. 4: an uncertain
+                         goal widens exploration (c_u) and caution (rho) alike
         phi              the schedule value of Eq. 5: a number in [0, 1] (fixed), ``"node"``
                          (phi = Phi(s), the scorer's progress at the node being selected from) or
                          ``"adaptive"`` (Phi(s) corrected by observed uncertainty, an extension)
@@ -123,6 +127,7 @@ class PlannerConfig:
     lambda_wm: float = 1.0
     lambda_vlm: float = 1.0
     lambda_pi: float = 1.0
+    lambda_goal: float = 0.0
     phi: PhiSpec = "node"
     rho_max: float = 1.0
     c_u_max: float = 1.0
@@ -171,7 +176,7 @@ class PlannerConfig:
         a = _num(self, "alpha")
         if not 0.0 <= a <= 0.3:
             raise ConfigError(f"alpha (terminal bootstrap) must be in [0, 0.3], got {a}")
-        for name in ("beta", "lambda_wm", "lambda_vlm", "lambda_pi", "rho_max", "c_u_max",
+        for name in ("beta", "lambda_wm", "lambda_vlm", "lambda_pi", "lambda_goal", "rho_max", "c_u_max",
                      "c_puct", "violation_penalty", "virtual_loss", "adaptive_gain", "secure_c"):
             v = _num(self, name)
             if v < 0:
@@ -257,7 +262,7 @@ def _choice(cfg: PlannerConfig, name: str, valid: tuple[str, ...]) -> None:
 #: them: at that default they are left out of a run's configuration hash
 #: (:func:`hashed_fields`), so a results directory written before the field existed still
 #: resumes. A field whose default changes behaviour must not be listed.
-HASH_NEUTRAL_DEFAULTS: dict[str, Any] = {"shaping_gamma": None}
+HASH_NEUTRAL_DEFAULTS: dict[str, Any] = {"shaping_gamma": None, "lambda_goal": 0.0}
 
 
 def hashed_fields(fields: dict[str, Any]) -> dict[str, Any]:

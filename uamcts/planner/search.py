@@ -210,6 +210,9 @@ class _Search:
         # Eq. 1's discount inside the shaping term (docs/planner.md, "shaping_gamma")
         self.shaping_gamma = cfg.gamma if cfg.shaping_gamma is None else cfg.shaping_gamma
         self.lw, self.lv, self.lp = cfg.lambda_wm, cfg.lambda_vlm, cfg.lambda_pi
+        # the task's own uncertainty (u_goal), the same for every edge of this search
+        self.u_task = (cfg.lambda_goal * float(getattr(task, "uncertainty", 0.0) or 0.0)
+                       if cfg.lambda_goal else 0.0)
         self.c_u_max, self.rho_max = cfg.c_u_max, cfg.rho_max
         self.zero_term = cfg.terminal_potential == "zero"
         self.u_sum = 0.0
@@ -289,7 +292,7 @@ class _Search:
             phs = uvs = self.zeros_float
             rs_ = rs
         lw, lv = self.lw, self.lv
-        pu = self.lp * upi
+        pu = self.lp * upi + self.u_task
         if lv != 0.0 and self.use_scorer:
             e_u = [lw * x + lv * y + pu for x, y in zip(uw, uvs)]
         elif pu:
@@ -370,6 +373,7 @@ class _Search:
         rs, codes = self.im.outcomes(sb, ab, ns)
         beta, sg = cfg.beta, self.shaping_gamma
         lw, lv, lp = cfg.lambda_wm, cfg.lambda_vlm, cfg.lambda_pi
+        u_task = self.u_task
         zero_term = cfg.terminal_potential == "zero"
         qi, cp = cfg.q_init, cfg.c_puct
         fixed = self.phi_mode == "fixed"
@@ -414,7 +418,7 @@ class _Search:
                     e_r = [r + beta * (sg * f - ph) for r, f in zip(e_rw, e_phi)]
             else:
                 e_r = e_rw
-            pu = lp * upi
+            pu = lp * upi + u_task
             if lv != 0.0 and use_scorer:
                 e_u = [lw * x + lv * y + pu for x, y in zip(e_uw, e_uv)]
             elif lw != 0.0:

@@ -93,8 +93,8 @@ def test_eval_split_subsets(tmp_path):
 def test_physics_source_without_env_is_a_clear_error(tmp_path, monkeypatch):
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec",
-                        lambda name, *a: None if name == "uamcts.scenes.env" else real(name, *a))
-    with pytest.raises(DatasetError, match=r"the physics source needs uamcts\.scenes\.env \(not available\)"):
+                        lambda name, *a: None if name == "uamcts.skills.env" else real(name, *a))
+    with pytest.raises(DatasetError, match=r"the physics source needs uamcts\.skills\.env \(not available\)"):
         C.collect(tmp_path / "p", 10, source="physics", progress=False)
 
 
@@ -117,12 +117,12 @@ class _FakeKitchenEnv:
 
 
 def test_physics_source_through_the_env_interface(tmp_path, monkeypatch):
-    mod = types.ModuleType("uamcts.scenes.env")
+    mod = types.ModuleType("uamcts.skills.env")
     mod.KitchenEnv = _FakeKitchenEnv
-    monkeypatch.setitem(sys.modules, "uamcts.scenes.env", mod)
+    monkeypatch.setitem(sys.modules, "uamcts.skills.env", mod)
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec",
-                        lambda name, *a: object() if name == "uamcts.scenes.env" else real(name, *a))
+                        lambda name, *a: object() if name == "uamcts.skills.env" else real(name, *a))
     m = C.collect(tmp_path / "p", 120, source="physics", shard_size=60, progress=False)
     assert m["source"] == "physics" and m["counts"]["transitions"] == 120
     phys, _ = load_dataset(tmp_path / "p")

@@ -42,9 +42,9 @@ def test_physics_collect_without_env_exits_2(tmp_path, capsys, monkeypatch):
 
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec",
-                        lambda name, *a: None if name == "uamcts.scenes.env" else real(name, *a))
+                        lambda name, *a: None if name == "uamcts.skills.env" else real(name, *a))
     assert main(["collect", "--transitions", "10", "--out", str(tmp_path / "p"), "--no-progress"]) == 2
-    assert "the physics source needs uamcts.scenes.env (not available)" in capsys.readouterr().err
+    assert "the physics source needs uamcts.skills.env (not available)" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv", [["train-wm", "--data", "d", "--out", "o", "--hidden", "a,b"]])

@@ -50,11 +50,11 @@ def two_datasets(tmp_path_factory):
     C.collect(root / "sym", 1200, source="symbolic", shard_size=400, progress=False,
               policy=C.PolicyConfig(probes=1))
     mp = pytest.MonkeyPatch()
-    mod = types.ModuleType("uamcts.scenes.env")
+    mod = types.ModuleType("uamcts.skills.env")
     mod.KitchenEnv = _StandInKitchenEnv
-    mp.setitem(sys.modules, "uamcts.scenes.env", mod)
+    mp.setitem(sys.modules, "uamcts.skills.env", mod)
     real = importlib.util.find_spec
-    mp.setattr(importlib.util, "find_spec", lambda name, *a: object() if name == "uamcts.scenes.env" else real(name, *a))
+    mp.setattr(importlib.util, "find_spec", lambda name, *a: object() if name == "uamcts.skills.env" else real(name, *a))
     try:
         C.collect(root / "phys", 300, source="physics", shard_size=100, progress=False)
     finally:

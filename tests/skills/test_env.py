@@ -11,7 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from uamcts.errors import ConfigError
-from uamcts.scenes.env import KitchenEnv
+from uamcts.skills.env import KitchenEnv
 from uamcts.scenes.outcome import Outcome
 from uamcts.scenes.state import NUM_FEATURES, State
 from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS, NUM_FACTS

@@ -1,0 +1,206 @@
+"""How well a grounder reads instructions: accuracy on tasks whose true goal is known, refusal of
+what must be refused, confidence against correctness, latency.
+
+Three kinds of text, each with its truth:
+
+* **tasks**: T1-T5 and a suite's tasks (``uamcts.scenes.suites``), each instruction and each of
+  its rewordings (``scenes/suites/table1_rewordings.json`` for T1-T5) against the task's goal.
+  A reading is *correct* when the goal is understood (confidence at the threshold) and equals
+  the true goal as a set of literals;
+* **refused**: texts that name nothing in the kitchen, ask what it cannot do, contradict
+  themselves or are too long (``scenes/suites/refused_instructions.json``); a reading is correct
+  when it is not understood;
+* **held out**: four more rewordings of every task and 30 more refusals
+  (``scenes/suites/heldout_*.json``), written by someone who saw neither the grounders nor the
+  other rewordings, after the grounders were built: the sets the grounders were developed on
+  are the two above, these measure them.
+
+Each text is grounded on its task's first observation (seed 0), as the agent grounds it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uamcts.errors import ConfigError
+from uamcts.scenes.suites import SUITES_DIR
+
+TABLE1_REWORDINGS = SUITES_DIR / "table1_rewordings.json"
+REFUSED = SUITES_DIR / "refused_instructions.json"
+#: rewordings and refusals written blind, after the grounders were built
+HELDOUT_REWORDINGS = SUITES_DIR / "heldout_rewordings.json"
+HELDOUT_REFUSED = SUITES_DIR / "heldout_refused.json"
+#: a second blind set, written after the grounders were revised on the first: the test
+TEST_REWORDINGS = SUITES_DIR / "test_rewordings.json"
+TEST_REFUSED = SUITES_DIR / "test_refused.json"
+#: (label, rewordings file, refused file) of the rewording sets besides the suites' own
+EXTRA_SETS = (("heldout", HELDOUT_REWORDINGS, HELDOUT_REFUSED), ("test", TEST_REWORDINGS, TEST_REFUSED))
+
+
+def task_texts(suites: Sequence[str] = ("unseen",)) -> list[dict[str, Any]]:
+    """Every (task, text, kind) to read: canonical and reworded, T1-T5 and the suites."""
+    from uamcts.scenes.suites import load_suite
+    from uamcts.scenes.tasks import TASKS
+
+    extra = json.loads(TABLE1_REWORDINGS.read_text()) if TABLE1_REWORDINGS.is_file() else {}
+    rows = []
+    for t in TASKS:
+        rows.append({"set": "table1", "task": t, "text": t.instruction, "kind": "canonical"})
+        for r in extra.get(t.id, []):
+            rows.append({"set": "table1", "task": t, "text": r, "kind": "reworded"})
+    for name in suites:
+        for st in load_suite(name):
+            rows.append({"set": name, "task": st.task, "text": st.task.instruction,
+                         "kind": "canonical"})
+            for r in st.rewordings:
+                rows.append({"set": name, "task": st.task, "text": r, "kind": "reworded"})
+    from uamcts.scenes.tasks import get_task
+
+    for name, path, _refused in EXTRA_SETS:
+        if not path.is_file():
+            continue
+        for tid, texts in json.loads(path.read_text()).items():
+            if "/" in tid and tid.split("/")[0] not in suites:
+                continue
+            task = get_task(tid)
+            label = f"{name}-" + ("table1" if "/" not in tid else tid.split("/")[0])
+            for r in texts:
+                rows.append({"set": label, "task": task, "text": r, "kind": "reworded"})
+    return rows
+
+
+def refused_texts() -> list[dict[str, Any]]:
+    out = []
+    for label, path in [("dev", REFUSED)] + [(n, p) for n, _r, p in EXTRA_SETS]:
+        if not path.is_file():
+            continue
+        for e in json.loads(path.read_text()):
+            text = e["text"] * int(e.get("repeat", 1))
+            out.append({"text": text, "why": e.get("why", ""), "set": label})
+    return out
+
+
+def evaluate_grounder(grounder, suites: Sequence[str] = ("unseen",), layout: str = "galley",
+                      progress=None) -> dict[str, Any]:
+    """Accuracy by set and kind, refusals by reason, confidence bins, latency (see the module)."""
+    from uamcts.scenes.goals import format_goal, same_goal
+    from uamcts.scenes.initial import sample_initial
+
+    threshold = grounder.threshold
+    rows = task_texts(suites)
+    refused = refused_texts()
+    total = len(rows) + len(refused)
+    done = 0
+    results = []
+    facts_of: dict[str, np.ndarray] = {}
+    for r in rows:
+        task = r["task"]
+        if task.id not in facts_of:
+            facts_of[task.id] = sample_initial(task, layout, np.random.default_rng(0)).facts()
+        t0 = time.perf_counter()
+        g = grounder.ground(r["text"], facts_of[task.id])
+        dt = time.perf_counter() - t0
+        ok = g.understood(threshold) and same_goal(g.goal, task.goal)
+        results.append({"set": r["set"], "task": task.id, "kind": r["kind"], "text": r["text"],
+                        "correct": bool(ok), "understood": g.understood(threshold),
+                        "confidence": float(g.confidence),
+                        "read": None if g.goal is None else format_goal(g.goal),
+                        "true": format_goal(task.goal), "reason": g.reason, "seconds": dt})
+        done += 1
+        if progress:
+            progress(done, total)
+    refusals = []
+    for r in refused:
+        t0 = time.perf_counter()
+        try:
+            g = grounder.ground(r["text"])
+        except ConfigError:  # empty text: refused before any grounder reads it
+            g = None
+        dt = time.perf_counter() - t0
+        refusals.append({"text": r["text"][:200], "why": r["why"], "set": r["set"],
+                         "refused": g is None or not g.understood(threshold),
+                         "confidence": 0.0 if g is None else float(g.confidence),
+                         "read": None if g is None or g.goal is None else format_goal(g.goal),
+                         "seconds": dt})
+        done += 1
+        if progress:
+            progress(done, total)
+    return summarise(grounder, results, refusals)
+
+
+def _rate(xs: list[bool]) -> float | None:
+    return float(np.mean(xs)) if xs else None
+
+
+def summarise(grounder, results: list[dict], refusals: list[dict]) -> dict[str, Any]:
+    by: dict[str, dict[str, Any]] = {}
+    for key in sorted({(r["set"], r["kind"]) for r in results}):
+        sel = [r["correct"] for r in results if (r["set"], r["kind"]) == key]
+        by[f"{key[0]}/{key[1]}"] = {"n": len(sel), "accuracy": _rate(sel)}
+    reworded = [r["correct"] for r in results if r["kind"] == "reworded"]
+    canonical = [r["correct"] for r in results if r["kind"] == "canonical"]
+    why: dict[str, dict[str, Any]] = {}
+    for w in sorted({r["why"] for r in refusals}):
+        sel = [r["refused"] for r in refusals if r["why"] == w]
+        why[w] = {"n": len(sel), "refused": _rate(sel)}
+    by_refusal_set = {}
+    for st in sorted({r["set"] for r in refusals}):
+        sel = [r["refused"] for r in refusals if r["set"] == st]
+        by_refusal_set[st] = {"n": len(sel), "refused": _rate(sel)}
+    bins = []
+    for lo, hi in ((0.0, 0.5), (0.5, 0.8), (0.8, 0.95), (0.95, 1.01)):
+        sel = [r for r in results if lo <= r["confidence"] < hi]
+        bins.append({"confidence": f"[{lo:.2f}, {min(hi, 1.0):.2f}{')' if hi < 1.01 else ']'}",
+                     "n": len(sel), "correct": _rate([r["correct"] and r["read"] == r["read"]
+                                                      and r["read"] is not None
+                                                      and r["correct"] for r in sel])})
+    times = [r["seconds"] for r in results + refusals]
+    return {
+        "grounder": grounder.name,
+        "info": grounder.info(),
+        "threshold": grounder.threshold,
+        "accuracy": {"canonical": _rate(canonical), "reworded": _rate(reworded),
+                     "all": _rate(canonical + reworded), "n": len(canonical) + len(reworded),
+                     "by_set": by},
+        "refusals": {"n": len(refusals), "refused": _rate([r["refused"] for r in refusals]),
+                     "by_reason": why, "by_set": by_refusal_set},
+        "confidence_bins": bins,
+        "latency_s": {"median": float(np.median(times)) if times else None,
+                      "p95": float(np.percentile(times, 95)) if times else None},
+        "usage": grounder.usage(),
+        "errors": [r for r in results if not r["correct"]],
+        "accepted_refusals": [r for r in refusals if not r["refused"]],
+    }
+
+
+def render_markdown(reports: Sequence[dict[str, Any]]) -> str:
+    sets = sorted({k for rep in reports for k in rep["accuracy"]["by_set"]})
+    head = ("| grounder | " + " | ".join(sets) + " | all rewordings | refused (dev / held out / "
+            "test) | median s |")
+    lines = [head, "|" + "---|" * (len(sets) + 4)]
+    for rep in reports:
+        cells = []
+        for s in sets:
+            d = rep["accuracy"]["by_set"].get(s)
+            cells.append("-" if not d or d["accuracy"] is None else
+                         f"{100 * d['accuracy']:.0f}% ({d['n']})")
+        rw = rep["accuracy"]["reworded"]
+        rw_text = "-" if rw is None else f"{100 * rw:.1f}%"
+        parts = []
+        for st in ("dev", "heldout", "test"):
+            d = rep["refusals"]["by_set"].get(st)
+            if d and d["refused"] is not None:
+                parts.append(f"{100 * d['refused']:.0f}% of {d['n']}")
+        rf_text = " / ".join(parts) or "-"
+        lines.append(f"| {rep['grounder']} | " + " | ".join(cells)
+                     + f" | {rw_text} | {rf_text} | {rep['latency_s']['median']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["evaluate_grounder", "refused_texts", "render_markdown", "summarise", "task_texts"]
