@@ -16,7 +16,6 @@ task is chosen with ``options={"task": "T1"}`` (a Task or an id) or at construct
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -24,8 +23,6 @@ import numpy as np
 from gymnasium import spaces
 
 from uamcts.errors import ConfigError
-from uamcts.scenes.kitchen import Kitchen, KitchenConfig
-from uamcts.scenes.predicates import read_state
 from uamcts.scenes.state import NUM_FEATURES
 from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS, NUM_FACTS
 
@@ -46,22 +43,17 @@ class KitchenEnv(gym.Env):
         timestep: float | None = None,
     ):
         from uamcts.scenes.tasks import get_task
-        from uamcts.skills.config import SkillConfig
+        from uamcts.skills.world import PhysicsWorld
 
         if max_steps <= 0:
             raise ConfigError(f"max_steps must be positive, got {max_steps}")
         self.task = get_task(task) if isinstance(task, str) else task
-        kitchen_config = KitchenConfig(layout=layout, robot=robot)
-        if timestep is not None:  # the physics step (s); None: the validated default
-            kitchen_config = dataclasses.replace(kitchen_config, timestep=timestep)
-        self.kitchen = Kitchen(kitchen_config)
-        self.skill_config = skill_config or SkillConfig()
+        self.world = PhysicsWorld(layout, robot, skill_config, timestep)
         self.max_steps = int(max_steps)
         self.render_size = render_size
         self.camera = camera
         self.render_mode = render_mode
         self._renderer = None
-        self._executor = None
         obs = {
             "facts": spaces.MultiBinary(NUM_FACTS),
             "features": spaces.Box(-np.inf, np.inf, (NUM_FEATURES,), np.float32),
@@ -74,6 +66,19 @@ class KitchenEnv(gym.Env):
         self.state = None
         self.initial = None
 
+    @property
+    def kitchen(self):
+        return self.world.kitchen
+
+    @property
+    def skill_config(self):
+        return self.world.skill_config
+
+    @property
+    def executor(self):
+        """The skill executor (built on first use)."""
+        return self.world.executor
+
     # -- gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -84,9 +89,9 @@ class KitchenEnv(gym.Env):
             self.task = get_task(t) if isinstance(t, str) else t
         if seed is None:
             seed = int(self.np_random.integers(0, 2**31 - 1))
-        self.initial = self.kitchen.reset_task(self.task, int(seed))
+        self.state = self.world.reset(self.task, int(seed))
+        self.initial = self.world.initial
         self.steps = 0
-        self.state = read_state(self.kitchen)
         return self._obs(), {
             "state": self.state,
             "initial": self.initial,
@@ -94,37 +99,13 @@ class KitchenEnv(gym.Env):
             "success": self.task.is_success(self.state),
         }
 
-    @property
-    def executor(self):
-        """The skill executor (built on first use)."""
-        from uamcts.skills.executor import Executor
-
-        if self._executor is None:
-            self._executor = Executor(self.kitchen, self.skill_config)
-        return self._executor
-
     def set_frame_callback(self, callback, every: int = 50) -> None:
         """Call ``callback(kitchen)`` every ``every`` physics steps while primitives execute (for
         videos); ``None`` removes it. The physics is the same with or without it."""
         if every < 1:
             raise ConfigError(f"every must be >= 1, got {every}")
-        motion = self.executor.motion
-        inner = getattr(motion, "_unhooked_step", None) or motion._step
-        if callback is None:
-            motion._step = inner
-            return
-
-        def stepped(n, _inner=inner):
-            for _ in range(n):
-                fail = _inner(1)
-                if motion.steps % every == 0:
-                    callback(self.kitchen)
-                if fail:
-                    return fail
-            return None
-
-        motion._unhooked_step = inner
-        motion._step = stepped
+        self.world.set_frame_callback(None if callback is None else (lambda w: callback(w.kitchen)),
+                                      every)
 
     def step(self, action):
         from uamcts.skills.executor import resolve_action
@@ -132,9 +113,8 @@ class KitchenEnv(gym.Env):
         if self.state is None:
             raise ConfigError("call reset() before step()")
         a = resolve_action(int(action) if isinstance(action, (int, np.integer)) else action)
-        outcome = self.executor.execute(a)
+        self.state, outcome = self.world.step(a.index)
         self.steps += 1
-        self.state = read_state(self.kitchen)
         success = bool(self.task.is_success(self.state))
         truncated = not success and self.steps >= self.max_steps
         info = {
@@ -144,7 +124,7 @@ class KitchenEnv(gym.Env):
             "progress": self.task.checklist_progress(self.state),
             "violation": outcome.violation.value if outcome.violation else None,
             "action": a.name,
-            "predicted_facts": self._executor.last_predicted,
+            "predicted_facts": self.world.last_predicted,
         }
         return self._obs(), 1.0 if success else 0.0, success, truncated, info
 
@@ -155,6 +135,7 @@ class KitchenEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self.world.close()
 
     # -- helpers ---------------------------------------------------------------------------
     @staticmethod

@@ -96,6 +96,9 @@ class Motion:
         self.allowed_geoms: set[int] = set()  # may be touched freely (the handle being grasped)
         self.target_geoms: set[int] = set()  # the action's own fixture: brushing is not a collision
         self.steps = 0  # physics steps taken in the current primitive
+        # ``hook(steps)`` after every physics step (the world's after_substep observers); they
+        # read the simulation and never change it
+        self.substep_hooks: list = []
         self.dt = float(kitchen.model.opt.timestep)  # durations below become step counts with it
         # monitors and object-state rules run at a fixed simulated cadence, whatever the step
         self.monitor_every = max(1, round(config.monitor_seconds / self.dt))
@@ -212,6 +215,7 @@ class Motion:
         apply, states, kitchen = self.k.servo.apply, self.k.states, self.k
         model, data, step, clock = self.k.model, self.k.data, mujoco.mj_step, time.perf_counter
         timeout = self._timeout_step()
+        hooks = self.substep_hooks
         for _ in range(n):
             apply()
             t0 = clock()
@@ -222,12 +226,14 @@ class Motion:
             if steps % update_every == 0:
                 states.update(kitchen)
             # counted on the primitive's step total: motions call _step(1) once per step
-            if steps % every == 0:
-                fail = self._check()
-                if fail:
-                    return fail
-            if steps >= timeout:
-                return MotionFailure(Violation.TIMEOUT, "primitive exceeded its time budget")
+            fail = self._check() if steps % every == 0 else None
+            if fail is None and steps >= timeout:
+                fail = MotionFailure(Violation.TIMEOUT, "primitive exceeded its time budget")
+            if hooks:  # observers see every step, the failing one included
+                for hook in hooks:
+                    hook(steps)
+            if fail:
+                return fail
         return None
 
     def _timeout_step(self) -> int:

@@ -79,6 +79,28 @@ def test_planner_config_adds_the_agent_defaults_and_the_budget():
     assert q.reuse_subtree is False and q.horizon == 2
 
 
+def test_planner_profile_is_named_and_hash_neutral_at_its_default():
+    from uamcts.planner.config import DEFAULT_SIMULATIONS, PRESETS
+
+    agent = AgentConfig(world="symbolic")
+    assert agent.planner_profile == "agent" and agent.num_simulations == DEFAULT_SIMULATIONS
+    assert "planner_profile" not in agent.to_dict()  # rows written before the field resume
+    paper = AgentConfig(world="symbolic", planner_profile="paper")
+    assert paper.to_dict()["planner_profile"] == "paper"
+    assert paper.config_hash() != agent.config_hash()
+    # the paper profile is the preset as written, with the budget and overrides on top
+    assert paper.planner_config() == PRESETS["full"]
+    q = AgentConfig(world="symbolic", planner_profile="paper", num_simulations=9,
+                    planner={"horizon": 2}).planner_config()
+    assert q.num_simulations == 9 and q.horizon == 2 and q.prune_below == PRESETS["full"].prune_below
+
+
+@pytest.mark.parametrize("profile, error", [("fast", UnknownNameError), (3, ConfigError)])
+def test_bad_planner_profile_is_a_config_error(profile, error):
+    with pytest.raises(error, match="planner.profile"):
+        AgentConfig(world="symbolic", planner_profile=profile)
+
+
 @pytest.mark.parametrize("method, scorer, prior", [
     ("wm", False, False), ("wm+vlm", True, False), ("wm+llm", False, True), ("full", True, True)])
 def test_methods_differ_in_scorer_and_prior(method, scorer, prior):

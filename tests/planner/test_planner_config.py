@@ -61,3 +61,24 @@ def test_dict_round_trip_and_unknown_field():
 def test_frozen():
     with pytest.raises(Exception):
         PlannerConfig().horizon = 3
+
+
+def test_profiles_lay_their_settings_over_every_preset():
+    from uamcts.planner.config import DEFAULT_SIMULATIONS, PROFILES
+
+    assert set(PROFILES) == {"paper", "agent"}
+    for name in PRESETS:
+        assert preset(name, "paper") == PRESETS[name]  # the paper profile adds nothing
+        agent = preset(name, "agent")
+        for k, v in PROFILES["agent"].items():
+            assert getattr(agent, k) == v, (name, k)
+        # what the profile does not name is the preset's
+        assert agent.lambda_pi == PRESETS[name].lambda_pi and agent.phi == PRESETS[name].phi
+    # overrides win over the profile
+    assert preset("full", "agent", horizon=7).horizon == 7
+    assert PlannerConfig().num_simulations == DEFAULT_SIMULATIONS == PRESETS["full"].num_simulations
+
+
+def test_unknown_profile_lists_valid_names():
+    with pytest.raises(UnknownNameError, match="planner profile 'fast'; valid: paper, agent"):
+        preset("full", "fast")

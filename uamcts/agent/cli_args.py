@@ -33,6 +33,7 @@ from pathlib import Path
 from uamcts.agent.config import AgentConfig
 from uamcts.errors import ConfigError
 from uamcts.scenes.robots import note_unvalidated_robot, robot_help
+from uamcts.planner.config import PROFILES
 
 _DEFAULT = AgentConfig.__dataclass_fields__
 
@@ -418,8 +419,12 @@ def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True)
                         default="on" if d.mask_no_ops else "off",
                         help="mask actions the world model imagines to change nothing "
                              f"(default: {'on' if d.mask_no_ops else 'off'})")
+    parser.add_argument("--planner-profile", default=d.planner_profile, choices=tuple(PROFILES),
+                        help="settings laid over every method's planner preset: agent (default: "
+                             "pruning, feasible rollouts, subtree reuse, adaptive stop, cache, "
+                             "uncertainty scales 0.1) or paper (Algorithm 1 as written)")
     parser.add_argument("--planner", default=None, metavar="JSON",
-                        help='planner config overrides, e.g. \'{"horizon": 3}\'')
+                        help='planner config overrides over the profile, e.g. \'{"horizon": 3}\'')
     parser.add_argument("--prior-options", default=None, metavar="JSON",
                         help='keyword options of the prior backend, e.g. \'{"temperature": 3.0}\' or '
                              '\'{"mix": 0.5}\' (a weaker learned prior)')
@@ -458,6 +463,7 @@ def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentCo
         timestep=getattr(args, "timestep", None), scorer=args.scorer, prior=args.prior,
         world_model=args.world_model, retry_limit=args.retry_limit,
         revisit_limit=args.revisit_limit, mask_no_ops=args.no_op_mask == "on",
+        planner_profile=getattr(args, "planner_profile", "agent"),
         planner=json_object(args.planner, "--planner", "planner config fields"),
         prior_options=json_object(getattr(args, "prior_options", None), "--prior-options",
                                    "the prior backend's keyword options"),

@@ -1,8 +1,10 @@
 """`AgentConfig`: one object with everything an episode depends on (hashed into results).
 
 The four methods of Table I are the planner presets of :mod:`uamcts.planner.config`; the agent
-adds what is the same for every method (:data:`AGENT_PLANNER_DEFAULTS`), so the methods differ
-only where the paper's ablations differ: the prior, the shaping and their uncertainties.
+lays a named profile over them (``planner_profile``: ``agent`` by default, the same search
+machinery and stopping rule for every method; ``paper`` for the presets as written), so the
+methods differ only where the paper's ablations differ: the prior, the shaping and their
+uncertainties.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from numbers import Integral, Real
 from typing import Any
 
 from uamcts.errors import ConfigError, UnknownNameError
-from uamcts.planner.config import PRESETS, PlannerConfig, hashed_fields, preset
+from uamcts.planner.config import (DEFAULT_SIMULATIONS, PRESETS, PROFILES, PlannerConfig,
+                                   hashed_fields, preset)
 
 METHODS: tuple[str, ...] = tuple(PRESETS)
 
@@ -27,37 +30,10 @@ def methods_in_order(names) -> list[str]:
     seen = set(names)
     return [m for m in METHODS if m in seen] + sorted(seen - set(METHODS))
 
-#: Planner settings the agent uses for every method (the same search machinery and stopping rule
-#: for all, so that "simulations per successful episode" compares like with like; the methods
-#: still differ exactly where the paper's ablations differ):
-#: - prune_below: an action the world model believes infeasible (p_success < 0.1) is not expanded;
-#:   51 type-legal actions of which ~10 are feasible at any state would otherwise take most of a
-#:   64-simulation budget just to try each once;
-#: - rollout_policy "feasible", horizon 3: rollouts pick uniformly among the actions the world
-#:   model believes feasible (a uniform rollout over all 51 actions hits an infeasible one 4 times
-#:   in 5, and its penalty drowns every other signal);
-#: - violation_penalty: an imagined infeasible action costs this much (weighted by 1 - p_success);
-#: - reuse_subtree: keep the tree when the observed state is the imagined child;
-#: - adaptive_stop: stop a decision when its best action can no longer be overtaken;
-#: - cache: prior and scorer calls, and every action imagined from a state, are memoised by state
-#:   (a wm episode of T1 expands 292 distinct states 2,815 times: 5x less planning time);
-#: - c_u_max = rho_max = 0.1: Eq. 5's uncertainty terms do not shrink with visits, so at scale 1
-#:   an uncertain action (u_wm about 0.2 where the model doubts an action) out-scores every
-#:   difference of Q (progress steps of about 0.03), takes the visits and is executed: with the
-#:   scorer's Phi that made 11% of wm+vlm's primitives violations in the symbolic world, 1.6% at
-#:   0.1 (docs/agent.md). Equal scales keep the paper's balance point at phi = 0.5, where the
-#:   fixed-phi methods (wm, wm+llm) sit, so for them nothing changes;
-#: - first_play "immediate": an unvisited edge is valued by what its expansion already knows,
-#:   p * r' - (1 - p) * violation_penalty, not 0. Without a prior a node's first visits went to
-#:   its children in index order (an imagined pickup from a closed cabinet at p = 0.15 as soon
-#:   as open(cabinet)), and their penalties, averaged into the node's Q, made the right
-#:   navigation the worst-valued one at T1's root. Symbolic Table I (10 seeds): wm+vlm 0% -> 8%,
-#:   full 120 -> 101 simulations per success and 1.0% -> 0.2% violations, wm+llm 110 -> 104 and
-#:   0.4% -> 0%, wm unchanged at 0% (docs/agent.md).
-AGENT_PLANNER_DEFAULTS: dict[str, Any] = dict(
-    prune_below=0.1, rollout_policy="feasible", horizon=3, violation_penalty=0.5,
-    reuse_subtree=True, adaptive_stop=True, cache=True, c_u_max=0.1, rho_max=0.1,
-    first_play="immediate")
+#: The ``agent`` profile's settings (:data:`uamcts.planner.config.PROFILES`, where each is
+#: explained): what AgentConfig lays over every method's preset unless ``planner_profile`` says
+#: ``paper``.
+AGENT_PLANNER_DEFAULTS: dict[str, Any] = PROFILES["agent"]
 
 
 @dataclass(frozen=True)
@@ -88,7 +64,12 @@ class AgentConfig:
                     proposes such actions (close(fridge) right after closing it: P 0.5-0.9), and
                     where the world model doubts them they were most of the violations of the
                     1,000-episode physics run (docs/agent.md)
-    planner         overrides of the method's planner config (field -> value)
+    planner_profile the named profile laid over the method's planner preset
+                    (:data:`uamcts.planner.config.PROFILES`): ``agent`` (default: pruning,
+                    feasible rollouts, subtree reuse, the adaptive stop, the cache, uncertainty
+                    scales 0.1, immediate first-play values) or ``paper`` (Algorithm 1 as
+                    written). In config.json and the hash only when not ``agent``
+    planner         overrides of the method's planner config (field -> value), over the profile
     timestep        the physics step in seconds (None: the kitchen's default, 4 ms; 0.002 gives
                     the physics of the tables kept before commit ee7c9c0). It is resolved into
                     the hashed configuration, so a directory of 2 ms episodes is never resumed
@@ -110,7 +91,7 @@ class AgentConfig:
     """
 
     method: str = "full"
-    num_simulations: int = 64
+    num_simulations: int = DEFAULT_SIMULATIONS
     max_steps: int | None = None
     world: str = "physics"
     layout: str = "galley"
@@ -123,6 +104,7 @@ class AgentConfig:
     retry_limit: int = 1
     revisit_limit: int = 2
     mask_no_ops: bool = True
+    planner_profile: str = "agent"
     planner: dict[str, Any] = field(default_factory=dict)
     timestep: float | None = None
     strict_backends: bool = False
@@ -171,6 +153,8 @@ class AgentConfig:
             if self.world != "physics":
                 raise ConfigError(f"timestep is a setting of the physics world; the {self.world} "
                                   "world has no physics step")
+        if self.planner_profile not in PROFILES:
+            raise UnknownNameError("planner profile", self.planner_profile, PROFILES)
         self.planner_config()  # validates the overrides
         self._check_backend_options()
 
@@ -210,8 +194,8 @@ class AgentConfig:
                 check_options(kind, name, cls(name), options)
 
     def planner_config(self) -> PlannerConfig:
-        return preset(self.method, num_simulations=int(self.num_simulations),
-                      **{**AGENT_PLANNER_DEFAULTS, **self.planner})
+        return preset(self.method, self.planner_profile,
+                      **{**self.planner, "num_simulations": int(self.num_simulations)})
 
     @property
     def uses_scorer(self) -> bool:
@@ -235,7 +219,7 @@ class AgentConfig:
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         for name, default in (("strict_backends", False), ("grounder", "rules"),
-                              ("grounder_options", {})):
+                              ("grounder_options", {}), ("planner_profile", "agent")):
             if d[name] == default:
                 # left out at its default, so config.json and the hash of every configuration
                 # written before the field existed stay as they were
@@ -271,7 +255,7 @@ _FIELD_TYPES: dict[str, tuple] = {
     "world": (str,), "layout": (str,), "robot": (str,), "scorer": (str,), "prior": (str,),
     "world_model": (str, os.PathLike, None), "scorer_options": (dict,), "prior_options": (dict,),
     "retry_limit": (Integral,), "revisit_limit": (Integral,), "mask_no_ops": (bool,),
-    "planner": (dict,), "timestep": (Real, None), "strict_backends": (bool,),
+    "planner_profile": (str,), "planner": (dict,), "timestep": (Real, None), "strict_backends": (bool,),
     "grounder": (str,), "grounder_options": (dict,),
 }
 _NUMBERS = (Integral, Real)

@@ -231,8 +231,9 @@ class Agent:
         scorer = (BoundScorer(self.scorer, view, self._imagined_renderer(world))
                   if self.scorer is not None else None)
         prior = BoundPrior(self.prior, view) if self.prior is not None else None
-        if scorer is not None and scorer.renderer is not None and hasattr(world, "kitchen"):
-            scorer.renderer.copy_episode(world.kitchen)
+        kitchen = getattr(world, "kitchen", None)  # None in a world without physics
+        if scorer is not None and scorer.renderer is not None and kitchen is not None:
+            scorer.renderer.copy_episode(kitchen)
         self.initial_state = state
         self.first_search = None
         failed: dict[bytes, dict[int, int]] = {}

@@ -30,6 +30,11 @@ FIRST_PLAY_MODES = ("q_init", "immediate")
 FINAL_ACTION_RULES = ("visits", "secure")
 
 
+#: B, the simulation budget per decision, when nothing else says (the paper's Table I budget).
+#: Written here once: PlannerConfig, the presets, AgentConfig and the CLI's --simulations read it.
+DEFAULT_SIMULATIONS = 64
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
     """One object with every knob of the planner; validated on construction (:class:`ConfigError`).
@@ -119,7 +124,7 @@ class PlannerConfig:
                          which does not fall with depth (docs/planner.md)
     """
 
-    num_simulations: int = 64
+    num_simulations: int = DEFAULT_SIMULATIONS
     horizon: int = 5
     gamma: float = 0.95
     beta: float = 1.0
@@ -273,7 +278,7 @@ def hashed_fields(fields: dict[str, Any]) -> dict[str, Any]:
 
 
 # The four methods of Table I, defined here and nowhere else.
-_PAPER = dict(num_simulations=64, horizon=5, gamma=0.95, c_puct=1.25)
+_PAPER = dict(num_simulations=DEFAULT_SIMULATIONS, horizon=5, gamma=0.95, c_puct=1.25)
 PRESETS: dict[str, PlannerConfig] = {
     "wm": PlannerConfig(**_PAPER, beta=0.0, alpha=0.0, lambda_wm=1.0, lambda_vlm=0.0,
                         lambda_pi=0.0, phi=0.5, rho_max=1.0, c_u_max=1.0, use_prior=False),
@@ -286,15 +291,61 @@ PRESETS: dict[str, PlannerConfig] = {
                           lambda_pi=1.0, phi="node", rho_max=1.0, c_u_max=1.0),
 }
 
-def preset(name: str, **overrides: Any) -> PlannerConfig:
-    """The config of a Table I method (``wm``, ``wm+vlm``, ``wm+llm``, ``full``), with overrides."""
+#: Named profiles: settings laid over a method's preset, the same for every method, so that the
+#: methods still differ exactly where the paper's ablations differ.
+#:
+#: ``paper``: nothing over the presets (Algorithm 1 and Eqs. 4-5 as written).
+#:
+#: ``agent`` (what the agent and every shipped table use): the same search machinery and
+#: stopping rule for all methods, so that "simulations per successful episode" compares like
+#: with like:
+#: - prune_below: an action the world model believes infeasible (p_success < 0.1) is not expanded;
+#:   51 type-legal actions of which ~10 are feasible at any state would otherwise take most of a
+#:   64-simulation budget just to try each once;
+#: - rollout_policy "feasible", horizon 3: rollouts pick uniformly among the actions the world
+#:   model believes feasible (a uniform rollout over all 51 actions hits an infeasible one 4 times
+#:   in 5, and its penalty drowns every other signal);
+#: - violation_penalty: an imagined infeasible action costs this much (weighted by 1 - p_success);
+#: - reuse_subtree: keep the tree when the observed state is the imagined child;
+#: - adaptive_stop: stop a decision when its best action can no longer be overtaken;
+#: - cache: prior and scorer calls, and every action imagined from a state, are memoised by state
+#:   (a wm episode of T1 expands 292 distinct states 2,815 times: 5x less planning time);
+#: - c_u_max = rho_max = 0.1: Eq. 5's uncertainty terms do not shrink with visits, so at scale 1
+#:   an uncertain action (u_wm about 0.2 where the model doubts an action) out-scores every
+#:   difference of Q (progress steps of about 0.03), takes the visits and is executed: with the
+#:   scorer's Phi that made 11% of wm+vlm's primitives violations in the symbolic world, 1.6% at
+#:   0.1 (docs/agent.md). Equal scales keep the paper's balance point at phi = 0.5, where the
+#:   fixed-phi methods (wm, wm+llm) sit, so for them nothing changes;
+#: - first_play "immediate": an unvisited edge is valued by what its expansion already knows,
+#:   p * r' - (1 - p) * violation_penalty, not 0. Without a prior a node's first visits went to
+#:   its children in index order (an imagined pickup from a closed cabinet at p = 0.15 as soon
+#:   as open(cabinet)), and their penalties, averaged into the node's Q, made the right
+#:   navigation the worst-valued one at T1's root. Symbolic Table I (10 seeds): wm+vlm 0% -> 8%,
+#:   full 120 -> 101 simulations per success and 1.0% -> 0.2% violations, wm+llm 110 -> 104 and
+#:   0.4% -> 0%, wm unchanged at 0% (docs/agent.md).
+PROFILES: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "agent": dict(prune_below=0.1, rollout_policy="feasible", horizon=3, violation_penalty=0.5,
+                  reuse_subtree=True, adaptive_stop=True, cache=True, c_u_max=0.1, rho_max=0.1,
+                  first_play="immediate"),
+}
+
+
+def preset(name: str, profile: str = "paper", **overrides: Any) -> PlannerConfig:
+    """The config of a Table I method (``wm``, ``wm+vlm``, ``wm+llm``, ``full``) under a named
+    profile (:data:`PROFILES`: ``paper``, the default, or ``agent``), with overrides on top."""
     try:
         cfg = PRESETS[name]
     except (KeyError, TypeError):
         raise UnknownNameError("planner preset", name, PRESETS) from None
-    return cfg.replace(**overrides) if overrides else cfg
+    try:
+        laid = PROFILES[profile]
+    except (KeyError, TypeError):
+        raise UnknownNameError("planner profile", profile, PROFILES) from None
+    changes = {**laid, **overrides}
+    return cfg.replace(**changes) if changes else cfg
 
 
-__all__ = ["PlannerConfig", "PRESETS", "preset", "HASH_NEUTRAL_DEFAULTS", "hashed_fields",
+__all__ = ["PlannerConfig", "PRESETS", "PROFILES", "DEFAULT_SIMULATIONS", "preset", "HASH_NEUTRAL_DEFAULTS", "hashed_fields",
            "PHI_MODES", "FEASIBILITY_MODES", "ROLLOUT_POLICIES", "TERMINAL_POTENTIALS",
            "FIRST_PLAY_MODES", "FINAL_ACTION_RULES"]
