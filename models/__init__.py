@@ -16,10 +16,10 @@ llama.cpp) are imported only when built.
 from uamcts.models.backend import BackendFallbackError, ModelBackend, usage_delta
 from uamcts.models.cache import CallCache, call_key
 from uamcts.models.observation import Observation, action_text, as_observation, describe, task_instruction
-from uamcts.models.priors import PRIOR_NAMES, Prior, make_prior
+from uamcts.models.priors import PRIOR_NAMES, PriorBackend, make_prior
 from uamcts.models.scorers import (
     SCORER_NAMES,
-    ProgressScorer,
+    ScorerBackend,
     calibrate_trajectory,
     make_scorer,
     voc,
@@ -31,8 +31,8 @@ __all__ = [
     "ModelBackend",
     "Observation",
     "PRIOR_NAMES",
-    "Prior",
-    "ProgressScorer",
+    "PriorBackend",
+    "ScorerBackend",
     "SCORER_NAMES",
     "action_text",
     "as_observation",

@@ -5,7 +5,7 @@ conditions ``sample_initial(task, layout, default_rng(seed))``, the optimal A* p
 goal (:func:`uamcts.scenes.search.search`) and the States along it (``domain.step_state``;
 the continuous features are zero, and no frames are rendered).
 
-Scorers (``ProgressScorer.score`` on the whole trajectory, initial and final state included):
+Scorers (``ScorerBackend.score`` on the whole trajectory, initial and final state included):
 
 * ``voc``: the Spearman correlation of predicted progress with time, per trajectory, averaged
   (GVL's value-order correlation); ``mae``: the mean absolute error against
@@ -14,7 +14,7 @@ Scorers (``ProgressScorer.score`` on the whole trajectory, initial and final sta
   (:func:`~uamcts.models.scorers.calibration.calibrate_trajectory`).
 * ``privileged``: from ``scorer.info()``; the ``oracle`` reads the simulator's checklist.
 
-Priors (``Prior.distribution`` over the full action vocabulary at every non-final state):
+Priors (``PriorBackend.distribution`` over the full action vocabulary at every non-final state):
 
 * ``expert_mass``: the mean probability of the expert's next action;
 * ``top1``: the fraction of states whose most likely action is the expert's (a tie among k

@@ -11,20 +11,20 @@ from uamcts.models.priors.base import (
     LABELS,
     PRIOR_NAMES,
     CircuitBreaker,
-    Prior,
+    PriorBackend,
     build_prior_prompt,
     entropy,
     make_prior,
     prior_class,
 )
-from uamcts.models.priors.uniform import UniformPrior
+from uamcts.models.priors.uniform import UniformPriorBackend
 
 __all__ = [
     "LABELS",
     "PRIOR_NAMES",
     "CircuitBreaker",
-    "Prior",
-    "UniformPrior",
+    "PriorBackend",
+    "UniformPriorBackend",
     "build_prior_prompt",
     "entropy",
     "make_prior",

@@ -1,6 +1,7 @@
 """The action prior P(a | s, T) and its registry.
 
-Contract (docs/design.md): ``Prior.distribution(observation, task, actions) -> (probs[A], u_pi)``.
+Contract (docs/design.md):
+``PriorBackend.distribution(observation, task, actions) -> (probs[A], u_pi)``.
 
 * ``observation``: an :class:`~uamcts.models.observation.Observation` (or a bare State).
 * ``task``: any object with ``.instruction: str`` (or the instruction itself).
@@ -9,7 +10,7 @@ Contract (docs/design.md): ``Prior.distribution(observation, task, actions) -> (
   legal action possible), summing to 1.
 * ``u_pi``: the entropy of ``probs`` in nats (``entropy="normalized"``: divided by log A).
 
-Every backend goes through :meth:`Prior.distribution`, which asks its question through
+Every backend goes through :meth:`PriorBackend.distribution`, which asks its question through
 :class:`~uamcts.models.backend.ModelBackend` (the shared base of the priors, the scorers and the
 grounders): answers are cached by state, task and action set, and any
 :class:`~uamcts.errors.BackendError` (timeouts, HTTP errors, refusals, malformed answers) ends in
@@ -80,7 +81,7 @@ def entropy(p: np.ndarray) -> float:
     return float(-(nz * np.log(nz)).sum())
 
 
-class Prior(ModelBackend):
+class PriorBackend(ModelBackend):
     """Base of every action prior; subclasses implement :meth:`_probabilities`.
 
     Options: ``mix`` (the weight of uniform mixed in), ``entropy_unit``, and those of
@@ -167,7 +168,7 @@ class Prior(ModelBackend):
 
 # -- registry ----------------------------------------------------------------------------------
 _REGISTRY: dict[str, str] = {
-    "uniform": "uamcts.models.priors.uniform:UniformPrior",
+    "uniform": "uamcts.models.priors.uniform:UniformPriorBackend",
     "embedding": "uamcts.models.priors.embedding:EmbeddingPrior",
     "openai": "uamcts.models.priors.openai_prior:OpenAIPrior",
     "hf": "uamcts.models.priors.hf_prior:HFPrior",
@@ -178,18 +179,18 @@ _REGISTRY: dict[str, str] = {
 
 PRIOR_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 
-__all__ = ["CircuitBreaker", "LABELS", "PRIOR_NAMES", "Prior", "SYSTEM_PROMPT", "build_prior_prompt",
-           "entropy", "labels_for", "make_prior", "prior_class"]
+__all__ = ["CircuitBreaker", "LABELS", "PRIOR_NAMES", "PriorBackend", "SYSTEM_PROMPT",
+           "build_prior_prompt", "entropy", "labels_for", "make_prior", "prior_class"]
 
 
-def prior_class(name: str) -> type[Prior]:
+def prior_class(name: str) -> type[PriorBackend]:
     if name not in _REGISTRY:
         raise UnknownNameError("prior", name, PRIOR_NAMES)
     module, cls = _REGISTRY[name].split(":")
     return getattr(importlib.import_module(module), cls)
 
 
-def make_prior(name: str, **kwargs: Any) -> Prior:
+def make_prior(name: str, **kwargs: Any) -> PriorBackend:
     """Build a prior by registry name: ``uniform``, ``embedding``, ``openai``, ``hf``, ``llamacpp``,
     ``learned``, ``saycan``."""
     from uamcts.models.options import check_options

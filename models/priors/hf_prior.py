@@ -26,7 +26,7 @@ import numpy as np
 
 from uamcts.errors import BackendError, ConfigError
 from uamcts.models.observation import Observation
-from uamcts.models.priors.base import SYSTEM_PROMPT, Prior, build_prior_prompt
+from uamcts.models.priors.base import SYSTEM_PROMPT, PriorBackend, build_prior_prompt
 from uamcts.models.priors.embedding import local_model_dir
 
 
@@ -48,7 +48,7 @@ def load_causal_lm(model_dir: str | os.PathLike, device: str = "cpu", dtype: str
     return tok, model
 
 
-class HFPrior(Prior):
+class HFPrior(PriorBackend):
     name = "hf"
 
     def __init__(

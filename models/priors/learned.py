@@ -26,7 +26,7 @@ import numpy as np
 
 from uamcts.errors import BackendError, ConfigError
 from uamcts.models.observation import Observation
-from uamcts.models.priors.base import Prior
+from uamcts.models.priors.base import PriorBackend
 from uamcts.scenes.vocabulary import ACTIONS
 
 _TEXT_INDEX = {a.text: a.index for a in ACTIONS}
@@ -63,7 +63,7 @@ def checkpoint_action_probabilities(checkpoint, facts: np.ndarray, instruction: 
     return out
 
 
-class LearnedPrior(Prior):
+class LearnedPrior(PriorBackend):
     """See the module docstring."""
 
     name = "learned"

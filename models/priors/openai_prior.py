@@ -33,7 +33,7 @@ from uamcts.errors import BackendError, ConfigError, UnknownNameError
 from uamcts.models.http import ChatClient, HttpError, choice_text, user_message
 from uamcts.models.observation import Observation
 from uamcts.models.options import refuse_secrets
-from uamcts.models.priors.base import SYSTEM_PROMPT, Prior, build_prior_prompt, labels_for
+from uamcts.models.priors.base import SYSTEM_PROMPT, PriorBackend, build_prior_prompt, labels_for
 
 _STRIP = " \t\n\r()[]{}.:,;*'\"`"
 
@@ -42,7 +42,7 @@ def _words(text: str) -> str:
     return " ".join(re.sub(r"[^a-z0-9 ]+", " ", text.lower()).split())
 
 
-class OpenAIPrior(Prior):
+class OpenAIPrior(PriorBackend):
     name = "openai"
     NUMBER_OPTIONS = {"timeout": (False, 0.001, math.inf), "retries": (True, 0, 100),
                       "backoff": (False, 0.0, 3600.0), "top_logprobs": (True, 1, 20),

@@ -13,7 +13,7 @@
   action (``affordance_options`` are its options). A candidate text that is no vocabulary action
   gets the least affordance of the known ones.
 
-The product goes through the shared :class:`~uamcts.models.priors.base.Prior` machinery (cache by
+The product goes through the shared :class:`~uamcts.models.priors.base.PriorBackend` machinery (cache by
 state, task and action set, circuit breaker, the uniform ``mix``, u_pi = entropy). Fallbacks:
 
 * the LM part fell back (its own counted fallback: a timeout, a dead server, a model error, ...)
@@ -38,7 +38,7 @@ import numpy as np
 from uamcts.errors import BackendError, ConfigError, UnknownNameError
 from uamcts.models.cache import call_key
 from uamcts.models.observation import Observation, action_text, as_observation, observation_key, task_instruction
-from uamcts.models.priors.base import Prior, make_prior
+from uamcts.models.priors.base import PriorBackend, make_prior
 from uamcts.scenes.vocabulary import ACTIONS
 
 #: the priors the LM part may be
@@ -50,7 +50,7 @@ _TEXT_INDEX = {a.text: a.index for a in ACTIONS}
 _TEXT_INDEX.update({a.name: a.index for a in ACTIONS})
 
 
-class SayCanPrior(Prior):
+class SayCanPrior(PriorBackend):
     """See the module docstring."""
 
     name = "saycan"
@@ -103,7 +103,7 @@ class SayCanPrior(Prior):
 
     # -- public --------------------------------------------------------------------------------
     def distribution(self, observation: Observation, task: object, actions: Sequence[object]):
-        """As :meth:`Prior.distribution`, with the affordance alone as the fallback (module doc)."""
+        """As :meth:`PriorBackend.distribution`, with the affordance alone as the fallback (module doc)."""
         obs = as_observation(observation)
         instruction = task_instruction(task)
         texts = [action_text(a) for a in actions]

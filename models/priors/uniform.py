@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from uamcts.models.observation import Observation
-from uamcts.models.priors.base import Prior
+from uamcts.models.priors.base import PriorBackend
 
 
-class UniformPrior(Prior):
+class UniformPriorBackend(PriorBackend):
     name = "uniform"
 
     def __init__(self, *, entropy_unit: str = "nats", cache_size: int = 0, **kw):

@@ -9,7 +9,7 @@ per-trajectory isotonic calibration and the VOC metric in :mod:`.calibration`.
 from uamcts.models.scorers.base import (
     BINS,
     SCORER_NAMES,
-    ProgressScorer,
+    ScorerBackend,
     make_scorer,
     register_scorer,
     scorer_class,
@@ -19,7 +19,7 @@ from uamcts.models.scorers.calibration import TrajectoryCalibrator, calibrate_tr
 __all__ = [
     "BINS",
     "SCORER_NAMES",
-    "ProgressScorer",
+    "ScorerBackend",
     "TrajectoryCalibrator",
     "calibrate_trajectory",
     "make_scorer",

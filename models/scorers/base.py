@@ -1,6 +1,6 @@
 """The progress scorer Phi(s) and its registry.
 
-Contract (docs/design.md): ``ProgressScorer.score(observations[B], task) -> (phi[B], u_vlm[B])``.
+Contract (docs/design.md): ``ScorerBackend.score(observations[B], task) -> (phi[B], u_vlm[B])``.
 
 * ``observations``: :class:`~uamcts.models.observation.Observation` objects (or bare States).
 * ``task``: any object with ``.instruction: str``; the ``oracle`` also reads
@@ -58,7 +58,7 @@ def distribution_stats(p: np.ndarray, values: np.ndarray = BINS) -> tuple[float,
     return mean, var, float(-(nz * np.log(nz)).sum())
 
 
-class ProgressScorer(ModelBackend):
+class ScorerBackend(ModelBackend):
     """Base of every progress scorer; subclasses implement :meth:`_score_batch`.
 
     Options: ``uncertainty``, ``fallback_phi``, and those of
@@ -157,14 +157,14 @@ def register_scorer(name: str, target: str) -> None:
     SCORER_NAMES = tuple(_REGISTRY)
 
 
-def scorer_class(name: str) -> type[ProgressScorer]:
+def scorer_class(name: str) -> type[ScorerBackend]:
     if name not in _REGISTRY:
         raise UnknownNameError("progress scorer", name, tuple(_REGISTRY))
     module, cls = _REGISTRY[name].split(":")
     return getattr(importlib.import_module(module), cls)
 
 
-def make_scorer(name: str, **kwargs: Any) -> ProgressScorer:
+def make_scorer(name: str, **kwargs: Any) -> ScorerBackend:
     """Build a progress scorer by registry name: ``oracle``, ``openai``, ``hf``."""
     from uamcts.models.options import check_options
 

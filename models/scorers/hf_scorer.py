@@ -23,7 +23,7 @@ import numpy as np
 from uamcts.errors import BackendError, ConfigError
 from uamcts.models.observation import Observation
 from uamcts.models.priors.embedding import local_model_dir
-from uamcts.models.scorers.base import BINS, ProgressScorer, distribution_stats
+from uamcts.models.scorers.base import BINS, ScorerBackend, distribution_stats
 
 SYSTEM_PROMPT = "You judge how much of a household task a robot has completed."
 ANSWERS = tuple(str(i) for i in range(11))
@@ -69,7 +69,7 @@ def load_vlm_or_lm(model_dir: str | os.PathLike, device: str = "cpu", dtype: str
     return processor, tokenizer, model
 
 
-class HFScorer(ProgressScorer):
+class HFScorer(ScorerBackend):
     name = "hf"
 
     def __init__(

@@ -24,14 +24,14 @@ from typing import Any
 import numpy as np
 
 from uamcts.models.observation import Observation
-from uamcts.models.scorers.base import ProgressScorer, histogram_entropy
+from uamcts.models.scorers.base import ScorerBackend, histogram_entropy
 from uamcts.models.scorers.learned_features import state_inputs
 from uamcts.models.scorers.learned_net import load_checkpoint, scorer_forward
 from uamcts.models.scorers.task_text import (active_spec, goal_label, parse_instruction,
                                              understood_goal)
 
 
-class LearnedScorer(ProgressScorer):
+class LearnedScorer(ScorerBackend):
     """See the module docstring."""
 
     name = "learned"

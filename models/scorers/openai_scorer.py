@@ -37,7 +37,7 @@ from uamcts.models.backend import CIRCUIT_OPEN, failure_kind
 from uamcts.models.http import ChatClient, HttpError, choice_text, user_message
 from uamcts.models.observation import Observation
 from uamcts.models.options import refuse_secrets
-from uamcts.models.scorers.base import ProgressScorer, histogram_entropy
+from uamcts.models.scorers.base import ScorerBackend, histogram_entropy
 
 RESPONSE_FORMATS = ("json_schema", "json_object", "json_object+schema", "none")
 
@@ -110,7 +110,7 @@ def parse_lenient(text: str) -> float | None:
     return inside[0] if len(inside) == 1 else None
 
 
-class OpenAIScorer(ProgressScorer):
+class OpenAIScorer(ScorerBackend):
     name = "openai"
     NUMBER_OPTIONS = {"timeout": (False, 0.001, math.inf), "retries": (True, 0, 100),
                       "backoff": (False, 0.0, 3600.0), "samples": (True, 1, math.inf),

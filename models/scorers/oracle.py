@@ -37,7 +37,7 @@ import numpy as np
 
 from uamcts.errors import BackendError, ConfigError
 from uamcts.models.observation import Observation
-from uamcts.models.scorers.base import BINS, ProgressScorer, distribution_stats
+from uamcts.models.scorers.base import BINS, ScorerBackend, distribution_stats
 from uamcts.models.scorers.calibration import voc
 from uamcts.scenes.state import State
 from uamcts.scenes.vocabulary import OBJECT_INDEX, OBJECTS, OPENABLES
@@ -146,7 +146,7 @@ def binned_noise(progress: float, sd: float) -> tuple[float, float]:
     return var, ent
 
 
-class OracleScorer(ProgressScorer):
+class OracleScorer(ScorerBackend):
     """Privileged checklist progress plus noise; see the module docstring."""
 
     name = "oracle"

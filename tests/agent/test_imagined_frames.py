@@ -3,10 +3,10 @@
 import numpy as np
 
 from uamcts.agent import Agent, AgentConfig
-from uamcts.models.scorers.base import ProgressScorer
+from uamcts.models.scorers.base import ScorerBackend
 
 
-class PixelScorer(ProgressScorer):
+class PixelScorer(ScorerBackend):
     name = "pixels"
     accepts_images = True
 

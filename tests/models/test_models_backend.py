@@ -13,8 +13,8 @@ from uamcts.models import Observation, make_prior, make_scorer
 from uamcts.models.backend import BackendFallbackError, CircuitBreaker, ModelBackend, usage_delta
 from uamcts.models.cache import call_key
 from uamcts.models.http import HttpError
-from uamcts.models.priors import Prior
-from uamcts.models.scorers import ProgressScorer
+from uamcts.models.priors import PriorBackend
+from uamcts.models.scorers import ScorerBackend
 
 USAGE_KEYS = {"calls", "cache_hits", "backend_calls", "fallbacks", "fallback_reasons", "breaker_open_s",
               "breaker_opens"}
@@ -194,8 +194,8 @@ def test_usage_delta_gives_one_episodes_usage():
 def test_priors_and_scorers_are_model_backends_with_the_old_stats(state, task):
     p = make_prior("uniform", cache_size=8)
     s = make_scorer("oracle")
-    assert isinstance(p, Prior) and isinstance(p, ModelBackend)
-    assert isinstance(s, ProgressScorer) and isinstance(s, ModelBackend)
+    assert isinstance(p, PriorBackend) and isinstance(p, ModelBackend)
+    assert isinstance(s, ScorerBackend) and isinstance(s, ModelBackend)
     acts = ["open the fridge", "close the fridge"]
     p.distribution(Observation(state), task, acts)
     p.distribution(Observation(state), task, acts)
@@ -209,7 +209,7 @@ def test_priors_and_scorers_are_model_backends_with_the_old_stats(state, task):
 def test_scorer_strict_counts_every_observation_then_raises(task):
     from uamcts.scenes.state import State
 
-    class Half(ProgressScorer):
+    class Half(ScorerBackend):
         name = "half"
 
         def _score_batch(self, observations, task, instruction):

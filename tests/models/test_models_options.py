@@ -94,13 +94,13 @@ def test_ill_typed_scorer_options_are_config_errors(options, words):
 
 
 def test_direct_construction_checks_ranges_too():
-    from uamcts.models.priors.uniform import UniformPrior
+    from uamcts.models.priors.uniform import UniformPriorBackend
     from uamcts.models.scorers.oracle import OracleScorer
 
     with pytest.raises(ConfigError, match="cache_size"):
-        UniformPrior(cache_size=-1)
+        UniformPriorBackend(cache_size=-1)
     with pytest.raises(ConfigError, match="mix"):
-        UniformPrior(mix="lots")
+        UniformPriorBackend(mix="lots")
     with pytest.raises(ConfigError, match="fallback_phi"):
         OracleScorer(fallback_phi="half")
 

@@ -86,7 +86,7 @@ class KitchenTaskModel:
 
 
 class BoundScorer:
-    """``ProgressScorer`` protocol over a :class:`uamcts.models.ProgressScorer` and one task.
+    """``ProgressScorer`` protocol over a :class:`uamcts.models.ScorerBackend` and one task.
 
     A scorer that reads pixels (``accepts_images``) is shown each state, imagined or observed, as
     rendered by ``renderer`` (an :class:`uamcts.scenes.imagine.ImaginedRenderer`: the State
@@ -110,7 +110,7 @@ class BoundScorer:
 
 
 class BoundPrior:
-    """``Prior`` protocol over a :class:`uamcts.models.Prior` and one task, over all actions."""
+    """``Prior`` protocol over a :class:`uamcts.models.PriorBackend` and one task, over all actions."""
 
     def __init__(self, prior, view: TaskView):
         self.prior = prior
