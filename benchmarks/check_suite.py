@@ -14,7 +14,7 @@ What is checked:
   every other suite goal, from T1-T5 and from every single-object task of the training family
   (``family_triples()`` -> ``make_task``);
 - every scenario names real objects, receptacles, doors, appliances and stations, and builds;
-- the optimal plan (A*, :func:`uamcts.scenes.search.search`) from
+- the optimal plan (A*, :func:`uamcts.scenes.astar.search`) from
   ``sample_initial(task, "galley", default_rng(seed)).facts()`` is 20-40 actions for every seed;
 - every task and every T1-T5 entry has at least three distinct rewordings;
 - the refused corpus: at least 60 entries, known categories, unique texts; ``too_long`` entries
@@ -64,7 +64,7 @@ import numpy as np  # noqa: E402
 from uamcts.errors import ConfigError, UamctsError  # noqa: E402
 from uamcts.scenes.goals import goal_key, goal_task, object_goals, parse_goal  # noqa: E402
 from uamcts.scenes.initial import sample_initial  # noqa: E402
-from uamcts.scenes.search import SearchLimitError, search  # noqa: E402
+from uamcts.scenes.astar import SearchLimitError, search  # noqa: E402
 from uamcts.scenes.tasks import TASKS, Scenario, family_triples, make_task  # noqa: E402
 from uamcts.scenes.vocabulary import (  # noqa: E402
     APPLIANCES,

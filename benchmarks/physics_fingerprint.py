@@ -49,7 +49,7 @@ def fingerprint_case(task: str, layout: str, robot: str, seed: int) -> list[str]
     import numpy as np
 
     from uamcts.skills.env import KitchenEnv
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
     from uamcts.scenes.vocabulary import ACTIONS
 
     env = KitchenEnv(task, layout=layout, robot=robot)

@@ -1,6 +1,6 @@
 """Goals as the agent understands them: conjunctions of vocabulary facts, true or false.
 
-A goal is a :class:`uamcts.scenes.search.Goal` (``true`` and ``false`` fact keys). This module
+A goal is a :class:`uamcts.scenes.astar.Goal` (``true`` and ``false`` fact keys). This module
 gives it the forms people and programs write and read:
 
 * :func:`parse_goal` reads the literal form ``"in(mug,microwave), clean(mug), not open(fridge),
@@ -27,7 +27,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from uamcts.errors import ConfigError
-from uamcts.scenes.search import Goal
+from uamcts.scenes.astar import Goal
 from uamcts.scenes.vocabulary import (
     APPLIANCES,
     FACT_INDEX,

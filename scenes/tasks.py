@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uamcts.errors import UnknownNameError
-from uamcts.scenes.search import Goal
+from uamcts.scenes.astar import Goal
 from uamcts.scenes.state import State
 from uamcts.scenes.vocabulary import (
     APPLIANCES,

@@ -114,7 +114,7 @@ def _render(kitchen, frames: int) -> dict[str, Any]:
 def expert_episode(max_steps: int | None = None, task: str = TASK) -> dict[str, Any]:
     """The seed-0 expert episode of ``task`` with every primitive timed (see the module doc)."""
     from uamcts.skills.env import KitchenEnv
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
     from uamcts.skills.executor import Executor
 
     t0 = time.perf_counter()

@@ -53,7 +53,7 @@ def run_expert(task="T1", seed: int = 0, layout: str = "galley", robot: str = "P
     (None: the kitchen's default, 4 ms).
     """
     from uamcts.skills.env import KitchenEnv
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
 
     t0 = time.perf_counter()
     env = KitchenEnv(task, layout=layout, robot=robot, skill_config=skill_config, timestep=timestep)

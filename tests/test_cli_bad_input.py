@@ -38,9 +38,9 @@ WORK = [
     "uamcts.scenes.kitchen.Kitchen",
     "uamcts.models.world_model.collect.collect",
     "uamcts.models.world_model.train.train",
-    "uamcts.models.world_model.evaluate.eval_sets",
+    "uamcts.models.world_model.heldout.eval_sets",
     "uamcts.models.scorers.learned_data.build_dataset",
-    "uamcts.models.evaluate.evaluate_models",
+    "uamcts.models.quality.evaluate_models",
     "uamcts.benchmarks.run_benchmarks",
     "uamcts.agent.evaluation.sweep",
 ]

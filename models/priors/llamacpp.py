@@ -642,7 +642,7 @@ def measure_latency(task_id: str = "T1", decisions: int = 3, **options: Any) -> 
     from uamcts.models.priors.base import make_prior
     from uamcts.scenes.domain import step_state
     from uamcts.scenes.initial import initial_facts
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
     from uamcts.scenes.state import NUM_FEATURES, State
     from uamcts.scenes.tasks import get_task
     from uamcts.scenes.vocabulary import ACTIONS

@@ -60,7 +60,7 @@ def progress_label(task, facts: np.ndarray, remaining: int | None, label: str = 
 
 def _optimal_plan(facts: np.ndarray, task) -> tuple | None:
     """An A* plan from ``facts`` to the task's goal; None when there is none (or the search limit)."""
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
 
     try:
         return search(facts, task.goal).plan
@@ -122,7 +122,7 @@ def build_dataset(
     _check_label(label)
     from uamcts.scenes import domain as D
     from uamcts.scenes.initial import layout_names, sample_initial
-    from uamcts.scenes.search import PlanningError, search
+    from uamcts.scenes.astar import PlanningError, search
     from uamcts.scenes.tasks import EVALUATION_TRIPLES, training_tasks
 
     t0 = time.perf_counter()
@@ -234,7 +234,7 @@ def add_policy_states(
     """
     from uamcts.scenes import domain as D
     from uamcts.scenes.initial import layout_names, sample_initial
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
     from uamcts.scenes.tasks import training_tasks
 
     if checkpoint.config.kind != "prior":

@@ -173,7 +173,7 @@ def spec_encoding(spec: TaskSpec) -> np.ndarray:
 
 def goal_specs(goal) -> list[TaskSpec]:
     """The :class:`TaskSpec` of each object goal of ``goal`` (a grounded
-    :class:`uamcts.scenes.search.Goal`), in the goal's order: what a model trained on the
+    :class:`uamcts.scenes.astar.Goal`), in the goal's order: what a model trained on the
     single-object family reads, one object goal at a time. A goal that names no object (only
     doors and switches) has one spec that names nothing."""
     from uamcts.scenes.goals import object_goal_spec, object_goals

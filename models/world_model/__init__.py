@@ -8,7 +8,7 @@
 - :mod:`.train`      bootstrapped training (``uamcts train-wm``)
 - :mod:`.checkpoint` safetensors checkpoints with a JSON header, checked on load
 - :mod:`.inference`  the fast numpy path, the torch path and the planner adapter
-- :mod:`.evaluate`   held-out evaluation (``uamcts eval-wm``)
+- :mod:`.heldout`    held-out evaluation (``uamcts eval-wm``)
 - :mod:`.benchmark`  ``measure()`` for ``uamcts bench``
 
 Quick use::

@@ -105,7 +105,7 @@ class ExplorationPolicy:
         self.expert_steps = 0
 
     def _plan(self, facts) -> list[int]:
-        from uamcts.scenes.search import PlanningError, search
+        from uamcts.scenes.astar import PlanningError, search
 
         try:
             plan = [a.index for a in search(facts, self.task.goal, max_nodes=self.cfg.max_nodes).plan]
@@ -181,7 +181,7 @@ def _episode_spec(job: Job, rng: np.random.Generator):
 def run_episode(source, task, layout: str, env_seed: int, rng, policy: PolicyConfig, buf: TransitionBuffer,
                 episode: int, budget: int, expert_only: bool = False, subset: str = "train") -> dict:
     """One episode into ``buf`` (at most ``budget`` transitions); returns its metadata."""
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
 
     state = source.reset(task, layout, env_seed)
     if expert_only:

@@ -11,7 +11,7 @@ from uamcts.skills.motion import Motion, MotionFailure
 from uamcts.skills.primitives.hand import (
     axis_rotation, down_rotation, grasp_rotation, tilted_approach,
 )
-from uamcts.skills.primitives.parts import close_on_part, hinge_arc, part_geoms, part_of
+from uamcts.skills.primitives.handles import close_on_part, hinge_arc, part_geoms, part_of
 from uamcts.skills.primitives.paths import move_via
 from uamcts.skills.primitives.stations import NO_BACKOFF, WORK_BACKOFF, back_off, return_to_station
 

@@ -15,7 +15,7 @@ from uamcts.skills.motion import Motion, MotionFailure
 from uamcts.skills.primitives.hand import (
     DRAWER_TILT, FRONTAL_TILT, axis_rotation, grasp_rotation, tilted_approach,
 )
-from uamcts.skills.primitives.parts import close_on_part, hinge_arc, part_geoms, part_of
+from uamcts.skills.primitives.handles import close_on_part, hinge_arc, part_geoms, part_of
 from uamcts.skills.primitives.stations import (
     NO_BACKOFF, WORK_BACKOFF, back_off, return_to_station, station_offset,
 )

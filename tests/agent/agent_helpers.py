@@ -6,7 +6,7 @@ import dataclasses
 
 from uamcts.agent import AgentConfig
 from uamcts.scenes.outcome import Outcome, Violation
-from uamcts.scenes.search import goal_from_literals
+from uamcts.scenes.astar import goal_from_literals
 from uamcts.scenes.tasks import Subgoal, get_task
 
 #: the agents of the tests: tiny budgets (the tests check the loop, not the planner's quality)

@@ -9,7 +9,7 @@ from uamcts.agent.bindings import BoundPrior, BoundScorer, KitchenTaskModel, Tas
 from uamcts.models.observation import Observation
 from uamcts.scenes import domain as D
 from uamcts.scenes.initial import sample_initial
-from uamcts.scenes.search import search
+from uamcts.scenes.astar import search
 from uamcts.scenes.state import NUM_FEATURES, State
 from uamcts.scenes.tasks import get_task
 from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS

@@ -306,7 +306,7 @@ def test_default_step_limit_is_twice_the_optimal_plan_plus_ten(monkeypatch):
 
 def _optimal(task, seed):
     from uamcts.scenes.initial import sample_initial
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
 
     return search(sample_initial(task, "galley", np.random.default_rng(seed)).facts(), task).length
 

@@ -39,7 +39,7 @@ def tiny_scorer(tiny_data):
 
 @pytest.fixture(scope="module")
 def t1_trajectory():
-    from uamcts.models.evaluate import expert_trajectories
+    from uamcts.models.quality import expert_trajectories
 
     return expert_trajectories([0], tasks=[get_task("T1")])[0]
 
@@ -198,7 +198,7 @@ def tiny_prior(tiny_data):
 def test_a_dagger_round_labels_the_visited_states_with_an_optimal_action(tiny_data, tiny_prior):
     from uamcts.models.scorers.learned_data import add_policy_states, progress_label
     from uamcts.scenes import domain as D
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
 
     ckpt, _ = tiny_prior
     more = add_policy_states(tiny_data, ckpt, seeds_per_task=1, temperature=2.0, explore=0.3, seed=3)
@@ -256,7 +256,7 @@ def test_the_blended_progress_label_moves_with_every_optimal_action():
     from uamcts.models.scorers.learned_data import PLAN_HORIZON, progress_label
     from uamcts.scenes import domain as D
     from uamcts.scenes.initial import sample_initial
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
 
     task = training_tasks(8)[3]
     facts = sample_initial(task, "galley", np.random.default_rng(0)).facts()

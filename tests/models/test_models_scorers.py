@@ -291,7 +291,7 @@ def test_openai_scorer_unparsable_refused_and_down(fake_openai, dead_url, state,
 
 def test_default_noise_is_vlm_like_on_the_expert_trajectories():
     """The default oracle's VOC along T1-T5 expert trajectories lies in 0.4-0.7 (GVL: 0.54)."""
-    from uamcts.models.evaluate import evaluate_models
+    from uamcts.models.quality import evaluate_models
 
     report = evaluate_models(priors=["uniform"], scorers=["oracle"], seeds=[0, 1, 2], layout="galley")
     assert DEFAULT_NOISE < SYNTHETIC_NOISE

@@ -21,7 +21,7 @@ from uamcts.scenes.goals import (
     same_goal,
 )
 from uamcts.scenes.initial import sample_initial
-from uamcts.scenes.search import Goal
+from uamcts.scenes.astar import Goal
 from uamcts.scenes.tasks import TASKS, Scenario, get_task
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from uamcts.scenes import predicates
 from uamcts.skills.env import KitchenEnv
-from uamcts.scenes.search import search
+from uamcts.scenes.astar import search
 
 
 def _reference_finger_contacts(kitchen):

@@ -6,7 +6,7 @@ import pytest
 from uamcts.errors import UnknownNameError
 from uamcts.scenes import domain as D
 from uamcts.scenes.initial import sample_initial
-from uamcts.scenes.search import search
+from uamcts.scenes.astar import search
 from uamcts.scenes.state import NUM_FEATURES, State
 from uamcts.scenes.tasks import (
     EVALUATION_TRIPLES,

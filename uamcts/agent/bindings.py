@@ -57,7 +57,7 @@ class KitchenTaskModel:
     """The planner's ``TaskModel``: reward 1 on the transition that reaches the goal, terminal there.
 
     The goal is the one the agent understood from the instruction (a
-    :class:`uamcts.scenes.search.Goal`), tested on the (imagined) facts: the reward the paper's
+    :class:`uamcts.scenes.astar.Goal`), tested on the (imagined) facts: the reward the paper's
     MCTS maximises. It is never the task's own goal, which only the referee knows. Progress
     shaping comes from the scorer, not from here.
     """

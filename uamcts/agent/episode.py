@@ -383,7 +383,7 @@ def _timestep(world) -> float:
 
 def _optimal_length(task, layout: str, seed: int) -> int:
     from uamcts.scenes.initial import sample_initial
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
 
     facts = sample_initial(task, layout, np.random.default_rng(int(seed))).facts()
     try:
@@ -394,7 +394,7 @@ def _optimal_length(task, layout: str, seed: int) -> int:
 
 def _goal_reachable(state, task) -> bool:
     """REFEREE (privileged, evaluation only): can any action sequence still reach the goal?"""
-    from uamcts.scenes.search import NoPlanError, SearchLimitError, search
+    from uamcts.scenes.astar import NoPlanError, SearchLimitError, search
 
     try:
         search(state.facts, task, max_nodes=50_000)

@@ -3,7 +3,7 @@
 On the T1-T5 expert trajectories, built from the symbolic domain (facts only): scorer VOC and
 MAE against the checklist progress, raw and after per-trajectory isotonic calibration (the
 oracle is marked privileged); prior probability mass on the expert's next action, top-1 and
-latency. See :mod:`uamcts.models.evaluate`.
+latency. See :mod:`uamcts.models.quality`.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def _options(text: str | None, flag: str, names: list[str], names_flag: str) -> 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from uamcts.models.evaluate import DEFAULT_PRIORS, DEFAULT_SCORERS
+    from uamcts.models.quality import DEFAULT_PRIORS, DEFAULT_SCORERS
 
     parser.add_argument("--priors", default=",".join(DEFAULT_PRIORS), metavar="A,B",
                         help="priors to evaluate (default: %(default)s; embedding is skipped with a "
@@ -80,7 +80,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from uamcts.errors import UnknownNameError
     from uamcts.models import PRIOR_NAMES, SCORER_NAMES
-    from uamcts.models.evaluate import evaluate_models, summary_lines
+    from uamcts.models.quality import evaluate_models, summary_lines
     from uamcts.scenes.initial import check_layout
 
     # every argument before the first backend loads

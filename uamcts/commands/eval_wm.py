@@ -46,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from uamcts.agent.cli_args import check_output_dir, write_output_text
     from uamcts.models.world_model.checkpoint import load_checkpoint
-    from uamcts.models.world_model.evaluate import all_action_set, eval_sets, evaluate, summary_lines
+    from uamcts.models.world_model.heldout import all_action_set, eval_sets, evaluate, summary_lines
     from uamcts.models.world_model.inference import NumpyEnsemble, TorchEnsemble
 
     ckpt = load_checkpoint(args.checkpoint)

@@ -27,7 +27,7 @@ def rows(layout: str = "galley", task_ids=None, with_plan: bool = False,
          suite: str | None = None) -> list[dict]:
     from uamcts.scenes.goals import format_goal
     from uamcts.scenes.initial import check_layout, sample_initial
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
     from uamcts.scenes.suites import load_suite
     from uamcts.scenes.tasks import TASKS, get_task
 

@@ -137,7 +137,7 @@ def run_kind(args: argparse.Namespace, kind: str) -> int:
     metrics.update({"checkpoint": str(path), "dataset": data.meta, "command": command,
                     "size_bytes": path.stat().st_size})
     if args.eval:
-        from uamcts.models.evaluate import evaluate_prior, evaluate_scorer, expert_trajectories
+        from uamcts.models.quality import evaluate_prior, evaluate_scorer, expert_trajectories
 
         trajectories = expert_trajectories(range(5))
         if kind == "scorer":

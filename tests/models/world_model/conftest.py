@@ -16,7 +16,7 @@ def tiny_data():
 
 @pytest.fixture(scope="session")
 def tiny_eval():
-    from uamcts.models.world_model.evaluate import eval_sets
+    from uamcts.models.world_model.heldout import eval_sets
 
     return eval_sets("symbolic", transitions=300, seed=0)
 

@@ -89,7 +89,7 @@ def test_schema_1_datasets_load_but_are_not_extended(tmp_path):
 
 def test_all_action_subset_and_metrics(tiny_ckpt):
     from uamcts.models.world_model.checkpoint import load_checkpoint
-    from uamcts.models.world_model.evaluate import all_action_metrics, all_action_set
+    from uamcts.models.world_model.heldout import all_action_metrics, all_action_set
     from uamcts.models.world_model.inference import NumpyEnsemble
     from uamcts.scenes.tasks import TASKS
 

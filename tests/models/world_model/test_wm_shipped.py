@@ -37,7 +37,7 @@ def test_shipped_checkpoint_predicts_the_symbolic_domain(shipped, tiny_eval):
 
 def test_shipped_checkpoint_answers_every_action_at_expert_states(shipped):
     """What the planner asks: all 51 actions at the states of the T1-T5 optimal plans."""
-    from uamcts.models.world_model.evaluate import all_action_metrics, all_action_set
+    from uamcts.models.world_model.heldout import all_action_metrics, all_action_set
     from uamcts.models.world_model.inference import NumpyEnsemble
 
     assert "symbolic" in shipped.source, "a physics-only checkpoint needs its own figures here"

@@ -112,7 +112,7 @@ def all_action_set(seeds: int = 4, seed: int = 0, layouts=None) -> Transitions:
     every row is a probe: the state's episode and its step along the plan; the state after the
     last action (the goal) is included.
     """
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
     from uamcts.scenes.tasks import TASKS
     from uamcts.scenes.vocabulary import NUM_ACTIONS
 

@@ -6,7 +6,7 @@ import pytest
 from uamcts.errors import UamctsError, UnknownNameError
 from uamcts.scenes import domain as D
 from uamcts.scenes.initial import layout_names, sample_initial
-from uamcts.scenes.search import (
+from uamcts.scenes.astar import (
     Goal,
     NoPlanError,
     PlanningError,

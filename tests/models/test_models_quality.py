@@ -1,4 +1,4 @@
-"""`uamcts eval-models` and uamcts.models.evaluate: fast (1 seed, uniform prior, oracle scorer)."""
+"""`uamcts eval-models` and uamcts.models.quality: fast (1 seed, uniform prior, oracle scorer)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from uamcts.cli import main
 from uamcts.errors import ConfigError, UnknownNameError
-from uamcts.models.evaluate import TRAJECTORY_LABEL, evaluate_models, expert_trajectories
+from uamcts.models.quality import TRAJECTORY_LABEL, evaluate_models, expert_trajectories
 from uamcts.scenes.tasks import TASKS
 from uamcts.scenes.vocabulary import ACTIONS
 

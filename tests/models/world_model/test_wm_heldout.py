@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from uamcts.models.world_model.checkpoint import load_checkpoint
-from uamcts.models.world_model.evaluate import evaluate, rollout_match, summary_lines
+from uamcts.models.world_model.heldout import evaluate, rollout_match, summary_lines
 from uamcts.models.world_model.inference import NumpyEnsemble
 from uamcts.scenes.tasks import TASK_IDS
 

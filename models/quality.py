@@ -2,7 +2,7 @@
 
 The trajectories are SYMBOLIC expert plans (facts only): for each task and seed, the initial
 conditions ``sample_initial(task, layout, default_rng(seed))``, the optimal A* plan to the task's
-goal (:func:`uamcts.scenes.search.search`) and the States along it (``domain.step_state``;
+goal (:func:`uamcts.scenes.astar.search`) and the States along it (``domain.step_state``;
 the continuous features are zero, and no frames are rendered).
 
 Scorers (``ScorerBackend.score`` on the whole trajectory, initial and final state included):
@@ -65,7 +65,7 @@ def expert_trajectories(seeds: Iterable[int], layout: str = "galley", tasks: Seq
     """The optimal symbolic plans of T1-T5 (or ``tasks``) for each seed, with their States."""
     from uamcts.scenes.domain import step_state
     from uamcts.scenes.initial import check_layout, sample_initial
-    from uamcts.scenes.search import search
+    from uamcts.scenes.astar import search
     from uamcts.scenes.tasks import TASKS
 
     check_layout(layout)
@@ -242,7 +242,7 @@ def evaluate_models(
             "states": int(sum(len(t.states) for t in trajectories)),
             "decisions": int(sum(lengths)),
             "actions": len(ACTIONS),
-            "planner": "A* (uamcts.scenes.search.search)",
+            "planner": "A* (uamcts.scenes.astar.search)",
             "features": "zero (symbolic States, no frames)",
             "priors": priors,
             "scorers": scorers,
