@@ -374,3 +374,16 @@ def test_the_agents_masks_narrow_the_choice_but_never_empty_it():
     np.testing.assert_array_equal(_narrowed(legal, np.array([False, True, True])),
                                   [False, True, False])
     np.testing.assert_array_equal(_narrowed(legal, np.array([False, False, True])), legal)
+
+
+def test_every_result_names_what_the_agent_is_given_that_a_robot_would_not_have():
+    from uamcts.agent import Agent
+    from uamcts.agent.episode import _grasp_label
+
+    sym = Agent(dataclasses.replace(WM, world="symbolic")).backends()
+    assert sym["perception"].startswith("privileged") and "grasp" not in sym
+    assert "privileged" in sym["referee"] or "evaluation only" in sym["referee"]
+    # physics, without building the kitchen: the labels come from the configuration
+    phys = Agent(dataclasses.replace(WM, world="physics")).backends()
+    assert phys["perception"].startswith("privileged") and "simulator" in phys["perception"]
+    assert phys["grasp"] == _grasp_label() and "simulator assist" in phys["grasp"]

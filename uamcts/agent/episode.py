@@ -160,6 +160,14 @@ class Agent:
         out["referee"] = ("symbolic domain on facts read from physics (privileged, evaluation only)"
                           if self.config.world == "physics" else
                           "symbolic domain on the symbolic world's own facts (evaluation only)")
+        # what the agent itself is given that a real robot would not have: named here, so every
+        # row and table says it
+        if self.config.world == "physics":
+            out["perception"] = ("privileged: the state the agent plans from is read from the "
+                                 "simulator (contacts, regions, joints, object poses)")
+            out["grasp"] = _grasp_label()
+        else:
+            out["perception"] = "privileged: the symbolic world's own state"
         return out
 
     def world(self):
@@ -374,6 +382,15 @@ def _narrowed(legal: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``legal & mask``, or ``legal`` unchanged where that would leave no action."""
     both = legal & mask
     return both if both.any() else legal
+
+
+def _grasp_label() -> str:
+    from uamcts.skills.config import GraspMode, SkillConfig
+
+    mode = SkillConfig().grasp_mode
+    if mode is GraspMode.ASSISTED:
+        return "assisted (simulator assist: a weld holds what both finger pads touch)"
+    return f"{mode.value} (friction only)"
 
 
 def _timestep(world) -> float:
