@@ -81,9 +81,10 @@ VERBS: dict[str, tuple[str, ...]] = {
     "place": ("put", "place", "set", "store", "move", "bring", "leave", "stow", "return", "keep",
               "drop", "carry", "transfer", "stash", "stick", "lay", "pop", "shelve", "serve",
               "deliver", "take", "get", "have", "make", "ensure", "want", "should", "must", "needs",
-              "need", "belong", "belongs", "sit", "rest", "load", "hang", "plonk", "park"),
+              "need", "belong", "belongs", "sit", "rest", "load", "hang", "plonk", "park", "shove", "plop",
+              "tuck"),
     "discard": ("throw", "toss", "discard", "dispose", "bin", "trash", "chuck", "ditch", "rid",
-                "junk", "scrap"),
+                "junk", "scrap", "dump"),
     "clean": ("clean", "wash", "rinse", "scrub", "wipe", "cleanse"),
     "heat": ("heat", "warm", "cook", "reheat", "microwave", "nuke", "zap"),
     "cool": ("cool", "chill", "refrigerate", "freeze"),
@@ -100,7 +101,7 @@ _VERB_OF = {w: k for k, ws in VERBS.items() for w in ws}
 _IRREGULAR = {"cut": "cut", "put": "put", "set": "set", "left": "leave", "kept": "keep",
               "threw": "throw", "thrown": "throw", "brought": "bring", "took": "take",
               "taken": "take", "shut": "shut", "got": "get", "made": "make", "laid": "lay",
-              "froze": "freeze", "frozen": "freeze"}
+              "froze": "freeze", "frozen": "freeze", "stuck": "stick", "hung": "hang"}
 
 #: adjectives that ask for a property of the object they qualify
 ADJECTIVES: dict[str, str] = {

@@ -3,6 +3,11 @@
 It reads an instruction clause by clause and writes down what each clause asks to be true at the
 end.
 
+* **Framing** is set aside before anything is read (:func:`plain_request`): politeness and hedges
+  ("would you be so kind as to", "if you don't mind", "I'd be grateful if you could"), thanks,
+  step numbers and "lastly"; "give the mug a good wash" is "wash the mug", "see that" is "make
+  sure". **Typos** (:func:`correct_typos`): a word not known, where a noun stands, one edit from
+  exactly one of the kitchen's nouns, is read as that noun ("the frige") at 0.7 confidence each.
 * **Tidiness** first: "leave every door closed and everything switched off", "tidy up", "doors
   shut, appliances off", "nothing open or on" add the tidiness literals (doors, switches or both);
   said with an exception ("every *other* door", "everything *else* off", "apart from that
@@ -47,6 +52,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -71,6 +77,7 @@ from uamcts.scenes.vocabulary import (
     FACT_INDEX,
     OBJECTS,
     OPENABLES,
+    RECEPTACLES,
     ReceptacleKind,
     object_spec,
     receptacle_spec,
@@ -89,8 +96,11 @@ _BURNERS = ("burner_left", "burner_right")
 # -- tidiness ------------------------------------------------------------------------------------
 _Q_ONE = r"(?:every(?: other)?|each|any)"
 _Q_MANY = r"(?:all(?: of)?(?: the)?(?: other)?|the(?: other)?|all other)"
-_DOORS = r"(?:doors(?: and drawers)?|drawers(?: and doors)?|cupboards|doors and the drawer)"
-_DOOR = r"(?:doors?(?: and drawers?)?|drawers?(?: and doors?)?|cupboards?)"
+#: "every door and the drawer", "all the doors and drawers": the drawer said beside the doors
+_AND_DRAWER = r"(?: and (?:the |every |each |all the |all |any )?drawers?)?"
+_AND_DOOR = r"(?: and (?:the |every |each |all the |all |any )?doors?)?"
+_DOORS = rf"(?:doors{_AND_DRAWER}|drawers{_AND_DOOR}|cupboards)"
+_DOOR = rf"(?:doors?{_AND_DRAWER}|drawers?{_AND_DOOR}|cupboards?)"
 #: every door: "every door", "all the doors", "doors" (a door alone is a particular one)
 _ALL_DOORS = rf"(?:{_Q_ONE} {_DOOR}|{_Q_MANY} {_DOORS})"
 _OFF_WORDS = (r"(?:everything(?: else)?|all(?: the)? (?:other )?(?:appliances|switches|burners|"
@@ -103,10 +113,17 @@ _LEAVE_NOTHING = (r"(?:do not|never) leave (?:any|a|a single|one) (?:doors?|draw
 _LEAVE_NOTHING_EITHER = (r"(?:do not|never) leave (?:anything|any thing|stuff|a thing) (?:open|opened) "
                          r"or (?:switched |turned |left )?(?:on|running)")
 _LEAVE_NOTHING_ON = (r"(?:or|and|nor) (?:leave )?(?:anything|any thing|any appliance|anything else) "
-                     r"(?:switched |turned |left )?(?:on|running)|(?:do not|never) leave "
+                     r"(?:left )?(?:switched |turned |left )?(?:on|running)|(?:do not|never) leave "
                      r"(?:anything|any thing|any appliance) (?:switched |turned )?(?:on|running)")
-_ALL_CLOSED_OFF = (r"\b(?:everything|it all|all)(?: is| should be| must be| ends up| will be)?"
-                   r" (?:shut|closed)(?: up)? and (?:switched |turned )?off\b")
+_ALL_SUBJECT = (r"(?:everything|it all|all|the place|the kitchen|the whole kitchen|the lot)"
+                r"(?: at all)?(?: is| should be| must be| ends up| will be| left)?")
+#: both halves at once: "everything shut and off", "all off and closed", "the place closed up
+#: and switched off", "shut and switch everything off", "close everything and switch it off"
+_ALL_CLOSED_OFF = (rf"\b{_ALL_SUBJECT} (?:shut|closed)(?: up)? and (?:switched |turned )?off\b|"
+                   rf"\b{_ALL_SUBJECT} (?:switched |turned )?off and (?:shut|closed)(?: up)?\b|"
+                   r"\b(?:shut|close)(?: up)? and (?:switch|turn) (?:everything|it all|all)(?: else)? "
+                   r"off\b|\b(?:shut|close) (?:everything|it all|all)(?: else)?(?: up)? and "
+                   r"(?:switch|turn) (?:it|them|everything)(?: all)?(?: else)? off\b")
 _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
     (re.compile(rf"\b(?:{_LEAVE_NOTHING_EITHER})\b"), TIDY_FALSE),
     (re.compile(rf"\b(?:{_LEAVE_NOTHING})\b"), _DOORS_FALSE),
@@ -120,18 +137,22 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
                 r"\bclean up after (?:yourself|you)\b|\bput everything back in order\b"), TIDY_FALSE),
     (re.compile(rf"\b(?:with |and )?{_ALL_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b|"
                 rf"(?<!both )\b{_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b"), _DOORS_FALSE),
-    (re.compile(rf"\b(?:close|shut)(?: up)? {_ALL_DOORS}\b|\b(?:close|shut) "
-                r"(?:everything(?: else)?|it all|them all)\b|"
-                rf"\bnothing(?: else)? {_STATE_VERBS}(?:left )?open(?:ed)?\b|"
+    (re.compile(rf"\b(?:close|closing|shut|shutting)(?: up)? {_ALL_DOORS}\b|"
+                r"\b(?:close|closing|shut|shutting) (?:everything(?: else)?|it all|them all)\b|"
+                r"\b(?:close|shut) up(?: after (?:yourself|you))?\b(?!\s+(?:the|a|an|that|this|"
+                r"it|them)\b)|\b(?:there is|there are|with) (?:not |no )(?:a |any |one )?(?:single )?"
+                r"(?:doors?|drawers?)(?: left)? open\b|"
+                rf"\bnothing(?: at all| else)? {_STATE_VERBS}(?:left )?open(?:ed)?\b|"
                 rf"\bno doors? {_STATE_VERBS}(?:left )?open\b|"
                 r"\bnothing (?:should be |is |left )?(?:left )?open(?:ed)? or (?:left )?(?:on|"
                 r"running|switched on)\b|\bnot(?:hing)? (?:left )?open or on\b|"
                 r"\b(?:anything|nothing) (?:left )?open\b"), _DOORS_FALSE),
     (re.compile(rf"\b{_OFF_WORDS} {_STATE_VERBS}(?:switched|turned) off\b|"
-                rf"\b{_OFF_WORDS} off\b(?!\s+(?:the|a|an|of|from|that|this)\b)|"
-                rf"\b(?:switch|turn|shut) {_OFF_WORDS} off\b|"
-                rf"\b(?:switch|turn|shut) off {_OFF_WORDS}\b|"
-                rf"\bnothing(?: else)? {_STATE_VERBS}(?:left )?(?:on|running|switched on|turned on)\b|"
+                rf"\b{_OFF_WORDS} {_STATE_VERBS}off\b(?!\s+(?:the|a|an|of|from|that|this)\b)|"
+                rf"\b(?:switch|switching|turn|turning|shut) {_OFF_WORDS} off\b|"
+                rf"\b(?:switch|switching|turn|turning|shut) off {_OFF_WORDS}\b|"
+                rf"\bnothing(?: at all| else)? {_STATE_VERBS}(?:left )?(?:on|running|switched on|"
+                r"turned on)\b|"
                 r"\bnothing (?:should be |is |left )?(?:left )?open(?:ed)? or (?:left )?(?:on|"
                 r"running|switched on)\b|\bnot(?:hing)? (?:left )?open or on\b|"
                 r"\bappliances? (?:are |all )?(?:off|switched off|turned off)\b|"
@@ -206,6 +227,125 @@ class _Clause:
     @property
     def has_content(self) -> bool:
         return bool(self.verbs or self.things or self.locs or self.quantified or self.bare_props)
+
+
+# -- framing, paraphrase and typos ---------------------------------------------------------
+#: polite framing, hedges, thanks and list markers: they ask for nothing, and some carry a "not"
+#: ("if you don't mind") that must not negate the request beside them
+_FRAMES = re.compile(
+    r"\b(?:would|could|can|will) you (?:please |kindly |just )?(?:mind(?: terribly| very much)?|"
+    r"be (?:so |very |really )?(?:kind|good|nice|sweet)(?: enough)?(?: as)?(?: to)?|"
+    r"be a (?:dear|star|love)(?: and)?)\b|"
+    r"\bif you (?:do not|would not|will not|would|could|can|be)? ?(?:mind|be so (?:kind|good)|"
+    r"so (?:kind|good)|please|would|could|can|be)\b(?!\s+(?:the|a|an|it|them)\b)|"
+    r"\bif (?:it |that )?(?:is |would be |will be |be )?(?:no|not too much|not any) (?:trouble|bother)\b|"
+    r"\b(?:when|whenever) you (?:get|have|find) (?:a|the) (?:moment|minute|chance|second|sec)\b|"
+    r"\bi (?:would |should )?be (?:really |very |so |most |ever so )?(?:grateful|thankful|glad) "
+    r"if you (?:could|would|can|will|made sure|make sure)?\b|"
+    r"\bi (?:was )?wonder(?:ing)? if you (?:could|would|can|might)\b|"
+    r"\bi (?:would |really )?appreciate (?:it )?if\b|\bi am afraid\b|\bi afraid\b|"
+    r"\bthank(?:s| you)(?: (?:so|very) much| a lot| ever so much| kindly)?\b|\bthx\b|\bcheers\b|"
+    r"(?<=,) ?(?:dear|love|mate|my dear)\b(?= ?[,.?!]|$)|"
+    r"\b(?:last )?step (?:\d+|one|two|three|four|five|six|seven|eight|nine|ten)\b|"
+    r"\blast step\b|\blastly\b|(?:^|(?<=[.;!?:]) )last\b(?= ?,| \w)|"
+    r"\bgo (?:a)?round\b(?= \w+ing\b)")
+#: "every appliance, the hob included, off": an aside inside the phrase
+_INCLUDED = re.compile(r",\s*(?:the |that |including the )?[a-z ]{1,25}? included\s*,")
+_SINGLE = re.compile(r"\b(every|each|any|a) single\b")
+#: "please see that", "check that", "see to it that", "be sure": what the request must make true
+_SEE_THAT = re.compile(r"\b(?:(?:please )?(?:see|check|confirm|make certain)(?: to it)? that|"
+                       r"be (?:sure|certain) (?:that )?)")
+#: "give the mug a good wash": the noun of the action is its verb
+_GIVE_A = re.compile(r"\bgiv(?:e|es|ing|en) (.{1,30}?) an? (?:(?:good|proper|quick|thorough|nice|"
+                     r"little|careful|decent|real) )*(wash|scrub|rinse|clean|wipe|warm|chill|heat)\b")
+#: "under the tap": how it is washed, no place
+_UNDER_TAP = re.compile(r"\bunder (?:the |some )?(?:running )?(?:tap|faucet|water)\b")
+#: a noun that is a verb too: "slice in the fridge" (no object after the verb) is the slice
+_NOUN_VERB = re.compile(r"(^|[,;:.] ?|\band |\bthen )(slice|piece)s? (?=(?:in|into|on|onto|to|goes|"
+                        r"go|should|must|needs)\b)")
+#: words a typo may be corrected to, and words that are read already (never corrected)
+_TYPO_AFTER = frozenset(("the", "a", "an", "my", "your", "our", "in", "into", "on", "onto", "to",
+                         "from", "of", "that", "this", "clean", "hot", "cold"))
+
+
+#: words of the phrases that are no noun to correct to ("counter *beside* the sink")
+_NOT_NOUNS = frozenset(("beside", "next", "near", "above", "over", "nearest", "closest", "hand",
+                        "unit", "water", "ring", "plate", "waste", "kitchen", "coffee", "frying",
+                        "cutlery", "piece", "oven"))
+#: English words one edit from a kitchen noun: a word, not a typo ("the garage", "a cable")
+_NOT_TYPOS = frozenset(("garage", "cable", "fable", "sable", "gable", "pink", "link", "rink",
+                        "wink", "mink", "zinc", "sing", "sine", "break", "breed", "broad", "tread",
+                        "dread", "bread", "ample", "apply", "maple", "fridges", "grass", "class",
+                        "brass", "glade", "bland", "blame", "blaze", "trace", "track", "thrash",
+                        "basis", "raisin", "cooler", "booker", "hooker", "tables", "stable",
+                        "stone", "stoves", "store", "stole", "strove", "burger", "drawn", "drawl",
+                        "knives", "spongy", "tomb", "mugs", "bowel", "bowls", "howl", "fowl",
+                        "cupboards", "hobo", "dusting"))
+
+
+@lru_cache(maxsize=1)
+def _nouns_and_known() -> tuple[frozenset[str], frozenset[str]]:
+    from uamcts.models.grounders import lexicon as lx
+
+    words: set[str] = set()
+    for table in (lx.OBJECT_PHRASES, lx.RECEPTACLE_PHRASES, lx.APPLIANCE_PHRASES):
+        for phrases in table.values():
+            for ph in phrases:
+                words.update(ph.split())
+    for spec in list(OBJECTS) + list(RECEPTACLES):
+        words.update(spec.text.split())
+    known = set(words) | set(lx.STOPWORDS) | set(lx.ADJECTIVES) | set(lx.NEGATIONS)
+    known |= {w for ws in lx.VERBS.values() for w in ws} | set(_PARTICLES) | set(_NOT_TYPOS)
+    nouns = {w for w in words if len(w) >= 4} - set(lx.STOPWORDS) - _NOT_NOUNS
+    return frozenset(nouns), frozenset(known)
+
+
+def _edit1(a: str, b: str) -> bool:
+    """Within one edit (a letter inserted, dropped, changed, or two neighbours swapped)."""
+    if a == b or abs(len(a) - len(b)) > 1:
+        return False
+    if len(a) == len(b):
+        diff = [i for i in range(len(a)) if a[i] != b[i]]
+        return len(diff) == 1 or (len(diff) == 2 and diff[1] == diff[0] + 1
+                                  and a[diff[0]] == b[diff[1]] and a[diff[1]] == b[diff[0]])
+    if len(a) > len(b):
+        a, b = b, a
+    return any(b[:i] + b[i + 1:] == a for i in range(len(b)))
+
+
+def correct_typos(text: str) -> tuple[str, int]:
+    """A word this grounder does not know, where a noun stands (after the, in, on, ...), and one
+    edit from exactly one of the kitchen's nouns is read as that noun ("the frige", "the dinning
+    table"); the text and how many words were corrected."""
+    nouns, known = _nouns_and_known()
+    words = list(_WORD_RE.finditer(text))
+    out, pos, n = [], 0, 0
+    for i, w in enumerate(words):
+        word = w.group(0)
+        if (len(word) < 4 or word in known or i == 0 or words[i - 1].group(0) not in _TYPO_AFTER
+                or stem(word) in known or word.rstrip("s") in known):
+            continue
+        near = [x for x in nouns if x[0] == word[0] and _edit1(word, x)]
+        if len(near) != 1:
+            continue
+        out.append(text[pos:w.start()] + near[0])
+        pos = w.end()
+        n += 1
+    out.append(text[pos:])
+    return "".join(out), n
+
+
+def plain_request(text: str) -> str:
+    """A normalised instruction with its framing cut (politeness, hedges, thanks, step numbers)
+    and its paraphrases said plainly ("give it a wash": wash it; "see that": make sure)."""
+    text = _GIVE_A.sub(r"\2 \1", text)
+    text = _SINGLE.sub(r"\1", text)
+    text = _INCLUDED.sub(" ", text)
+    text = _FRAMES.sub(" , ", text)
+    text = _SEE_THAT.sub(" make sure ", text)
+    text = _UNDER_TAP.sub(" ", text)
+    text = _NOUN_VERB.sub(r"\1the \2 ", text)
+    return " ".join(text.split())
 
 
 def tidy_phrases(text: str) -> tuple[str, list[str], bool]:
@@ -285,6 +425,11 @@ def _split_and(piece: str) -> list[str]:
         pos = a.end() + lead
         words = _WORD_RE.finditer(piece, pos)
         joined = False
+        prev_word = _WORD_RE.findall(piece[:a.start()])[-1:]
+        next_word = _WORD_RE.findall(rest)[:1]
+        if prev_word and next_word and prev_word[0] in ADJECTIVES and next_word[0] in ADJECTIVES \
+                and verb_kind(next_word[0]) is None:
+            continue  # "hot and cold": two adjectives of one thing
         for w in words:
             if w.start() in starts:
                 m = next(x for x in ms if x.start == w.start())
@@ -293,6 +438,13 @@ def _split_and(piece: str) -> list[str]:
                 joined = not (m.kind == "receptacle" and piece[m.start:m.end] in (
                     "bin", "trash", "microwave") and follower and (
                     follower[0] in _DETERMINERS or follower[0] in ("what", "it", "them")))
+                # "the apple in the fridge and the mug washed": a thing already placed before
+                # the "and" closes its clause; what follows is a clause of its own
+                before = [x for x in ms if last <= x.start < a.start()]
+                if joined and m.kind == "object" and before and before[-1].kind == "receptacle" \
+                        and any(x.kind == "object" for x in before) and _role(
+                            piece, before[-1], False) == "loc":
+                    joined = False
                 break
             if w.group(0) in _DETERMINERS or w.group(0) in ADJECTIVES:
                 continue
@@ -457,14 +609,26 @@ def parse_clause(text: str) -> _Clause:
         for pos, p in adjective_at.items():
             if pos < m.start and _only_determiners_between(text, pos, m.start):
                 thing.props.append((p, any(n < pos for n in neg_at)))
-        after = _WORD_RE.findall(text[m.end:])
+        after_m = list(_WORD_RE.finditer(text, m.end))
+        prenominal = {pos for pos in adjective_at if any(
+            t > pos and _only_determiners_between(text, pos, t) for t in starts)}
+        after = [x.group(0) for x in after_m]
         j = 0
         neg = False
-        while j < len(after) and (after[j] in _PREDICATIVE or after[j] in NEGATIONS):
+        while j < len(after) and (after[j] in _PREDICATIVE or after[j] in NEGATIONS or (
+                j == 0 and after[j] in ("that", "which"))):
             neg = neg or after[j] in NEGATIONS
             j += 1
-        if j < len(after) and after[j] in ADJECTIVES and verb_kind(after[j]) != "slice":
+        # "cold cup and hot mug": an adjective right before the next thing is that thing's
+        if j < len(after) and after[j] in ADJECTIVES and verb_kind(after[j]) != "slice" and \
+                after_m[j].start() not in prenominal:
             thing.props.append((ADJECTIVES[after[j]], neg))
+            # "hot and cold", "clean, cold": adjectives said together ask for each
+            k = j + 1
+            while k + 1 < len(after) and after[k] in ("and", "or") and after[k + 1] in ADJECTIVES \
+                    and after_m[k + 1].start() not in prenominal:
+                thing.props.append((ADJECTIVES[after[k + 1]], neg))
+                k += 2
         if j < len(after) and after[j] == "inside" and m.kind == "object":
             thing.loc = "inside:"  # "with the mug inside": in the clause's receptacle
         c.things.append(thing)
@@ -526,9 +690,10 @@ class RulesGrounder(GoalGrounder):
 
     def _ground(self, instruction: str, facts: np.ndarray | None) -> Grounding:
         text = normalise(instruction).replace("(", " , ").replace(")", " , ")
+        text, typos = correct_typos(plain_request(text))
         text, tidy_false, exception = tidy_phrases(text)
         r = _Reading()
-        confidence = 1.0
+        confidence = 0.7 ** typos  # a corrected word is a guess: two in one text are refused
         history: list[list[str]] = []  # the objects of each clause that named some
         last_slice: str | None = None
         last_receptacles: list[str] = []
@@ -611,6 +776,7 @@ class RulesGrounder(GoalGrounder):
                     history.append(named)
                 continue
             describing = False
+            continued = not c.verbs and prev is not None and not sentence_start
             if not c.verbs and prev is not None and prev.verbs and (c.things or c.locs) and \
                     not sentence_start:
                 # the verb carries over, except one that changes an object: "wash it, then onto
@@ -625,6 +791,14 @@ class RulesGrounder(GoalGrounder):
                 c.keeps = c.keeps or prev.keeps
                 if "switch" in c.verbs:
                     c.particles |= prev.particles & {"on", "off"}
+                # "put the cup in the fridge, then the apple": the place carries over too
+                placed_things = [t for t in c.things if t.kind == "object"]
+                if {"place", "discard"} & set(c.verbs) and not c.locs and prev.locs and \
+                        placed_things and all(t.loc is None for t in placed_things) and \
+                        len(placed_things) == len(c.things):
+                    start, kind, name = prev.locs[-1]
+                    for t in placed_things:
+                        t.loc = f"{kind}:{name}"
             if "slice" in c.verbs:
                 cut = [o for o in [t.name for t in c.things if t.kind == "object"] + c.out_of
                        + c.src if o in _SLICE_OF or o in _LOAF_OF]
@@ -675,7 +849,10 @@ class RulesGrounder(GoalGrounder):
             recs = [t.name for t in c.things if t.kind == "receptacle"] + \
                    [n for _, k, n in c.locs if k == "receptacle"]
             if recs:
-                last_receptacles = recs
+                # "the apple in the fridge and the loaf in the cabinet, and shut both": a clause
+                # that continues the one before adds its places to those it named
+                last_receptacles = list(dict.fromkeys(last_receptacles + recs)) if continued \
+                    else recs
             for t in c.things:
                 if t.kind == "receptacle" and t.name in _BURNERS:
                     last_burner = t.name
@@ -980,4 +1157,5 @@ def _objects_at(facts: np.ndarray, receptacle: str) -> list[str]:
     return out
 
 
-__all__ = ["RulesGrounder", "parse_clause", "split_clauses", "tidy_phrases"]
+__all__ = ["RulesGrounder", "correct_typos", "parse_clause", "plain_request", "split_clauses",
+           "tidy_phrases"]

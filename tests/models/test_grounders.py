@@ -259,3 +259,91 @@ def test_llamacpp_grounder_answers_within_the_schema():
         if r.goal is not None:
             assert all(k in __import__("uamcts.scenes.vocabulary", fromlist=["FACT_INDEX"]).FACT_INDEX
                        for k in r.goal.true + r.goal.false)
+
+
+# -- the reader's language handling: framing, paraphrase, tidiness, typos, coordination ---------
+_TIDY = ", tidy"
+
+
+@pytest.mark.parametrize("text, want", [
+    # the drawer said beside the doors, the two halves said at once, gerunds, "close up"
+    ("Put the apple in the fridge and make sure every door and the drawer are closed and every "
+     "appliance is off.", "in(apple,fridge)" + _TIDY),
+    ("Mug in the sink, then everything off and shut.", "in(mug,sink_basin)" + _TIDY),
+    ("Bin the tomato and leave the kitchen closed up and switched off.",
+     "in(tomato,trash_can)" + _TIDY),
+    ("Put the cup in the cabinet, then go round closing all the doors and turning everything off.",
+     "in(cup,cabinet)" + _TIDY),
+    ("Put the bowl in the sink. Close up after yourself and leave nothing running.",
+     "in(bowl,sink_basin)" + _TIDY),
+    ("Put the cup in the fridge; there is not a door left open or anything left switched on.",
+     "in(cup,fridge)" + _TIDY),
+    ("Put the pan in the cabinet; every door closed and every appliance, the stove included, off.",
+     "in(pan,cabinet)" + _TIDY),
+])
+def test_rules_reads_the_ways_of_saying_tidy(rules, text, want):
+    got, r = _read(rules, text)
+    assert got is not None and same_goal(r.goal, parse_goal(want)), (got, r.reason)
+    assert r.confidence >= 0.95
+
+
+@pytest.mark.parametrize("text, want", [
+    # hedges and thanks ask for nothing; "if you don't mind" negates nothing
+    ("Could you put the mug in the sink, if you don't mind? Thank you so much.",
+     "in(mug,sink_basin)"),
+    ("Would you be so kind as to put the apple in the fridge, dear?", "in(apple,fridge)"),
+    ("If it's no trouble, I'd be really grateful if you could chill the cup.", "cold(cup)"),
+    ("I was wondering if you could heat the bowl, when you get a moment.", "hot(bowl)"),
+    # "give it a wash": the action's noun is its verb
+    ("Would you mind giving the pan a proper scrub under the tap?", "clean(pan)"),
+    # numbered steps and "lastly"
+    ("Step 1: wash the knife. Step 2: put it in the drawer. Lastly, please see that every door "
+     "is closed.", "clean(knife), in(knife,drawer), not open(fridge), not open(drawer), "
+     "not open(microwave), not open(cabinet)"),
+    ("Step one: slice the tomato. Step two: slice in the fridge.", "in(tomato_slice,fridge)"),
+])
+def test_rules_sets_framing_aside(rules, text, want):
+    got, r = _read(rules, text)
+    assert got is not None and same_goal(r.goal, parse_goal(want)), (got, r.reason)
+    assert r.confidence >= 0.95
+
+
+def test_rules_corrects_a_typo_of_a_kitchen_noun_at_a_lower_confidence(rules):
+    got, r = _read(rules, "Put the bowl in the cupbaord")
+    assert r.understood() and same_goal(r.goal, parse_goal("in(bowl,cabinet)")), got
+    assert r.confidence < 0.95  # a guess: not read with full confidence
+    got, r = _read(rules, "Put the mug on the dinning table")
+    assert r.understood() and same_goal(r.goal, parse_goal("on(mug,dining_table)")), got
+    # two corrections in one short text are too much guessing
+    assert not rules.ground("put the aple in the frige").understood()
+    # a real word one edit from a noun is that word, not a typo ("garage" is no "garbage")
+    assert not rules.ground("Drive the car to the garage").understood()
+    assert not rules.ground("Put the spoon in the drawer").understood()
+
+
+@pytest.mark.parametrize("text, want", [
+    # an adjective before the next thing qualifies that thing, not the one before the "and"
+    ("Cold cup and hot mug on the dining table.",
+     "cold(cup), on(cup,dining_table), hot(mug), on(mug,dining_table)"),
+    ("Hot bowl and clean cup on the dining table.",
+     "hot(bowl), on(bowl,dining_table), clean(cup), on(cup,dining_table)"),
+    # a thing already placed before "and" closes its clause
+    ("Once the apple's in the fridge and the mug's been washed and put in the cabinet, stop.",
+     "in(apple,fridge), clean(mug), in(mug,cabinet)"),
+    # a list continued after "then" keeps the verb and the place
+    ("Put the cup in the fridge, then the apple.", "in(cup,fridge), in(apple,fridge)"),
+    # a continued clause adds its place to those "both" can mean (read before; kept by the split)
+    ("Put the apple in the fridge and the loaf in the cabinet, and shut both of them.",
+     "in(apple,fridge), in(bread,cabinet), not open(fridge), not open(cabinet)"),
+])
+def test_rules_reads_coordination(rules, text, want):
+    got, r = _read(rules, text)
+    assert got is not None and same_goal(r.goal, parse_goal(want)), (got, r.reason)
+    assert r.understood()
+
+
+def test_adjectives_said_together_all_count(rules):
+    r = rules.ground("Put a cup that is both hot and cold in the sink")
+    assert not r.understood() and "contradicts" in r.reason
+    r = rules.ground("Make the bowl hot and cold at the same time.")
+    assert not r.understood()
