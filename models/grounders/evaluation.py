@@ -10,10 +10,10 @@ Three kinds of text, each with its truth:
 * **refused**: texts that name nothing in the kitchen, ask what it cannot do, contradict
   themselves or are too long (``scenes/suites/refused_instructions.json``); a reading is correct
   when it is not understood;
-* **held out**: four more rewordings of every task and 30 more refusals
-  (``scenes/suites/heldout_*.json``), written by someone who saw neither the grounders nor the
-  other rewordings, after the grounders were built: the sets the grounders were developed on
-  are the two above, these measure them.
+* **more sets**, each written by someone who saw neither the grounders nor the other
+  rewordings: ``heldout_*``, ``test_*`` and ``dev3_*`` (``scenes/suites/``), each read once as a
+  blind test when it was written and developed on since, and ``test3_*``, the blind test of the
+  grounder as it stands (written after it was last revised; never developed on).
 
 Each text is grounded on its task's first observation (seed 0), as the agent grounds it.
 """
@@ -39,8 +39,14 @@ HELDOUT_REFUSED = SUITES_DIR / "heldout_refused.json"
 #: a second blind set, written after the grounders were revised on the first: the test
 TEST_REWORDINGS = SUITES_DIR / "test_rewordings.json"
 TEST_REFUSED = SUITES_DIR / "test_refused.json"
+#: a third development set, and the blind test of the grounder as it stands
+DEV3_REWORDINGS = SUITES_DIR / "dev3_rewordings.json"
+DEV3_REFUSED = SUITES_DIR / "dev3_refused.json"
+TEST3_REWORDINGS = SUITES_DIR / "test3_rewordings.json"
+TEST3_REFUSED = SUITES_DIR / "test3_refused.json"
 #: (label, rewordings file, refused file) of the rewording sets besides the suites' own
-EXTRA_SETS = (("heldout", HELDOUT_REWORDINGS, HELDOUT_REFUSED), ("test", TEST_REWORDINGS, TEST_REFUSED))
+EXTRA_SETS = (("heldout", HELDOUT_REWORDINGS, HELDOUT_REFUSED), ("test", TEST_REWORDINGS, TEST_REFUSED),
+              ("dev3", DEV3_REWORDINGS, DEV3_REFUSED), ("test3", TEST3_REWORDINGS, TEST3_REFUSED))
 
 
 def task_texts(suites: Sequence[str] = ("unseen",)) -> list[dict[str, Any]]:
@@ -81,6 +87,8 @@ def refused_texts() -> list[dict[str, Any]]:
         if not path.is_file():
             continue
         for e in json.loads(path.read_text()):
+            if isinstance(e, str):  # a bare text: no reason given
+                e = {"text": e}
             text = e["text"] * int(e.get("repeat", 1))
             out.append({"text": text, "why": e.get("why", ""), "set": label})
     return out
@@ -181,8 +189,10 @@ def summarise(grounder, results: list[dict], refusals: list[dict]) -> dict[str, 
 
 def render_markdown(reports: Sequence[dict[str, Any]]) -> str:
     sets = sorted({k for rep in reports for k in rep["accuracy"]["by_set"]})
-    head = ("| grounder | " + " | ".join(sets) + " | all rewordings | refused (dev / held out / "
-            "test) | median s |")
+    refusal_sets = [n for n in ["dev"] + [name for name, _r, _f in EXTRA_SETS]
+                    if any(n in rep["refusals"]["by_set"] for rep in reports)]
+    head = ("| grounder | " + " | ".join(sets) + " | all rewordings | refused ("
+            + " / ".join(refusal_sets) + ") | median s |")
     lines = [head, "|" + "---|" * (len(sets) + 4)]
     for rep in reports:
         cells = []
@@ -193,7 +203,7 @@ def render_markdown(reports: Sequence[dict[str, Any]]) -> str:
         rw = rep["accuracy"]["reworded"]
         rw_text = "-" if rw is None else f"{100 * rw:.1f}%"
         parts = []
-        for st in ("dev", "heldout", "test"):
+        for st in refusal_sets:
             d = rep["refusals"]["by_set"].get(st)
             if d and d["refused"] is not None:
                 parts.append(f"{100 * d['refused']:.0f}% of {d['n']}")
