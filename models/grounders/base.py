@@ -232,6 +232,7 @@ _REGISTRY: dict[str, str] = {
     "embedding": "uamcts.models.grounders.embedding:EmbeddingGrounder",
     "openai": "uamcts.models.grounders.llm:OpenAIGrounder",
     "llamacpp": "uamcts.models.grounders.llm:LlamaCppGrounder",
+    "hf": "uamcts.models.grounders.hf:HFGrounder",
 }
 GROUNDER_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 DEFAULT_GROUNDER = "rules"
@@ -245,7 +246,7 @@ def grounder_class(name: str) -> type[GoalGrounder]:
 
 
 def make_grounder(name: str = DEFAULT_GROUNDER, **kwargs: Any) -> GoalGrounder:
-    """Build a grounder by registry name: ``rules``, ``embedding``, ``openai``, ``llamacpp``."""
+    """Build a grounder by registry name: ``rules``, ``embedding``, ``openai``, ``llamacpp``, ``hf``."""
     from uamcts.models.options import check_options
 
     cls = grounder_class(name)
