@@ -1,7 +1,11 @@
 """The hybrid UCB of Eq. 5, the phi schedule and the uncertainty of Eq. 4, as plain functions.
 
-The search inlines the same arithmetic in its hot loop (see :mod:`uamcts.planner.search`); these
-functions are the readable reference, and the tests check that both agree.
+:func:`hybrid_ucb`, :func:`rho`, :func:`c_u` and :func:`combined_uncertainty` are the readable
+reference over numpy arrays. The search keeps Eq. 5 in two rows per expanded node, on plain
+lists: ``qb`` = Q + the uncertainty term (:func:`uncertainty_bias` and :func:`q_plus_bias`, set
+at expansion and when phi changes, kept up to date by the backup) and ``x`` = c_puct * P /
+(1 + N), so that the score of a row is ``qb + sqrt(N(s)) * x``
+(:func:`uamcts.planner.selection.puct_action`). The tests check that both forms agree.
 
     score(s, a) = Q(s, a) + c_puct * P(a|s) * sqrt(N(s)) / (1 + N(s, a))
                   - rho(phi) * u(s, a) + c_u(phi) * u(s, a)
@@ -18,6 +22,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+_NEG_INF = float("-inf")
 
 
 def rho(phi: float, rho_max: float) -> float:
@@ -71,5 +77,34 @@ def adaptive_phi(phi_node: float, u_node: float, u_mean: float, gain: float) -> 
     return min(1.0, max(0.0, phi_node + gain * (u_node - u_mean) / (u_mean + 1e-8)))
 
 
+def uncertainty_bias(u, uwm, phi: float, c_u_max: float, rho_max: float,
+                     split: bool) -> list[float]:
+    """The uncertainty term of Eq. 5 for every edge of a node, as a list.
+
+    One u: ``(c_u_max * (1 - phi) - rho_max * phi) * u`` (:func:`uncertainty_coefficient`);
+    split (``split_uncertainty``): ``c_u(phi) * uwm - rho(phi) * (u - uwm)``, the bonus on the
+    epistemic part ``uwm`` and the penalty on the rest."""
+    cu = c_u_max * (1.0 - phi)
+    rh = rho_max * phi
+    if split:
+        return [cu * x - rh * (v - x) for x, v in zip(uwm, u)]
+    k = cu - rh
+    return [k * v for v in u] if k != 0.0 else [0.0] * len(u)
+
+
+def q_plus_bias(w, n, bias, q_init: float, q0=None, legal=None) -> list[float]:
+    """The row ``qb`` the selection reads: Q = W / N (unvisited: ``q_init``, or ``q0[a]`` with
+    first-play values) plus the uncertainty term ``bias``; -inf on illegal actions."""
+    if q0 is not None:
+        qb = [(x / c if c else v0) + b for x, c, b, v0 in zip(w, n, bias, q0)]
+    else:
+        qb = [(x / c if c else q_init) + b for x, c, b in zip(w, n, bias)]
+    if legal is not None:
+        for a, ok in enumerate(legal):
+            if not ok:
+                qb[a] = _NEG_INF
+    return qb
+
+
 __all__ = ["rho", "c_u", "uncertainty_coefficient", "combined_uncertainty", "hybrid_ucb",
-           "select", "adaptive_phi"]
+           "select", "adaptive_phi", "uncertainty_bias", "q_plus_bias"]
