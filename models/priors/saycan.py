@@ -103,7 +103,8 @@ class SayCanPrior(PriorBackend):
 
     # -- public --------------------------------------------------------------------------------
     def distribution(self, observation: Observation, task: object, actions: Sequence[object]):
-        """As :meth:`PriorBackend.distribution`, with the affordance alone as the fallback (module doc)."""
+        """As :meth:`PriorBackend.distribution`, with the affordance alone as the fallback
+        (module doc)."""
         obs = as_observation(observation)
         instruction = task_instruction(task)
         texts = [action_text(a) for a in actions]
