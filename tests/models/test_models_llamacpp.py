@@ -171,7 +171,9 @@ def test_the_prompt_prefix_is_reused_across_decisions(server, obs):
 
 
 def test_score_mode_is_the_saycan_log_likelihood(server, obs):
-    p = make_prior("llamacpp", server=server, mode="score", mix=0.0)
+    # the first scoring request reads every continuation; on 2 busy cores it can outlast the
+    # default 60 s timeout (a fallback, which this test is not about)
+    p = make_prior("llamacpp", server=server, mode="score", mix=0.0, timeout=300)
     texts = [a.text for a in FEW]
     probs, _ = p.distribution(obs, TASK, FEW)
     assert probs.shape == (6,) and probs.sum() == pytest.approx(1) and p.stats["fallbacks"] == 0
