@@ -485,7 +485,7 @@ def make_examples(n: int, seed: int = 0, refuse_fraction: float = 0.12) -> list[
 def _batch(decoder, examples, torch):
     seqs, labels = [], []
     for text, lits in examples:
-        p = decoder.prompt_ids(text)[:160]
+        p = decoder.prompt_ids(text)[:96]
         t = decoder.target_ids(lits)
         seqs.append(p + t)
         labels.append([-100] * len(p) + t)
@@ -550,6 +550,15 @@ def train(model, tokenizer, examples, *, out: Path, steps: int, batch_size: int 
     rng = random.Random(seed + 1)
     order = list(range(len(examples)))
     rng.shuffle(order)
+    # batches of similar lengths (less padding): sort within windows of 32 batches, then shuffle
+    size = [len(t) + 12 * len(lits) for t, lits in examples]
+    win = 32 * batch_size
+    batches = []
+    for w in range(0, len(order), win):
+        chunk = sorted(order[w:w + win], key=lambda i: size[i])
+        batches += [chunk[j:j + batch_size] for j in range(0, len(chunk), batch_size)]
+    rng.shuffle(batches)
+    order = [i for b in batches for i in b]
     t0 = time.time()
     model.train()
     ema = None
@@ -569,7 +578,7 @@ def train(model, tokenizer, examples, *, out: Path, steps: int, batch_size: int 
         opt.step()
         ema = loss.item() if ema is None else 0.9 * ema + 0.1 * loss.item()
         el = time.time() - t0
-        if step % 10 == 0 or step == steps - 1:
+        if step % 5 == 0 or step == steps - 1:
             log(f"step {step + 1}/{steps} loss {loss.item():.4f} (ema {ema:.4f}) lr {lr_at(step):.2e} "
                 f"{el:.0f}s", flush=True) if log is print else log(f"step {step + 1}/{steps} loss {loss.item():.4f}")
         if save_every and (step + 1) % save_every == 0:
