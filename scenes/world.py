@@ -51,6 +51,7 @@ class World(ABC):
 
     def __init__(self) -> None:
         self._observers: list[WorldObserver] = []
+        self._frame_recorder: FrameRecorder | None = None  # the one set_frame_callback installed
 
     # -- observers -------------------------------------------------------------------------
     @property
@@ -78,9 +79,8 @@ class World(ABC):
         """``callback(world)`` every ``every`` physics steps of execution (videos; never in a
         world without physics); None removes it. One :class:`FrameRecorder` observer."""
         recorder = None if callback is None else FrameRecorder(callback, every)
-        old = getattr(self, "_frame_recorder", None)
-        if old is not None:
-            self.remove_observer(old)
+        if self._frame_recorder is not None:
+            self.remove_observer(self._frame_recorder)
         self._frame_recorder = recorder
         if recorder is not None:
             self.add_observer(recorder)

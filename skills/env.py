@@ -102,8 +102,6 @@ class KitchenEnv(gym.Env):
     def set_frame_callback(self, callback, every: int = 50) -> None:
         """Call ``callback(kitchen)`` every ``every`` physics steps while primitives execute (for
         videos); ``None`` removes it. The physics is the same with or without it."""
-        if every < 1:
-            raise ConfigError(f"every must be >= 1, got {every}")
         self.world.set_frame_callback(None if callback is None else (lambda w: callback(w.kitchen)),
                                       every)
 

@@ -589,7 +589,9 @@ def test_eval_refuses_an_empty_reworded_instruction(text, tmp_path, capsys):
 
 
 def test_eval_says_workers_are_ignored_with_ray(tmp_path, capsys):
-    pytest.importorskip("ray")
+    from optional import need_module
+
+    need_module("ray")
     assert main(_eval_argv(tmp_path / "never", "--ray", "127.0.0.1:1")) == 2
     err = capsys.readouterr().err
     assert "--workers is ignored with --ray" in err and "cannot connect to the Ray cluster" in err

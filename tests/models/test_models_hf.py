@@ -12,8 +12,10 @@ import time
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
-transformers = pytest.importorskip("transformers")
+from optional import need_module  # noqa: E402
+
+torch = need_module("torch", module_level=True)
+transformers = need_module("transformers", module_level=True)
 
 from uamcts.errors import ConfigError  # noqa: E402
 from uamcts.models import Observation, describe, make_prior, make_scorer  # noqa: E402

@@ -10,8 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
-pytest.importorskip("transformers")
+from optional import need_module  # noqa: E402
+
+torch = need_module("torch", module_level=True)
+need_module("transformers", module_level=True)
 
 from uamcts.errors import ConfigError, UnknownNameError  # noqa: E402
 from uamcts.models import BackendFallbackError, Observation, describe, make_prior  # noqa: E402

@@ -83,14 +83,24 @@ def test_a_world_must_implement_reset_and_step():
     with pytest.raises(TypeError):
         World()  # abstract
 
-    class Still(World):
-        name = "still"
+    class Relay(World):
+        """A world of its own over a symbolic one: the base runs the observers."""
+
+        name = "relay"
+
+        def __init__(self):
+            super().__init__()
+            self.inner = SymbolicWorld()
 
         def _reset(self, task, seed):
-            return SymbolicWorld().reset(task, seed)
+            return self.inner.reset(task, seed)
 
         def _step(self, action):
-            raise NotImplementedError
+            return self.inner.step(action)
 
-    with Still() as w:
+    log = Log()
+    with Relay() as w:
+        w.add_observer(log)
         assert w.reset(get_task("T1"), 0).facts.any()
+        w.step(ACTION_INDEX["navigate(fridge)"])
+    assert [e[0] for e in log.events] == ["init", "before", "after"]

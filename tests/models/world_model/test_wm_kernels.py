@@ -11,7 +11,10 @@ from uamcts.models.world_model.checkpoint import load_checkpoint
 from uamcts.models.world_model.inference import NumpyEnsemble
 from uamcts.scenes.vocabulary import NUM_ACTIONS
 
-pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+from optional import missing  # noqa: E402
+
+if not kernels.AVAILABLE:  # numba is a dependency: only a broken install lacks it
+    missing("numba is not installed", module_level=True)
 
 
 @pytest.fixture(scope="module", params=["tiny", "shipped"])
