@@ -120,10 +120,14 @@ class PriorBackend(ModelBackend):
         p, u = self._guarded(
             key,
             compute=lambda: self._probabilities(obs, instruction, texts),
-            fallback=lambda reason, err: self._uniform(n),
+            fallback=lambda reason, err: self._fallback_distribution(obs, texts),
             validate=lambda raw: self._finish(raw, n),
         )
         return p.copy(), u  # the cached array stays the cache's
+
+    def _fallback_distribution(self, obs: Observation, texts: list[str]):
+        """What a failed call answers with: the uniform distribution (u_pi maximal)."""
+        return self._uniform(len(texts))
 
     def info(self) -> dict[str, Any]:
         """What results record about this prior (never a key or a secret)."""

@@ -36,8 +36,7 @@ from typing import Any
 import numpy as np
 
 from uamcts.errors import BackendError, ConfigError, UnknownNameError
-from uamcts.models.cache import call_key
-from uamcts.models.observation import Observation, action_text, as_observation, observation_key, task_instruction
+from uamcts.models.observation import Observation
 from uamcts.models.priors.base import PriorBackend, make_prior
 from uamcts.scenes.vocabulary import ACTIONS
 
@@ -105,21 +104,11 @@ class SayCanPrior(PriorBackend):
     def distribution(self, observation: Observation, task: object, actions: Sequence[object]):
         """As :meth:`PriorBackend.distribution`, with the affordance alone as the fallback
         (module doc)."""
-        obs = as_observation(observation)
-        instruction = task_instruction(task)
-        texts = [action_text(a) for a in actions]
-        n = len(texts)
-        if n == 0:
-            raise ConfigError("a prior needs at least one candidate action")
         self._task = task  # the parts read the task itself (the learned one: its understood goal)
-        key = call_key(observation_key(obs), instruction, texts, self._cache_extra())
-        p, u = self._guarded(
-            key,
-            compute=lambda: self._probabilities(obs, instruction, texts),
-            fallback=lambda reason, err: self._affordance_only(obs, texts),
-            validate=lambda raw: self._finish(raw, n),
-        )
-        return p.copy(), u
+        return super().distribution(observation, task, actions)
+
+    def _fallback_distribution(self, obs: Observation, texts: list[str]):
+        return self._affordance_only(obs, texts)
 
     def affordances(self, obs: Observation, texts: list[str]) -> np.ndarray:
         """affordance(a | state) in [0, 1] for each candidate text (before the exponent)."""
