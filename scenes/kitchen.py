@@ -186,6 +186,8 @@ class Kitchen:
         self.grasped = None
         self.servo.gripper_closed = False
         self.servo.gripper_opening = 1.0
+        if self.servo.squeeze is not None:
+            self.servo.set_squeeze(None)
         # robot at its start station, arm at home
         st = self.layout.station(placement.robot_station)
         self.set_base_pose(st)
@@ -491,7 +493,7 @@ class Kitchen:
             d.eq_active.copy(), self.model.eq_data[welds].copy(),
             self.states.copy(), getattr(self, "grasped", None),
             (self.servo.arm_target.copy(), self.servo.base_target.copy(), self.servo.torso_target,
-             self.servo.gripper_closed),
+             self.servo.gripper_closed, self.servo.squeeze),
         )
 
     def restore(self, snap: "KitchenSnapshot") -> None:
@@ -505,9 +507,11 @@ class Kitchen:
         self.model.eq_data[np.array(list(self.km.grasp_welds.values()), dtype=int)] = snap.weld_data
         self.states = snap.states.copy()
         self.grasped = snap.grasped
-        a, b, t, g = snap.servo
+        a, b, t, g, squeeze = snap.servo
         self.servo.arm_target, self.servo.base_target = a.copy(), b.copy()
         self.servo.torso_target, self.servo.gripper_closed = t, g
+        if squeeze != self.servo.squeeze:
+            self.servo.set_squeeze(squeeze)
         self.servo.gripper_opening = 1.0  # every skill ends fully open or closed
         mujoco.mj_forward(self.model, d)
         self.states._show(self, self.states.appliance_on(self, "faucet"),

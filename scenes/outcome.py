@@ -15,6 +15,7 @@ class Violation(str, Enum):
     UNREACHABLE = "unreachable"  # IK residual above tolerance
     TIMEOUT = "timeout"  # the motion did not converge in its time budget
     SIM_UNSTABLE = "sim_unstable"  # NaN or MuJoCo warnings
+    SLIP = "slip"  # a held object moved in the hand beyond its tolerance (friction grasps)
 
 
 @dataclass(frozen=True)

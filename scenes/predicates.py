@@ -63,11 +63,35 @@ def exists(kitchen, obj: str) -> bool:
     return spec.slice_of is None or kitchen.states.sliced.get(spec.slice_of, False)
 
 
+# metres between the fingers beyond their closed stop that mean something is between them (the
+# thinnest hold, a knife's handle, leaves 2.4 cm)
+HELD_APERTURE = 0.005
+
+
+def finger_aperture(kitchen) -> float:
+    """How far the fingers stand from their closed stop, summed (metres): what a real gripper
+    reads from its own joints."""
+    r = kitchen.km.robot
+    return float(np.abs(kitchen.data.qpos[r.gripper_qpos] - r.gripper_ctrl_closed).sum())
+
+
 def held_object(kitchen) -> str | None:
+    """The object in the hand: the welded one (an assisted grasp: the simulator's bookkeeping);
+    the one a friction grasp closed on while it still touches a finger with the fingers held
+    apart by it (a pad's contact flickers as a box edge rolls on a handle: measured on the
+    pan's handle being lowered onto a burner, one pad's contact gone for a step with the pan
+    0.9 mm from where it was taken); else the one both finger pads touch."""
     grasp = getattr(kitchen, "grasped", None)
+    left = right = None
     if grasp:
-        return grasp
-    left, right = _finger_contacts(kitchen)
+        eq = kitchen.km.grasp_welds.get(grasp)
+        if eq is None or kitchen.data.eq_active[eq]:
+            return grasp
+        left, right = _finger_contacts(kitchen)
+        if (grasp in left or grasp in right) and finger_aperture(kitchen) > HELD_APERTURE:
+            return grasp
+    if left is None:
+        left, right = _finger_contacts(kitchen)
     both = left & right
     return next(iter(sorted(both))) if both else None
 

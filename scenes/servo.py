@@ -46,6 +46,13 @@ class JointServo:
         # how far the open gripper opens: 1 fully, less a part of the way (a hand rolled beside a
         # wall comes down half open, or its lower finger scrapes the floor)
         self.gripper_opening = 1.0
+        # the squeeze of a closed hand (see set_squeeze): None is robosuite's position target
+        self.squeeze: float | None = None
+        self._squeeze_ctrl = None
+        m = kitchen.model
+        self._grip_ctrlrange = m.actuator_ctrlrange[r.gripper_actuators].copy()
+        self._grip_forcerange = m.actuator_forcerange[r.gripper_actuators].copy()
+        self._grip_forcelimited = m.actuator_forcelimited[r.gripper_actuators].copy()
         # apply() runs before every physics step: look the limits up once
         ctrlrange = kitchen.model.actuator_ctrlrange
         self._arm_lo, self._arm_hi = ctrlrange[r.arm_actuators, 0].copy(), ctrlrange[r.arm_actuators, 1].copy()
@@ -102,9 +109,38 @@ class JointServo:
         ctrl[tu] = 4000.0 * t_err - 200.0 * qvel[tv] + self._bias[tv]
         r = self.k.km.robot
         if self.gripper_closed:
-            ctrl[ix.grip_u] = r.gripper_ctrl_closed
+            ctrl[ix.grip_u] = r.gripper_ctrl_closed if self.squeeze is None else self._squeeze_ctrl
         elif self.gripper_opening >= 1.0:
             ctrl[ix.grip_u] = r.gripper_ctrl_open
         else:
             ctrl[ix.grip_u] = r.gripper_ctrl_closed + self.gripper_opening * (
                 r.gripper_ctrl_open - r.gripper_ctrl_closed)
+
+    def set_squeeze(self, newtons: float | None) -> None:
+        """A closed hand presses each finger with ``newtons``, whatever the object's width.
+
+        robosuite's finger actuators are position servos (1000 N/m) aimed at the closed position,
+        so an object's width sets the force: a 2.4 cm knife handle got 12 N, a loaf the 20 N cap.
+        A squeeze aims each finger ``newtons / kp`` beyond closed and caps its force at
+        ``newtons``: the cap is what presses, on anything at least that far from closing. ``None``
+        restores robosuite's actuator (what the assisted grasp was validated with)."""
+        m, r = self.k.model, self.k.km.robot
+        acts = np.asarray(r.gripper_actuators, dtype=int)
+        if newtons is None:
+            m.actuator_ctrlrange[acts] = self._grip_ctrlrange
+            m.actuator_forcerange[acts] = self._grip_forcerange
+            m.actuator_forcelimited[acts] = self._grip_forcelimited
+            self.squeeze, self._squeeze_ctrl = None, None
+            return
+        newtons = float(newtons)
+        closed = np.asarray(r.gripper_ctrl_closed, dtype=float)
+        opened = np.asarray(r.gripper_ctrl_open, dtype=float)
+        towards = -np.sign(opened - closed)  # the closing direction of each finger's control
+        kp = m.actuator_gainprm[acts, 0]
+        target = closed + towards * 1.5 * newtons / kp  # beyond closed: the force cap presses
+        lo = np.minimum(self._grip_ctrlrange[:, 0], target)
+        hi = np.maximum(self._grip_ctrlrange[:, 1], target)
+        m.actuator_ctrlrange[acts] = np.stack([lo, hi], axis=1)
+        m.actuator_forcerange[acts] = np.array([-newtons, newtons])
+        m.actuator_forcelimited[acts] = 1
+        self.squeeze, self._squeeze_ctrl = newtons, target

@@ -68,6 +68,7 @@ class Executor:
         self.kitchen = kitchen
         self.config = config or SkillConfig()
         self.motion = Motion(kitchen, self.config)
+        g.configure(kitchen, self.config.grasp_mode)
         self.last_predicted: np.ndarray | None = None  # the symbolic prediction of the last action
 
     def execute(self, action: Action | int | str) -> Outcome:
@@ -83,8 +84,11 @@ class Executor:
             return Outcome(False, Violation.PRECONDITION, why, 0, time.perf_counter() - t0)
         snap = k.snapshot()
         station = current_station(k)
+        held = held_object(k)
+        if k.grasped is not None and held != k.grasped:  # a friction grasp lost it in between
+            k.grasped = None
         mo.sync_check_model()
-        mo.carrying = held_object(k)
+        mo.carrying = held
         mo.allowed_geoms = set()
         mo.target_geoms = _target_geoms(k, a)
         try:
@@ -115,12 +119,16 @@ class Executor:
         further back), the arm goes home and the base drives back. Without this the robot stood
         where the failure left it, at no station, and a retry was refused for that."""
         k = self.kitchen
-        held = k.grasped
+        # a friction grasp can lose its object: the hand then holds nothing (a weld never lets go)
+        held = k.grasped if k.grasped is not None and held_object(k) == k.grasped else None
+        k.grasped = held
         for name, eq in k.km.grasp_welds.items():
             if name != held:
                 k.data.eq_active[eq] = 0
         if held is None and k.servo.gripper_closed:
             k.servo.gripper_closed = False
+        if held is None and k.servo.squeeze is not None:
+            k.servo.set_squeeze(None)
         k.servo.hold_current()
         self.motion.carrying = held
         self.motion._step(50)

@@ -21,6 +21,7 @@ import numpy as np
 from uamcts.errors import SceneError
 from uamcts.scenes.geometry import Pose2D, wrap_angle
 from uamcts.scenes.outcome import Violation
+from uamcts.skills import grasp as _grasp
 from uamcts.skills.config import SkillConfig
 from uamcts.skills.ik import ArmIK
 
@@ -120,7 +121,8 @@ class Motion:
         self._warnings = kitchen.data.warning.number
         self._timeout_key: tuple[float, float] | None = None
         self._timeout_steps = 0
-        self.carrying: str | None = None  # object that must stay in the hand (drop monitor)
+        self._carrying: str | None = None  # object that must stay in the hand (drop monitor)
+        self._slip: _grasp.SlipWatch | None = None  # its hold, watched (friction grasps only)
         # joint targets are kept 0.02 rad inside the limits; a continuous joint (Kinova3's 1, 3,
         # 5 and 7) has jnt_range [0, 0] with jnt_limited 0, so it gets one turn either way
         arm_joints = kitchen.km.robot.arm_joints
@@ -159,6 +161,24 @@ class Motion:
         # it does not. An ordinary path turns its joints slower than this anyway
         self.path_joint_speed = np.minimum(self.joint_speed, self.PATH_JOINT_SPEED)
 
+    @property
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The arm's joint targets' limits (0.02 rad inside its ranges and planning limits)."""
+        return self._q_lo, self._q_hi
+
+    @property
+    def carrying(self) -> str | None:
+        """The object that must stay in the hand: the drop monitor's, and (a friction grasp) the
+        slip monitor's, which measures from the hold the object has when it is set."""
+        return self._carrying
+
+    @carrying.setter
+    def carrying(self, obj: str | None) -> None:
+        self._carrying = obj
+        self._slip = None
+        if obj is not None and not _grasp.weld_active(self.k, obj):
+            self._slip = _grasp.SlipWatch(self.k, self.k.km.objects[obj].body)
+
     def sync_check_model(self) -> None:
         """Bring the check copy's fixtures to where the live model has them: each reset moves
         them (the per-episode layout jitter, up to 2 cm), and a copy made at an earlier episode
@@ -166,6 +186,11 @@ class Motion:
         live, m = self.k.model, self._check_model
         m.body_pos[:] = live.body_pos
         m.body_quat[:] = live.body_quat
+        held = self.k.grasped
+        if held is not None and not _grasp.weld_active(self.k, held):
+            # a friction grasp holds the object where it now is in the hand, not where it was
+            # taken: the checks carry it there
+            _grasp.record_hold(self.k, held, self.k.km.objects[held].body)
 
     # -- monitors --------------------------------------------------------------------------
     _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
@@ -201,11 +226,16 @@ class Motion:
                             Violation.COLLISION,
                             f"{m.geom(int(g1[i])).name} hit {m.geom(int(g2[i])).name} ({force[0]:.0f} N)",
                         )
-        if self.carrying is not None:
+        if self._carrying is not None:
             from uamcts.scenes.predicates import held_object
 
-            if held_object(self.k) != self.carrying:
-                return MotionFailure(Violation.DROP, f"lost the grasp on the {self.carrying}")
+            if held_object(self.k) != self._carrying:
+                return MotionFailure(Violation.DROP, f"lost the grasp on the {self._carrying}")
+            if self._slip is not None:
+                slipped = self._slip.check()
+                if slipped is not None:
+                    return MotionFailure(Violation.SLIP, f"the {self._carrying} slipped in the hand "
+                                         f"({100 * slipped[0]:.1f} cm, {slipped[1]:.2f} rad)")
         return None
 
     def _step(self, n: int) -> MotionFailure | None:
@@ -409,12 +439,15 @@ class Motion:
         return self._restart_seeds
 
     # -- collision checks on a scratch copy of the state -----------------------------------
-    def _scratch_contacts(self, q: np.ndarray, held_margin: float):
-        """Contacts of the arm at ``q`` (the rest of the world as it is now) on the scratch copy:
-        (geom1, geom2, dist, moving), ``moving`` marking the robot's geoms and what it holds."""
+    def _scratch_contacts(self, q: np.ndarray, held_margin: float, base: Pose2D | None = None):
+        """Contacts of the arm at ``q`` (the base at ``base``, else where it stands; the rest of
+        the world as it is now) on the scratch copy: (geom1, geom2, dist, moving), ``moving``
+        marking the robot's geoms and what it holds."""
         m, s = self._check_model, self._scratch
         s.qpos[:] = self.k.data.qpos
         s.qpos[self.k.km.robot.arm_qpos] = q
+        if base is not None:
+            s.qpos[self.k.km.robot.base_qpos] = self.k.base_qpos(base.x, base.y, base.yaw)
         mujoco.mj_kinematics(m, s)
         moving = self._robot
         held = self.k.grasped
@@ -487,6 +520,26 @@ class Motion:
                 obj, link = (int(g2[i]), int(g1[i])) if obstacles[g2[i]] else (int(g1[i]), int(g2[i]))
                 self.last_blocker = f"{m.geom(obj).name} / {m.geom(link).name}"
                 self.last_blocker_kind = "an object"
+                return True
+        return False
+
+    def held_collides(self, q: np.ndarray, base: Pose2D) -> bool:
+        """Would the held object, the arm at ``q`` and the base at ``base``, come nearer a
+        fixture than the plan clearance? (The robot's own way is checked elsewhere: the base's
+        paths when the layout is resolved, the arm's poses by :meth:`pose_collides`.)"""
+        held = self.k.grasped
+        if held is None:
+            return False
+        g1, g2, dist, moving = self._scratch_contacts(q, self.plan_clearance + 0.01, base)
+        geoms = np.zeros(len(moving), dtype=bool)
+        geoms[self.k.km.objects[held].geoms] = True
+        close = dist < self.plan_clearance
+        for i, fixture_geom in self._fixture_hits(g1, g2, geoms):
+            if close[i]:
+                m = self._check_model
+                other = int(g1[i] if fixture_geom == int(g2[i]) else g2[i])
+                self.last_blocker = f"{m.geom(fixture_geom).name} / {m.geom(other).name}"
+                self.last_blocker_kind = "a fixture"
                 return True
         return False
 
@@ -614,6 +667,8 @@ class Motion:
         """Close, or open (``opening``: the fraction of the full opening), and wait."""
         self.k.servo.gripper_closed = closed
         self.k.servo.gripper_opening = float(opening)
+        if not closed and self.k.servo.squeeze is not None:
+            self.k.servo.set_squeeze(None)
         return self.wait(seconds)
 
     # -- the base --------------------------------------------------------------------------

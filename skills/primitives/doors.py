@@ -295,6 +295,8 @@ def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | 
     waypoints = arc(R0)
     # follow the joint path planned (and checked) above, from where the grasp really ended
     fail = ctx.follow(arc_path, speed=ctx.cfg.hand_speed * 0.6) or ctx.settle(waypoints[-1][0])
+    if fail is not None and fail.violation is Violation.TIMEOUT and _pressed_shut(ctx, part, j, target):
+        fail = None
     if fail:
         g.detach_all(k)
         ctx.gripper(False, 0.2)
@@ -309,6 +311,19 @@ def _articulate(ctx: Motion, receptacle: str, target: float) -> MotionFailure | 
     if backoff != NO_BACKOFF:
         return return_to_station(ctx, station)
     return None
+
+
+# how near its closed stop a door or drawer counts as pressed shut (radians or metres)
+SHUT_TOLERANCE = 0.005
+
+
+def _pressed_shut(ctx: Motion, part: str, j, target: float) -> bool:
+    """A close's arc ends 2 cm past the stop (CLOSED_TARGET beyond 0), so that the door is
+    pressed shut. A weld gives that last bit and the hand settles; fingers holding the handle by
+    friction do not, and the hand stands at the stop. There the close is done."""
+    if target > CLOSED_TARGET or g.weld_active(ctx.k, part):
+        return False
+    return float(ctx.k.data.qpos[j.qpos]) <= CLOSED_TARGET + SHUT_TOLERANCE
 
 
 def _door_detours(ctx: Motion, feature: str, handle: np.ndarray):

@@ -202,7 +202,7 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
         leave(ctx, where, R, 0.08)
         return MotionFailure(Violation.UNREACHABLE, f"fingers did not close on the {obj}")
     g.attach(k, obj, oi.body, ctx.cfg.grasp_mode)
-    k.grasped = obj if ctx.cfg.grasp_mode.value == "assisted" else None
+    k.grasped = obj  # what the hand holds, welded or squeezed: the planner carries it in its checks
     ctx.carrying = obj
     fail = leave(ctx, where, R, ctx.cfg.lift_height + 0.06)
     if fail:

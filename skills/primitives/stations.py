@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from uamcts.scenes.geometry import Pose2D, wrap_angle
 from uamcts.scenes.outcome import Violation
+from uamcts.skills import grasp as g
 from uamcts.skills.motion import Motion, MotionFailure
 
 # (back, left) metres the base moves away from its station while working at these targets;
@@ -61,7 +64,45 @@ def at_station_pose(ctx: Motion, station: str | None) -> MotionFailure | None:
     b, s = ctx.k.base_pose(), ctx.k.layout.station(station)
     if math.hypot(b.x - s.x, b.y - s.y) < 0.02 and abs(wrap_angle(b.yaw - s.yaw)) < 0.05:
         return None
-    return return_to_station(ctx, station)
+    fail = _turn_held_clear(ctx, b, s)
+    return fail or return_to_station(ctx, station)
+
+
+# wrist turns (radians of the last arm joint) tried to carry a held object clear of the fixture
+# the base drives back to, the smaller first
+HELD_TURNS = (math.pi / 2, -math.pi / 2, math.pi / 4, -math.pi / 4, math.pi, -math.pi)
+
+
+def _turn_held_clear(ctx: Motion, start: Pose2D, goal: Pose2D) -> MotionFailure | None:
+    """Held by friction, an object the arm carries at home may stick out into the fixture the
+    base drives back to (a loaf taken by its end from the fridge: measured, its far end met the
+    fridge's side wall on the way back to the station, and the fingers lost it). A weld pushes
+    the object through (its contact is not a robot's, so no monitor sees it); fingers cannot.
+    If the way back is not clear, the wrist turns the object to where it is."""
+    k = ctx.k
+    held = k.grasped
+    if held is None or g.weld_active(k, held):
+        return None
+    steps = max(2, int(math.hypot(goal.x - start.x, goal.y - start.y) / 0.05) + 1)
+    way = [Pose2D(start.x + (goal.x - start.x) * t, start.y + (goal.y - start.y) * t,
+                  start.yaw + wrap_angle(goal.yaw - start.yaw) * t) for t in np.linspace(0, 1, steps)]
+    q = k.data.qpos[k.km.robot.arm_qpos].copy()
+
+    def clear(qq):
+        return not any(ctx.held_collides(qq, p) for p in way)
+
+    if clear(q):
+        return None
+    lo, hi = ctx.joint_limits
+    for turn in HELD_TURNS:
+        qq = q.copy()
+        qq[-1] += turn
+        if not lo[-1] <= qq[-1] <= hi[-1]:
+            continue
+        if ctx.pose_collides(qq) or not clear(qq):
+            continue
+        return ctx.move_joints(qq, seconds=1.0)
+    return None  # no turn clears it: the way back as before
 
 
 # --------------------------------------------------------------------------------------------

@@ -37,22 +37,23 @@ def test_assisted_pickup_welds_after_contact(kitchen):
 
 
 @pytest.mark.parametrize("obj", ["apple", "knife"])
-def test_physical_pickup_never_raises_and_holds_by_finger_contact(kitchen, obj):
+def test_physical_pickup_never_raises_and_holds_by_friction(kitchen, obj):
     kitchen.reset(TABLE, seed=0)
     kitchen.servo.gripper_closed = False
     ex = Executor(kitchen, SkillConfig(grasp_mode="physical"))
     o = ex.execute(f"pickup({obj})")
     assert isinstance(o, Outcome)
     assert o.success or isinstance(o.violation, Violation)
-    # physical: no weld, ever, and nothing recorded as welded
-    assert kitchen.grasped is None and not _welds_active(kitchen)
-    left, right = predicates._finger_contacts(kitchen)
+    # physical: no weld, ever; the hand knows what it closed on and squeezes it
+    assert not _welds_active(kitchen)
     held = held_object(kitchen)
-    # holding() is exactly "both finger pads touch the object"
-    assert (held == obj) == (obj in left and obj in right)
     assert read_state(kitchen).holds("holding", obj) == (held == obj)
     if o.success:
-        assert held == obj
+        assert held == obj and kitchen.grasped == obj
+        assert kitchen.servo.squeeze is not None and kitchen.servo.squeeze >= 20.0
+        left, right = predicates._finger_contacts(kitchen)
+        assert obj in left or obj in right
+        assert predicates.finger_aperture(kitchen) > predicates.HELD_APERTURE
         # let go: with no weld, holding() follows the fingers at once
         kitchen.servo.gripper_closed = False
         kitchen.step(300)
