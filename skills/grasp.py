@@ -195,3 +195,35 @@ def detach_all(kitchen) -> None:
         d.eq_active[eq] = 0
     if kitchen.servo.squeeze is not None:
         kitchen.servo.set_squeeze(None)
+
+
+# newtons an object held by friction presses on what it is set down on before the hand stops
+# lowering it (a loaf weighs 3.8 N, a knife 0.4)
+TOUCHDOWN_FORCE = 1.0
+
+
+def touchdown(kitchen, name: str):
+    """A check that holds once the object ``name``, held by friction, presses on anything but
+    the robot: the put's descent stops there. The plan lowers the object to where it should rest,
+    from its hold as taken; a hold a little lower (the loaf carried by the Sawyer's hand: it met
+    the counter top 2 cm early) pressed on, and the fingers slid up it until they lost it. A
+    weld pushes through (the object sinks into the soft contact); fingers cannot."""
+    m, d = kitchen.model, kitchen.data
+    body = kitchen.km.objects[name].body
+    robot = kitchen.km.robot_geom_mask
+    force = np.zeros(6)
+
+    def touched() -> bool:
+        n = d.ncon
+        if not n:
+            return False
+        g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
+        b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
+        mine = ((b1 == body) & ~robot[g2]) | ((b2 == body) & ~robot[g1])
+        for i in np.flatnonzero(mine):
+            mujoco.mj_contactForce(m, d, int(i), force)
+            if force[0] > TOUCHDOWN_FORCE:
+                return True
+        return False
+
+    return touched

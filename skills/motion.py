@@ -331,8 +331,9 @@ class Motion:
         n = int(math.ceil(float(np.max(np.abs(q_to - q_from))) / self.CHECK_JOINT_STEP))
         return any(self.pose_collides(q_from + t * (q_to - q_from)) for t in np.linspace(0, 1, max(n, 1) + 1)[1:])
 
-    def follow(self, qs: list[np.ndarray], speed: float | None = None) -> MotionFailure | None:
-        """Track joint waypoints; the duration of each piece follows the hand speed."""
+    def follow(self, qs: list[np.ndarray], speed: float | None = None, until=None) -> MotionFailure | None:
+        """Track joint waypoints; the duration of each piece follows the hand speed. ``until()``
+        (checked with the monitors) ends the path early where it holds: the arm stays there."""
         speed = speed or self.cfg.hand_speed
         servo = self.k.servo
         seconds_per_piece = self.cfg.ik_step / speed
@@ -350,6 +351,9 @@ class Motion:
                 if fail:
                     servo.arm_velocity[:] = 0
                     return fail
+                if until is not None and self.steps % self.monitor_every == 0 and until():
+                    servo.arm_velocity[:] = 0
+                    return None
             start = q
         servo.arm_velocity[:] = 0
         return None

@@ -84,13 +84,14 @@ def plan_via(ctx: Motion, waypoints, detour: bool = True):
 VIA_LIFTS = (0.12, 0.22)  # metres above an approach pose the arm may come to first
 
 
-def run_via(ctx: Motion, plan, final_pos, speed: float | None = None) -> MotionFailure | None:
-    """Execute a :func:`plan_via` plan: joint-space to its first pose, then its straight path."""
+def run_via(ctx: Motion, plan, final_pos, speed: float | None = None, until=None) -> MotionFailure | None:
+    """Execute a :func:`plan_via` plan: joint-space to its first pose, then its straight path
+    (ended early where ``until()`` holds, see :meth:`Motion.follow`)."""
     q, qs = plan
     fail = ctx.move_joints(q, 0.6)
     if fail or not qs:
         return fail
-    return ctx.follow(qs, speed) or ctx.settle(final_pos)
+    return ctx.follow(qs, speed, until=until) or ctx.settle(final_pos)
 
 
 def move_via(ctx: Motion, waypoints, speed: float | None = None) -> MotionFailure | None:

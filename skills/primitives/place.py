@@ -37,6 +37,8 @@ def _footprint_circles(ctx: Motion, obj: str, turn: np.ndarray | None = None) ->
     return footprint_circles(k.model, oi.geoms, R if turn is None else turn @ R)
 
 
+# m/s of the hand setting down an object held by friction (see put)
+FRICTION_SET_DOWN_SPEED = 0.08
 LEVEL_TOLERANCE = math.radians(8)  # a held object tilted less than this is set down as it is
 
 
@@ -244,7 +246,14 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
     else:
         return failures[0]  # the first hold's reason: the others are fallbacks
     plan, waypoints, R = found
-    fail = run_via(ctx, plan, waypoints[-1][0], speed=ctx.cfg.hand_speed * 0.8)
+    if g.weld_active(k, obj):
+        until, speed = None, ctx.cfg.hand_speed * 0.8
+    else:
+        # held by friction, the object is set down slowly and the descent stops where it
+        # presses: at the welded grasp's 0.28 m/s the loaf met the counter top at 30 N and
+        # bounced out of the Sawyer's fingers within two steps
+        until, speed = g.touchdown(k, obj), FRICTION_SET_DOWN_SPEED
+    fail = run_via(ctx, plan, waypoints[-1][0], speed=speed, until=until)
     if fail:
         return fail
     g.detach_all(k)

@@ -64,7 +64,7 @@ def at_station_pose(ctx: Motion, station: str | None) -> MotionFailure | None:
     b, s = ctx.k.base_pose(), ctx.k.layout.station(station)
     if math.hypot(b.x - s.x, b.y - s.y) < 0.02 and abs(wrap_angle(b.yaw - s.yaw)) < 0.05:
         return None
-    fail = _turn_held_clear(ctx, b, s)
+    fail = _turn_held_clear(ctx, [b, s])
     return fail or return_to_station(ctx, station)
 
 
@@ -73,19 +73,29 @@ def at_station_pose(ctx: Motion, station: str | None) -> MotionFailure | None:
 HELD_TURNS = (math.pi / 2, -math.pi / 2, math.pi / 4, -math.pi / 4, math.pi, -math.pi)
 
 
-def _turn_held_clear(ctx: Motion, start: Pose2D, goal: Pose2D) -> MotionFailure | None:
-    """Held by friction, an object the arm carries at home may stick out into the fixture the
-    base drives back to (a loaf taken by its end from the fridge: measured, its far end met the
-    fridge's side wall on the way back to the station, and the fingers lost it). A weld pushes
-    the object through (its contact is not a robot's, so no monitor sees it); fingers cannot.
-    If the way back is not clear, the wrist turns the object to where it is."""
+def _way(poses: list[Pose2D]) -> list[Pose2D]:
+    """The base's poses along straight pieces between ``poses``, every 5 cm and 0.1 rad."""
+    out = [poses[0]]
+    for a, b in zip(poses, poses[1:]):
+        turn = wrap_angle(b.yaw - a.yaw)
+        n = max(1, int(max(math.hypot(b.x - a.x, b.y - a.y) / 0.05, abs(turn) / 0.1)) + 1)
+        out += [Pose2D(a.x + (b.x - a.x) * t, a.y + (b.y - a.y) * t, a.yaw + turn * t)
+                for t in np.linspace(0, 1, n + 1)[1:]]
+    return out
+
+
+def _turn_held_clear(ctx: Motion, poses: list[Pose2D]) -> MotionFailure | None:
+    """Held by friction, an object the arm carries at home may stick out into a fixture on the
+    base's way (measured: a loaf taken by its end from the fridge met the fridge's side wall on
+    the way back to the station; a knife carried by the UR5e met the fridge driving in to its
+    station; the fingers lost both). A weld pushes the object through (its contact is not a
+    robot's, so no monitor sees it); fingers cannot. If the way is not clear, the wrist turns
+    the object to where it is."""
     k = ctx.k
     held = k.grasped
     if held is None or g.weld_active(k, held):
         return None
-    steps = max(2, int(math.hypot(goal.x - start.x, goal.y - start.y) / 0.05) + 1)
-    way = [Pose2D(start.x + (goal.x - start.x) * t, start.y + (goal.y - start.y) * t,
-                  start.yaw + wrap_angle(goal.yaw - start.yaw) * t) for t in np.linspace(0, 1, steps)]
+    way = _way(poses)
     q = k.data.qpos[k.km.robot.arm_qpos].copy()
 
     def clear(qq):
@@ -128,4 +138,5 @@ def navigate(ctx: Motion, station: str) -> MotionFailure | None:
         path = path[1:]
     if fail:
         return fail
-    return ctx.move_base(path)
+    fail = _turn_held_clear(ctx, [ctx.k.base_pose(), *path])
+    return fail or ctx.move_base(path)
