@@ -220,10 +220,10 @@ def touchdown(kitchen, name: str):
         g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
         b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
         mine = ((b1 == body) & ~robot[g2]) | ((b2 == body) & ~robot[g1])
-        for i in np.flatnonzero(mine):
+        total = 0.0
+        for i in np.flatnonzero(mine):  # a box rests on several contacts: their sum presses
             mujoco.mj_contactForce(m, d, int(i), force)
-            if force[0] > TOUCHDOWN_FORCE:
-                return True
-        return False
+            total += force[0]
+        return total > TOUCHDOWN_FORCE
 
     return touched

@@ -117,3 +117,55 @@ def test_the_hand_believes_what_it_squeezes_and_knows_when_it_is_gone(physical_p
     assert held_object(kitchen) is None
     o = ex.execute("navigate(sink)")
     assert kitchen.grasped is None and o.violation is not Violation.DROP
+
+
+def test_touchdown_holds_once_the_object_presses_on_something_but_the_robot(kitchen):
+    kitchen.reset(TABLE, seed=0)
+    kitchen.step(100)
+    # the loaf rests on the table with its 3.8 N; the apple's 0.7 N is under the threshold
+    assert g.touchdown(kitchen, "bread")()
+    assert not g.touchdown(kitchen, "apple")()
+
+
+def test_the_held_objects_way_is_checked_against_the_fixtures(physical_pick):
+    from uamcts.scenes.geometry import Pose2D
+
+    kitchen, ex = physical_pick
+    motion = ex.motion
+    q = kitchen.data.qpos[kitchen.km.robot.arm_qpos].copy()
+    here = kitchen.base_pose()
+    assert not motion.held_collides(q, here)
+    # the base at the fridge's station and on forward into it: the apple in the hand meets it
+    import math
+
+    st = kitchen.layout.station("fridge")
+    hits = [motion.held_collides(q, Pose2D(st.x + t * math.cos(st.yaw), st.y + t * math.sin(st.yaw), st.yaw))
+            for t in np.linspace(0, 0.8, 17)]
+    assert not hits[0] and any(hits) and motion.last_blocker_kind == "a fixture"
+    assert "fridge" in motion.last_blocker
+
+
+def test_the_bases_way_is_cut_every_5_cm_and_a_tenth_of_a_radian():
+    from uamcts.scenes.geometry import Pose2D
+    from uamcts.skills.primitives.stations import _way
+
+    way = _way([Pose2D(0, 0, 0), Pose2D(1.0, 0, 0), Pose2D(1.0, 0, 1.0)])
+    assert (way[0].x, way[0].y, way[0].yaw) == (0, 0, 0)
+    assert (way[-1].x, way[-1].y, way[-1].yaw) == pytest.approx((1.0, 0.0, 1.0))
+    steps = [np.hypot(b.x - a.x, b.y - a.y) for a, b in zip(way, way[1:])]
+    turns = [abs(b.yaw - a.yaw) for a, b in zip(way, way[1:])]
+    assert max(steps) <= 0.05 + 1e-9 and max(turns) <= 0.1 + 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task,robot", [("T2", "Panda"), ("T4", "Panda"), ("T5", "Panda"), ("T2", "Sawyer"),
+                                        ("T2", "UR5e")])
+def test_the_expert_succeeds_by_friction(task, robot):
+    """Seed 0, galley: the loaf from the fridge (turned clear on the way back), the drawer
+    pressed shut, the pan set down on the burner, the loaf set down slowly on the Sawyer's
+    counter, the knife carried by the UR5e into the fridge's station."""
+    from uamcts.skills.expert import run_expert
+
+    r = run_expert(task, 0, "galley", robot, skill_config=SkillConfig(grasp_mode="physical"))
+    assert r.success, (r.stopped_at, r.trace[-1] if r.trace else None)
+    assert r.violations == 0 and r.facts_match_steps == r.steps
