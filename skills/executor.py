@@ -87,6 +87,8 @@ class Executor:
         held = held_object(k)
         if k.grasped is not None and held != k.grasped:  # a friction grasp lost it in between
             k.grasped = None
+        if k.grasped is None:
+            mo.held_turn = 0.0  # nothing held: no wrist turn of it to undo
         mo.sync_check_model()
         mo.carrying = held
         mo.allowed_geoms = set()

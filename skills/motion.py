@@ -123,6 +123,9 @@ class Motion:
         self._timeout_steps = 0
         self._carrying: str | None = None  # object that must stay in the hand (drop monitor)
         self._slip: _grasp.SlipWatch | None = None  # its hold, watched (friction grasps only)
+        # radians the wrist turned a held object for the base's way (primitives.stations), to
+        # be undone once it is clear; 0 when nothing is turned
+        self.held_turn = 0.0
         # joint targets are kept 0.02 rad inside the limits; a continuous joint (Kinova3's 1, 3,
         # 5 and 7) has jnt_range [0, 0] with jnt_limited 0, so it gets one turn either way
         arm_joints = kitchen.km.robot.arm_joints
@@ -352,6 +355,9 @@ class Motion:
                     servo.arm_velocity[:] = 0
                     return fail
                 if until is not None and self.steps % self.monitor_every == 0 and until():
+                    # stop where the arm is, not where its target has run ahead to (the servo
+                    # lags about a centimetre: going on there pushed a mug 2 cm up the fingers)
+                    servo.arm_target = self.k.data.qpos[self.k.km.robot.arm_qpos].copy()
                     servo.arm_velocity[:] = 0
                     return None
             start = q
@@ -527,17 +533,19 @@ class Motion:
                 return True
         return False
 
-    def held_collides(self, q: np.ndarray, base: Pose2D) -> bool:
+    def held_collides(self, q: np.ndarray, base: Pose2D, clearance: float | None = None) -> bool:
         """Would the held object, the arm at ``q`` and the base at ``base``, come nearer a
-        fixture than the plan clearance? (The robot's own way is checked elsewhere: the base's
-        paths when the layout is resolved, the arm's poses by :meth:`pose_collides`.)"""
+        fixture than ``clearance`` (default: the plan clearance)? (The robot's own way is
+        checked elsewhere: the base's paths when the layout is resolved, the arm's poses by
+        :meth:`pose_collides`.)"""
         held = self.k.grasped
         if held is None:
             return False
-        g1, g2, dist, moving = self._scratch_contacts(q, self.plan_clearance + 0.01, base)
+        clearance = self.plan_clearance if clearance is None else clearance
+        g1, g2, dist, moving = self._scratch_contacts(q, clearance + 0.01, base)
         geoms = np.zeros(len(moving), dtype=bool)
         geoms[self.k.km.objects[held].geoms] = True
-        close = dist < self.plan_clearance
+        close = dist < clearance
         for i, fixture_geom in self._fixture_hits(g1, g2, geoms):
             if close[i]:
                 m = self._check_model

@@ -8,7 +8,7 @@ from uamcts.scenes.outcome import Violation
 from uamcts.scenes.predicates import held_object, object_location
 from uamcts.scenes.vocabulary import receptacle_spec
 from uamcts.skills.motion import Motion, MotionFailure
-from uamcts.skills.primitives.stations import NO_BACKOFF, WORK_BACKOFF, at_station_pose, back_off
+from uamcts.skills.primitives.stations import NO_BACKOFF, WORK_BACKOFF, at_station_pose, back_off, untwist
 
 
 def slice_object(ctx: Motion, loaf: str) -> MotionFailure | None:
@@ -20,7 +20,7 @@ def slice_object(ctx: Motion, loaf: str) -> MotionFailure | None:
     station = receptacle_spec(where).station if where else None
     # the cut is made from where the arm works on the loaf's support (the side counter beside
     # the fridge: from the fridge's station the hand would be at the fridge's wall)
-    fail = back_off(ctx, WORK_BACKOFF.get(where, NO_BACKOFF))
+    fail = back_off(ctx, WORK_BACKOFF.get(where, NO_BACKOFF)) or untwist(ctx)
     if fail:
         return fail
     hand, R = ctx.hand_pose()

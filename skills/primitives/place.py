@@ -21,7 +21,7 @@ from uamcts.skills.primitives.hand import (
 from uamcts.skills.primitives.paths import (
     ROOFED, leave, plan_via, reach_waypoints, run_via, support_geoms,
 )
-from uamcts.skills.primitives.stations import NO_BACKOFF, WORK_BACKOFF, at_station_pose, back_off
+from uamcts.skills.primitives.stations import NO_BACKOFF, WORK_BACKOFF, at_station_pose, back_off, untwist
 
 # (clear of objects, detour) passes of a put's planning over its spots; on the direct ways each
 # spot is tried with room to spare, then tight
@@ -225,7 +225,7 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
     k = ctx.k
     obj = held_object(k)
     spec = receptacle_spec(receptacle)
-    fail = back_off(ctx, WORK_BACKOFF.get(receptacle, NO_BACKOFF))
+    fail = back_off(ctx, WORK_BACKOFF.get(receptacle, NO_BACKOFF)) or untwist(ctx)
     if fail:
         return fail
     hand, R = ctx.hand_pose()
@@ -259,6 +259,7 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
     g.detach_all(k)
     k.grasped = None
     ctx.carrying = None
+    ctx.held_turn = 0.0
     fail = ctx.gripper(False, 0.35)
     if fail:
         return fail

@@ -64,10 +64,17 @@ def at_station_pose(ctx: Motion, station: str | None) -> MotionFailure | None:
     b, s = ctx.k.base_pose(), ctx.k.layout.station(station)
     if math.hypot(b.x - s.x, b.y - s.y) < 0.02 and abs(wrap_angle(b.yaw - s.yaw)) < 0.05:
         return None
-    fail = _turn_held_clear(ctx, [b, s])
-    return fail or return_to_station(ctx, station)
+    turned = _turn_held_clear(ctx, [b, s])
+    if isinstance(turned, MotionFailure):
+        return turned
+    return return_to_station(ctx, station)
 
 
+# metres a held object keeps from the fixtures on the base's way: near misses are left alone
+# (a turned hold changes every plan after it: a knife carried turned a quarter into the fridge's
+# station, with the Panda's 6 mm plan clearance asked of it, sent the forearm into the fridge's
+# wall slicing the loaf)
+HELD_DRIVE_CLEARANCE = 0.003
 # wrist turns (radians of the last arm joint) tried to carry a held object clear of the fixture
 # the base drives back to, the smaller first
 HELD_TURNS = (math.pi / 2, -math.pi / 2, math.pi / 4, -math.pi / 4, math.pi, -math.pi)
@@ -84,13 +91,14 @@ def _way(poses: list[Pose2D]) -> list[Pose2D]:
     return out
 
 
-def _turn_held_clear(ctx: Motion, poses: list[Pose2D]) -> MotionFailure | None:
+def _turn_held_clear(ctx: Motion, poses: list[Pose2D]) -> MotionFailure | float | None:
     """Held by friction, an object the arm carries at home may stick out into a fixture on the
     base's way (measured: a loaf taken by its end from the fridge met the fridge's side wall on
     the way back to the station; a knife carried by the UR5e met the fridge driving in to its
     station; the fingers lost both). A weld pushes the object through (its contact is not a
     robot's, so no monitor sees it); fingers cannot. If the way is not clear, the wrist turns
-    the object to where it is."""
+    the object to where it is. Returns the turn made (radians), None for no turn, or the
+    failure of the turn's motion."""
     k = ctx.k
     held = k.grasped
     if held is None or g.weld_active(k, held):
@@ -99,7 +107,7 @@ def _turn_held_clear(ctx: Motion, poses: list[Pose2D]) -> MotionFailure | None:
     q = k.data.qpos[k.km.robot.arm_qpos].copy()
 
     def clear(qq):
-        return not any(ctx.held_collides(qq, p) for p in way)
+        return not any(ctx.held_collides(qq, p, HELD_DRIVE_CLEARANCE) for p in way)
 
     if clear(q):
         return None
@@ -111,8 +119,9 @@ def _turn_held_clear(ctx: Motion, poses: list[Pose2D]) -> MotionFailure | None:
             continue
         if ctx.pose_collides(qq) or not clear(qq):
             continue
-        return ctx.move_joints(qq, seconds=1.0)
-    return None  # no turn clears it: the way back as before
+        ctx.held_turn += turn
+        return ctx.move_joints(qq, seconds=1.0) or turn
+    return None  # no turn clears it: the way as before
 
 
 # --------------------------------------------------------------------------------------------
@@ -138,5 +147,24 @@ def navigate(ctx: Motion, station: str) -> MotionFailure | None:
         path = path[1:]
     if fail:
         return fail
-    fail = _turn_held_clear(ctx, [ctx.k.base_pose(), *path])
-    return fail or ctx.move_base(path)
+    turned = _turn_held_clear(ctx, [ctx.k.base_pose(), *path])
+    if isinstance(turned, MotionFailure):
+        return turned
+    return ctx.move_base(path) or untwist(ctx)
+
+
+def untwist(ctx: Motion) -> MotionFailure | None:
+    """Undo a wrist turn made for the base's way (``Motion.held_turn``) where the turn back is
+    clear of the fixtures: the primitives plan from the posture they were made for (a knife left
+    turned a quarter sent the Panda's forearm into the fridge's wall slicing the loaf). At the
+    station the turn may have to stay (there the knife's blade would be in the fridge's wall);
+    the next primitive tries again after its back-off."""
+    if not ctx.held_turn:
+        return None
+    k = ctx.k
+    q = k.data.qpos[k.km.robot.arm_qpos].copy()
+    q[-1] -= ctx.held_turn
+    if ctx.pose_collides(q) or ctx.held_collides(q, k.base_pose(), HELD_DRIVE_CLEARANCE):
+        return None
+    ctx.held_turn = 0.0
+    return ctx.move_joints(q, seconds=1.0)
