@@ -255,6 +255,8 @@ CASES: list[tuple[list[str], str]] = [
     (["eval-grounders", "--suites", "{missing}.json"], "missing"),
     (["eval-grounders", "--grounder-options", '{"threshold": 3}'], "threshold"),
     (["eval-grounders", "--grounder-options", '{"threshold": Infinity}'], "Infinity"),
+    (["eval-grounders", "--sample", "0"], "'0'"),
+    (["eval-grounders", "--sample", "many"], "'many'"),
     (["eval-grounders", "--out", "{file}"], "a_file.txt"),
     (["eval-grounders", "--out", "/proc/nope/g"], "/proc/nope/g"),
     # -- eval with a suite and the language flags

@@ -94,15 +94,37 @@ def refused_texts() -> list[dict[str, Any]]:
     return out
 
 
+def sample_texts(rows: list[dict[str, Any]], per_set: int, seed: int = 0) -> list[dict[str, Any]]:
+    """A seeded sample of ``per_set`` rewordings (or refused texts) of every set; canonical
+    instructions are all kept. For grounders too slow to read every text (a language model on
+    two cores takes seconds a text); the same seed gives the same texts to every grounder."""
+    rng = np.random.default_rng(seed)
+    keep, by_set = [], {}
+    for i, r in enumerate(rows):
+        if r.get("kind") == "canonical":
+            keep.append(i)
+        else:
+            by_set.setdefault(r["set"], []).append(i)
+    for name in sorted(by_set):
+        idx = by_set[name]
+        if len(idx) > per_set:
+            idx = sorted(rng.choice(idx, size=per_set, replace=False).tolist())
+        keep += idx
+    return [rows[i] for i in sorted(keep)]
+
+
 def evaluate_grounder(grounder, suites: Sequence[str] = ("unseen",), layout: str = "galley",
-                      progress=None) -> dict[str, Any]:
-    """Accuracy by set and kind, refusals by reason, confidence bins, latency (see the module)."""
+                      progress=None, sample: int | None = None, seed: int = 0) -> dict[str, Any]:
+    """Accuracy by set and kind, refusals by reason, confidence bins, latency (see the module).
+    ``sample``: read a seeded sample of that many texts per set (:func:`sample_texts`)."""
     from uamcts.scenes.goals import format_goal, same_goal
     from uamcts.scenes.initial import sample_initial
 
     threshold = grounder.threshold
     rows = task_texts(suites)
     refused = refused_texts()
+    if sample is not None:
+        rows, refused = sample_texts(rows, sample, seed), sample_texts(refused, sample, seed)
     total = len(rows) + len(refused)
     done = 0
     results = []
@@ -139,14 +161,14 @@ def evaluate_grounder(grounder, suites: Sequence[str] = ("unseen",), layout: str
         done += 1
         if progress:
             progress(done, total)
-    return summarise(grounder, results, refusals)
+    return summarise(grounder, results, refusals, sample)
 
 
 def _rate(xs: list[bool]) -> float | None:
     return float(np.mean(xs)) if xs else None
 
 
-def summarise(grounder, results: list[dict], refusals: list[dict]) -> dict[str, Any]:
+def summarise(grounder, results: list[dict], refusals: list[dict], sample: int | None = None) -> dict[str, Any]:
     by: dict[str, dict[str, Any]] = {}
     for key in sorted({(r["set"], r["kind"]) for r in results}):
         sel = [r["correct"] for r in results if (r["set"], r["kind"]) == key]
@@ -171,6 +193,7 @@ def summarise(grounder, results: list[dict], refusals: list[dict]) -> dict[str, 
     times = [r["seconds"] for r in results + refusals]
     return {
         "grounder": grounder.name,
+        "sample": sample,
         "info": grounder.info(),
         "threshold": grounder.threshold,
         "accuracy": {"canonical": _rate(canonical), "reworded": _rate(reworded),
@@ -213,4 +236,4 @@ def render_markdown(reports: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["evaluate_grounder", "refused_texts", "render_markdown", "summarise", "task_texts"]
+__all__ = ["evaluate_grounder", "refused_texts", "render_markdown", "sample_texts", "summarise", "task_texts"]

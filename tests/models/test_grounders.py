@@ -351,3 +351,20 @@ def test_adjectives_said_together_all_count(rules):
     assert not r.understood() and "contradicts" in r.reason
     r = rules.ground("Make the bowl hot and cold at the same time.")
     assert not r.understood()
+
+
+def test_a_sample_keeps_every_canonical_text_and_n_of_each_set_the_same_for_every_seed():
+    from uamcts.models.grounders.evaluation import refused_texts, sample_texts, task_texts
+
+    rows = task_texts(("unseen",))
+    a, b = sample_texts(rows, 3, seed=0), sample_texts(rows, 3, seed=0)
+    assert [r["text"] for r in a] == [r["text"] for r in b]
+    canonical = [r for r in rows if r["kind"] == "canonical"]
+    assert [r for r in a if r["kind"] == "canonical"] == canonical
+    sets = {r["set"] for r in rows if r["kind"] != "canonical"}
+    for name in sets:
+        have = sum(r["set"] == name and r["kind"] != "canonical" for r in rows)
+        assert sum(r["set"] == name and r["kind"] != "canonical" for r in a) == min(3, have)
+    assert [r["text"] for r in sample_texts(rows, 3, seed=1)] != [r["text"] for r in a]
+    refused = sample_texts(refused_texts(), 2)
+    assert len(refused) == 2 * len({r["set"] for r in refused_texts()})

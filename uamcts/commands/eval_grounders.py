@@ -23,9 +23,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "FILE.json; default: unseen)")
     parser.add_argument("--grounder-options", default=None, metavar="JSON",
                         help="options of every grounder measured, e.g. '{\"threshold\": 0.5}'")
+    parser.add_argument("--sample", type=_sample_size, default=None, metavar="N",
+                        help="read a seeded sample of N rewordings and N refused texts of every set "
+                             "(canonical instructions all), for slow grounders; default: every text")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="write grounding.md and grounding.json here")
     parser.add_argument("--json", action="store_true", help="print the reports as JSON")
+
+
+def _sample_size(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number from 1 to 10000, got {text!r}") from None
+    if not 1 <= n <= 10000:
+        raise argparse.ArgumentTypeError(f"must be a whole number from 1 to 10000, got {text!r}")
+    return n
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
                 if not args.json and sys.stderr.isatty():
                     print(f"\r{n}: {done}/{total}", end="", file=sys.stderr, flush=True)
 
-            reports.append(evaluate_grounder(g, suites, progress=progress))
+            reports.append(evaluate_grounder(g, suites, progress=progress, sample=args.sample))
     md = render_markdown(reports)
     if args.json:
         print(json.dumps(reports, indent=2))
