@@ -37,8 +37,10 @@ def _footprint_circles(ctx: Motion, obj: str, turn: np.ndarray | None = None) ->
     return footprint_circles(k.model, oi.geoms, R if turn is None else turn @ R)
 
 
-# m/s of the hand setting down an object held by friction (see put)
-FRICTION_SET_DOWN_SPEED = 0.08
+# m/s of the hand setting down an object held by friction (see put): at the weld's 0.28 the loaf
+# bounced out of the Sawyer's fingers; at 0.08 a mug pressed on the palm crept for longer and
+# slipped 2 cm descending into the microwave (T1 seeds 0 and 2); 0.15 held both
+FRICTION_SET_DOWN_SPEED = 0.15
 LEVEL_TOLERANCE = math.radians(8)  # a held object tilted less than this is set down as it is
 
 
