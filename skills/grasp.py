@@ -202,6 +202,36 @@ def detach_all(kitchen) -> None:
 TOUCHDOWN_FORCE = 1.0
 
 
+def palm_touch(kitchen, name: str):
+    """A check that holds once the object ``name`` presses on the hand anywhere but the finger
+    pads (the palm, a finger's back) with more than TOUCHDOWN_FORCE: a friction grasp's approach
+    stops there. Closed on an object pressed into the palm (measured: a mug taken from the basin
+    at 35 N on the palm, 6.7 mm into it), the palm's contact pushes it along the pads while it
+    is carried, and it crept out of the fingers; a weld holds it wherever it is."""
+    m, d = kitchen.model, kitchen.data
+    body = kitchen.km.objects[name].body
+    left, right = kitchen.km.robot.finger_geoms
+    hand = kitchen.km.robot_geom_mask.copy()
+    hand[np.asarray(left, int)] = False
+    hand[np.asarray(right, int)] = False
+    force = np.zeros(6)
+
+    def touched() -> bool:
+        n = d.ncon
+        if not n:
+            return False
+        g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
+        b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
+        mine = ((b1 == body) & hand[g2]) | ((b2 == body) & hand[g1])
+        total = 0.0
+        for i in np.flatnonzero(mine):
+            mujoco.mj_contactForce(m, d, int(i), force)
+            total += force[0]
+        return total > TOUCHDOWN_FORCE
+
+    return touched
+
+
 def touchdown(kitchen, name: str):
     """A check that holds once the object ``name``, held by friction, presses on anything but
     the robot: the put's descent stops there. The plan lowers the object to where it should rest,

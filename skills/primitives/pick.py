@@ -11,6 +11,7 @@ from uamcts.scenes.outcome import Violation
 from uamcts.scenes.predicates import object_location
 from uamcts.scenes.vocabulary import receptacle_spec
 from uamcts.skills import grasp as g
+from uamcts.skills.config import GraspMode
 from uamcts.skills.motion import Motion, MotionFailure
 from uamcts.skills.primitives.hand import (
     HAND_HALF_SPAN, HAND_HALF_WIDTH, axis_rotation, base_axes, down_rotation, grasp_rotation,
@@ -191,7 +192,10 @@ def pickup(ctx: Motion, obj: str) -> MotionFailure | None:
     if isinstance(found, MotionFailure):
         return found
     plan, R, opening = found
-    fail = ctx.gripper(False, 0.15, opening) or run_via(ctx, plan, grasp_point)
+    # a friction grasp closes where the object meets the palm if it meets it before the grasp
+    # point (grasp.palm_touch); a weld holds wherever the hand closed
+    until = g.palm_touch(k, obj) if ctx.cfg.grasp_mode is GraspMode.PHYSICAL else None
+    fail = ctx.gripper(False, 0.15, opening) or run_via(ctx, plan, grasp_point, until=until)
     if fail:
         return fail
     fail = ctx.gripper(True, 0.45)

@@ -37,10 +37,13 @@ def _footprint_circles(ctx: Motion, obj: str, turn: np.ndarray | None = None) ->
     return footprint_circles(k.model, oi.geoms, R if turn is None else turn @ R)
 
 
-# m/s of the hand setting down an object held by friction (see put): at the weld's 0.28 the loaf
-# bounced out of the Sawyer's fingers; at 0.08 a mug pressed on the palm crept for longer and
-# slipped 2 cm descending into the microwave (T1 seeds 0 and 2); 0.15 held both
+# m/s of the hand setting down an object held by friction (_set_down), and over the way's last
+# 5 cm: at the weld's 0.28 the loaf bounced out of the Sawyer's fingers; at 0.08 all the way a
+# mug pressed on the palm crept for longer and slipped 2 cm descending into the microwave (T1
+# seeds 0 and 2); at 0.15 all the way the Panda's loaf bounced out on the fridge's counter (T2
+# seeds 1 and 4)
 FRICTION_SET_DOWN_SPEED = 0.15
+FRICTION_TOUCHDOWN_SPEED = 0.06
 LEVEL_TOLERANCE = math.radians(8)  # a held object tilted less than this is set down as it is
 
 
@@ -221,6 +224,30 @@ def _off_centre_spots(ctx: Motion, receptacle: str, obj: str, hand_offset, other
     return found
 
 
+def _set_down(ctx: Motion, obj: str, plan, final_pos) -> MotionFailure | None:
+    """Lower an object held by friction along the put's planned way: slower than a welded one,
+    slowest over the last two pieces (5 cm), and only until it presses on what is below it
+    (:func:`grasp.touchdown`). At the welded grasp's 0.28 m/s the loaf met the counter top at
+    30 N and bounced out of the Sawyer's fingers within two steps."""
+    q, qs = plan
+    fail = ctx.move_joints(q, 0.6)
+    if fail or not qs:
+        return fail
+    pressed = g.touchdown(ctx.k, obj)
+    landed = []
+
+    def until() -> bool:
+        if pressed():
+            landed.append(True)
+            return True
+        return False
+
+    fail = ctx.follow(qs[:-2], FRICTION_SET_DOWN_SPEED, until=until)
+    if not fail and not landed:
+        fail = ctx.follow(qs[-2:], FRICTION_TOUCHDOWN_SPEED, until=until)
+    return fail or ctx.settle(final_pos)
+
+
 def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
     """Put(receptacle): set the held object down on a free spot of the receptacle's region,
     upright, release it and leave; the object must then be found there (else ``drop``)."""
@@ -249,13 +276,9 @@ def put(ctx: Motion, receptacle: str) -> MotionFailure | None:
         return failures[0]  # the first hold's reason: the others are fallbacks
     plan, waypoints, R = found
     if g.weld_active(k, obj):
-        until, speed = None, ctx.cfg.hand_speed * 0.8
+        fail = run_via(ctx, plan, waypoints[-1][0], speed=ctx.cfg.hand_speed * 0.8)
     else:
-        # held by friction, the object is set down slowly and the descent stops where it
-        # presses: at the welded grasp's 0.28 m/s the loaf met the counter top at 30 N and
-        # bounced out of the Sawyer's fingers within two steps
-        until, speed = g.touchdown(k, obj), FRICTION_SET_DOWN_SPEED
-    fail = run_via(ctx, plan, waypoints[-1][0], speed=speed, until=until)
+        fail = _set_down(ctx, obj, plan, waypoints[-1][0])
     if fail:
         return fail
     g.detach_all(k)
