@@ -158,12 +158,13 @@ def test_the_bases_way_is_cut_every_5_cm_and_a_tenth_of_a_radian():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("task,robot", [("T2", "Panda"), ("T4", "Panda"), ("T5", "Panda"), ("T2", "Sawyer"),
-                                        ("T2", "UR5e")])
+@pytest.mark.parametrize("task,robot", [("T1", "Panda"), ("T2", "Panda"), ("T4", "Panda"), ("T5", "Panda"),
+                                        ("T2", "Sawyer"), ("T2", "UR5e")])
 def test_the_expert_succeeds_by_friction(task, robot):
-    """Seed 0, galley: the loaf from the fridge (turned clear on the way back), the drawer
-    pressed shut, the pan set down on the burner, the loaf set down slowly on the Sawyer's
-    counter, the knife carried by the UR5e into the fridge's station."""
+    """Seed 0, galley: the mug taken from the basin where it meets the palm, the loaf from the
+    fridge (turned clear on the way back), the drawer pressed shut, the pan set down on the
+    burner, the loaf set down slowly on the Sawyer's counter, the knife carried by the UR5e
+    into the fridge's station."""
     from uamcts.skills.expert import run_expert
 
     r = run_expert(task, 0, "galley", robot, skill_config=SkillConfig(grasp_mode="physical"))
