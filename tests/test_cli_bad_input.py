@@ -255,6 +255,8 @@ CASES: list[tuple[list[str], str]] = [
     (["eval-grounders", "--suites", "{missing}.json"], "missing"),
     (["eval-grounders", "--grounder-options", '{"threshold": 3}'], "threshold"),
     (["eval-grounders", "--grounder-options", '{"threshold": Infinity}'], "Infinity"),
+    (["plan", "--world", "symbolic", "--grasp", "physical"], "grasp"),
+    (["eval", "--grasp", "welded"], "welded"),
     (["eval-grounders", "--sample", "0"], "'0'"),
     (["eval-grounders", "--sample", "many"], "'many'"),
     (["eval-grounders", "--out", "{file}"], "a_file.txt"),

@@ -386,4 +386,10 @@ def test_every_result_names_what_the_agent_is_given_that_a_robot_would_not_have(
     # physics, without building the kitchen: the labels come from the configuration
     phys = Agent(dataclasses.replace(WM, world="physics")).backends()
     assert phys["perception"].startswith("privileged") and "simulator" in phys["perception"]
-    assert phys["grasp"] == _grasp_label() and "simulator assist" in phys["grasp"]
+    assert phys["grasp"] == _grasp_label("assisted") and "simulator assist" in phys["grasp"]
+    friction = Agent(dataclasses.replace(WM, world="physics", grasp="physical")).backends()
+    assert friction["grasp"].startswith("physical") and "friction" in friction["grasp"]
+    assert dataclasses.replace(WM, world="physics", grasp="physical").config_hash() != \
+        dataclasses.replace(WM, world="physics").config_hash()
+    # at its default the field is not hashed: every configuration before it keeps its hash
+    assert "grasp" not in dataclasses.replace(WM, world="physics").to_dict()

@@ -408,6 +408,10 @@ def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True)
                         help="physics step, 0.0005-0.01 (default 0.004, the one the skills are "
                              "validated at; a shorter step is slower and closer to continuous "
                              "physics)")
+    parser.add_argument("--grasp", default=d.grasp, choices=("assisted", "physical"),
+                        help="how the hand holds in physics: assisted (default: a weld once both "
+                             "finger pads touch, a simulator assist named in every result) or "
+                             "physical (friction only)")
     parser.add_argument("--retry-limit", type=int, default=d.retry_limit, metavar="N",
                         help="tries of an action again after it failed in physics from the same "
                              f"observed facts, 0-{CAPS['limit']} (default: {d.retry_limit}; "
@@ -460,7 +464,8 @@ def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentCo
     config = AgentConfig(
         method=method or getattr(args, "method", "full"), num_simulations=args.simulations,
         max_steps=args.max_steps, world=args.world, layout=args.layout, robot=args.robot,
-        timestep=getattr(args, "timestep", None), scorer=args.scorer, prior=args.prior,
+        timestep=getattr(args, "timestep", None), grasp=getattr(args, "grasp", "assisted"),
+        scorer=args.scorer, prior=args.prior,
         world_model=args.world_model, retry_limit=args.retry_limit,
         revisit_limit=args.revisit_limit, mask_no_ops=args.no_op_mask == "on",
         planner_profile=getattr(args, "planner_profile", "agent"),

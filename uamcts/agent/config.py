@@ -79,6 +79,10 @@ class AgentConfig:
                     fallback: the episode ends with ``end_reason: "backend_error"`` rather than
                     planning on a uniform prior unnoticed. In config.json and the hash only when
                     True, so every configuration from before the field keeps its hash
+    grasp           how the hand holds in physics (:class:`uamcts.skills.config.GraspMode`):
+                    ``assisted`` (default: a weld once both finger pads touch, a simulator
+                    assist named in every row) or ``physical`` (friction only). In config.json
+                    and the hash only when not ``assisted``
     grounder        the goal grounder that reads the instruction
                     (:func:`uamcts.models.grounders.make_grounder`: ``rules``, ``embedding``,
                     ``openai``, ``llamacpp``); the planner's reward and terminal test are the
@@ -108,6 +112,7 @@ class AgentConfig:
     planner: dict[str, Any] = field(default_factory=dict)
     timestep: float | None = None
     strict_backends: bool = False
+    grasp: str = "assisted"
     grounder: str = "rules"
     grounder_options: dict[str, Any] = field(default_factory=dict)
 
@@ -153,6 +158,13 @@ class AgentConfig:
             if self.world != "physics":
                 raise ConfigError(f"timestep is a setting of the physics world; the {self.world} "
                                   "world has no physics step")
+        from uamcts.skills.config import GraspMode
+
+        if self.grasp not in [m.value for m in GraspMode]:
+            raise UnknownNameError("grasp mode", self.grasp, [m.value for m in GraspMode])
+        if self.grasp != "assisted" and self.world != "physics":
+            raise ConfigError(f"grasp is a setting of the physics world; the {self.world} world "
+                              "has no hand")
         if self.planner_profile not in PROFILES:
             raise UnknownNameError("planner profile", self.planner_profile, PROFILES)
         self.planner_config()  # validates the overrides
@@ -218,7 +230,7 @@ class AgentConfig:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        for name, default in (("strict_backends", False), ("grounder", "rules"),
+        for name, default in (("strict_backends", False), ("grasp", "assisted"), ("grounder", "rules"),
                               ("grounder_options", {}), ("planner_profile", "agent")):
             if d[name] == default:
                 # left out at its default, so config.json and the hash of every configuration
@@ -256,7 +268,7 @@ _FIELD_TYPES: dict[str, tuple] = {
     "world_model": (str, os.PathLike, None), "scorer_options": (dict,), "prior_options": (dict,),
     "retry_limit": (Integral,), "revisit_limit": (Integral,), "mask_no_ops": (bool,),
     "planner_profile": (str,), "planner": (dict,), "timestep": (Real, None), "strict_backends": (bool,),
-    "grounder": (str,), "grounder_options": (dict,),
+    "grasp": (str,), "grounder": (str,), "grounder_options": (dict,),
 }
 _NUMBERS = (Integral, Real)
 _TYPE_WORDS = {str: "a string", Integral: "an integer", Real: "a number",

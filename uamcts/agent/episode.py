@@ -165,7 +165,7 @@ class Agent:
         if self.config.world == "physics":
             out["perception"] = ("privileged: the state the agent plans from is read from the "
                                  "simulator (contacts, regions, joints, object poses)")
-            out["grasp"] = _grasp_label()
+            out["grasp"] = _grasp_label(self.config.grasp)
         else:
             out["perception"] = "privileged: the symbolic world's own state"
         return out
@@ -173,7 +173,13 @@ class Agent:
     def world(self):
         if self._world is None:
             c = self.config
-            self._world = make_world(c.world, c.layout, c.robot, timestep=c.physics_timestep())
+            skills = None
+            if c.world == "physics":
+                from uamcts.skills.config import SkillConfig
+
+                skills = SkillConfig(grasp_mode=c.grasp)
+            self._world = make_world(c.world, c.layout, c.robot, skill_config=skills,
+                                     timestep=c.physics_timestep())
         return self._world
 
     def _imagined_renderer(self, world):
@@ -384,10 +390,10 @@ def _narrowed(legal: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return both if both.any() else legal
 
 
-def _grasp_label() -> str:
-    from uamcts.skills.config import GraspMode, SkillConfig
+def _grasp_label(grasp: str) -> str:
+    from uamcts.skills.config import GraspMode
 
-    mode = SkillConfig().grasp_mode
+    mode = GraspMode(grasp)
     if mode is GraspMode.ASSISTED:
         return "assisted (simulator assist: a weld holds what both finger pads touch)"
     return f"{mode.value} (friction only)"
