@@ -233,6 +233,7 @@ _REGISTRY: dict[str, str] = {
     "openai": "uamcts.models.grounders.llm:OpenAIGrounder",
     "llamacpp": "uamcts.models.grounders.llm:LlamaCppGrounder",
     "hf": "uamcts.models.grounders.hf:HFGrounder",
+    "cascade": "uamcts.models.grounders.cascade:CascadeGrounder",
 }
 GROUNDER_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 DEFAULT_GROUNDER = "rules"

@@ -146,7 +146,7 @@ def test_the_cache_answers_the_same_text_once(rules):
 
 
 def test_registry_and_options():
-    assert set(GROUNDER_NAMES) == {"rules", "embedding", "openai", "llamacpp", "hf"}
+    assert set(GROUNDER_NAMES) == {"rules", "embedding", "openai", "llamacpp", "hf", "cascade"}
     with pytest.raises(UnknownNameError):
         make_grounder("nope")
     with pytest.raises(ConfigError):
