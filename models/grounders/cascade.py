@@ -33,7 +33,6 @@ class CascadeGrounder(GoalGrounder):
     def __init__(self, *, second: str = "hf", second_options: dict | None = None, sure: float = 0.95,
                  **kw: Any):
         super().__init__(**kw)
-        from uamcts.models.grounders.base import make_grounder
         from uamcts.models.grounders.rules import RulesGrounder
 
         if second in ("cascade", "rules"):
@@ -42,19 +41,40 @@ class CascadeGrounder(GoalGrounder):
             raise ConfigError(f"option 'sure' must be a number in [0, 1], got {sure!r}")
         if second_options is not None and not isinstance(second_options, dict):
             raise ConfigError(f"option 'second_options' must be a dict, got {second_options!r}")
+        from uamcts.models.grounders.base import grounder_class
+        from uamcts.models.options import check_options
+
         self.sure = float(sure)
         self.first = RulesGrounder(threshold=self.threshold, cache_size=0)
-        self.second = make_grounder(second, threshold=self.threshold, **(second_options or {}))
+        check_options("grounder", second, grounder_class(second), second_options or {})
+        self._second_spec = (second, dict(second_options or {}))
+        self._second: GoalGrounder | None = None
         self.asked = 0  # texts the second grounder was asked
 
+    @property
+    def second(self) -> GoalGrounder:
+        """Built when first asked: a language model takes half a minute to load, and the rules
+        are sure of every built-in task's own instruction."""
+        if self._second is None:
+            from uamcts.models.grounders.base import make_grounder
+
+            name, options = self._second_spec
+            self._second = make_grounder(name, threshold=self.threshold, **options)
+        return self._second
+
     def _cache_extra(self) -> str:
-        return f"{super()._cache_extra()}|{self.sure}|{self.second._cache_extra()}"
+        name, options = self._second_spec
+        return f"{super()._cache_extra()}|{self.sure}|{name}|{sorted(options.items())!r}"
 
     def info(self) -> dict[str, Any]:
-        return {**super().info(), "sure": self.sure, "second": self.second.info()}
+        name, options = self._second_spec
+        return {**super().info(), "sure": self.sure, "second": name, "second_options": options}
 
     def usage(self) -> dict[str, Any]:
-        return {**super().usage(), "second_asked": self.asked, "second": self.second.usage()}
+        out = {**super().usage(), "second_asked": self.asked}
+        if self._second is not None:
+            out["second"] = self._second.usage()
+        return out
 
     def _ground(self, instruction: str, facts: np.ndarray | None) -> Grounding:
         first = self.first._ground(instruction, facts)
@@ -70,7 +90,8 @@ class CascadeGrounder(GoalGrounder):
         return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
 
     def close(self) -> None:
-        self.second.close()
+        if self._second is not None:
+            self._second.close()
         super().close()
 
 

@@ -35,7 +35,8 @@ def cascade(monkeypatch):
 def test_a_sure_reading_of_the_rules_is_kept_without_asking(cascade):
     g = cascade.ground("Put the mug in the microwave")
     assert g.grounder == "cascade:rules" and g.confidence >= cascade.sure
-    assert cascade.second.texts == [] and cascade.asked == 0
+    assert cascade._second is None and cascade.asked == 0  # never built: never needed
+    assert "second" not in cascade.usage()
 
 
 def test_what_the_rules_cannot_read_is_asked_of_the_second(cascade):
@@ -58,3 +59,5 @@ def test_options_are_checked():
         CascadeGrounder(sure=1.5, second="embedding")
     with pytest.raises(ConfigError, match="second"):
         CascadeGrounder(second="cascade")
+    with pytest.raises(ConfigError, match="thresh"):  # the second's options, before it is built
+        CascadeGrounder(second="embedding", second_options={"thresh": 0.5})
