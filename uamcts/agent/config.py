@@ -85,8 +85,8 @@ class AgentConfig:
                     and the hash only when not ``assisted``
     grounder        the goal grounder that reads the instruction
                     (:func:`uamcts.models.grounders.make_grounder`: ``rules``, ``embedding``,
-                    ``openai``, ``llamacpp``); the planner's reward and terminal test are the
-                    goal it understood, never the task's own. ``grounder_options`` are its
+                    ``openai``, ``llamacpp``, ``hf``, ``cascade``); the planner's reward and
+                    terminal test are the goal it understood, never the task's own. ``grounder_options`` are its
                     keyword options (``{"threshold": 0.5}``). Both in config.json and the hash
                     only when not at their defaults
 
