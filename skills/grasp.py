@@ -202,34 +202,39 @@ def detach_all(kitchen) -> None:
 TOUCHDOWN_FORCE = 1.0
 
 
-def palm_touch(kitchen, name: str):
-    """A check that holds once the object ``name`` presses on the hand anywhere but the finger
-    pads (the palm, a finger's back) with more than TOUCHDOWN_FORCE: a friction grasp's approach
-    stops there. Closed on an object pressed into the palm (measured: a mug taken from the basin
-    at 35 N on the palm, 6.7 mm into it), the palm's contact pushes it along the pads while it
-    is carried, and it crept out of the fingers; a weld holds it wherever it is."""
+def _pressing(kitchen, body: int, others: np.ndarray):
+    """A check: do the contacts of ``body`` with the geoms marked in ``others`` press with more
+    than TOUCHDOWN_FORCE in all (a box rests on several contacts: their sum presses)?"""
     m, d = kitchen.model, kitchen.data
-    body = kitchen.km.objects[name].body
-    left, right = kitchen.km.robot.finger_geoms
-    hand = kitchen.km.robot_geom_mask.copy()
-    hand[np.asarray(left, int)] = False
-    hand[np.asarray(right, int)] = False
     force = np.zeros(6)
 
-    def touched() -> bool:
+    def pressed() -> bool:
         n = d.ncon
         if not n:
             return False
         g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
         b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
-        mine = ((b1 == body) & hand[g2]) | ((b2 == body) & hand[g1])
+        mine = ((b1 == body) & others[g2]) | ((b2 == body) & others[g1])
         total = 0.0
         for i in np.flatnonzero(mine):
             mujoco.mj_contactForce(m, d, int(i), force)
             total += force[0]
         return total > TOUCHDOWN_FORCE
 
-    return touched
+    return pressed
+
+
+def palm_touch(kitchen, name: str):
+    """A check that holds once the object ``name`` presses on the hand anywhere but the finger
+    pads (the palm, a finger's back) with more than TOUCHDOWN_FORCE: a friction grasp's approach
+    stops there. Closed on an object pressed into the palm (measured: a mug taken from the basin
+    at 35 N on the palm, 6.7 mm into it), the palm's contact pushes it along the pads while it
+    is carried, and it crept out of the fingers; a weld holds it wherever it is."""
+    left, right = kitchen.km.robot.finger_geoms
+    hand = kitchen.km.robot_geom_mask.copy()
+    hand[np.asarray(left, int)] = False
+    hand[np.asarray(right, int)] = False
+    return _pressing(kitchen, kitchen.km.objects[name].body, hand)
 
 
 def touchdown(kitchen, name: str):
@@ -238,22 +243,4 @@ def touchdown(kitchen, name: str):
     from its hold as taken; a hold a little lower (the loaf carried by the Sawyer's hand: it met
     the counter top 2 cm early) pressed on, and the fingers slid up it until they lost it. A
     weld pushes through (the object sinks into the soft contact); fingers cannot."""
-    m, d = kitchen.model, kitchen.data
-    body = kitchen.km.objects[name].body
-    robot = kitchen.km.robot_geom_mask
-    force = np.zeros(6)
-
-    def touched() -> bool:
-        n = d.ncon
-        if not n:
-            return False
-        g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
-        b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
-        mine = ((b1 == body) & ~robot[g2]) | ((b2 == body) & ~robot[g1])
-        total = 0.0
-        for i in np.flatnonzero(mine):  # a box rests on several contacts: their sum presses
-            mujoco.mj_contactForce(m, d, int(i), force)
-            total += force[0]
-        return total > TOUCHDOWN_FORCE
-
-    return touched
+    return _pressing(kitchen, kitchen.km.objects[name].body, ~kitchen.km.robot_geom_mask)
