@@ -207,9 +207,14 @@ def test_drawer_region_moves_with_the_drawer(fresh):
 
 def test_holding_from_assisted_grasp(fresh):
     assert not holds(fresh, "holding", "apple")
+    weld = fresh.km.grasp_welds["apple"]
     fresh.grasped = "apple"
+    # the hand's belief alone, no weld and no finger on it (a friction grasp that lost it): no
+    assert not holds(fresh, "holding", "apple")
+    fresh.data.eq_active[weld] = 1
     assert holds(fresh, "holding", "apple")
     assert not holds(fresh, "in", "apple", "fridge")  # a held object is nowhere else
+    fresh.data.eq_active[weld] = 0
     fresh.grasped = None
     assert not holds(fresh, "holding", "apple")
 

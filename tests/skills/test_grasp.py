@@ -170,3 +170,9 @@ def test_the_expert_succeeds_by_friction(task, robot):
     r = run_expert(task, 0, "galley", robot, skill_config=SkillConfig(grasp_mode="physical"))
     assert r.success, (r.stopped_at, r.trace[-1] if r.trace else None)
     assert r.violations == 0 and r.facts_match_steps == r.steps
+
+
+def test_the_agents_grasp_names_are_the_skills_modes():
+    from uamcts.agent.config import GRASP_MODES
+
+    assert set(GRASP_MODES) == {m.value for m in GraspMode}

@@ -30,7 +30,7 @@ import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
-from uamcts.agent.config import AgentConfig
+from uamcts.agent.config import GRASP_MODES, AgentConfig
 from uamcts.errors import ConfigError
 from uamcts.scenes.robots import note_unvalidated_robot, robot_help
 from uamcts.planner.config import PROFILES
@@ -408,7 +408,7 @@ def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True)
                         help="physics step, 0.0005-0.01 (default 0.004, the one the skills are "
                              "validated at; a shorter step is slower and closer to continuous "
                              "physics)")
-    parser.add_argument("--grasp", default=d.grasp, choices=("assisted", "physical"),
+    parser.add_argument("--grasp", default=d.grasp, choices=GRASP_MODES,
                         help="how the hand holds in physics: assisted (default: a weld once both "
                              "finger pads touch, a simulator assist named in every result) or "
                              "physical (friction only)")

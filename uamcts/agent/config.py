@@ -158,10 +158,8 @@ class AgentConfig:
             if self.world != "physics":
                 raise ConfigError(f"timestep is a setting of the physics world; the {self.world} "
                                   "world has no physics step")
-        from uamcts.skills.config import GraspMode
-
-        if self.grasp not in [m.value for m in GraspMode]:
-            raise UnknownNameError("grasp mode", self.grasp, [m.value for m in GraspMode])
+        if self.grasp not in GRASP_MODES:
+            raise UnknownNameError("grasp mode", self.grasp, GRASP_MODES)
         if self.grasp != "assisted" and self.world != "physics":
             raise ConfigError(f"grasp is a setting of the physics world; the {self.world} world "
                               "has no hand")
@@ -259,6 +257,10 @@ class AgentConfig:
         blob = json.dumps(d, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
+
+#: the skills' grasp modes (``uamcts.skills.config.GraspMode``), named here so that a configuration
+#: of the symbolic world never imports the physics stack
+GRASP_MODES = ("assisted", "physical")
 
 #: each field's accepted types (None: the value None). Integral and Real, not int and float:
 #: numpy's integers are no ``int`` and were always accepted; a bool is never a number here
