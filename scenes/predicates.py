@@ -208,14 +208,19 @@ def read_features(kitchen) -> np.ndarray:
         else:
             value = kitchen.joint_normalised(f"{a.name}.control")
         f[FEATURE_INDEX[f"{a.name}.control"]] = value
-    r = km.robot
-    opening = np.abs(d.qpos[r.gripper_qpos]).sum()
-    full = np.abs(r.gripper_ctrl_open - r.gripper_ctrl_closed).sum()
-    f[FEATURE_INDEX["gripper.opening"]] = float(np.clip(opening / max(full, 1e-6), 0, 1))
+    f[FEATURE_INDEX["gripper.opening"]] = gripper_opening(kitchen)
     base = kitchen.base_pose()
     i = FEATURE_INDEX["base.x"]
     f[i : i + 4] = (base.x, base.y, np.sin(base.yaw), np.cos(base.yaw))
     return f
+
+
+def gripper_opening(kitchen) -> float:
+    """The fingers' opening, 0 closed .. 1 open: proprioception (the finger joints' encoders)."""
+    r = kitchen.km.robot
+    opening = np.abs(kitchen.data.qpos[r.gripper_qpos]).sum()
+    full = np.abs(r.gripper_ctrl_open - r.gripper_ctrl_closed).sum()
+    return float(np.clip(opening / max(full, 1e-6), 0, 1))
 
 
 def read_state(kitchen) -> State:

@@ -43,6 +43,7 @@ WORK = [
     "uamcts.models.quality.evaluate_models",
     "uamcts.benchmarks.run_benchmarks",
     "uamcts.agent.evaluation.sweep",
+    "uamcts.models.perception.evaluation.evaluate_perception",
 ]
 
 
@@ -414,6 +415,18 @@ CASES: list[tuple[list[str], str]] = [
     (["eval-wm", "--out", "/proc/nope/evalwm"], "/proc/nope/evalwm"),
     (["eval-wm", "--out", "{junk}"], "junk"),
     (["eval-wm", "--out", ""], "--out"),
+    # -- eval-perception
+    (["eval-perception", "--checkpoint", "{missing}"], "missing"),
+    (["eval-perception", "--checkpoint", "{file}"], "a_file.txt"),
+    (["eval-perception", "--seeds", "x"], "x"),
+    (["eval-perception", "--layout", "moon"], "moon"),
+    (["eval-perception", "--tasks", "T9"], "T9"),
+    (["eval-perception", "--robot", "R2D2"], "R2D2"),
+    (["eval-perception", "--workers", "0"], "0"),
+    (["eval-perception", "--out", "{tmp}/figures.txt"], "figures.txt"),
+    (["eval-perception", "--out", "/proc/nope/p.json"], "/proc/nope/p.json"),
+    (["plan", "--world", "symbolic", "--perception", "learned"], "perception"),
+    (["eval", "--perception", "sonar"], "sonar"),
     # -- train-scorer
     (["train-scorer", "--out", "{tmp}/ck", "--tasks", "0"], "'0'"),
     (["train-scorer", "--out", "{tmp}/ck", "--tasks", "1000000"], "1000000"),

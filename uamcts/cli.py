@@ -35,6 +35,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval-wm": ("uamcts.commands.eval_wm", "evaluate a world-model checkpoint"),
     "eval-models": ("uamcts.commands.eval_models", "quality report of scorers and priors"),
     "eval-grounders": ("uamcts.commands.eval_grounders", "how well each goal grounder reads instructions"),
+    "eval-perception": ("uamcts.commands.eval_perception",
+                        "how well the belief from the robot's cameras tracks the simulator"),
     "bench": ("uamcts.commands.bench", "measure speed (--json)"),
 }
 

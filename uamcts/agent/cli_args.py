@@ -30,7 +30,7 @@ import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
-from uamcts.agent.config import GRASP_MODES, AgentConfig
+from uamcts.agent.config import GRASP_MODES, PERCEPTIONS, AgentConfig
 from uamcts.errors import ConfigError
 from uamcts.scenes.robots import note_unvalidated_robot, robot_help
 from uamcts.planner.config import PROFILES
@@ -412,6 +412,11 @@ def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True)
                         help="how the hand holds in physics: assisted (default: a weld once both "
                              "finger pads touch, a simulator assist named in every result) or "
                              "physical (friction only)")
+    parser.add_argument("--perception", default=d.perception, choices=PERCEPTIONS,
+                        help="what the agent plans from in physics: privileged (default: the "
+                             "simulator's state, named so in every result) or learned (the head "
+                             "and wrist RGB-D cameras through the trained perception network and "
+                             "the state estimator)")
     parser.add_argument("--retry-limit", type=int, default=d.retry_limit, metavar="N",
                         help="tries of an action again after it failed in physics from the same "
                              f"observed facts, 0-{CAPS['limit']} (default: {d.retry_limit}; "
@@ -465,6 +470,7 @@ def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentCo
         method=method or getattr(args, "method", "full"), num_simulations=args.simulations,
         max_steps=args.max_steps, world=args.world, layout=args.layout, robot=args.robot,
         timestep=getattr(args, "timestep", None), grasp=getattr(args, "grasp", "assisted"),
+        perception=getattr(args, "perception", "privileged"),
         scorer=args.scorer, prior=args.prior,
         world_model=args.world_model, retry_limit=args.retry_limit,
         revisit_limit=args.revisit_limit, mask_no_ops=args.no_op_mask == "on",

@@ -90,6 +90,12 @@ class AgentConfig:
                     keyword options (``{"threshold": 0.5}``). Both in config.json and the hash
                     only when not at their defaults
 
+    perception      what the agent plans from (:mod:`uamcts.agent.perception`): ``privileged``
+                    (default: the simulator's state, named so in every row) or ``learned`` (the
+                    robot's head and wrist cameras through the trained perception network and
+                    the state estimator; physics only). In config.json and the hash only when
+                    not ``privileged``
+
     Fields are checked by type on construction: an unknown or ill-typed one is a
     :class:`ConfigError` naming it (and the valid fields), never a bare TypeError.
     """
@@ -115,6 +121,7 @@ class AgentConfig:
     grasp: str = "assisted"
     grounder: str = "rules"
     grounder_options: dict[str, Any] = field(default_factory=dict)
+    perception: str = "privileged"
 
     def __post_init__(self) -> None:
         from uamcts.agent.worlds import WORLDS
@@ -163,6 +170,11 @@ class AgentConfig:
         if self.grasp != "assisted" and self.world != "physics":
             raise ConfigError(f"grasp is a setting of the physics world; the {self.world} world "
                               "has no hand")
+        if self.perception not in PERCEPTIONS:
+            raise UnknownNameError("perception", self.perception, PERCEPTIONS)
+        if self.perception != "privileged" and self.world != "physics":
+            raise ConfigError(f"learned perception needs the physics world: the {self.world} "
+                              "world has no cameras")
         if self.planner_profile not in PROFILES:
             raise UnknownNameError("planner profile", self.planner_profile, PROFILES)
         self.planner_config()  # validates the overrides
@@ -229,7 +241,8 @@ class AgentConfig:
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         for name, default in (("strict_backends", False), ("grasp", "assisted"), ("grounder", "rules"),
-                              ("grounder_options", {}), ("planner_profile", "agent")):
+                              ("grounder_options", {}), ("planner_profile", "agent"),
+                              ("perception", "privileged")):
             if d[name] == default:
                 # left out at its default, so config.json and the hash of every configuration
                 # written before the field existed stay as they were
@@ -261,6 +274,8 @@ class AgentConfig:
 #: the skills' grasp modes (``uamcts.skills.config.GraspMode``), named here so that a configuration
 #: of the symbolic world never imports the physics stack
 GRASP_MODES = ("assisted", "physical")
+#: what the agent plans from (``uamcts.agent.perception``), named here for the same reason
+PERCEPTIONS = ("privileged", "learned")
 
 #: each field's accepted types (None: the value None). Integral and Real, not int and float:
 #: numpy's integers are no ``int`` and were always accepted; a bool is never a number here
@@ -270,7 +285,7 @@ _FIELD_TYPES: dict[str, tuple] = {
     "world_model": (str, os.PathLike, None), "scorer_options": (dict,), "prior_options": (dict,),
     "retry_limit": (Integral,), "revisit_limit": (Integral,), "mask_no_ops": (bool,),
     "planner_profile": (str,), "planner": (dict,), "timestep": (Real, None), "strict_backends": (bool,),
-    "grasp": (str,), "grounder": (str,), "grounder_options": (dict,),
+    "grasp": (str,), "grounder": (str,), "grounder_options": (dict,), "perception": (str,),
 }
 _NUMBERS = (Integral, Real)
 _TYPE_WORDS = {str: "a string", Integral: "an integer", Real: "a number",

@@ -31,6 +31,7 @@ import numpy as np
 from uamcts.agent.bindings import (BoundPrior, BoundScorer, ExperiencedWorldModel,
                                    KitchenTaskModel, task_view)
 from uamcts.agent.config import AgentConfig
+from uamcts.agent.perception import belief_diff, belief_errors
 from uamcts.agent.worlds import make_world
 from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS
 
@@ -63,6 +64,11 @@ class StepRecord:
     physics_steps: int
     imagined_match: bool       # the observed next facts equal the world model's prediction
     u_goal: float | None = None  # 1 - the grounder's confidence in the goal it planned for
+    #: the state estimator's uncertainty over the goal's facts after the step (None: privileged
+    #: perception), and the facts its belief got wrong (REFEREE: judged on the simulator's facts)
+    u_state: float | None = None
+    belief_errors: int | None = None
+    belief_diff: list[str] | None = None  # "+f" believed but false, "-f" true but not believed
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -141,6 +147,9 @@ class Agent:
         from uamcts.models.grounders import make_grounder
 
         self.grounder = make_grounder(cfg.grounder, **{**cfg.grounder_options, **strict})
+        from uamcts.agent.perception import make_perception
+
+        self.perception = make_perception(cfg.perception, cfg.world)
         self._world = None
         self.initial_state = None
         self.first_search = None
@@ -162,12 +171,9 @@ class Agent:
                           "symbolic domain on the symbolic world's own facts (evaluation only)")
         # what the agent itself is given that a real robot would not have: named here, so every
         # row and table says it
+        out["perception"] = self.perception.label
         if self.config.world == "physics":
-            out["perception"] = ("privileged: the state the agent plans from is read from the "
-                                 "simulator (contacts, regions, joints, object poses)")
             out["grasp"] = _grasp_label(self.config.grasp)
-        else:
-            out["perception"] = "privileged: the symbolic world's own state"
         return out
 
     def world(self):
@@ -200,7 +206,7 @@ class Agent:
         if self._world is not None:
             self._world.close()
             self._world = None
-        for m in (self.scorer, self.prior, self.grounder):
+        for m in (self.scorer, self.prior, self.grounder, self.perception):
             close = getattr(m, "close", None)
             if close:
                 close()
@@ -235,7 +241,10 @@ class Agent:
         planner = Planner(pcfg)
         rng = np.random.default_rng([int(seed), 104729])
         t_start = time.perf_counter()
-        state = world.reset(task, int(seed))
+        # the simulator's state is the REFEREE's; the agent plans from its perception's state
+        true_state = world.reset(task, int(seed))
+        perception = self.perception
+        state = perception.reset(world, true_state)
         told = instruction if instruction else task.instruction
         grounding = self.ground(told, state)
         goal = grounding.goal
@@ -258,7 +267,8 @@ class Agent:
         end_reason = "step_limit"
         plan_s = exec_s = 0.0
         sim_steps = 0
-        if task.is_success(state):
+        goal_facts = () if goal is None else _goal_fact_indices(goal)
+        if task.is_success(true_state):
             end_reason = "success"
         elif goal is None:
             end_reason = "not_understood"
@@ -300,7 +310,8 @@ class Agent:
             t1 = time.perf_counter()
             if keep_trees:
                 self.trees.append(copy.deepcopy(result.tree))
-            next_state, outcome = world.step(a)
+            true_next, outcome = world.step(a)
+            next_state = perception.update(world, a, outcome, true_next)
             t2 = time.perf_counter()
             plan_s += t1 - t0
             exec_s += t2 - t1
@@ -319,19 +330,24 @@ class Agent:
                 stop_reason=result.stop_reason, phi=phi, u_wm=float(all_u[a]), u_vlm=u_vlm,
                 u_pi=u_pi, prior=p_a, p_success=float(all_p[a]),
                 q=None if not np.isfinite(q) else float(q), visits=int(result.visits[a]),
-                progress=float(task.checklist_progress(next_state)), plan_wall_s=t1 - t0,
+                progress=float(task.checklist_progress(true_next)), plan_wall_s=t1 - t0,
                 exec_wall_s=t2 - t1, physics_steps=int(outcome.physics_steps),
                 imagined_match=bool(np.array_equal(all_next[a].facts, next_state.facts)),
-                u_goal=u_goal)
+                u_goal=u_goal, u_state=perception.uncertainty(goal_facts),
+                belief_errors=(None if perception.name == "privileged"
+                               else belief_errors(next_state, true_next)),
+                belief_diff=(None if perception.name == "privileged"
+                             else belief_diff(next_state, true_next)))
             trace.append(rec)
             if on_step is not None:
                 on_step(rec, world)
-            state = next_state
+            state, true_state = next_state, true_next
             observed[state.key] = observed.get(state.key, 0) + 1
-            if task.is_success(state):
+            if task.is_success(true_state):
                 end_reason = "success"
                 break
-            if kind == "sim_unstable" or (not outcome.success and not _goal_reachable(state, task)):
+            if kind == "sim_unstable" or (not outcome.success
+                                          and not _goal_reachable(true_state, task)):
                 end_reason = "unrecoverable"
                 break
         kinds: dict[str, int] = {}
@@ -388,6 +404,15 @@ def _narrowed(legal: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``legal & mask``, or ``legal`` unchanged where that would leave no action."""
     both = legal & mask
     return both if both.any() else legal
+
+
+def _goal_fact_indices(goal) -> tuple[int, ...]:
+    """The facts a goal names (its true and false literals; the tidy clause's doors and
+    appliances)."""
+    from uamcts.scenes.vocabulary import FACT_INDEX
+
+    keys = list(getattr(goal, "true", ())) + list(getattr(goal, "false", ()))
+    return tuple(FACT_INDEX[k] for k in keys if k in FACT_INDEX)
 
 
 def _grasp_label(grasp: str) -> str:

@@ -195,6 +195,18 @@ def _report(result, files: dict, first, wall: float) -> str:
                      f"{r.progress:.2f} |")
     lines += ["", "Progress is the checklist read from physics by the evaluation (privileged, "
               "never shown to the agent).", ""]
+    if any(r.belief_errors is not None for r in result.trace):
+        lines += ["## What the agent believed, beside what was true", "",
+                  "The agent planned from its state estimator (cameras, odometry, memory); the "
+                  "referee read the facts from physics. `+f`: believed, but false; `-f`: true, "
+                  "but not believed.", "",
+                  "| # | action | facts believed wrongly | u_state |", "|---|---|---|---|"]
+        for r in result.trace:
+            wrong = ", ".join(f"`{d}`" for d in (r.belief_diff or [])[:8])
+            more = len(r.belief_diff or []) - 8
+            wrong += f" and {more} more" if more > 0 else ""
+            lines.append(f"| {r.step + 1} | {r.action_name} | {wrong or 'none'} | {_f(r.u_state)} |")
+        lines.append("")
     if first is not None:
         lines += ["## The first decision", "",
                   "![search trees](search_tree.png)", "",

@@ -1,0 +1,87 @@
+"""The trained perception network, loaded from its checkpoint, as one call per capture.
+
+``PerceptionModel.load()`` reads the shipped checkpoint (``models/checkpoints/perception_learned``)
+or a path, checks its format, vocabulary and checksums, and rebuilds the network.
+``perceive(frames, proprio)`` returns, per fact, the probability that it holds and that the
+frames show it, and the estimated features.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from uamcts.errors import CheckpointError
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints" / "perception_learned"
+
+
+@dataclass
+class Percept:
+    p_fact: np.ndarray   # float32[NUM_FACTS]: P(fact holds | frames), meaningful where shown
+    p_shown: np.ndarray  # float32[NUM_FACTS]: P(the frames show the fact)
+    features: np.ndarray  # float32[len(FEATURE_TARGETS)]
+
+
+class PerceptionModel:
+    def __init__(self, net, header: dict, path: Path):
+        self.net = net
+        self.header = header
+        self.path = path
+        self.size = int(header["config"]["size"])
+
+    @classmethod
+    def load(cls, path=None) -> "PerceptionModel":
+        import torch
+
+        from uamcts.models.perception.network import PerceptionConfig, build_network
+        from uamcts.models.perception.train import FORMAT, FORMAT_VERSION
+        from uamcts.models.safetensors_io import MODEL_FILE, read_checkpoint_file, verify_checksums
+        from uamcts.scenes.vocabulary import vocabulary_hash
+
+        p = Path(path) if path is not None else CHECKPOINT_DIR
+        if p.is_dir():
+            p = p / MODEL_FILE
+        what = "perception checkpoint"
+        header, tensors = read_checkpoint_file(p, what)
+        if header.get("format") != FORMAT:
+            raise CheckpointError(f"{p} is not a uamcts perception checkpoint")
+        if int(header.get("format_version", -1)) != FORMAT_VERSION:
+            raise CheckpointError(f"{what} {p} has format version {header.get('format_version')}, "
+                                  f"this uamcts reads {FORMAT_VERSION}")
+        if header.get("vocabulary_hash") != vocabulary_hash():
+            raise CheckpointError(f"{what} {p} was trained on another vocabulary of facts")
+        verify_checksums(p, what, header, tensors)
+        net = build_network(PerceptionConfig.from_dict(header["config"]))
+        state = {k: torch.from_numpy(np.array(v)) for k, v in tensors.items()}
+        try:
+            net.load_state_dict(state)
+        except RuntimeError as err:
+            raise CheckpointError(f"{what} {p} does not fit its own configuration ({err})") from None
+        net.eval()
+        return cls(net, header, p)
+
+    def perceive_batch(self, head_rgb, head_depth, wrist_rgb, wrist_depth, proprio) -> list[Percept]:
+        import torch
+
+        with torch.no_grad():
+            f, s, x = self.net(*(torch.from_numpy(np.ascontiguousarray(a)) for a in
+                                 (head_rgb, head_depth, wrist_rgb, wrist_depth, proprio)))
+            pf, ps = torch.sigmoid(f).numpy(), torch.sigmoid(s).numpy()
+            x = x.numpy()
+        return [Percept(pf[i], ps[i], x[i]) for i in range(len(pf))]
+
+    def perceive(self, frames, proprio: np.ndarray) -> Percept:
+        """One capture (:class:`uamcts.scenes.cameras.Frames`; a survey capture has no wrist view)."""
+        from uamcts.models.perception.collect import _quantise_depth
+
+        blank = np.zeros((self.size, self.size, 3), dtype=np.uint8)
+        wrgb = frames.rgb.get("wrist", blank)
+        wdep = _quantise_depth(frames.depth["wrist"]) if "wrist" in frames.depth else blank[..., 0]
+        return self.perceive_batch(frames.rgb["head"][None], _quantise_depth(frames.depth["head"])[None],
+                                   wrgb[None], wdep[None], np.asarray(proprio, np.float32)[None])[0]
+
+
+__all__ = ["CHECKPOINT_DIR", "Percept", "PerceptionModel"]

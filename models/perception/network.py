@@ -1,0 +1,99 @@
+"""The perception network: the robot's two RGB-D views and its proprioception to facts.
+
+Each view has its own small convolutional encoder (head and wrist see different things at
+different scales); their codes and the proprioception meet in one MLP with three heads:
+
+* ``facts``: a logit per fact, whether it holds (trained only where the frames show it);
+* ``seen``: a logit per fact, whether the frames show it at all (an object in view, a door's
+  fixture in view): what the state estimator trusts and what it keeps from memory;
+* ``features``: object positions (world frame, metres), door and drawer openings and appliance
+  controls (0..1), trained only where the entity is in view.
+
+Inputs are uint8 RGB and uint8 depth (:data:`uamcts.models.perception.collect.DEPTH_SCALE`),
+normalised inside the network so that the checkpoint carries its own preprocessing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from uamcts.scenes.state import FEATURE_INDEX
+from uamcts.scenes.vocabulary import APPLIANCES, NUM_FACTS, OBJECTS, OPENABLES
+
+
+def feature_targets() -> tuple[str, ...]:
+    """The State features the network estimates (the others come from proprioception)."""
+    names = [f"{o.name}.{c}" for o in OBJECTS for c in ("x", "y", "z")]
+    names += [f"{r.name}.joint" for r in OPENABLES] + [f"{a.name}.control" for a in APPLIANCES]
+    return tuple(names)
+
+
+FEATURE_TARGETS = feature_targets()
+FEATURE_TARGET_INDEX = np.array([FEATURE_INDEX[n] for n in FEATURE_TARGETS])
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    size: int = 96
+    channels: tuple[int, ...] = (24, 32, 48, 64, 96)
+    code: int = 192
+    hidden: int = 384
+    proprio: int = 6
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["channels"] = list(self.channels)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PerceptionConfig":
+        d = dict(d)
+        d["channels"] = tuple(d["channels"])
+        return cls(**d)
+
+
+def build_network(cfg: PerceptionConfig):
+    import torch
+    from torch import nn
+
+    def encoder() -> nn.Module:
+        layers: list[nn.Module] = []
+        c_in = 4
+        for k, c in enumerate(cfg.channels):
+            layers += [nn.Conv2d(c_in, c, 5 if k == 0 else 3, stride=2, padding=2 if k == 0 else 1),
+                       nn.GroupNorm(8, c), nn.ReLU()]
+            c_in = c
+        side = cfg.size
+        for _ in cfg.channels:
+            side = (side + 1) // 2
+        layers += [nn.Flatten(), nn.Linear(c_in * side * side, cfg.code), nn.ReLU()]
+        return nn.Sequential(*layers)
+
+    class PerceptionNet(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.head = encoder()
+            self.wrist = encoder()
+            self.trunk = nn.Sequential(nn.Linear(2 * cfg.code + cfg.proprio, cfg.hidden), nn.ReLU(),
+                                       nn.Linear(cfg.hidden, cfg.hidden), nn.ReLU())
+            self.facts = nn.Linear(cfg.hidden, NUM_FACTS)
+            self.seen = nn.Linear(cfg.hidden, NUM_FACTS)
+            self.features = nn.Linear(cfg.hidden, len(FEATURE_TARGETS))
+
+        @staticmethod
+        def _view(rgb, depth):
+            x = torch.cat([rgb.float() / 255.0, depth.float().unsqueeze(-1) / 255.0], dim=-1)
+            return (x.permute(0, 3, 1, 2) - 0.5) * 2.0
+
+        def forward(self, head_rgb, head_depth, wrist_rgb, wrist_depth, proprio):
+            h = self.head(self._view(head_rgb, head_depth))
+            w = self.wrist(self._view(wrist_rgb, wrist_depth))
+            z = self.trunk(torch.cat([h, w, proprio], dim=-1))
+            return self.facts(z), self.seen(z), self.features(z)
+
+    return PerceptionNet()
+
+
+__all__ = ["FEATURE_TARGETS", "FEATURE_TARGET_INDEX", "PerceptionConfig", "build_network"]
