@@ -31,12 +31,17 @@ class Observation:
     """One view of the world: the State, and optionally an RGB frame and a scene description.
 
     ``rgb`` is ``uint8[H, W, 3]``; ``text`` overrides :func:`describe` (for example a description
-    written by a perception system).
+    written by a perception system). ``frames`` are the robot's camera views
+    (:class:`uamcts.scenes.cameras.Frames`) for scorers that read them; ``frames_id`` says which
+    capture they are (the call cache keys by it: a real capture is never mistaken for a
+    rendering of the same facts).
     """
 
     state: State
     rgb: np.ndarray | None = None
     text: str | None = None
+    frames: object | None = None
+    frames_id: str | None = None
 
     def __post_init__(self) -> None:
         if self.rgb is not None:
@@ -137,4 +142,6 @@ def observation_key(obs: Observation) -> bytes:
     key = obs.state.key
     if obs.text is not None:
         key += b"\x00" + obs.text.encode()
+    if obs.frames_id is not None:
+        key += b"\x01" + obs.frames_id.encode()
     return key

@@ -14,7 +14,10 @@ belief (true or false) and a confidence in 0..1:
    frames show, with a clear answer (P > 0.8 or < 0.2), replaces the belief. An object seen
    has exactly one place (its most probable one); a receptacle in view and open whose object
    is not seen no longer holds it.
-4. **Unknown places.** An object whose place is not known is believed to be where objects of
+4. **Standing conditions.** The object-state rules hold for the belief too: what is believed in
+   the closed fridge is cold, in the running microwave or on a lit burner hot, under the running
+   tap clean.
+5. **Unknown places.** An object whose place is not known is believed to be where objects of
    its kind were most often found when the training episodes began (the location prior kept in
    the checkpoint), among the receptacles not yet searched. That is a belief the cameras then
    confirm or correct, so the agent opens the cabinet to find the mug, and looks elsewhere if it
@@ -96,6 +99,7 @@ class StateEstimator:
             self._observe(s.name, survey_pose=pose)
         self._odometry()
         self._hypothesise()
+        self._settle()
         return self.state()
 
     def update(self, action: int, success: bool) -> State:
@@ -114,6 +118,7 @@ class StateEstimator:
 
         self._observe(current_station(self.kitchen))
         self._hypothesise()
+        self._settle()
         return self.state()
 
     def state(self) -> State:
@@ -256,6 +261,39 @@ class StateEstimator:
             if best is not None:
                 i = FACT_INDEX[best]
                 self._set(i, True, best_p / total if total > 0 else 0.0)
+                # where it is believed to be: the middle of that receptacle (the kitchen's map)
+                centre = self.kitchen.region_frame(_RECEPTACLE_OF_FACT[i])[0]
+                j = FEATURE_INDEX[f"{o.name}.x"]
+                self.features[j:j + 3] = centre
+
+    def _settle(self) -> None:
+        """What the kitchen's standing conditions make true (the rules of
+        :mod:`uamcts.scenes.object_states`, applied to the belief): cold in the closed fridge,
+        hot in the running microwave or on a burner that is on, clean under the running tap."""
+        f = self.facts
+
+        def holds(key: str) -> bool:
+            return bool(f[FACT_INDEX[key]])
+
+        for o in OBJECTS:
+            if not self._exists(o):
+                continue
+            if o.coolable and holds(f"in({o.name},fridge)") and not holds("open(fridge)"):
+                self._set_derived(f"cold({o.name})", f"in({o.name},fridge)")
+            if o.heatable:
+                if (holds(f"in({o.name},microwave)") and holds("is_on(microwave)")
+                        and not holds("open(microwave)")):
+                    self._set_derived(f"hot({o.name})", f"in({o.name},microwave)")
+                for b in ("burner_left", "burner_right"):
+                    if holds(f"on({o.name},{b})") and holds(f"is_on({b})"):
+                        self._set_derived(f"hot({o.name})", f"on({o.name},{b})")
+            if o.cleanable and holds(f"in({o.name},sink_basin)") and holds("is_on(faucet)"):
+                self._set_derived(f"clean({o.name})", f"in({o.name},sink_basin)")
+
+    def _set_derived(self, key: str, because: str) -> None:
+        i = FACT_INDEX[key]
+        if not self.facts[i]:
+            self._set(i, True, self.confidence[FACT_INDEX[because]])
 
 
 def _joint_facts() -> dict[str, int]:

@@ -54,46 +54,104 @@ class PerceptionConfig:
         return cls(**d)
 
 
+def _encoder(cfg) -> "object":
+    """One view's encoder: strided convolutions, then a linear code (``cfg``: either config)."""
+    from torch import nn
+
+    layers: list[nn.Module] = []
+    c_in = 4
+    for k, c in enumerate(cfg.channels):
+        layers += [nn.Conv2d(c_in, c, 5 if k == 0 else 3, stride=2, padding=2 if k == 0 else 1),
+                   nn.GroupNorm(8, c), nn.ReLU()]
+        c_in = c
+    side = cfg.size
+    for _ in cfg.channels:
+        side = (side + 1) // 2
+    layers += [nn.Flatten(), nn.Linear(c_in * side * side, cfg.code), nn.ReLU()]
+    return nn.Sequential(*layers)
+
+
+def _view(rgb, depth):
+    """uint8 RGB [B, H, W, 3] and uint8 depth [B, H, W] -> float [B, 4, H, W] in -1..1."""
+    import torch
+
+    x = torch.cat([rgb.float() / 255.0, depth.float().unsqueeze(-1) / 255.0], dim=-1)
+    return (x.permute(0, 3, 1, 2) - 0.5) * 2.0
+
+
 def build_network(cfg: PerceptionConfig):
     import torch
     from torch import nn
 
-    def encoder() -> nn.Module:
-        layers: list[nn.Module] = []
-        c_in = 4
-        for k, c in enumerate(cfg.channels):
-            layers += [nn.Conv2d(c_in, c, 5 if k == 0 else 3, stride=2, padding=2 if k == 0 else 1),
-                       nn.GroupNorm(8, c), nn.ReLU()]
-            c_in = c
-        side = cfg.size
-        for _ in cfg.channels:
-            side = (side + 1) // 2
-        layers += [nn.Flatten(), nn.Linear(c_in * side * side, cfg.code), nn.ReLU()]
-        return nn.Sequential(*layers)
-
     class PerceptionNet(nn.Module):
         def __init__(self) -> None:
             super().__init__()
-            self.head = encoder()
-            self.wrist = encoder()
+            self.head = _encoder(cfg)
+            self.wrist = _encoder(cfg)
             self.trunk = nn.Sequential(nn.Linear(2 * cfg.code + cfg.proprio, cfg.hidden), nn.ReLU(),
                                        nn.Linear(cfg.hidden, cfg.hidden), nn.ReLU())
             self.facts = nn.Linear(cfg.hidden, NUM_FACTS)
             self.seen = nn.Linear(cfg.hidden, NUM_FACTS)
             self.features = nn.Linear(cfg.hidden, len(FEATURE_TARGETS))
 
-        @staticmethod
-        def _view(rgb, depth):
-            x = torch.cat([rgb.float() / 255.0, depth.float().unsqueeze(-1) / 255.0], dim=-1)
-            return (x.permute(0, 3, 1, 2) - 0.5) * 2.0
-
         def forward(self, head_rgb, head_depth, wrist_rgb, wrist_depth, proprio):
-            h = self.head(self._view(head_rgb, head_depth))
-            w = self.wrist(self._view(wrist_rgb, wrist_depth))
+            h = self.head(_view(head_rgb, head_depth))
+            w = self.wrist(_view(wrist_rgb, wrist_depth))
             z = self.trunk(torch.cat([h, w, proprio], dim=-1))
             return self.facts(z), self.seen(z), self.features(z)
 
     return PerceptionNet()
 
 
-__all__ = ["FEATURE_TARGETS", "FEATURE_TARGET_INDEX", "PerceptionConfig", "build_network"]
+@dataclass(frozen=True)
+class ProgressConfig:
+    """The frame-reading progress scorer: the same two encoders, the instruction's sentence
+    embedding, and ``members`` heads whose spread is u_VLM."""
+
+    size: int = 96
+    channels: tuple[int, ...] = (16, 24, 32, 48, 64)
+    code: int = 128
+    hidden: int = 192
+    proprio: int = 6
+    text: int = 384  # all-MiniLM-L6-v2
+    members: int = 5
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["channels"] = list(self.channels)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ProgressConfig":
+        d = dict(d)
+        d["channels"] = tuple(d["channels"])
+        return cls(**d)
+
+
+def build_progress_network(cfg: ProgressConfig):
+    """Frames + instruction embedding -> ``members`` progress logits [B, K]."""
+    import torch
+    from torch import nn
+
+    class ProgressNet(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.head = _encoder(cfg)
+            self.wrist = _encoder(cfg)
+            self.text = nn.Sequential(nn.Linear(cfg.text, cfg.code), nn.ReLU())
+            width = 3 * cfg.code + cfg.proprio
+            self.members = nn.ModuleList(
+                nn.Sequential(nn.Linear(width, cfg.hidden), nn.ReLU(), nn.Linear(cfg.hidden, 1))
+                for _ in range(cfg.members))
+
+        def forward(self, head_rgb, head_depth, wrist_rgb, wrist_depth, proprio, text):
+            h = self.head(_view(head_rgb, head_depth))
+            w = self.wrist(_view(wrist_rgb, wrist_depth))
+            z = torch.cat([h, w, self.text(text), proprio], dim=-1)
+            return torch.cat([m(z) for m in self.members], dim=-1)
+
+    return ProgressNet()
+
+
+__all__ = ["FEATURE_TARGETS", "FEATURE_TARGET_INDEX", "PerceptionConfig", "ProgressConfig",
+           "build_network", "build_progress_network"]

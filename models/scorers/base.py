@@ -145,6 +145,7 @@ _REGISTRY: dict[str, str] = {
     "openai": "uamcts.models.scorers.openai_scorer:OpenAIScorer",
     "hf": "uamcts.models.scorers.hf_scorer:HFScorer",
     "learned": "uamcts.models.scorers.learned:LearnedScorer",
+    "frames": "uamcts.models.scorers.frames:FramesScorer",
 }
 
 SCORER_NAMES: tuple[str, ...] = tuple(_REGISTRY)

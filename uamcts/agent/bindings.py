@@ -93,20 +93,69 @@ class BoundScorer:
     written into a scratch copy of the kitchen).
     """
 
-    def __init__(self, scorer, view: TaskView, renderer=None, camera: str = "overview"):
+    def __init__(self, scorer, view: TaskView, renderer=None, camera: str = "overview",
+                 frames=None):
         self.scorer = scorer
         self.view = view
         self.renderer = renderer if getattr(scorer, "accepts_images", False) else None
         self.camera = camera
+        self.frames = frames if getattr(scorer, "accepts_frames", False) else None
 
     def score(self, states: Sequence[State]) -> tuple[np.ndarray, np.ndarray]:
         from uamcts.models.observation import Observation
 
+        if self.frames is not None and getattr(self.scorer, "available", True):
+            obs = []
+            for s in states:
+                frames, frames_id = self.frames.frames(s)
+                obs.append(Observation(s, frames=frames, frames_id=frames_id))
+            return self.scorer.score(obs, self.view)
         # a scorer whose breaker is open answers by its fallback: rendering its frames is wasted
         if self.renderer is None or not getattr(self.scorer, "available", True):
             return self.scorer.score([Observation(s) for s in states], self.view)
         obs = [Observation(s, rgb=self.renderer.render(s, self.camera)) for s in states]
         return self.scorer.score(obs, self.view)
+
+
+class FrameSource:
+    """The robot's camera frames of a state, for a scorer that reads frames.
+
+    The state the agent observed now is shown the real capture of the robot's cameras in the
+    live kitchen; any other state (imagined by the world model) is written into a scratch
+    kitchen (:class:`uamcts.scenes.imagine.ImaginedRenderer`) and captured by the same cameras
+    there. Call :meth:`observe` after every observation."""
+
+    def __init__(self, kitchen, size: int):
+        from uamcts.scenes.cameras import RobotCameras
+        from uamcts.scenes.imagine import ImaginedRenderer
+
+        self.kitchen = kitchen
+        self.live = RobotCameras(kitchen, size)
+        self.imagined = ImaginedRenderer(like=kitchen, width=16)
+        self.imagined_cameras = RobotCameras(self.imagined.kitchen, size)
+        self._observed = None
+        self._capture = None
+        self._count = 0
+
+    def observe(self, state: State) -> None:
+        self._observed = state.key
+        self._capture = None
+        self._count += 1
+        self.imagined.copy_episode(self.kitchen)
+
+    def frames(self, state: State):
+        """``(Frames, frames_id)`` of ``state``."""
+        if state.key == self._observed:
+            if self._capture is None:
+                self._capture = self.live.capture()
+            return self._capture, f"live:{self._count}"
+        self.imagined.write(state)
+        return self.imagined_cameras.capture(), "imagined"
+
+    def close(self) -> None:
+        self.live.close()
+        self.imagined_cameras.close()
+        self.imagined.close()
 
 
 class BoundPrior:

@@ -170,6 +170,9 @@ class AgentConfig:
         if self.grasp != "assisted" and self.world != "physics":
             raise ConfigError(f"grasp is a setting of the physics world; the {self.world} world "
                               "has no hand")
+        if self.scorer == "frames" and self.world != "physics" and self.uses_scorer:
+            raise ConfigError(f"the frames scorer reads the robot's cameras: the {self.world} "
+                              "world has none")
         if self.perception not in PERCEPTIONS:
             raise UnknownNameError("perception", self.perception, PERCEPTIONS)
         if self.perception != "privileged" and self.world != "physics":

@@ -199,7 +199,27 @@ class Agent:
                                               width=128, like=getattr(world, "kitchen", None))
         return self._renderer
 
+    def _frame_source(self, world):
+        """For scorers that read the robot's cameras: real frames of the observed state, and
+        imagined states rendered by the same cameras in a scratch kitchen."""
+        if self.scorer is None or not getattr(self.scorer, "accepts_frames", False):
+            return None
+        kitchen = getattr(world, "kitchen", None)
+        if kitchen is None:
+            from uamcts.errors import ConfigError
+
+            raise ConfigError(f"the {self.scorer.name} scorer reads the robot's cameras: it "
+                              "needs the physics world")
+        if getattr(self, "_frames", None) is None or self._frames.kitchen is not kitchen:
+            from uamcts.agent.bindings import FrameSource
+
+            self._frames = FrameSource(kitchen, self.scorer.size)
+        return self._frames
+
     def close(self) -> None:
+        if getattr(self, "_frames", None) is not None:
+            self._frames.close()
+            self._frames = None
         if getattr(self, "_renderer", None) is not None:
             self._renderer.close()
             self._renderer = None
@@ -251,8 +271,11 @@ class Agent:
         u_goal = grounding.u_goal
         view = task_view(task, instruction, understood_goal=goal)
         task_model = KitchenTaskModel(goal, u_goal) if goal is not None else None
-        scorer = (BoundScorer(self.scorer, view, self._imagined_renderer(world))
+        frame_source = self._frame_source(world)
+        scorer = (BoundScorer(self.scorer, view, self._imagined_renderer(world), frames=frame_source)
                   if self.scorer is not None else None)
+        if frame_source is not None:
+            frame_source.observe(state)
         prior = BoundPrior(self.prior, view) if self.prior is not None else None
         kitchen = getattr(world, "kitchen", None)  # None in a world without physics
         if scorer is not None and scorer.renderer is not None and kitchen is not None:
@@ -342,6 +365,8 @@ class Agent:
             if on_step is not None:
                 on_step(rec, world)
             state, true_state = next_state, true_next
+            if frame_source is not None:
+                frame_source.observe(state)
             observed[state.key] = observed.get(state.key, 0) + 1
             if task.is_success(true_state):
                 end_reason = "success"

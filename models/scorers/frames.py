@@ -1,0 +1,118 @@
+"""``frames``: progress read from the robot's camera frames and the instruction (a VLM trained here).
+
+The network (:func:`uamcts.models.perception.network.build_progress_network`) reads the head and
+wrist RGB-D views, the odometry, and the instruction through all-MiniLM-L6-v2; ``members`` heads
+trained on bootstrap draws give Phi (their mean) and u_VLM (their variance). It never reads the
+facts or the goal.
+
+Each observation must carry its frames (``Observation.frames``). In the agent
+(:class:`uamcts.agent.bindings.FrameSource`) the observed state is shown the real frames of the
+robot's cameras; a state the world model only imagined is written into a scratch kitchen and
+rendered by the same cameras, arm in its home posture. Trained by
+:mod:`uamcts.models.scorers.frames_train`; the shipped checkpoint is
+``models/checkpoints/scorer_frames``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uamcts.errors import BackendError, CheckpointError
+from uamcts.models.observation import Observation
+from uamcts.models.scorers.base import ScorerBackend, histogram_entropy
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints" / "scorer_frames"
+
+
+def load_frames_checkpoint(path=None):
+    """``(net, header, file)`` of a frame-scorer checkpoint (the shipped one when None)."""
+    import torch
+
+    from uamcts.models.perception.network import ProgressConfig, build_progress_network
+    from uamcts.models.safetensors_io import MODEL_FILE, read_checkpoint_file, verify_checksums
+    from uamcts.models.scorers.frames_train import FORMAT, FORMAT_VERSION
+    from uamcts.scenes.vocabulary import vocabulary_hash
+
+    p = Path(path) if path is not None else CHECKPOINT_DIR
+    if p.is_dir():
+        p = p / MODEL_FILE
+    what = "frame-scorer checkpoint"
+    header, tensors = read_checkpoint_file(p, what)
+    if header.get("format") != FORMAT:
+        raise CheckpointError(f"{p} is not a uamcts frame-scorer checkpoint")
+    if int(header.get("format_version", -1)) != FORMAT_VERSION:
+        raise CheckpointError(f"{what} {p} has format version {header.get('format_version')}, "
+                              f"this uamcts reads {FORMAT_VERSION}")
+    if header.get("vocabulary_hash") != vocabulary_hash():
+        raise CheckpointError(f"{what} {p} was trained on another vocabulary of facts")
+    verify_checksums(p, what, header, tensors)
+    net = build_progress_network(ProgressConfig.from_dict(header["config"]))
+    try:
+        net.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in tensors.items()})
+    except RuntimeError as err:
+        raise CheckpointError(f"{what} {p} does not fit its own configuration ({err})") from None
+    net.eval()
+    return net, header, p
+
+
+class FramesScorer(ScorerBackend):
+    """See the module docstring. Option: ``checkpoint`` (a directory or file)."""
+
+    name = "frames"
+    privileged = False
+    accepts_frames = True
+
+    def __init__(self, *, checkpoint=None, **kw: Any):
+        super().__init__(**kw)
+        self.net, self.header, self.path = load_frames_checkpoint(checkpoint)
+        self.size = int(self.header["config"]["size"])
+        self._digest = str(self.header.get("tensors_sha256", ""))[:16]
+        self._embedder = None
+
+    def embed(self, texts: list[str]) -> np.ndarray:
+        if self._embedder is None:
+            from uamcts.models.priors.embedding import shared_embedder
+
+            self._embedder = shared_embedder()
+        return self._embedder.encode(list(texts))
+
+    def _score_batch(self, observations: list[Observation], task: object, instruction: str):
+        from uamcts.models.perception.collect import _quantise_depth, proprio_vector
+        from uamcts.models.scorers.frames_train import predict_members
+
+        if any(o.frames is None for o in observations):
+            raise BackendError("an observation without camera frames (the frames scorer reads "
+                               "the robot's cameras)")
+        blank = np.zeros((self.size, self.size), dtype=np.uint8)
+        arrays = {
+            "head_rgb": np.stack([o.frames.rgb["head"] for o in observations]),
+            "head_depth": np.stack([_quantise_depth(o.frames.depth["head"]) for o in observations]),
+            "wrist_rgb": np.stack([o.frames.rgb.get("wrist", np.stack([blank] * 3, -1))
+                                   for o in observations]),
+            "wrist_depth": np.stack([_quantise_depth(o.frames.depth["wrist"]) if "wrist" in o.frames.depth
+                                     else blank for o in observations]),
+            "proprio": np.stack([proprio_vector(o.state) for o in observations]),
+        }
+        arrays["text"] = np.repeat(self.embed([instruction]), len(observations), axis=0)
+        members = predict_members(self.net, arrays)  # [K, B]
+        phi = members.mean(0)
+        if self.uncertainty == "variance":
+            u = members.var(0)
+        else:
+            u = np.array([histogram_entropy(members[:, i]) for i in range(members.shape[1])])
+        return [(float(p), float(v)) for p, v in zip(phi, u)]
+
+    def _cache_extra(self) -> str:
+        return f"{self.name}|{self.uncertainty}|{self._digest}"
+
+    def info(self) -> dict[str, Any]:
+        return {**super().info(), "checkpoint": str(self.path),
+                "members": int(self.header["config"]["members"]),
+                "inputs": "head and wrist RGB-D frames, odometry and the instruction's MiniLM "
+                          "embedding; never the facts or the goal"}
+
+
+__all__ = ["FramesScorer", "load_frames_checkpoint"]
