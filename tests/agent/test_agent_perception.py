@@ -50,3 +50,25 @@ def test_a_symbolic_episode_records_no_belief(tmp_path):
     r = agent.run_episode("T3", 0)
     assert r.backends["perception"].startswith("privileged")
     assert all(s.belief_errors is None and s.u_state is None for s in r.trace)
+
+
+@pytest.mark.slow
+def test_a_physics_episode_on_learned_perception_and_the_frames_scorer():
+    """The shipped perception and frame-scorer checkpoints, end to end in the physics kitchen:
+    the agent plans from its belief, the referee judges the simulator's facts."""
+    from uamcts.agent import Agent
+
+    agent = Agent(AgentConfig(method="full", perception="learned", scorer="frames",
+                              num_simulations=16, max_steps=3))
+    try:
+        r = agent.run_episode("T3", 0)
+    finally:
+        agent.close()
+    assert r.backends["perception"].startswith("learned")
+    assert r.backends["scorer"] == "frames"
+    assert r.steps == 3
+    for s in r.trace:
+        assert isinstance(s.belief_errors, int) and s.belief_errors == len(s.belief_diff)
+        assert 0.0 <= s.u_state <= 1.0
+        assert 0.0 <= s.phi <= 1.0 and s.u_vlm is not None
+    assert r.backend_usage["scorer"]["fallbacks"] == 0
