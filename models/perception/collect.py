@@ -32,6 +32,8 @@ from uamcts.errors import ConfigError
 #: the proprioception the perception model reads (odometry and the gripper): feature names
 PROPRIO_FEATURES = ("base.x", "base.y", "base.sin_yaw", "base.cos_yaw", "gripper.opening")
 DEPTH_SCALE = 255.0 / 4.0  # uint8 per metre: 1.6 cm steps to 4 m
+#: nodes of one replanning search (the optimal plans of T1-T5 need a few thousand)
+REPLAN_NODES = 50_000
 
 
 @dataclass(frozen=True)
@@ -144,7 +146,9 @@ def run_job(job: Job, out_dir: Path) -> Path | None:
             a = int(rng.choice(choices))
         else:
             try:
-                plan = search(state.facts, goal).plan
+                # bounded: a random action can leave a state whose plan is long to find, and a
+                # collection worker must not stall on it
+                plan = search(state.facts, goal, max_nodes=REPLAN_NODES).plan
             except PlanningError:
                 break
             if not plan:

@@ -143,5 +143,16 @@ def observable(counts: np.ndarray, facts: np.ndarray) -> np.ndarray:
     return out
 
 
-__all__ = ["ENTITIES", "FACT_KINDS", "MEMORY", "MIN_PIXELS", "PROPRIO", "VISUAL",
+def shown_from_entities(p_seen: np.ndarray, p_hold: np.ndarray | None = None) -> np.ndarray:
+    """P(shown) per fact from P(in view) per entity (float[..., ENTITIES]): the most visible of
+    the entities a fact is about; whether anything is held is always shown."""
+    out = np.zeros(p_seen.shape[:-1] + (NUM_FACTS,), dtype=np.float32)
+    for i, ents in enumerate(fact_entities()):
+        if ents:
+            out[..., i] = p_seen[..., list(ents)].max(axis=-1)
+    out[..., HOLDING] = 1.0
+    return out
+
+
+__all__ = ["shown_from_entities", "ENTITIES", "FACT_KINDS", "MEMORY", "MIN_PIXELS", "PROPRIO", "VISUAL",
            "entity_of_geom", "observable", "pixel_counts"]

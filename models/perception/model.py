@@ -23,6 +23,7 @@ class Percept:
     p_fact: np.ndarray   # float32[NUM_FACTS]: P(fact holds | frames), meaningful where shown
     p_shown: np.ndarray  # float32[NUM_FACTS]: P(the frames show the fact)
     features: np.ndarray  # float32[len(FEATURE_TARGETS)]
+    p_seen: np.ndarray | None = None  # float32[ENTITIES]: P(each object and fixture is in view)
 
 
 class PerceptionModel:
@@ -69,9 +70,12 @@ class PerceptionModel:
         with torch.no_grad():
             f, s, x = self.net(*(torch.from_numpy(np.ascontiguousarray(a)) for a in
                                  (head_rgb, head_depth, wrist_rgb, wrist_depth, proprio)))
-            pf, ps = torch.sigmoid(f).numpy(), torch.sigmoid(s).numpy()
+            pf, pe = torch.sigmoid(f).numpy(), torch.sigmoid(s).numpy()
             x = x.numpy()
-        return [Percept(pf[i], ps[i], x[i]) for i in range(len(pf))]
+        from uamcts.models.perception.labels import shown_from_entities
+
+        ps = shown_from_entities(pe)
+        return [Percept(pf[i], ps[i], x[i], pe[i]) for i in range(len(pf))]
 
     def perceive(self, frames, proprio: np.ndarray) -> Percept:
         """One capture (:class:`uamcts.scenes.cameras.Frames`; a survey capture has no wrist view)."""

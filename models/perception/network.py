@@ -4,8 +4,9 @@ Each view has its own small convolutional encoder (head and wrist see different 
 different scales); their codes and the proprioception meet in one MLP with three heads:
 
 * ``facts``: a logit per fact, whether it holds (trained only where the frames show it);
-* ``seen``: a logit per fact, whether the frames show it at all (an object in view, a door's
-  fixture in view): what the state estimator trusts and what it keeps from memory;
+* ``seen``: a logit per entity (each object, each fixture), whether it is in view; a fact is
+  shown where what it is about is in view (:mod:`.labels`): what the state estimator trusts,
+  and what it keeps from memory;
 * ``features``: object positions (world frame, metres), door and drawer openings and appliance
   controls (0..1), trained only where the entity is in view.
 
@@ -20,6 +21,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from uamcts.scenes.state import FEATURE_INDEX
+from uamcts.models.perception.labels import ENTITIES
 from uamcts.scenes.vocabulary import APPLIANCES, NUM_FACTS, OBJECTS, OPENABLES
 
 
@@ -91,13 +93,17 @@ def build_network(cfg: PerceptionConfig):
             self.trunk = nn.Sequential(nn.Linear(2 * cfg.code + cfg.proprio, cfg.hidden), nn.ReLU(),
                                        nn.Linear(cfg.hidden, cfg.hidden), nn.ReLU())
             self.facts = nn.Linear(cfg.hidden, NUM_FACTS)
-            self.seen = nn.Linear(cfg.hidden, NUM_FACTS)
+            self.seen = nn.Linear(cfg.hidden, len(ENTITIES))
             self.features = nn.Linear(cfg.hidden, len(FEATURE_TARGETS))
 
-        def forward(self, head_rgb, head_depth, wrist_rgb, wrist_depth, proprio):
+        def code(self, head_rgb, head_depth, wrist_rgb, wrist_depth, proprio):
+            """The trunk's output: what the heads read (a backbone for other heads)."""
             h = self.head(_view(head_rgb, head_depth))
             w = self.wrist(_view(wrist_rgb, wrist_depth))
-            z = self.trunk(torch.cat([h, w, proprio], dim=-1))
+            return self.trunk(torch.cat([h, w, proprio], dim=-1))
+
+        def forward(self, head_rgb, head_depth, wrist_rgb, wrist_depth, proprio):
+            z = self.code(head_rgb, head_depth, wrist_rgb, wrist_depth, proprio)
             return self.facts(z), self.seen(z), self.features(z)
 
     return PerceptionNet()
@@ -115,6 +121,9 @@ class ProgressConfig:
     proprio: int = 6
     text: int = 384  # all-MiniLM-L6-v2
     members: int = 5
+    #: a perception network's configuration (``PerceptionConfig.to_dict()``) whose trunk is the
+    #: frozen backbone: the heads read what it learned to see; None: own encoders
+    backbone: dict | None = None
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -136,18 +145,29 @@ def build_progress_network(cfg: ProgressConfig):
     class ProgressNet(nn.Module):
         def __init__(self) -> None:
             super().__init__()
-            self.head = _encoder(cfg)
-            self.wrist = _encoder(cfg)
+            if cfg.backbone is not None:
+                bcfg = PerceptionConfig.from_dict(cfg.backbone)
+                self.backbone = build_network(bcfg)
+                self.backbone.requires_grad_(False)
+                width = bcfg.hidden + cfg.code + cfg.proprio
+            else:
+                self.head = _encoder(cfg)
+                self.wrist = _encoder(cfg)
+                width = 3 * cfg.code + cfg.proprio
             self.text = nn.Sequential(nn.Linear(cfg.text, cfg.code), nn.ReLU())
-            width = 3 * cfg.code + cfg.proprio
             self.members = nn.ModuleList(
                 nn.Sequential(nn.Linear(width, cfg.hidden), nn.ReLU(), nn.Linear(cfg.hidden, 1))
                 for _ in range(cfg.members))
 
         def forward(self, head_rgb, head_depth, wrist_rgb, wrist_depth, proprio, text):
-            h = self.head(_view(head_rgb, head_depth))
-            w = self.wrist(_view(wrist_rgb, wrist_depth))
-            z = torch.cat([h, w, self.text(text), proprio], dim=-1)
+            if cfg.backbone is not None:
+                with torch.no_grad():
+                    seen = self.backbone.code(head_rgb, head_depth, wrist_rgb, wrist_depth, proprio)
+                z = torch.cat([seen, self.text(text), proprio], dim=-1)
+            else:
+                h = self.head(_view(head_rgb, head_depth))
+                w = self.wrist(_view(wrist_rgb, wrist_depth))
+                z = torch.cat([h, w, self.text(text), proprio], dim=-1)
             return torch.cat([m(z) for m in self.members], dim=-1)
 
     return ProgressNet()

@@ -35,6 +35,7 @@ class TrainSettings:
     threads: int = 2
     time_budget_s: float = 1800.0
     feature_weight: float = 4.0
+    seen_pos_weight: float = 2.0
 
 
 def load_shards(data: Path, seeds: set[int] | None = None, exclude: set[int] | None = None):
@@ -78,8 +79,8 @@ def targets(arrays: dict) -> dict:
 
             fixture = _fixture_of_joints()[name]
             mask[:, j] = seen[:, ENTITY_INDEX[f"fixture:{fixture}"]]
-    return {"facts": facts, "shown": shown, "features": arrays["features"][:, FEATURE_TARGET_INDEX],
-            "feature_mask": mask}
+    return {"facts": facts, "shown": shown, "seen": seen,
+            "features": arrays["features"][:, FEATURE_TARGET_INDEX], "feature_mask": mask}
 
 
 def _batches(n: int, size: int, rng: np.random.Generator):
@@ -92,10 +93,11 @@ def evaluate(net, arrays: dict, tg: dict, batch: int = 256) -> dict:
     """Accuracy of the visual facts where shown, of "shown", and feature errors, on arrays."""
     import torch
 
-    pf, ps, feats = predict_arrays(net, arrays, batch)
+    pf, pe, feats = predict_arrays(net, arrays, batch)
     shown = tg["shown"]
     correct = (pf > 0.5) == tg["facts"]
-    seen_acc = float(((ps > 0.5) == shown)[:, VISUAL].mean())
+    seen_acc = float(((pe > 0.5) == tg["seen"]).mean())
+    seen_recall = float((pe > 0.5)[tg["seen"]].mean()) if tg["seen"].any() else float("nan")
     shown_acc = float(correct[shown].mean()) if shown.any() else float("nan")
     # the samples where every shown fact is right
     exact = float(np.mean([(correct[i] | ~shown[i]).all() for i in range(len(pf))]))
@@ -106,7 +108,8 @@ def evaluate(net, arrays: dict, tg: dict, batch: int = 256) -> dict:
     return {
         "samples": int(len(pf)),
         "shown_fact_accuracy": shown_acc,
-        "shown_detection_accuracy": seen_acc,
+        "entity_detection_accuracy": seen_acc,
+        "entity_detection_recall": seen_recall,
         "frames_all_shown_facts_right": exact,
         "position_error_m_median": float(np.median(err[:, pos][m[:, pos]])) if m[:, pos].any() else None,
         "joint_error_median": float(np.median(err[:, ~pos][m[:, ~pos]])) if m[:, ~pos].any() else None,
@@ -150,7 +153,7 @@ def train(data: Path, out: Path, val_seeds: set[int], cfg: PerceptionConfig = Pe
     steps = settings.epochs * ((n + settings.batch_size - 1) // settings.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, settings.lr, total_steps=steps)
     t0 = time.perf_counter()
-    visual = torch.from_numpy(VISUAL)
+    pos_weight = torch.tensor(settings.seen_pos_weight)
     history = []
     from tqdm import tqdm
 
@@ -167,7 +170,9 @@ def train(data: Path, out: Path, val_seeds: set[int], cfg: PerceptionConfig = Pe
             shown = torch.from_numpy(ttr["shown"][idx])
             l_f = F.binary_cross_entropy_with_logits(f, facts, reduction="none")
             l_f = (l_f * shown).sum() / shown.sum().clamp(min=1)
-            l_s = F.binary_cross_entropy_with_logits(s[:, visual], shown[:, visual].float())
+            # an entity missed costs more than one imagined: the estimator then keeps its memory
+            l_s = F.binary_cross_entropy_with_logits(
+                s, torch.from_numpy(ttr["seen"][idx]).float(), pos_weight=pos_weight)
             fm = torch.from_numpy(ttr["feature_mask"][idx]).float()
             l_x = (F.smooth_l1_loss(x, torch.from_numpy(ttr["features"][idx]), reduction="none",
                                     beta=0.05) * fm).sum() / fm.sum().clamp(min=1)

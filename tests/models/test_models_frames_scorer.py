@@ -69,3 +69,32 @@ def test_a_foreign_checkpoint_is_refused(tmp_path, checkpoint):
     write_checkpoint_file(tmp_path / "p", tensors, dict(header, format="uamcts-perception"))
     with pytest.raises(CheckpointError, match="not a uamcts frame-scorer checkpoint"):
         FramesScorer(checkpoint=tmp_path / "p")
+
+
+def test_heads_on_a_frozen_perception_backbone(tmp_path_factory):
+    """The scorer's heads can read a perception network's trunk, which stays as it was trained."""
+    import sys
+    from pathlib import Path
+
+    import torch
+
+    sys.path.insert(0, str(Path(__file__).parent / "perception"))
+    from test_perception_model import TINY as TINY_PERCEPTION, _shard
+
+    from uamcts.models.perception.model import PerceptionModel
+    from uamcts.models.perception.train import TrainSettings
+    from uamcts.models.perception.train import train as train_perception
+
+    data = tmp_path_factory.mktemp("frames_b")
+    for seed in (1, 2):
+        _shard(data, seed)
+    pdir = tmp_path_factory.mktemp("perc")
+    train_perception(data, pdir, {2}, cfg=TINY_PERCEPTION, progress=False,
+                     settings=TrainSettings(epochs=1, batch_size=8, threads=1))
+    out = tmp_path_factory.mktemp("fs_b")
+    train(data, out, val_seeds={2}, cfg=TINY, embed=fake_embed, progress=False, backbone=pdir,
+          settings=FramesTrainSettings(epochs=1, batch_size=4, threads=1))
+    s = FramesScorer(checkpoint=out)
+    before = PerceptionModel.load(pdir).net.state_dict()
+    after = s.net.backbone.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before)
