@@ -78,6 +78,7 @@ class StateEstimator:
         self.features = np.zeros(NUM_FEATURES, dtype=np.float32)
         self.ruled_out: dict[str, set[str]] = {o.name: set() for o in OBJECTS}
         self.perceive_seconds: list[float] = []
+        self.last_frames = None  # the last capture at the robot's own pose
 
     # -- the lifecycle ------------------------------------------------------------------------
     def reset(self) -> State:
@@ -161,6 +162,8 @@ class StateEstimator:
         t0 = time.perf_counter()
         views = ("head",) if survey_pose is not None else ("head", "wrist")
         frames = self.cameras.capture(views, head_pose=survey_pose)
+        if survey_pose is None:
+            self.last_frames = frames
         p = self.model.perceive(frames, self._proprio(survey_pose))
         if survey_pose is None:
             self.perceive_seconds.append(time.perf_counter() - t0)

@@ -13,7 +13,12 @@ from physics (the referee's):
 * ``position_error_m``: the median distance between believed and true object positions (objects
   that exist), and ``joint_error`` for door, drawer and control openings;
 * ``latency_ms``: one capture of both cameras plus the network, per step (median and 90th
-  percentile), on this machine.
+  percentile), on this machine;
+* ``voc``: the GVL-style value-order correlation of the frames scorer (``--scorer frames``) on
+  each episode's real frames after every step, beside the fact-based ``learned`` scorer's on the
+  simulator's states of the same steps (Spearman's rank correlation of the predicted progress
+  with time; a per-frame scorer does not see the order, so shuffling the frames changes
+  nothing).
 """
 
 from __future__ import annotations
@@ -31,7 +36,16 @@ def _goal_indices(goal) -> list[int]:
     return [FACT_INDEX[k] for k in list(goal.true) + list(goal.false)]
 
 
-def run_episode(model, task_id: str, seed: int, layout: str, robot: str) -> dict:
+def _voc(phi, t) -> float:
+    from scipy.stats import spearmanr
+
+    phi = np.asarray(phi)
+    if len(phi) < 3 or np.all(phi == phi[0]):
+        return 0.0
+    return float(spearmanr(phi, t).statistic)
+
+
+def run_episode(model, task_id: str, seed: int, layout: str, robot: str, scorers=None) -> dict:
     """One expert episode tracked by the estimator: per-step comparisons as plain arrays."""
     from uamcts.models.perception.estimator import StateEstimator
     from uamcts.scenes.astar import PlanningError, search
@@ -48,6 +62,7 @@ def run_episode(model, task_id: str, seed: int, layout: str, robot: str) -> dict
     goal_idx = _goal_indices(world.task.goal)
     steps = [(belief, truth)]
     update_s = []
+    captures = []
     try:
         plan = search(truth.facts, world.task.goal).plan
     except PlanningError:
@@ -58,8 +73,20 @@ def run_episode(model, task_id: str, seed: int, layout: str, robot: str) -> dict
         belief = est.update(a.index, bool(outcome.success))
         update_s.append(time.perf_counter() - t1)
         steps.append((belief, truth))
+        captures.append((est.last_frames, truth))
         if not outcome.success:
             break
+    voc = None
+    if scorers is not None and len(captures) >= 3:
+        from uamcts.models.observation import Observation
+
+        frames_scorer, facts_scorer = scorers
+        task = world.task
+        obs = [Observation(t, frames=f, frames_id=f"eval:{i}") for i, (f, t) in enumerate(captures)]
+        phi_frames, _ = frames_scorer.score(obs, task)
+        phi_facts, _ = facts_scorer.score([Observation(t) for _, t in captures], task)
+        order = np.arange(len(captures))
+        voc = {"frames": _voc(phi_frames, order), "facts": _voc(phi_facts, order)}
     cams.close()
     world.close()
     right = np.array([b.facts == t.facts for b, t in steps])  # [steps, facts]
@@ -73,7 +100,8 @@ def run_episode(model, task_id: str, seed: int, layout: str, robot: str) -> dict
             joint_err.append(abs(float(b.features[FEATURE_INDEX[n]] - t.features[FEATURE_INDEX[n]])))
     return {"task": task_id, "seed": seed, "layout": layout, "robot": robot,
             "right": right, "goal": goal_idx, "pos_err": pos_err, "joint_err": joint_err,
-            "perceive_s": list(est.perceive_seconds), "update_s": update_s, "survey_s": survey_s}
+            "perceive_s": list(est.perceive_seconds), "update_s": update_s, "survey_s": survey_s,
+            "voc": voc}
 
 
 def summarise(episodes: list[dict]) -> dict:
@@ -100,6 +128,10 @@ def summarise(episodes: list[dict]) -> dict:
                        "update_median": float(np.median(upd)) if len(upd) else None,
                        "survey_median_s": float(np.median([e["survey_s"] for e in episodes]))},
         "most_wrong_facts": dict(wrong.most_common(12)),
+        "voc": ({"frames_scorer": float(np.mean([e["voc"]["frames"] for e in episodes if e["voc"]])),
+                 "learned_scorer_on_true_facts": float(np.mean([e["voc"]["facts"] for e in episodes
+                                                                if e["voc"]]))}
+                if any(e["voc"] for e in episodes) else None),
         "per_episode": [{"task": e["task"], "seed": e["seed"], "layout": e["layout"],
                          "exact_match": float(e["right"].all(axis=1).mean()),
                          "task_facts_exact_match": float(e["right"][:, e["goal"]].all(axis=1).mean())}
@@ -115,22 +147,32 @@ def _work(args) -> dict:
     from uamcts.threads import limit_for_this_process
 
     limit_for_this_process(1)
-    checkpoint, task, seed, layout, robot = args
-    global _MODEL
+    checkpoint, task, seed, layout, robot, frames_checkpoint = args
+    global _MODEL, _SCORERS
     if _MODEL is None or _MODEL[0] != checkpoint:
         _MODEL = (checkpoint, PerceptionModel.load(checkpoint))
-    return run_episode(_MODEL[1], task, seed, layout, robot)
+    if frames_checkpoint is not None and _SCORERS is None:
+        from uamcts.models.scorers import make_scorer
+
+        _SCORERS = (make_scorer("frames", checkpoint=frames_checkpoint or None),
+                    make_scorer("learned"))
+    return run_episode(_MODEL[1], task, seed, layout, robot,
+                       _SCORERS if frames_checkpoint is not None else None)
 
 
 _MODEL = None
+_SCORERS = None
 
 
 def evaluate_perception(seeds, layouts, robot: str = "Panda", tasks=("T1", "T2", "T3", "T4", "T5"),
-                        checkpoint=None, workers: int = 1, progress: bool = True) -> dict:
-    """Per layout and over all: the figures of the module docstring."""
+                        checkpoint=None, workers: int = 1, progress: bool = True,
+                        frames_checkpoint: str | None = "") -> dict:
+    """Per layout and over all: the figures of the module docstring. ``frames_checkpoint``: the
+    frames scorer whose VOC is measured ("": the shipped one; None: no VOC)."""
     from tqdm import tqdm
 
-    jobs = [(checkpoint, t, int(s), lay, robot) for lay in layouts for s in seeds for t in tasks]
+    jobs = [(checkpoint, t, int(s), lay, robot, frames_checkpoint)
+            for lay in layouts for s in seeds for t in tasks]
     if workers <= 1:
         episodes = [_work(j) for j in tqdm(jobs, desc="episodes", disable=not progress)]
     else:

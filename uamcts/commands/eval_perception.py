@@ -23,6 +23,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "trained on)")
     parser.add_argument("--robot", default="Panda", help=robot_help())
     parser.add_argument("--tasks", default="T1,T2,T3,T4,T5", help="task ids (default T1-T5)")
+    parser.add_argument("--frames-checkpoint", default=None, metavar="PATH",
+                        help="the frames scorer whose VOC is measured on the same frames "
+                             "(default: the shipped one)")
+    parser.add_argument("--no-voc", action="store_true", help="skip the frames scorer's VOC")
     parser.add_argument("--workers", type=int, default=1, choices=range(1, 9), metavar="N",
                         help="episodes in parallel, 1-8 (default 1)")
     parser.add_argument("--out", default=None, metavar="FILE",
@@ -38,7 +42,9 @@ def _lines(name: str, s: dict) -> list[str]:
             f"odometry {k.get('proprio', 0):.4f}, memory {k.get('memory', 0):.4f})",
             f"  whole-state exact match {s['exact_match']:.3f}; the task's facts {s['task_facts_exact_match']:.3f}",
             f"  object position error {s['position_error_m']:.3f} m (median); joints {s['joint_error']:.3f}",
-            f"  capture + network {lat['perceive_median']:.0f} ms median, {lat['perceive_p90']:.0f} ms p90"]
+            f"  capture + network {lat['perceive_median']:.0f} ms median, {lat['perceive_p90']:.0f} ms p90"] + (
+                [f"  VOC: frames scorer {s['voc']['frames_scorer']:.3f}, learned scorer on the true "
+                 f"facts {s['voc']['learned_scorer_on_true_facts']:.3f}"] if s.get("voc") else [])
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,9 +71,14 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output_file(args.out, "--out", suffix=".json")
     model = PerceptionModel.load(args.checkpoint)  # a missing or damaged checkpoint: exit 2 now
+    frames = None
+    if not args.no_voc:
+        from uamcts.models.scorers.frames import load_frames_checkpoint
+
+        frames = str(load_frames_checkpoint(args.frames_checkpoint)[2].parent)
     result = evaluate_perception(seeds, layouts, args.robot, tasks,
                                  checkpoint=str(model.path.parent), workers=args.workers,
-                                 progress=not args.json)
+                                 progress=not args.json, frames_checkpoint=frames)
     result = {"checkpoint": str(model.path), "robot": args.robot, "seeds": seeds, **result}
     if args.json:
         print(json.dumps(result, indent=2))
