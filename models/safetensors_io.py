@@ -130,6 +130,27 @@ def verify_checksums(p: Path, what: str, header: dict, tensors: dict[str, np.nda
             raise CheckpointError(f"{what} {p} is damaged: tensor {name} holds NaN or infinite values")
 
 
+def read_checked(path, default_dir: Path, what: str, fmt: str, version: int) -> tuple[dict, dict[str, np.ndarray], Path]:
+    """``(header, tensors, file)`` of a checkpoint of format ``fmt`` (a directory or file; the
+    shipped ``default_dir`` when None): its format, version, the vocabulary it was trained on and
+    its checksums checked, each refusal a CheckpointError naming the file."""
+    from uamcts.scenes.vocabulary import vocabulary_hash
+
+    p = Path(path) if path is not None else Path(default_dir)
+    if p.is_dir():
+        p = p / MODEL_FILE
+    header, tensors = read_checkpoint_file(p, what)
+    if header.get("format") != fmt:
+        raise CheckpointError(f"{p} is not a uamcts {what}")
+    if int(header.get("format_version", -1)) != version:
+        raise CheckpointError(f"{what} {p} has format version {header.get('format_version')}, "
+                              f"this uamcts reads {version}")
+    if header.get("vocabulary_hash") != vocabulary_hash():
+        raise CheckpointError(f"{what} {p} was trained on another vocabulary of facts")
+    verify_checksums(p, what, header, tensors)
+    return header, tensors, p
+
+
 def add_header_checksum(path) -> Path:
     """Give a checkpoint written before header checksums its ``header_sha256`` (you vouch for
     its header numbers); its tensor checksum must match. Tensors are rewritten byte for byte."""

@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from uamcts.models.perception.labels import MEMORY, PROPRIO, VISUAL
+from uamcts.models.perception.labels import VISUAL
 from uamcts.models.perception.network import FEATURE_TARGET_INDEX
 from uamcts.scenes.state import FEATURE_INDEX, NUM_FEATURES, State
 from uamcts.scenes.vocabulary import (FACT_INDEX, FACTS, NUM_FACTS, OBJECTS, RECEPTACLES,
@@ -315,4 +315,4 @@ from uamcts.models.perception.network import FEATURE_TARGETS as _TARGET_NAMES  #
 _TARGET_POS = {n: j for j, n in enumerate(_TARGET_NAMES)}
 _JOINT_FACT = _joint_facts()
 
-__all__ = ["StateEstimator", "MEMORY", "PROPRIO"]
+__all__ = ["LOCATION_FACTS", "StateEstimator"]

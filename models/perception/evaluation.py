@@ -29,7 +29,7 @@ from collections import Counter
 import numpy as np
 
 from uamcts.scenes.state import FEATURE_INDEX
-from uamcts.scenes.vocabulary import APPLIANCES, FACT_INDEX, FACTS, NUM_FACTS, OBJECTS, OPENABLES
+from uamcts.scenes.vocabulary import APPLIANCES, FACT_INDEX, FACTS, OBJECTS, OPENABLES
 
 
 def _goal_indices(goal) -> list[int]:

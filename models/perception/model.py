@@ -13,8 +13,6 @@ from pathlib import Path
 
 import numpy as np
 
-from uamcts.errors import CheckpointError
-
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints" / "perception_learned"
 
 
@@ -35,33 +33,14 @@ class PerceptionModel:
 
     @classmethod
     def load(cls, path=None) -> "PerceptionModel":
-        import torch
-
-        from uamcts.models.perception.network import PerceptionConfig, build_network
+        from uamcts.models.perception.network import PerceptionConfig, build_network, load_weights
         from uamcts.models.perception.train import FORMAT, FORMAT_VERSION
-        from uamcts.models.safetensors_io import MODEL_FILE, read_checkpoint_file, verify_checksums
-        from uamcts.scenes.vocabulary import vocabulary_hash
+        from uamcts.models.safetensors_io import read_checked
 
-        p = Path(path) if path is not None else CHECKPOINT_DIR
-        if p.is_dir():
-            p = p / MODEL_FILE
         what = "perception checkpoint"
-        header, tensors = read_checkpoint_file(p, what)
-        if header.get("format") != FORMAT:
-            raise CheckpointError(f"{p} is not a uamcts perception checkpoint")
-        if int(header.get("format_version", -1)) != FORMAT_VERSION:
-            raise CheckpointError(f"{what} {p} has format version {header.get('format_version')}, "
-                                  f"this uamcts reads {FORMAT_VERSION}")
-        if header.get("vocabulary_hash") != vocabulary_hash():
-            raise CheckpointError(f"{what} {p} was trained on another vocabulary of facts")
-        verify_checksums(p, what, header, tensors)
-        net = build_network(PerceptionConfig.from_dict(header["config"]))
-        state = {k: torch.from_numpy(np.array(v)) for k, v in tensors.items()}
-        try:
-            net.load_state_dict(state)
-        except RuntimeError as err:
-            raise CheckpointError(f"{what} {p} does not fit its own configuration ({err})") from None
-        net.eval()
+        header, tensors, p = read_checked(path, CHECKPOINT_DIR, what, FORMAT, FORMAT_VERSION)
+        net = load_weights(build_network(PerceptionConfig.from_dict(header["config"])), tensors,
+                           what, p)
         return cls(net, header, p)
 
     def perceive_batch(self, head_rgb, head_depth, wrist_rgb, wrist_depth, proprio) -> list[Percept]:

@@ -36,13 +36,8 @@ FEATURE_TARGETS = feature_targets()
 FEATURE_TARGET_INDEX = np.array([FEATURE_INDEX[n] for n in FEATURE_TARGETS])
 
 
-@dataclass(frozen=True)
-class PerceptionConfig:
-    size: int = 96
-    channels: tuple[int, ...] = (24, 32, 48, 64, 96)
-    code: int = 192
-    hidden: int = 384
-    proprio: int = 6
+class _Config:
+    """to_dict / from_dict of a frozen configuration whose ``channels`` is a tuple."""
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -50,10 +45,34 @@ class PerceptionConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PerceptionConfig":
+    def from_dict(cls, d: dict):
         d = dict(d)
         d["channels"] = tuple(d["channels"])
         return cls(**d)
+
+
+def load_weights(net, tensors: dict, what: str, path) -> object:
+    """``net`` with the checkpoint ``tensors`` loaded, in evaluation mode; a CheckpointError
+    naming ``path`` when they do not fit it."""
+    import torch
+
+    from uamcts.errors import CheckpointError
+
+    try:
+        net.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in tensors.items()})
+    except RuntimeError as err:
+        raise CheckpointError(f"{what} {path} does not fit its own configuration ({err})") from None
+    net.eval()
+    return net
+
+
+@dataclass(frozen=True)
+class PerceptionConfig(_Config):
+    size: int = 96
+    channels: tuple[int, ...] = (24, 32, 48, 64, 96)
+    code: int = 192
+    hidden: int = 384
+    proprio: int = 6
 
 
 def _encoder(cfg) -> "object":
@@ -110,7 +129,7 @@ def build_network(cfg: PerceptionConfig):
 
 
 @dataclass(frozen=True)
-class ProgressConfig:
+class ProgressConfig(_Config):
     """The frame-reading progress scorer: the same two encoders, the instruction's sentence
     embedding, and ``members`` heads whose spread is u_VLM."""
 
@@ -124,17 +143,6 @@ class ProgressConfig:
     #: a perception network's configuration (``PerceptionConfig.to_dict()``) whose trunk is the
     #: frozen backbone: the heads read what it learned to see; None: own encoders
     backbone: dict | None = None
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["channels"] = list(self.channels)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "ProgressConfig":
-        d = dict(d)
-        d["channels"] = tuple(d["channels"])
-        return cls(**d)
 
 
 def build_progress_network(cfg: ProgressConfig):
@@ -174,4 +182,4 @@ def build_progress_network(cfg: ProgressConfig):
 
 
 __all__ = ["FEATURE_TARGETS", "FEATURE_TARGET_INDEX", "PerceptionConfig", "ProgressConfig",
-           "build_network", "build_progress_network"]
+           "build_network", "build_progress_network", "load_weights"]

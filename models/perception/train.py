@@ -243,16 +243,20 @@ def save(out: Path, net, cfg: PerceptionConfig, settings: TrainSettings, metrics
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m uamcts.models.perception.train",
-                                description=__doc__.split("\n")[0])
+def training_parser(prog: str, description: str, settings) -> argparse.ArgumentParser:
+    """The options every training on collected frames takes (``settings``: its defaults)."""
+    p = argparse.ArgumentParser(prog=prog, description=description)
     p.add_argument("--data", required=True, help="directory of collected shards")
     p.add_argument("--out", required=True, help="checkpoint directory to write")
-    p.add_argument("--val-seeds", default="108,109")
-    p.add_argument("--epochs", type=int, default=TrainSettings.epochs)
-    p.add_argument("--threads", type=int, default=TrainSettings.threads)
-    p.add_argument("--time-budget", type=float, default=TrainSettings.time_budget_s)
-    a = p.parse_args(argv)
+    p.add_argument("--val-seeds", default="108,109", help="seeds held out (default 108,109)")
+    p.add_argument("--epochs", type=int, default=settings.epochs)
+    p.add_argument("--threads", type=int, default=settings.threads)
+    p.add_argument("--time-budget", type=float, default=settings.time_budget_s)
+    return p
+
+
+def run_training(a: argparse.Namespace, train_fn, settings_cls, **kw) -> int:
+    """Check the common options, train, print the figures; 2 on bad input."""
     from uamcts.models.perception.collect import parse_range
 
     try:
@@ -263,10 +267,16 @@ def main(argv: list[str] | None = None) -> int:
     if not Path(a.data).is_dir():
         print(f"error: --data {a.data} is not a directory", file=sys.stderr)
         return 2
-    m = train(Path(a.data), Path(a.out), val,
-              settings=TrainSettings(epochs=a.epochs, threads=a.threads, time_budget_s=a.time_budget))
+    settings = settings_cls(epochs=a.epochs, threads=a.threads, time_budget_s=a.time_budget)
+    m = train_fn(Path(a.data), Path(a.out), val, settings=settings, **kw)
     print(json.dumps({k: v for k, v in m.items() if k != "history"}, indent=2))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = training_parser("python -m uamcts.models.perception.train", __doc__.split("\n")[0],
+                        TrainSettings)
+    return run_training(p.parse_args(argv), train, TrainSettings)
 
 
 if __name__ == "__main__":

@@ -58,6 +58,17 @@ def distribution_stats(p: np.ndarray, values: np.ndarray = BINS) -> tuple[float,
     return mean, var, float(-(nz * np.log(nz)).sum())
 
 
+def members_phi_u(members: np.ndarray, uncertainty: str) -> list[tuple[float, float]]:
+    """An ensemble's answers [K, B] -> per observation (Phi: the members' mean, u: their
+    variance or the entropy of their histogram)."""
+    phi = members.mean(0)
+    if uncertainty == "variance":
+        u = members.var(0)
+    else:
+        u = np.array([histogram_entropy(members[:, i]) for i in range(members.shape[1])])
+    return [(float(p), float(v)) for p, v in zip(phi, u)]
+
+
 class ScorerBackend(ModelBackend):
     """Base of every progress scorer; subclasses implement :meth:`_score_batch`.
 

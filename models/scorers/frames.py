@@ -20,41 +20,24 @@ from typing import Any
 
 import numpy as np
 
-from uamcts.errors import BackendError, CheckpointError
+from uamcts.errors import BackendError
 from uamcts.models.observation import Observation
-from uamcts.models.scorers.base import ScorerBackend, histogram_entropy
+from uamcts.models.scorers.base import ScorerBackend, members_phi_u
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints" / "scorer_frames"
 
 
 def load_frames_checkpoint(path=None):
     """``(net, header, file)`` of a frame-scorer checkpoint (the shipped one when None)."""
-    import torch
-
-    from uamcts.models.perception.network import ProgressConfig, build_progress_network
-    from uamcts.models.safetensors_io import MODEL_FILE, read_checkpoint_file, verify_checksums
+    from uamcts.models.perception.network import (ProgressConfig, build_progress_network,
+                                                  load_weights)
+    from uamcts.models.safetensors_io import read_checked
     from uamcts.models.scorers.frames_train import FORMAT, FORMAT_VERSION
-    from uamcts.scenes.vocabulary import vocabulary_hash
 
-    p = Path(path) if path is not None else CHECKPOINT_DIR
-    if p.is_dir():
-        p = p / MODEL_FILE
     what = "frame-scorer checkpoint"
-    header, tensors = read_checkpoint_file(p, what)
-    if header.get("format") != FORMAT:
-        raise CheckpointError(f"{p} is not a uamcts frame-scorer checkpoint")
-    if int(header.get("format_version", -1)) != FORMAT_VERSION:
-        raise CheckpointError(f"{what} {p} has format version {header.get('format_version')}, "
-                              f"this uamcts reads {FORMAT_VERSION}")
-    if header.get("vocabulary_hash") != vocabulary_hash():
-        raise CheckpointError(f"{what} {p} was trained on another vocabulary of facts")
-    verify_checksums(p, what, header, tensors)
-    net = build_progress_network(ProgressConfig.from_dict(header["config"]))
-    try:
-        net.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in tensors.items()})
-    except RuntimeError as err:
-        raise CheckpointError(f"{what} {p} does not fit its own configuration ({err})") from None
-    net.eval()
+    header, tensors, p = read_checked(path, CHECKPOINT_DIR, what, FORMAT, FORMAT_VERSION)
+    net = load_weights(build_progress_network(ProgressConfig.from_dict(header["config"])), tensors,
+                       what, p)
     return net, header, p
 
 
@@ -97,13 +80,7 @@ class FramesScorer(ScorerBackend):
             "proprio": np.stack([proprio_vector(o.state) for o in observations]),
         }
         arrays["text"] = np.repeat(self.embed([instruction]), len(observations), axis=0)
-        members = predict_members(self.net, arrays)  # [K, B]
-        phi = members.mean(0)
-        if self.uncertainty == "variance":
-            u = members.var(0)
-        else:
-            u = np.array([histogram_entropy(members[:, i]) for i in range(members.shape[1])])
-        return [(float(p), float(v)) for p, v in zip(phi, u)]
+        return members_phi_u(predict_members(self.net, arrays), self.uncertainty)
 
     def _cache_extra(self) -> str:
         return f"{self.name}|{self.uncertainty}|{self._digest}"

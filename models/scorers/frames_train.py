@@ -15,9 +15,7 @@ order in time, beside the fact-based learned scorer's on the same states.
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -230,31 +228,14 @@ def evaluate_voc(data: Path, checkpoint=None, seeds: set[int] | None = None, see
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m uamcts.models.scorers.frames_train",
-                                description=__doc__.split("\n")[0])
-    p.add_argument("--data", required=True, help="directory of collected shards")
-    p.add_argument("--out", required=True, help="checkpoint directory to write")
-    p.add_argument("--val-seeds", default="108,109")
-    p.add_argument("--epochs", type=int, default=FramesTrainSettings.epochs)
-    p.add_argument("--threads", type=int, default=FramesTrainSettings.threads)
-    p.add_argument("--time-budget", type=float, default=FramesTrainSettings.time_budget_s)
+    from uamcts.models.perception.train import run_training, training_parser
+
+    p = training_parser("python -m uamcts.models.scorers.frames_train", __doc__.split("\n")[0],
+                        FramesTrainSettings)
     p.add_argument("--backbone", default=None, metavar="DIR",
                    help="a perception checkpoint whose frozen trunk the heads read")
     a = p.parse_args(argv)
-    from uamcts.models.perception.collect import parse_range
-
-    try:
-        val = set(parse_range(a.val_seeds))
-    except ValueError:
-        print(f"error: bad --val-seeds {a.val_seeds!r}; write e.g. 108,109", file=sys.stderr)
-        return 2
-    if not Path(a.data).is_dir():
-        print(f"error: --data {a.data} is not a directory", file=sys.stderr)
-        return 2
-    m = train(Path(a.data), Path(a.out), val, backbone=a.backbone, settings=FramesTrainSettings(
-        epochs=a.epochs, threads=a.threads, time_budget_s=a.time_budget))
-    print(json.dumps({k: v for k, v in m.items() if k != "history"}, indent=2))
-    return 0
+    return run_training(a, train, FramesTrainSettings, backbone=a.backbone)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from uamcts.models.observation import Observation
-from uamcts.models.scorers.base import ScorerBackend, histogram_entropy
+from uamcts.models.scorers.base import ScorerBackend, members_phi_u
 from uamcts.models.scorers.learned_features import state_inputs
 from uamcts.models.scorers.learned_net import load_checkpoint, scorer_forward
 from uamcts.models.scorers.task_text import (active_spec, goal_label, parse_instruction,
@@ -76,12 +76,7 @@ class LearnedScorer(ScorerBackend):
     def _score_batch(self, observations: list[Observation], task: object, instruction: str):
         facts = np.stack([o.state.facts for o in observations])
         members = self.predict_members(facts, instruction, getattr(self, "_goal", None))
-        phi = members.mean(0)
-        if self.uncertainty == "variance":
-            u = members.var(0)
-        else:
-            u = np.array([histogram_entropy(members[:, i]) for i in range(members.shape[1])])
-        return [(float(p), float(v)) for p, v in zip(phi, u)]
+        return members_phi_u(members, self.uncertainty)
 
     def _cache_extra(self) -> str:
         return (f"{self.name}|{self.uncertainty}|{self._digest}|"
