@@ -45,6 +45,9 @@ from uamcts.scenes.vocabulary import (FACT_INDEX, FACTS, NUM_FACTS, OBJECTS, REC
 DECISIVE = 0.3
 #: the confidence a remembered fact keeps per step it is not seen again
 MEMORY_DECAY = 0.98
+#: the gripper opening (0 closed .. 1 open) with something between the fingers: a mug holds
+#: them at 0.76, the knife's handle at 0.30; open they read 0.99, closed on nothing 0
+HELD_OPENING = (0.1, 0.95)
 _OBJECT_QUAT = (1.0, 0.0, 0.0, 0.0)
 
 
@@ -115,6 +118,7 @@ class StateEstimator:
                 self.facts = nxt
                 self.confidence[changed] = np.maximum(self.confidence[changed], 0.9)
         self._odometry()
+        self._grip()
         from uamcts.scenes.predicates import current_station
 
         self._observe(current_station(self.kitchen))
@@ -126,9 +130,9 @@ class StateEstimator:
         return State(self.facts.copy(), self.features.copy())
 
     def uncertainty(self, fact_indices) -> float:
-        """1 - the least confidence among ``fact_indices`` (0 when none is named)."""
+        """1 - the mean confidence over ``fact_indices`` (0 when none is named)."""
         idx = list(fact_indices)
-        return float(1.0 - self.confidence[idx].min()) if idx else 0.0
+        return float(1.0 - self.confidence[idx].mean()) if idx else 0.0
 
     # -- the parts ----------------------------------------------------------------------------
     def _odometry(self) -> None:
@@ -146,6 +150,20 @@ class StateEstimator:
         from uamcts.scenes.predicates import gripper_opening
 
         f[FEATURE_INDEX["gripper.opening"]] = gripper_opening(self.kitchen)
+
+    def _something_between_fingers(self) -> bool:
+        """The fingers are neither open nor closed on nothing (proprioception: their encoders)."""
+        return HELD_OPENING[0] <= self.features[FEATURE_INDEX["gripper.opening"]] < HELD_OPENING[1]
+
+    def _grip(self) -> None:
+        """What the hand holds, from the gripper: a held object stays held while something is
+        between the fingers; fingers open, or closed on nothing, hold nothing."""
+        if self._something_between_fingers():
+            return
+        for o in OBJECTS:
+            h = HOLDING_FACT[o.name]
+            if self.facts[h]:
+                self._set(h, False, 1.0)  # where it went is for the cameras to say
 
     def _proprio(self, survey_pose) -> np.ndarray:
         v = np.array([self.features[FEATURE_INDEX[n]] for n in
@@ -180,18 +198,22 @@ class StateEstimator:
                 continue
             self._set(int(i), bool(p.p_fact[i] > 0.5), conf[i])
         searched = self._searched(station)
+        holding_now = [o.name for o in OBJECTS if self.facts[HOLDING_FACT[o.name]]]
+        if not survey and not holding_now and self._something_between_fingers():
+            # the fingers hold something the belief does not name: the wrist camera says what
+            hs = [HOLDING_FACT[o.name] for o in OBJECTS]
+            best = hs[int(np.argmax(p.p_fact[hs]))]
+            if p.p_fact[best] > 0.5:
+                holding_now = [FACTS[best].args[0]]
+                self._set(best, True, conf[best])
         for o in OBJECTS:
             loc = LOCATION_FACTS[o.name]
             h = HOLDING_FACT[o.name]
             in_view = bool(shown[loc].any())
-            if not survey and p.p_fact[h] > 0.5 + DECISIVE:
-                self._set(h, True, conf[h])
-                self._set(loc, False, conf[h])
+            if o.name in holding_now:
+                self._set(loc, False, self.confidence[h])
                 self.ruled_out[o.name].clear()
                 continue
-            if not survey and p.p_fact[h] < 0.5 - DECISIVE and self.facts[h]:
-                # it was in the hand and is not any more: where it went is for the frames to say
-                self._set(h, False, conf[h])
             if in_view:
                 best = loc[int(np.argmax(p.p_fact[loc]))]
                 if p.p_fact[best] > 0.5:

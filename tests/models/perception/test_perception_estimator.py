@@ -104,19 +104,29 @@ def test_a_success_applies_the_rules_and_a_failure_waits_for_the_cameras(kitchen
     assert s.holds("is_on", "faucet")  # the skill failed: nothing assumed
 
 
+def test_the_gripper_says_whether_something_is_held(kitchen, monkeypatch):
+    m = ScriptedModel(kitchen, {"sink": percept({"on(mug,counter_sink)": 0.97})})
+    est = StateEstimator(m, FakeCameras(), kitchen)
+    est.reset()
+    between = {"now": True}
+    monkeypatch.setattr(est, "_something_between_fingers", lambda: between["now"])
+    # the camera doubts it (0.02), the fingers are closed on something: the rules stand
+    s = est.update(action("pickup(mug)").index, success=True)
+    assert s.holds("holding", "mug") and not s.holds("on", "mug", "counter_sink")
+    # the fingers closed on nothing: the mug is no longer believed held
+    between["now"] = False
+    s = est.update(action("navigate(sink)").index, success=False)
+    assert not s.holds("holding", "mug")
+
+
 def test_the_cameras_correct_the_belief_only_when_decisive(kitchen):
     m = ScriptedModel(kitchen, {"sink": percept({"on(mug,counter_sink)": 0.97})})
     est = StateEstimator(m, FakeCameras(), kitchen)
     est.reset()
-    m.script["here"] = percept({"holding(mug)": 0.97})
-    s = est.update(action("pickup(mug)").index, success=True)
-    assert s.holds("holding", "mug") and not s.holds("on", "mug", "counter_sink")
-    # the wrist sees the hand empty: the mug is no longer believed held
-    m.script["here"] = percept({"holding(mug)": 0.02, "open(fridge)": 0.6})
+    m.script["here"] = percept({"open(fridge)": 0.6})
     s = est.update(action("navigate(sink)").index, success=False)
-    assert not s.holds("holding", "mug")
     assert not s.holds("open", "fridge")  # 0.6 is no answer: the belief stays
-    # and where the frames show it, it is there
+    # where the frames show it, it is there
     m.script["here"] = percept({"in(mug,sink_basin)": 0.95, "on(mug,counter_sink)": 0.1})
     s = est.update(action("navigate(sink)").index, success=False)
     assert s.holds("in", "mug", "sink_basin") and not s.holds("on", "mug", "counter_sink")
