@@ -6,9 +6,9 @@ pose (odometry) as if it were bolted to the base: it is a camera the robot carri
 room. The wrist camera is robosuite's ``robot0_eye_in_hand``.
 
 The cameras render a copy of the kitchen's model in which the robot's detailed visual meshes
-(412 thousand vertices, 80% of the time of a software-rendered frame) are replaced by its own
-collision hulls, drawn grey: the robot sees its arm as a plain shape, and a frame of both cameras
-takes a quarter of the time. The copy never steps; the colours the simulation writes into the
+(412 thousand vertices) are replaced by its own collision hulls, drawn grey: the robot sees its
+arm as a plain shape, and a software-rendered capture of both cameras takes a sixth of the time
+(30 ms against 176 ms, measured back to back on a 2-core machine). The copy never steps; the colours the simulation writes into the
 live model (the mug's dirt, the water, a burner's glow, the episode's fixture colours) are copied
 into it before every capture.
 
