@@ -51,8 +51,24 @@ class Job:
         return f"{self.layout}_{self.robot}_{self.task}_{self.seed}"
 
 
-def _quantise_depth(d: np.ndarray) -> np.ndarray:
+def quantise_depth(d: np.ndarray) -> np.ndarray:
+    """Metric depth -> the uint8 the networks read (DEPTH_SCALE per metre)."""
     return np.clip(np.rint(d * DEPTH_SCALE), 0, 255).astype(np.uint8)
+
+
+def view_arrays(captures, size: int) -> dict[str, np.ndarray]:
+    """The networks' image inputs for captures (:class:`uamcts.scenes.cameras.Frames`): head and
+    wrist RGB and quantised depth, stacked; a capture without a wrist view (the survey) gets a
+    blank one, as in training."""
+    blank = np.zeros((size, size), dtype=np.uint8)
+    return {
+        "head_rgb": np.stack([f.rgb["head"] for f in captures]),
+        "head_depth": np.stack([quantise_depth(f.depth["head"]) for f in captures]),
+        "wrist_rgb": np.stack([f.rgb["wrist"] if "wrist" in f.rgb else np.stack([blank] * 3, -1)
+                               for f in captures]),
+        "wrist_depth": np.stack([quantise_depth(f.depth["wrist"]) if "wrist" in f.depth else blank
+                                 for f in captures]),
+    }
 
 
 def proprio_vector(state, survey_pose=None) -> np.ndarray:
@@ -88,7 +104,7 @@ def resolve_task(name: str):
 
 def run_job(job: Job, out_dir: Path) -> Path | None:
     """Collect one episode into ``out_dir/<job.name>.npz``; None when the shard is already there."""
-    from uamcts.models.perception.labels import entity_of_geom, pixel_counts
+    from uamcts.models.perception.labels import ENTITIES, entity_of_geom, pixel_counts
     from uamcts.scenes import domain
     from uamcts.scenes.astar import PlanningError, search
     from uamcts.scenes.cameras import Randomisation, RobotCameras
@@ -105,6 +121,7 @@ def run_job(job: Job, out_dir: Path) -> Path | None:
     geom_entity = entity_of_geom(kitchen.km)
     cams = RobotCameras(kitchen, job.size)
     rand = Randomisation.training()
+    n_entities = len(ENTITIES)
     rows: dict[str, list] = {k: [] for k in ("head_rgb", "head_depth", "wrist_rgb", "wrist_depth",
                                              "counts", "facts", "features", "proprio", "step")}
 
@@ -113,23 +130,17 @@ def run_job(job: Job, out_dir: Path) -> Path | None:
         for _ in range(job.renders):
             f = cams.capture(views, rng=rng, randomisation=rand, segmentation=True,
                              head_pose=survey_pose)
-            counts = np.zeros((2, len(geom_entity_names)), dtype=np.int32)
+            counts = np.zeros((2, n_entities), dtype=np.int32)
             for vi, v in enumerate(("head", "wrist")):
                 if v in f.rgb:
                     counts[vi] = pixel_counts(f.segmentation[v], geom_entity)
-            blank = np.zeros((job.size, job.size, 3), dtype=np.uint8)
-            rows["head_rgb"].append(f.rgb["head"])
-            rows["head_depth"].append(_quantise_depth(f.depth["head"]))
-            rows["wrist_rgb"].append(f.rgb.get("wrist", blank))
-            rows["wrist_depth"].append(_quantise_depth(f.depth["wrist"]) if "wrist" in f.depth
-                                       else blank[..., 0])
+            for k, a in view_arrays([f], job.size).items():
+                rows[k].append(a[0])
             rows["counts"].append(counts)
             rows["facts"].append(state.facts.copy())
             rows["features"].append(state.features.copy())
             rows["proprio"].append(proprio_vector(state, survey_pose))
             rows["step"].append(step)
-
-    from uamcts.models.perception.labels import ENTITIES as geom_entity_names
 
     for s in STATIONS:
         record(-1, kitchen.layout.station(s.name))

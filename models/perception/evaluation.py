@@ -36,7 +36,9 @@ def _goal_indices(goal) -> list[int]:
     return [FACT_INDEX[k] for k in list(goal.true) + list(goal.false)]
 
 
-def _voc(phi, t) -> float:
+def voc(phi, t) -> float:
+    """Spearman's rank correlation of predicted progress with time (0 for fewer than 3 frames
+    or a constant prediction)."""
     from scipy.stats import spearmanr
 
     phi = np.asarray(phi)
@@ -76,7 +78,7 @@ def run_episode(model, task_id: str, seed: int, layout: str, robot: str, scorers
         captures.append((est.last_frames, truth))
         if not outcome.success:
             break
-    voc = None
+    vocs = None
     if scorers is not None and len(captures) >= 3:
         from uamcts.models.observation import Observation
 
@@ -86,7 +88,7 @@ def run_episode(model, task_id: str, seed: int, layout: str, robot: str, scorers
         phi_frames, _ = frames_scorer.score(obs, task)
         phi_facts, _ = facts_scorer.score([Observation(t) for _, t in captures], task)
         order = np.arange(len(captures))
-        voc = {"frames": _voc(phi_frames, order), "facts": _voc(phi_facts, order)}
+        vocs = {"frames": voc(phi_frames, order), "facts": voc(phi_facts, order)}
     cams.close()
     world.close()
     right = np.array([b.facts == t.facts for b, t in steps])  # [steps, facts]
@@ -101,7 +103,7 @@ def run_episode(model, task_id: str, seed: int, layout: str, robot: str, scorers
     return {"task": task_id, "seed": seed, "layout": layout, "robot": robot,
             "right": right, "goal": goal_idx, "pos_err": pos_err, "joint_err": joint_err,
             "perceive_s": list(est.perceive_seconds), "update_s": update_s, "survey_s": survey_s,
-            "voc": voc}
+            "voc": vocs}
 
 
 def summarise(episodes: list[dict]) -> dict:

@@ -58,13 +58,11 @@ class PerceptionModel:
 
     def perceive(self, frames, proprio: np.ndarray) -> Percept:
         """One capture (:class:`uamcts.scenes.cameras.Frames`; a survey capture has no wrist view)."""
-        from uamcts.models.perception.collect import _quantise_depth
+        from uamcts.models.perception.collect import view_arrays
 
-        blank = np.zeros((self.size, self.size, 3), dtype=np.uint8)
-        wrgb = frames.rgb.get("wrist", blank)
-        wdep = _quantise_depth(frames.depth["wrist"]) if "wrist" in frames.depth else blank[..., 0]
-        return self.perceive_batch(frames.rgb["head"][None], _quantise_depth(frames.depth["head"])[None],
-                                   wrgb[None], wdep[None], np.asarray(proprio, np.float32)[None])[0]
+        a = view_arrays([frames], self.size)
+        return self.perceive_batch(a["head_rgb"], a["head_depth"], a["wrist_rgb"], a["wrist_depth"],
+                                   np.asarray(proprio, np.float32)[None])[0]
 
 
 __all__ = ["CHECKPOINT_DIR", "Percept", "PerceptionModel"]

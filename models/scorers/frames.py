@@ -63,22 +63,14 @@ class FramesScorer(ScorerBackend):
         return self._embedder.encode(list(texts))
 
     def _score_batch(self, observations: list[Observation], task: object, instruction: str):
-        from uamcts.models.perception.collect import _quantise_depth, proprio_vector
+        from uamcts.models.perception.collect import proprio_vector, view_arrays
         from uamcts.models.scorers.frames_train import predict_members
 
         if any(o.frames is None for o in observations):
             raise BackendError("an observation without camera frames (the frames scorer reads "
                                "the robot's cameras)")
-        blank = np.zeros((self.size, self.size), dtype=np.uint8)
-        arrays = {
-            "head_rgb": np.stack([o.frames.rgb["head"] for o in observations]),
-            "head_depth": np.stack([_quantise_depth(o.frames.depth["head"]) for o in observations]),
-            "wrist_rgb": np.stack([o.frames.rgb.get("wrist", np.stack([blank] * 3, -1))
-                                   for o in observations]),
-            "wrist_depth": np.stack([_quantise_depth(o.frames.depth["wrist"]) if "wrist" in o.frames.depth
-                                     else blank for o in observations]),
-            "proprio": np.stack([proprio_vector(o.state) for o in observations]),
-        }
+        arrays = view_arrays([o.frames for o in observations], self.size)
+        arrays["proprio"] = np.stack([proprio_vector(o.state) for o in observations])
         arrays["text"] = np.repeat(self.embed([instruction]), len(observations), axis=0)
         return members_phi_u(predict_members(self.net, arrays), self.uncertainty)
 

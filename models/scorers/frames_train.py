@@ -188,18 +188,11 @@ def save(out: Path, net, cfg, settings, metrics: dict, tr_names, va_names) -> Pa
     return out
 
 
-def _spearman(a: np.ndarray, b: np.ndarray) -> float:
-    from scipy.stats import spearmanr
-
-    if len(a) < 3 or np.all(a == a[0]):
-        return 0.0
-    return float(spearmanr(a, b).statistic)
-
-
 def evaluate_voc(data: Path, checkpoint=None, seeds: set[int] | None = None, seed: int = 0) -> dict:
     """VOC of the frame scorer and of the fact-based learned scorer on the expert episodes in
     ``data`` (collected with ``--epsilon 0``): frames shuffled, then ranked against time."""
     from uamcts.models.observation import Observation
+    from uamcts.models.perception.evaluation import voc as _spearman
     from uamcts.models.scorers import make_scorer
     from uamcts.models.scorers.frames import FramesScorer
     from uamcts.scenes.state import State

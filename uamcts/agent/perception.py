@@ -11,6 +11,8 @@ success. The agent's state comes from a :class:`Perception`:
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import numpy as np
 
 from uamcts.agent.config import PERCEPTIONS
@@ -19,18 +21,20 @@ from uamcts.scenes.state import State
 
 
 
-class Perception:
+class Perception(ABC):
     """The agent's view of the world. ``reset`` after the world's reset, ``update`` after each
     step; both return the State the agent plans from."""
 
     name = "perception"
     label = ""
 
+    @abstractmethod
     def reset(self, world, true_state: State) -> State:
-        raise NotImplementedError
+        """The belief at the start of an episode."""
 
+    @abstractmethod
     def update(self, world, action: int, outcome, true_state: State) -> State:
-        raise NotImplementedError
+        """The belief after ``action`` ran with ``outcome``."""
 
     def uncertainty(self, fact_indices) -> float | None:
         """The belief's uncertainty over ``fact_indices`` (None: no belief is estimated)."""
