@@ -1,12 +1,12 @@
 """Check the hand-written language evaluation data and print a summary (outside the test suite).
 
-Three files, written by hand and independently of any grounder (see scenes/suites/README.md):
+Three files, written by hand and independently of any grounder (see domain/suites/README.md):
 
-- ``scenes/suites/unseen.json``: unseen compositional tasks, each a goal in the literal form of
-  :func:`uamcts.scenes.goals.parse_goal` (plus ``"tidy": true`` for the tidy clause), a canonical
+- ``domain/suites/unseen.json``: unseen compositional tasks, each a goal in the literal form of
+  :func:`uamcts.domain.goals.parse_goal` (plus ``"tidy": true`` for the tidy clause), a canonical
   instruction, at least three rewordings and an optional scenario;
-- ``scenes/suites/table1_rewordings.json``: three more rewordings of each of T1-T5;
-- ``scenes/suites/refused_instructions.json``: instructions a grounder must refuse.
+- ``domain/suites/table1_rewordings.json``: three more rewordings of each of T1-T5;
+- ``domain/suites/refused_instructions.json``: instructions a grounder must refuse.
 
 What is checked:
 
@@ -14,7 +14,7 @@ What is checked:
   every other suite goal, from T1-T5 and from every single-object task of the training family
   (``family_triples()`` -> ``make_task``);
 - every scenario names real objects, receptacles, doors, appliances and stations, and builds;
-- the optimal plan (A*, :func:`uamcts.scenes.astar.search`) from
+- the optimal plan (A*, :func:`uamcts.domain.astar.search`) from
   ``sample_initial(task, "galley", default_rng(seed)).facts()`` is 20-40 actions for every seed;
 - every task and every T1-T5 entry has at least three distinct rewordings;
 - the refused corpus: at least 60 entries, known categories, unique texts; ``too_long`` entries
@@ -49,12 +49,12 @@ SHIM = "/tmp/shim"
 def _import_project():
     """The project's symbolic modules; the shim path (/tmp/shim) only if uamcts does not import."""
     try:
-        import uamcts.scenes.goals  # noqa: F401
+        import uamcts.domain.goals  # noqa: F401
     except ImportError:
         for name in [m for m in sys.modules if m == "uamcts" or m.startswith("uamcts.")]:
             del sys.modules[name]
         sys.path.insert(0, SHIM)
-        import uamcts.scenes.goals  # noqa: F401
+        import uamcts.domain.goals  # noqa: F401
 
 
 _import_project()
@@ -62,11 +62,11 @@ _import_project()
 import numpy as np  # noqa: E402
 
 from uamcts.errors import ConfigError, UamctsError  # noqa: E402
-from uamcts.scenes.goals import goal_key, goal_task, object_goals, parse_goal  # noqa: E402
-from uamcts.scenes.initial import sample_initial  # noqa: E402
-from uamcts.scenes.astar import SearchLimitError, search  # noqa: E402
-from uamcts.scenes.tasks import TASKS, Scenario, family_triples, make_task  # noqa: E402
-from uamcts.scenes.vocabulary import (  # noqa: E402
+from uamcts.domain.goals import goal_key, goal_task, object_goals, parse_goal  # noqa: E402
+from uamcts.domain.initial import sample_initial  # noqa: E402
+from uamcts.domain.astar import SearchLimitError, search  # noqa: E402
+from uamcts.domain.tasks import TASKS, Scenario, family_triples, make_task  # noqa: E402
+from uamcts.domain.vocabulary import (  # noqa: E402
     APPLIANCES,
     OBJECTS,
     OPENABLES,
@@ -74,9 +74,9 @@ from uamcts.scenes.vocabulary import (  # noqa: E402
     STATIONS,
 )
 
-SUITE = ROOT / "scenes" / "suites" / "unseen.json"
-TABLE1 = ROOT / "scenes" / "suites" / "table1_rewordings.json"
-REFUSED = ROOT / "scenes" / "suites" / "refused_instructions.json"
+SUITE = ROOT / "domain" / "suites" / "unseen.json"
+TABLE1 = ROOT / "domain" / "suites" / "table1_rewordings.json"
+REFUSED = ROOT / "domain" / "suites" / "refused_instructions.json"
 EARLIER_T1_T5 = ROOT / "benchmarks" / "reworded_instructions.json"
 
 MIN_TASKS = 22

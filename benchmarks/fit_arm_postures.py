@@ -5,7 +5,7 @@ carrying the Panda's hand gets the same hand poses at home and at the frontal IK
 skills start from the same places: this script solves, for ``ARM``, the IK of the grip site to
 the Panda's home pose and to each of its frontal-seed poses (with the torso raised so the
 arm's shoulder is as high as the Panda's), from ``--starts`` random starts, and prints the
-``RobotSpec`` fields to paste into ``scenes/robots.py``. Of the converged solutions, the home is
+``RobotSpec`` fields to paste into ``sim/robots.py``. Of the converged solutions, the home is
 the one nearest ``--nominal`` (robosuite's own rest posture by default) and each seed the one
 nearest the home.
 
@@ -31,13 +31,13 @@ import mujoco
 import numpy as np
 import qpsolvers
 
-import uamcts.scenes._robosuite  # noqa: F401  (quiet import first)
+import uamcts.sim._robosuite  # noqa: F401  (quiet import first)
 from robosuite.models import MujocoWorldBase
 from robosuite.models.bases import OmronMobileBase
 from robosuite.models.grippers import gripper_factory
 from robosuite.models.robots import create_robot
 
-from uamcts.scenes.robots import ROBOTS, TORSO_MARGIN, TORSO_TRAVEL
+from uamcts.sim.robots import ROBOTS, TORSO_MARGIN, TORSO_TRAVEL
 
 TORSO = "mobilebase0_joint_torso_height"
 

@@ -15,10 +15,10 @@ import time
 from pathlib import Path
 
 from uamcts.models.grounders import make_grounder
-from uamcts.scenes.goals import format_goal, same_goal
-from uamcts.scenes.tasks import TASKS, get_task
+from uamcts.domain.goals import format_goal, same_goal
+from uamcts.domain.tasks import TASKS, get_task
 
-REWORDINGS = Path(__file__).resolve().parents[1] / "scenes" / "suites" / "table1_rewordings.json"
+REWORDINGS = Path(__file__).resolve().parents[1] / "domain" / "suites" / "table1_rewordings.json"
 
 
 def main() -> int:

@@ -31,9 +31,9 @@ NAVIGATIONS_AFTER = 4  # random navigations after the plan: the base's drive, wi
 
 def parse_case(text: str) -> tuple[str, str, str, int]:
     """``"T1/galley/Panda/0"`` -> its parts, the names checked (a ValueError names what is valid)."""
-    from uamcts.scenes.layouts import resolve_layout
-    from uamcts.scenes.robots import robot_spec
-    from uamcts.scenes.tasks import get_task
+    from uamcts.sim.layouts import resolve_layout
+    from uamcts.sim.robots import robot_spec
+    from uamcts.domain.tasks import get_task
 
     parts = text.split("/")
     if len(parts) != 4 or not parts[3].isdigit():
@@ -49,8 +49,8 @@ def fingerprint_case(task: str, layout: str, robot: str, seed: int) -> list[str]
     import numpy as np
 
     from uamcts.skills.env import KitchenEnv
-    from uamcts.scenes.astar import search
-    from uamcts.scenes.vocabulary import ACTIONS
+    from uamcts.domain.astar import search
+    from uamcts.domain.vocabulary import ACTIONS
 
     env = KitchenEnv(task, layout=layout, robot=robot)
     _, info = env.reset(seed=seed)

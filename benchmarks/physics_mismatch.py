@@ -24,8 +24,8 @@ def mismatches(directory) -> list[dict]:
     import numpy as np
 
     from uamcts.models.world_model.dataset import VIOLATION_NAMES, load_dataset
-    from uamcts.scenes import domain as D
-    from uamcts.scenes.vocabulary import ACTIONS, FACTS, Verb
+    from uamcts.domain import rules as D
+    from uamcts.domain.vocabulary import ACTIONS, FACTS, Verb
 
     names = np.array([f.key for f in FACTS])
     data, _ = load_dataset(directory)

@@ -1,6 +1,6 @@
 """What a progress scorer or an action prior is shown: the State, and optionally a frame and text.
 
-:func:`describe` turns the true facts of a :class:`~uamcts.scenes.state.State` into plain English
+:func:`describe` turns the true facts of a :class:`~uamcts.domain.state.State` into plain English
 with the vocabulary's text forms, for the language models::
 
     The robot is at the sink. The robot's hand is empty. The mug is in the cabinet.
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uamcts.scenes.state import State
-from uamcts.scenes.vocabulary import (
+from uamcts.domain.state import State
+from uamcts.domain.vocabulary import (
     APPLIANCES,
     FACTS,
     OPENABLES,
@@ -32,7 +32,7 @@ class Observation:
 
     ``rgb`` is ``uint8[H, W, 3]``; ``text`` overrides :func:`describe` (for example a description
     written by a perception system). ``frames`` are the robot's camera views
-    (:class:`uamcts.scenes.cameras.Frames`) for scorers that read them; ``frames_id`` says which
+    (:class:`uamcts.sim.cameras.Frames`) for scorers that read them; ``frames_id`` says which
     capture they are (the call cache keys by it: a real capture is never mistaken for a
     rendering of the same facts).
     """

@@ -2,7 +2,7 @@
 
 The trajectories are SYMBOLIC expert plans (facts only): for each task and seed, the initial
 conditions ``sample_initial(task, layout, default_rng(seed))``, the optimal A* plan to the task's
-goal (:func:`uamcts.scenes.astar.search`) and the States along it (``domain.step_state``;
+goal (:func:`uamcts.domain.astar.search`) and the States along it (``domain.step_state``;
 the continuous features are zero, and no frames are rendered).
 
 Scorers (``ScorerBackend.score`` on the whole trajectory, initial and final state included):
@@ -51,7 +51,7 @@ OPTIONAL_PRIORS = ("embedding",)
 
 @dataclass(frozen=True)
 class Trajectory:
-    task: Any  # uamcts.scenes.tasks.Task
+    task: Any  # uamcts.domain.tasks.Task
     seed: int
     states: tuple  # State, len(plan) + 1
     plan: tuple  # Action
@@ -63,10 +63,10 @@ class Trajectory:
 
 def expert_trajectories(seeds: Iterable[int], layout: str = "galley", tasks: Sequence | None = None) -> list[Trajectory]:
     """The optimal symbolic plans of T1-T5 (or ``tasks``) for each seed, with their States."""
-    from uamcts.scenes.domain import step_state
-    from uamcts.scenes.initial import check_layout, sample_initial
-    from uamcts.scenes.astar import search
-    from uamcts.scenes.tasks import TASKS
+    from uamcts.domain.rules import step_state
+    from uamcts.domain.initial import check_layout, sample_initial
+    from uamcts.domain.astar import search
+    from uamcts.domain.tasks import TASKS
 
     check_layout(layout)
     out = []
@@ -132,7 +132,7 @@ def evaluate_scorer(scorer, trajectories: Sequence[Trajectory], bar=None) -> dic
 
 def evaluate_prior(prior, trajectories: Sequence[Trajectory], bar=None) -> dict[str, Any]:
     from uamcts.models.observation import Observation
-    from uamcts.scenes.vocabulary import ACTIONS
+    from uamcts.domain.vocabulary import ACTIONS
 
     masses, top1, times = [], [], []
     for tr in trajectories:
@@ -175,7 +175,7 @@ def evaluate_models(
     from uamcts.models.priors import PRIOR_NAMES, make_prior
     from uamcts.models.scorers import SCORER_NAMES, make_scorer
     from uamcts.models.scorers.calibration import voc
-    from uamcts.scenes.vocabulary import ACTIONS
+    from uamcts.domain.vocabulary import ACTIONS
 
     priors, scorers, seeds = list(priors), list(scorers), [int(s) for s in seeds]
     _check_names("prior", priors, PRIOR_NAMES)
@@ -242,7 +242,7 @@ def evaluate_models(
             "states": int(sum(len(t.states) for t in trajectories)),
             "decisions": int(sum(lengths)),
             "actions": len(ACTIONS),
-            "planner": "A* (uamcts.scenes.astar.search)",
+            "planner": "A* (uamcts.domain.astar.search)",
             "features": "zero (symbolic States, no frames)",
             "priors": priors,
             "scorers": scorers,

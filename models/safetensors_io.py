@@ -134,7 +134,7 @@ def read_checked(path, default_dir: Path, what: str, fmt: str, version: int) -> 
     """``(header, tensors, file)`` of a checkpoint of format ``fmt`` (a directory or file; the
     shipped ``default_dir`` when None): its format, version, the vocabulary it was trained on and
     its checksums checked, each refusal a CheckpointError naming the file."""
-    from uamcts.scenes.vocabulary import vocabulary_hash
+    from uamcts.domain.vocabulary import vocabulary_hash
 
     p = Path(path) if path is not None else Path(default_dir)
     if p.is_dir():

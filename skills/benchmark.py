@@ -89,7 +89,7 @@ def _ik(kitchen, n: int) -> dict[str, float]:
 
 
 def _render(kitchen, frames: int) -> dict[str, Any]:
-    from uamcts.scenes.render import KitchenRenderer
+    from uamcts.sim.render import KitchenRenderer
 
     out: dict[str, Any] = {}
     r = None
@@ -114,7 +114,7 @@ def _render(kitchen, frames: int) -> dict[str, Any]:
 def expert_episode(max_steps: int | None = None, task: str = TASK) -> dict[str, Any]:
     """The seed-0 expert episode of ``task`` with every primitive timed (see the module doc)."""
     from uamcts.skills.env import KitchenEnv
-    from uamcts.scenes.astar import search
+    from uamcts.domain.astar import search
     from uamcts.skills.executor import Executor
 
     t0 = time.perf_counter()
@@ -170,8 +170,8 @@ def expert_episode(max_steps: int | None = None, task: str = TASK) -> dict[str, 
 
 
 def measure(quick: bool = False) -> dict[str, Any]:
-    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
-    from uamcts.scenes.tasks import get_task
+    from uamcts.sim.kitchen import Kitchen, KitchenConfig
+    from uamcts.domain.tasks import get_task
 
     res: dict[str, Any] = {}
     kitchen = Kitchen(KitchenConfig(layout=LAYOUT, robot=ROBOT))

@@ -23,8 +23,8 @@ import numpy as np
 from gymnasium import spaces
 
 from uamcts.errors import ConfigError
-from uamcts.scenes.state import NUM_FEATURES
-from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS, NUM_FACTS
+from uamcts.domain.state import NUM_FEATURES
+from uamcts.domain.vocabulary import ACTIONS, NUM_ACTIONS, NUM_FACTS
 
 
 class KitchenEnv(gym.Env):
@@ -42,7 +42,7 @@ class KitchenEnv(gym.Env):
         render_mode: str | None = None,
         timestep: float | None = None,
     ):
-        from uamcts.scenes.tasks import get_task
+        from uamcts.domain.tasks import get_task
         from uamcts.skills.world import PhysicsWorld
 
         if max_steps <= 0:
@@ -82,7 +82,7 @@ class KitchenEnv(gym.Env):
     # -- gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        from uamcts.scenes.tasks import get_task
+        from uamcts.domain.tasks import get_task
 
         if options and "task" in options:
             t = options["task"]
@@ -141,7 +141,7 @@ class KitchenEnv(gym.Env):
         return ACTIONS[int(index)].text
 
     def _frame(self, size: int) -> np.ndarray:
-        from uamcts.scenes.render import KitchenRenderer
+        from uamcts.sim.render import KitchenRenderer
 
         if self._renderer is None or self._renderer._renderer.width != size:
             if self._renderer is not None:

@@ -26,11 +26,11 @@ import mink
 import numpy as np
 
 from uamcts.errors import ConfigError
-from uamcts.scenes.domain import apply as symbolic_apply
-from uamcts.scenes.domain import precondition_failure
-from uamcts.scenes.outcome import Outcome, Violation
-from uamcts.scenes.predicates import current_station, held_object, read_facts
-from uamcts.scenes.vocabulary import ACTIONS, FACTS, NUM_ACTIONS, Action, Verb
+from uamcts.domain.rules import apply as symbolic_apply
+from uamcts.domain.rules import precondition_failure
+from uamcts.domain.outcome import Outcome, Violation
+from uamcts.sim.predicates import current_station, held_object, read_facts
+from uamcts.domain.vocabulary import ACTIONS, FACTS, NUM_ACTIONS, Action, Verb
 from uamcts.skills import grasp as g
 from uamcts.skills import primitives as P
 from uamcts.skills.config import SkillConfig
@@ -56,7 +56,7 @@ def resolve_action(action: Action | int | str) -> Action:
         if not 0 <= int(action) < NUM_ACTIONS:
             raise ConfigError(f"action index {int(action)} out of range; valid: 0..{NUM_ACTIONS - 1}")
         return ACTIONS[int(action)]
-    from uamcts.scenes.vocabulary import action as by_name
+    from uamcts.domain.vocabulary import action as by_name
 
     return by_name(str(action))
 
@@ -143,7 +143,7 @@ class Executor:
 def _target_geoms(kitchen, a: Action) -> set[int]:
     """Collision geoms of the fixture the action works on (its station's module for open, close,
     put, pickup and toggle; none for navigate)."""
-    from uamcts.scenes.vocabulary import APPLIANCES, RECEPTACLES
+    from uamcts.domain.vocabulary import APPLIANCES, RECEPTACLES
 
     if a.verb is Verb.NAVIGATE:
         return set()
@@ -152,7 +152,7 @@ def _target_geoms(kitchen, a: Action) -> set[int]:
     elif a.verb in (Verb.OPEN, Verb.CLOSE, Verb.PUT):
         station = next(r.station for r in RECEPTACLES if r.name == a.target)
     else:
-        from uamcts.scenes.predicates import object_location
+        from uamcts.sim.predicates import object_location
 
         where = object_location(kitchen, a.target)
         if where is None:

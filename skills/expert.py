@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from uamcts.scenes.vocabulary import FACTS
+from uamcts.domain.vocabulary import FACTS
 from uamcts.skills.config import SkillConfig
 
 #: simulated seconds between two frames given to ``frame_callback`` (the video's frame spacing)
@@ -53,7 +53,7 @@ def run_expert(task="T1", seed: int = 0, layout: str = "galley", robot: str = "P
     (None: the kitchen's default, 4 ms).
     """
     from uamcts.skills.env import KitchenEnv
-    from uamcts.scenes.astar import search
+    from uamcts.domain.astar import search
 
     t0 = time.perf_counter()
     env = KitchenEnv(task, layout=layout, robot=robot, skill_config=skill_config, timestep=timestep)

@@ -18,10 +18,10 @@ import numpy as np
 import qpsolvers
 from quadprog import solve_qp
 
-import uamcts.scenes._robosuite  # noqa: F401
+import uamcts.sim._robosuite  # noqa: F401
 from robosuite.models import MujocoWorldBase
 
-from uamcts.scenes.robots import build_robot_model
+from uamcts.sim.robots import build_robot_model
 from uamcts.skills import ik_kernels
 
 

@@ -19,8 +19,8 @@ import mujoco
 import numpy as np
 
 from uamcts.errors import SceneError
-from uamcts.scenes.geometry import Pose2D, wrap_angle
-from uamcts.scenes.outcome import Violation
+from uamcts.sim.geometry import Pose2D, wrap_angle
+from uamcts.domain.outcome import Violation
 from uamcts.skills import grasp as _grasp
 from uamcts.skills.config import SkillConfig
 from uamcts.skills.ik import ArmIK
@@ -230,7 +230,7 @@ class Motion:
                             f"{m.geom(int(g1[i])).name} hit {m.geom(int(g2[i])).name} ({force[0]:.0f} N)",
                         )
         if self._carrying is not None:
-            from uamcts.scenes.predicates import held_object
+            from uamcts.sim.predicates import held_object
 
             if held_object(self.k) != self._carrying:
                 return MotionFailure(Violation.DROP, f"lost the grasp on the {self._carrying}")

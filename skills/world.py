@@ -2,7 +2,7 @@
 
 Every action is a real motion in MuJoCo (:class:`uamcts.skills.executor.Executor`), and its
 failures are feasibility violations. The world's lifecycle and its observers are those of
-:mod:`uamcts.scenes.world`; here ``after_substep`` runs after every physics step of a primitive,
+:mod:`uamcts.domain.world`; here ``after_substep`` runs after every physics step of a primitive,
 which is how videos are recorded without touching the motion code. The gymnasium environment
 (:class:`uamcts.skills.env.KitchenEnv`) is a thin adapter over this class.
 """
@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import dataclasses
 
-from uamcts.scenes.kitchen import Kitchen, KitchenConfig
-from uamcts.scenes.outcome import Outcome
-from uamcts.scenes.predicates import read_state
-from uamcts.scenes.state import State
-from uamcts.scenes.world import World, WorldObserver
+from uamcts.sim.kitchen import Kitchen, KitchenConfig
+from uamcts.domain.outcome import Outcome
+from uamcts.sim.predicates import read_state
+from uamcts.domain.state import State
+from uamcts.domain.world import World, WorldObserver
 
 
 class PhysicsWorld(World):
@@ -73,7 +73,7 @@ class PhysicsWorld(World):
 
     # -- the lifecycle ---------------------------------------------------------------------
     def _reset(self, task, seed: int) -> State:
-        from uamcts.scenes.tasks import get_task
+        from uamcts.domain.tasks import get_task
 
         self.task = get_task(task) if isinstance(task, str) else task
         self.initial = self._kitchen.reset_task(self.task, int(seed))
@@ -96,7 +96,7 @@ class PhysicsWorld(World):
         return None if self._executor is None else self._executor.last_predicted
 
     def frame(self, camera: str = "overview", width: int = 320, height: int = 240):
-        from uamcts.scenes.render import KitchenRenderer
+        from uamcts.sim.render import KitchenRenderer
 
         r = self._renderers.get((width, height))
         if r is None:

@@ -112,6 +112,6 @@ def test_cli_exit_1_on_section_error(fake_sections, capsys):
 def test_real_registry_names_modules():
     # the registry points at each package's benchmark module; planner's exists already
     assert SECTIONS["planner"].module == "uamcts.planner.benchmark"
-    assert SECTIONS["kitchen"].module == "uamcts.scenes.benchmark"
+    assert SECTIONS["kitchen"].module == "uamcts.sim.benchmark"
     assert benchmarks._module_exists("uamcts.planner.benchmark")
-    assert benchmarks._module_exists("uamcts.scenes.benchmark")
+    assert benchmarks._module_exists("uamcts.sim.benchmark")

@@ -19,7 +19,7 @@ def test_building_the_parser_imports_neither_robosuite_nor_torch():
 
 
 def test_the_tasks_listing_and_a_symbolic_config_do_not_import_robosuite():
-    # they need the layouts' names only (uamcts.scenes.layout_names), not the layouts
+    # they need the layouts' names only (uamcts.domain.layout_names), not the layouts
     code = ("import json, sys\n"
             "from uamcts.commands.tasks import rows\n"
             "from uamcts.agent.config import AgentConfig\n"
@@ -30,8 +30,9 @@ def test_the_tasks_listing_and_a_symbolic_config_do_not_import_robosuite():
 
 
 def test_the_layout_names_are_the_layouts():
-    from uamcts.scenes import layout_names, layouts
-    from uamcts.scenes.kitchen import KitchenConfig
+    from uamcts.domain import layout_names
+    from uamcts.sim import layouts
+    from uamcts.sim.kitchen import KitchenConfig
 
     assert layout_names.LAYOUT_NAMES == tuple(layouts.LAYOUTS) == layouts.LAYOUT_NAMES
     assert layout_names.DEFAULT_LAYOUT == layouts.DEFAULT_LAYOUT == KitchenConfig().layout
@@ -40,7 +41,7 @@ def test_the_layout_names_are_the_layouts():
 def test_the_agent_defaults_the_parser_shows_are_the_kitchens():
     from uamcts.agent.cli_args import agent_field_defaults
     from uamcts.agent.config import AgentConfig
-    from uamcts.scenes.kitchen import KitchenConfig
+    from uamcts.sim.kitchen import KitchenConfig
 
     shown, built = agent_field_defaults(), AgentConfig()
     assert vars(shown) == {k: getattr(built, k) for k in vars(shown)}

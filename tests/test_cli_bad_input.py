@@ -35,7 +35,7 @@ SWEEP = REPO / "benchmarks" / "results" / "table1"
 WORK = [
     "uamcts.agent.episode.Agent", "uamcts.agent.Agent",
     "uamcts.skills.expert.run_expert",
-    "uamcts.scenes.kitchen.Kitchen",
+    "uamcts.sim.kitchen.Kitchen",
     "uamcts.models.world_model.collect.collect",
     "uamcts.models.world_model.train.train",
     "uamcts.models.world_model.heldout.eval_sets",

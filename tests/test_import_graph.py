@@ -2,7 +2,7 @@
 import statement, at module level or inside a function (a deferred import is a dependency too).
 
 Layers, from the bottom: ``uamcts`` (errors, threads, provenance), ``uamcts.planner`` (depends on
-nothing but the bottom), ``uamcts.scenes``, ``uamcts.skills``, ``uamcts.models``, ``uamcts.agent``,
+nothing but the bottom), ``uamcts.domain`` (the symbolic domain), ``uamcts.sim`` (the simulated kitchen), ``uamcts.skills``, ``uamcts.models``, ``uamcts.agent``,
 ``uamcts.commands`` and the command line (``uamcts.cli``, ``uamcts.benchmarks``).
 """
 
@@ -14,9 +14,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 #: source folder -> the package it installs as (pyproject.toml's package-dir)
-FOLDERS = {"uamcts": "uamcts", "scenes": "uamcts.scenes", "skills": "uamcts.skills",
+FOLDERS = {"uamcts": "uamcts", "domain": "uamcts.domain", "sim": "uamcts.sim", "skills": "uamcts.skills",
            "models": "uamcts.models"}
-SUBPACKAGES = ("scenes", "skills", "models", "planner", "agent", "commands")
+SUBPACKAGES = ("domain", "sim", "skills", "models", "planner", "agent", "commands")
 APP = ("uamcts.cli", "uamcts.benchmarks", "uamcts.__main__")
 
 

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-MAPPING = {"uamcts": "uamcts", "scenes": "uamcts.scenes", "skills": "uamcts.skills", "models": "uamcts.models"}
+MAPPING = {"uamcts": "uamcts", "domain": "uamcts.domain", "sim": "uamcts.sim", "skills": "uamcts.skills", "models": "uamcts.models"}
 
 
 def _listed_packages() -> set[str]:
@@ -29,10 +29,12 @@ def test_every_package_folder_is_listed():
 
 
 def test_namespace_maps_the_top_level_folders():
+    import uamcts.domain
     import uamcts.models
-    import uamcts.scenes
+    import uamcts.sim
     import uamcts.skills
 
-    assert Path(uamcts.scenes.__file__).parent == ROOT / "scenes"
+    assert Path(uamcts.domain.__file__).parent == ROOT / "domain"
+    assert Path(uamcts.sim.__file__).parent == ROOT / "sim"
     assert Path(uamcts.skills.__file__).parent == ROOT / "skills"
     assert Path(uamcts.models.__file__).parent == ROOT / "models"

@@ -2,7 +2,9 @@
 
 Sub-packages:
     uamcts.planner  the generic hybrid-UCB MCTS library (Algorithm 1, Eqs. 1-5)
-    uamcts.scenes   the physics kitchen: fixtures, objects, predicates, symbolic domain, tasks
+    uamcts.domain   the symbolic domain: vocabulary, State, rules, A*, tasks, goals, suites
+    uamcts.sim      the simulated kitchen: MuJoCo scene, facts read from physics, rendering,
+                    cameras, and its symbolic twin
     uamcts.skills   discrete primitives executed with mink IK through physics
     uamcts.models   ensemble world model, progress scorers (VLM) and action priors (LLM)
 """

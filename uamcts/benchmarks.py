@@ -49,7 +49,7 @@ SECTIONS: dict[str, Section] = {
     for s in (
         Section("planner", "uamcts.planner.benchmark",
                 "tree search throughput: trivial model, MLP ensemble, reference PUCT, extensions"),
-        Section("kitchen", "uamcts.scenes.benchmark",
+        Section("kitchen", "uamcts.sim.benchmark",
                 "physics kitchen: cold/warm build, reset, mj_step, render, state read"),
         Section("skills", "uamcts.skills.benchmark",
                 "primitives in physics: executor overhead, per-verb wall time, IK, expert episode"),

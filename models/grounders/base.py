@@ -1,7 +1,7 @@
 """Goal grounders: an instruction (and what the robot sees) to the goal it asks for.
 
 ``GoalGrounder.ground(instruction, observation=None) -> Grounding``: the goal (a conjunction of
-vocabulary facts, true or false; see :mod:`uamcts.scenes.goals`), a confidence in [0, 1], and a
+vocabulary facts, true or false; see :mod:`uamcts.domain.goals`), a confidence in [0, 1], and a
 reason where the text was not (fully) understood. ``u_goal = 1 - confidence`` is the fourth
 uncertainty the agent records.
 
@@ -33,14 +33,14 @@ import numpy as np
 from uamcts.errors import BackendError, ConfigError, UamctsError, UnknownNameError
 from uamcts.models.backend import ModelBackend
 from uamcts.models.cache import call_key
-from uamcts.scenes.goals import (
+from uamcts.domain.goals import (
     Goal,
     describe_goal,
     format_goal,
     goal_to_dict,
     make_goal,
 )
-from uamcts.scenes.vocabulary import OBJECTS
+from uamcts.domain.vocabulary import OBJECTS
 
 log = logging.getLogger(__name__)
 
@@ -201,7 +201,7 @@ def _candidates() -> tuple[tuple[str, str], ...]:
     """(normalised text, goal text) of every single-object task the kitchen can do, with the
     tidy clause left off (a refusal names the request, not the housekeeping)."""
     from uamcts.models.grounders.lexicon import normalise
-    from uamcts.scenes.tasks import TEMPLATES, _ALL_RECEPTACLE_NAMES, default_instruction, valid_triple
+    from uamcts.domain.tasks import TEMPLATES, _ALL_RECEPTACLE_NAMES, default_instruction, valid_triple
 
     out = []
     for template in TEMPLATES:

@@ -38,8 +38,8 @@ import numpy as np
 from uamcts.errors import ConfigError
 from uamcts.models.grounders.base import GoalGrounder, Grounding, normalise_goal
 from uamcts.models.grounders.lexicon import mentions, normalise
-from uamcts.scenes.goals import location_fact, make_goal
-from uamcts.scenes.vocabulary import APPLIANCES, FACT_INDEX, OBJECTS, OPENABLES, RECEPTACLES
+from uamcts.domain.goals import location_fact, make_goal
+from uamcts.domain.vocabulary import APPLIANCES, FACT_INDEX, OBJECTS, OPENABLES, RECEPTACLES
 
 _SLICE_OF = {o.slice_of: o.name for o in OBJECTS if o.slice_of}
 _VERB_PROPERTY = {"clean": "clean", "heat": "hot", "cool": "cold", "slice": "sliced"}
@@ -48,7 +48,7 @@ _VERB_PROPERTY = {"clean": "clean", "heat": "hot", "cool": "cold", "slice": "sli
 @lru_cache(maxsize=1)
 def requests() -> tuple[tuple[str, tuple[str, ...], tuple[str, ...], frozenset], ...]:
     """(text, true literals, false literals, objects named) of every expressible request."""
-    from uamcts.scenes.tasks import (TEMPLATES, Scenario, _ALL_RECEPTACLE_NAMES,
+    from uamcts.domain.tasks import (TEMPLATES, Scenario, _ALL_RECEPTACLE_NAMES,
                                      default_instruction, make_task, valid_triple)
 
     out = []

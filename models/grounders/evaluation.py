@@ -3,15 +3,15 @@ what must be refused, confidence against correctness, latency.
 
 Three kinds of text, each with its truth:
 
-* **tasks**: T1-T5 and a suite's tasks (``uamcts.scenes.suites``), each instruction and each of
-  its rewordings (``scenes/suites/table1_rewordings.json`` for T1-T5) against the task's goal.
+* **tasks**: T1-T5 and a suite's tasks (``uamcts.domain.suites``), each instruction and each of
+  its rewordings (``domain/suites/table1_rewordings.json`` for T1-T5) against the task's goal.
   A reading is *correct* when the goal is understood (confidence at the threshold) and equals
   the true goal as a set of literals;
 * **refused**: texts that name nothing in the kitchen, ask what it cannot do, contradict
-  themselves or are too long (``scenes/suites/refused_instructions.json``); a reading is correct
+  themselves or are too long (``domain/suites/refused_instructions.json``); a reading is correct
   when it is not understood;
 * **more sets**, each written by someone who saw neither the grounders nor the other
-  rewordings: ``heldout_*``, ``test_*`` and ``dev3_*`` (``scenes/suites/``), each read once as a
+  rewordings: ``heldout_*``, ``test_*`` and ``dev3_*`` (``domain/suites/``), each read once as a
   blind test when it was written and developed on since, and ``test3_*``, the blind test of the
   grounder as it stands (written after it was last revised; never developed on).
 
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from uamcts.errors import ConfigError
-from uamcts.scenes.suites import SUITES_DIR
+from uamcts.domain.suites import SUITES_DIR
 
 TABLE1_REWORDINGS = SUITES_DIR / "table1_rewordings.json"
 REFUSED = SUITES_DIR / "refused_instructions.json"
@@ -51,8 +51,8 @@ EXTRA_SETS = (("heldout", HELDOUT_REWORDINGS, HELDOUT_REFUSED), ("test", TEST_RE
 
 def task_texts(suites: Sequence[str] = ("unseen",)) -> list[dict[str, Any]]:
     """Every (task, text, kind) to read: canonical and reworded, T1-T5 and the suites."""
-    from uamcts.scenes.suites import load_suite
-    from uamcts.scenes.tasks import TASKS
+    from uamcts.domain.suites import load_suite
+    from uamcts.domain.tasks import TASKS
 
     extra = json.loads(TABLE1_REWORDINGS.read_text()) if TABLE1_REWORDINGS.is_file() else {}
     rows = []
@@ -66,7 +66,7 @@ def task_texts(suites: Sequence[str] = ("unseen",)) -> list[dict[str, Any]]:
                          "kind": "canonical"})
             for r in st.rewordings:
                 rows.append({"set": name, "task": st.task, "text": r, "kind": "reworded"})
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.tasks import get_task
 
     for name, path, _refused in EXTRA_SETS:
         if not path.is_file():
@@ -117,8 +117,8 @@ def evaluate_grounder(grounder, suites: Sequence[str] = ("unseen",), layout: str
                       progress=None, sample: int | None = None, seed: int = 0) -> dict[str, Any]:
     """Accuracy by set and kind, refusals by reason, confidence bins, latency (see the module).
     ``sample``: read a seeded sample of that many texts per set (:func:`sample_texts`)."""
-    from uamcts.scenes.goals import format_goal, same_goal
-    from uamcts.scenes.initial import sample_initial
+    from uamcts.domain.goals import format_goal, same_goal
+    from uamcts.domain.initial import sample_initial
 
     threshold = grounder.threshold
     rows = task_texts(suites)

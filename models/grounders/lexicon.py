@@ -12,7 +12,7 @@ import re
 from dataclasses import dataclass
 from functools import lru_cache
 
-from uamcts.scenes.vocabulary import APPLIANCES, OBJECTS, RECEPTACLES
+from uamcts.domain.vocabulary import APPLIANCES, OBJECTS, RECEPTACLES
 
 #: extra phrases per object (the vocabulary's own text without "the" is always one)
 OBJECT_PHRASES: dict[str, tuple[str, ...]] = {

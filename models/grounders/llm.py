@@ -25,8 +25,8 @@ from typing import Any
 
 from uamcts.errors import BackendError, ConfigError
 from uamcts.models.grounders.base import GoalGrounder, Grounding, normalise_goal
-from uamcts.scenes.goals import TIDY_FALSE, make_goal
-from uamcts.scenes.vocabulary import APPLIANCES, FACTS, OBJECTS, RECEPTACLES
+from uamcts.domain.goals import TIDY_FALSE, make_goal
+from uamcts.domain.vocabulary import APPLIANCES, FACTS, OBJECTS, RECEPTACLES
 
 FACT_KEYS: tuple[str, ...] = tuple(f.key for f in FACTS)
 

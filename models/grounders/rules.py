@@ -71,8 +71,8 @@ from uamcts.models.grounders.lexicon import (
     stem,
     verb_kind,
 )
-from uamcts.scenes.goals import TIDY_FALSE, location_fact, make_goal
-from uamcts.scenes.vocabulary import (
+from uamcts.domain.goals import TIDY_FALSE, location_fact, make_goal
+from uamcts.domain.vocabulary import (
     APPLIANCES,
     FACT_INDEX,
     OBJECTS,

@@ -2,7 +2,7 @@
 
 ``python -m uamcts.models.grounders.train_hf --out models/checkpoints/grounder_hf``
 
-The data come from the task family only (:func:`uamcts.scenes.tasks.family_triples`) and goals
+The data come from the task family only (:func:`uamcts.domain.tasks.family_triples`) and goals
 composed of 1-3 family pieces (placements with or without clean / hot / cold / a slice, doors
 left open or shut, appliances left on or off, the tidy clause or tidy-but-one), phrased by the
 paraphrase generator below (synonyms, clause orders, pronouns, styles: terse, polite, numbered
@@ -24,9 +24,9 @@ import sys
 import time
 from pathlib import Path
 
-from uamcts.scenes.goals import TIDY_FALSE, format_goal, goal_key, make_goal, parse_goal
-from uamcts.scenes.tasks import TARGET_PLACES, TASKS, family_triples
-from uamcts.scenes.vocabulary import APPLIANCES, OPENABLES, object_spec, receptacle_spec, ReceptacleKind
+from uamcts.domain.goals import TIDY_FALSE, format_goal, goal_key, make_goal, parse_goal
+from uamcts.domain.tasks import TARGET_PLACES, TASKS, family_triples
+from uamcts.domain.vocabulary import APPLIANCES, OPENABLES, object_spec, receptacle_spec, ReceptacleKind
 
 # -- words ---------------------------------------------------------------------------------------
 
@@ -162,7 +162,7 @@ def forbidden_goals() -> set:
     """T1-T5's goals and the shipped unseen suite's, as literal sets."""
     global _FORBIDDEN
     if _FORBIDDEN is None:
-        from uamcts.scenes.suites import load_suite
+        from uamcts.domain.suites import load_suite
 
         keys = {goal_key(t.goal) for t in TASKS}
         keys |= {goal_key(st.task.goal) for st in load_suite("unseen")}

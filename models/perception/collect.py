@@ -57,7 +57,7 @@ def quantise_depth(d: np.ndarray) -> np.ndarray:
 
 
 def view_arrays(captures, size: int) -> dict[str, np.ndarray]:
-    """The networks' image inputs for captures (:class:`uamcts.scenes.cameras.Frames`): head and
+    """The networks' image inputs for captures (:class:`uamcts.sim.cameras.Frames`): head and
     wrist RGB and quantised depth, stacked; a capture without a wrist view (the survey) gets a
     blank one, as in training."""
     blank = np.zeros((size, size), dtype=np.uint8)
@@ -74,7 +74,7 @@ def view_arrays(captures, size: int) -> dict[str, np.ndarray]:
 def proprio_vector(state, survey_pose=None) -> np.ndarray:
     """float32[6]: odometry, gripper, and 1.0 for a survey frame (the head placed at a station,
     the wrist view blank). ``survey_pose``: that station's base pose."""
-    from uamcts.scenes.state import FEATURE_INDEX
+    from uamcts.domain.state import FEATURE_INDEX
 
     v = np.array([state.features[FEATURE_INDEX[n]] for n in PROPRIO_FEATURES] + [0.0],
                  dtype=np.float32)
@@ -92,7 +92,7 @@ FAMILY_SIZE = 64
 
 def resolve_task(name: str):
     """A task id, or ``family:K``: the K-th of the training family's tasks."""
-    from uamcts.scenes.tasks import get_task, training_tasks
+    from uamcts.domain.tasks import get_task, training_tasks
 
     if name.startswith("family:"):
         k = int(name.split(":", 1)[1])
@@ -105,10 +105,10 @@ def resolve_task(name: str):
 def run_job(job: Job, out_dir: Path) -> Path | None:
     """Collect one episode into ``out_dir/<job.name>.npz``; None when the shard is already there."""
     from uamcts.models.perception.labels import ENTITIES, entity_of_geom, pixel_counts
-    from uamcts.scenes import domain
-    from uamcts.scenes.astar import PlanningError, search
-    from uamcts.scenes.cameras import Randomisation, RobotCameras
-    from uamcts.scenes.vocabulary import STATIONS
+    from uamcts.domain import rules as domain
+    from uamcts.domain.astar import PlanningError, search
+    from uamcts.sim.cameras import Randomisation, RobotCameras
+    from uamcts.domain.vocabulary import STATIONS
     from uamcts.skills.world import PhysicsWorld
 
     target = out_dir / f"{job.name}.npz"
@@ -198,8 +198,8 @@ def parse_range(text: str) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from uamcts.scenes.layout_names import LAYOUT_NAMES
-    from uamcts.scenes.tasks import TASK_IDS
+    from uamcts.domain.layout_names import LAYOUT_NAMES
+    from uamcts.domain.tasks import TASK_IDS
 
     p = argparse.ArgumentParser(prog="python -m uamcts.models.perception.collect",
                                 description=__doc__.split("\n")[0])

@@ -37,8 +37,8 @@ import numpy as np
 
 from uamcts.models.perception.labels import VISUAL
 from uamcts.models.perception.network import FEATURE_TARGET_INDEX
-from uamcts.scenes.state import FEATURE_INDEX, NUM_FEATURES, State
-from uamcts.scenes.vocabulary import (FACT_INDEX, FACTS, NUM_FACTS, OBJECTS, RECEPTACLES,
+from uamcts.domain.state import FEATURE_INDEX, NUM_FEATURES, State
+from uamcts.domain.vocabulary import (FACT_INDEX, FACTS, NUM_FACTS, OBJECTS, RECEPTACLES,
                                       STATIONS)
 
 #: a fact the frames show replaces the belief when its probability is this far from 0.5
@@ -66,7 +66,7 @@ _RECEPTACLE_OF_FACT = {i: f.args[1] for i, f in enumerate(FACTS) if f.predicate 
 
 
 class StateEstimator:
-    """The belief of one episode. ``cameras``: :class:`uamcts.scenes.cameras.RobotCameras` on the
+    """The belief of one episode. ``cameras``: :class:`uamcts.sim.cameras.RobotCameras` on the
     world's kitchen; ``model``: :class:`uamcts.models.perception.model.PerceptionModel`."""
 
     def __init__(self, model, cameras, kitchen):
@@ -108,7 +108,7 @@ class StateEstimator:
 
     def update(self, action: int, success: bool) -> State:
         """The belief after ``action`` ran and its skill reported ``success``."""
-        from uamcts.scenes import domain
+        from uamcts.domain import rules as domain
 
         self.confidence *= MEMORY_DECAY
         if success:
@@ -119,7 +119,7 @@ class StateEstimator:
                 self.confidence[changed] = np.maximum(self.confidence[changed], 0.9)
         self._odometry()
         self._grip()
-        from uamcts.scenes.predicates import current_station
+        from uamcts.sim.predicates import current_station
 
         self._observe(current_station(self.kitchen))
         self._hypothesise()
@@ -136,7 +136,7 @@ class StateEstimator:
 
     # -- the parts ----------------------------------------------------------------------------
     def _odometry(self) -> None:
-        from uamcts.scenes.predicates import current_station
+        from uamcts.sim.predicates import current_station
 
         base = self.kitchen.base_pose()
         here = current_station(self.kitchen)
@@ -147,7 +147,7 @@ class StateEstimator:
         f[FEATURE_INDEX["base.x"]], f[FEATURE_INDEX["base.y"]] = base.x, base.y
         f[FEATURE_INDEX["base.sin_yaw"]] = math.sin(base.yaw)
         f[FEATURE_INDEX["base.cos_yaw"]] = math.cos(base.yaw)
-        from uamcts.scenes.predicates import gripper_opening
+        from uamcts.sim.predicates import gripper_opening
 
         f[FEATURE_INDEX["gripper.opening"]] = gripper_opening(self.kitchen)
 
@@ -293,7 +293,7 @@ class StateEstimator:
 
     def _settle(self) -> None:
         """What the kitchen's standing conditions make true (the rules of
-        :mod:`uamcts.scenes.object_states`, applied to the belief): cold in the closed fridge,
+        :mod:`uamcts.sim.object_states`, applied to the belief): cold in the closed fridge,
         hot in the running microwave or on a burner that is on, clean under the running tap."""
         f = self.facts
 

@@ -28,8 +28,8 @@ from collections import Counter
 
 import numpy as np
 
-from uamcts.scenes.state import FEATURE_INDEX
-from uamcts.scenes.vocabulary import APPLIANCES, FACT_INDEX, FACTS, OBJECTS, OPENABLES
+from uamcts.domain.state import FEATURE_INDEX
+from uamcts.domain.vocabulary import APPLIANCES, FACT_INDEX, FACTS, OBJECTS, OPENABLES
 
 
 def _goal_indices(goal) -> list[int]:
@@ -50,8 +50,8 @@ def voc(phi, t) -> float:
 def run_episode(model, task_id: str, seed: int, layout: str, robot: str, scorers=None) -> dict:
     """One expert episode tracked by the estimator: per-step comparisons as plain arrays."""
     from uamcts.models.perception.estimator import StateEstimator
-    from uamcts.scenes.astar import PlanningError, search
-    from uamcts.scenes.cameras import RobotCameras
+    from uamcts.domain.astar import PlanningError, search
+    from uamcts.sim.cameras import RobotCameras
     from uamcts.skills.world import PhysicsWorld
 
     world = PhysicsWorld(layout, robot)

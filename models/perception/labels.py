@@ -19,7 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from uamcts.scenes.vocabulary import FACTS, NUM_FACTS, OBJECTS, STATIONS
+from uamcts.domain.vocabulary import FACTS, NUM_FACTS, OBJECTS, STATIONS
 
 #: pixels of an entity, in either view, from which it counts as seen
 MIN_PIXELS = 6
@@ -61,7 +61,7 @@ _ENTITY_GEOMS: dict[tuple[str, str], np.ndarray] = {}
 
 def _entity_geoms(km) -> np.ndarray:
     """Per model geom, the entity it belongs to (index in ENTITIES) or -1."""
-    from uamcts.scenes.kitchen_model import _geoms_of_body_tree
+    from uamcts.sim.kitchen_model import _geoms_of_body_tree
 
     model = km.model
     out = np.full(model.ngeom, -1, dtype=np.int32)
@@ -94,7 +94,7 @@ def pixel_counts(segmentation: np.ndarray, geom_entity: np.ndarray) -> np.ndarra
 
 def _fixture_of_joints() -> dict[str, str]:
     """Joint feature -> the fixture it belongs to (the same in every layout)."""
-    from uamcts.scenes.kitchen_model import build_kitchen_model
+    from uamcts.sim.kitchen_model import build_kitchen_model
 
     return {f: j.fixture for f, j in build_kitchen_model().joints.items()}
 

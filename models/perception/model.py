@@ -57,7 +57,7 @@ class PerceptionModel:
         return [Percept(pf[i], ps[i], x[i], pe[i]) for i in range(len(pf))]
 
     def perceive(self, frames, proprio: np.ndarray) -> Percept:
-        """One capture (:class:`uamcts.scenes.cameras.Frames`; a survey capture has no wrist view)."""
+        """One capture (:class:`uamcts.sim.cameras.Frames`; a survey capture has no wrist view)."""
         from uamcts.models.perception.collect import view_arrays
 
         a = view_arrays([frames], self.size)

@@ -20,9 +20,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from uamcts.scenes.state import FEATURE_INDEX
+from uamcts.domain.state import FEATURE_INDEX
 from uamcts.models.perception.labels import ENTITIES
-from uamcts.scenes.vocabulary import APPLIANCES, NUM_FACTS, OBJECTS, OPENABLES
+from uamcts.domain.vocabulary import APPLIANCES, NUM_FACTS, OBJECTS, OPENABLES
 
 
 def feature_targets() -> tuple[str, ...]:

@@ -204,7 +204,7 @@ def episode_priors(data: Path, names: list[str]) -> dict:
     training episode began, and per memory fact (hot, cold, clean that does not show) how often
     it held then."""
     from uamcts.models.perception.labels import MEMORY
-    from uamcts.scenes.vocabulary import FACTS, OBJECTS
+    from uamcts.domain.vocabulary import FACTS, OBJECTS
 
     first = []
     for n in names:
@@ -226,7 +226,7 @@ def episode_priors(data: Path, names: list[str]) -> dict:
 def save(out: Path, net, cfg: PerceptionConfig, settings: TrainSettings, metrics: dict,
          tr_names: list[str], va_names: list[str], data: Path | None = None) -> Path:
     from uamcts.models.safetensors_io import write_checkpoint_file
-    from uamcts.scenes.vocabulary import vocabulary_hash
+    from uamcts.domain.vocabulary import vocabulary_hash
 
     tensors = {k: v.detach().numpy() for k, v in net.state_dict().items()}
     layouts = sorted({n.split("_Panda_")[0] for n in tr_names})

@@ -27,7 +27,7 @@ import numpy as np
 from uamcts.errors import BackendError, ConfigError
 from uamcts.models.observation import Observation
 from uamcts.models.priors.base import PriorBackend
-from uamcts.scenes.vocabulary import ACTIONS
+from uamcts.domain.vocabulary import ACTIONS
 
 _TEXT_INDEX = {a.text: a.index for a in ACTIONS}
 _TEXT_INDEX.update({a.name: a.index for a in ACTIONS})

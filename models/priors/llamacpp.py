@@ -640,12 +640,12 @@ def measure_latency(task_id: str = "T1", decisions: int = 3, **options: Any) -> 
     states of ``task_id``'s expert plan (a new state each time, as a search asks): wall seconds
     and the server's CPU seconds (which a busy machine inflates less), per decision."""
     from uamcts.models.priors.base import make_prior
-    from uamcts.scenes.domain import step_state
-    from uamcts.scenes.initial import initial_facts
-    from uamcts.scenes.astar import search
-    from uamcts.scenes.state import NUM_FEATURES, State
-    from uamcts.scenes.tasks import get_task
-    from uamcts.scenes.vocabulary import ACTIONS
+    from uamcts.domain.rules import step_state
+    from uamcts.domain.initial import initial_facts
+    from uamcts.domain.astar import search
+    from uamcts.domain.state import NUM_FEATURES, State
+    from uamcts.domain.tasks import get_task
+    from uamcts.domain.vocabulary import ACTIONS
 
     task = get_task(task_id)
     state = State(initial_facts(task), np.zeros(NUM_FEATURES, np.float32))

@@ -38,7 +38,7 @@ import numpy as np
 from uamcts.errors import BackendError, ConfigError, UnknownNameError
 from uamcts.models.observation import Observation
 from uamcts.models.priors.base import PriorBackend, make_prior
-from uamcts.scenes.vocabulary import ACTIONS
+from uamcts.domain.vocabulary import ACTIONS
 
 #: the priors the LM part may be
 LM_NAMES = ("hf", "llamacpp", "openai", "embedding")

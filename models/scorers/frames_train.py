@@ -174,7 +174,7 @@ def train(data: Path, out: Path, val_seeds: set[int], cfg=None,
 
 def save(out: Path, net, cfg, settings, metrics: dict, tr_names, va_names) -> Path:
     from uamcts.models.safetensors_io import write_checkpoint_file
-    from uamcts.scenes.vocabulary import vocabulary_hash
+    from uamcts.domain.vocabulary import vocabulary_hash
 
     header = {"format": FORMAT, "format_version": FORMAT_VERSION, "vocabulary_hash": vocabulary_hash(),
               "config": cfg.to_dict(), "settings": asdict(settings),
@@ -195,7 +195,7 @@ def evaluate_voc(data: Path, checkpoint=None, seeds: set[int] | None = None, see
     from uamcts.models.perception.evaluation import voc as _spearman
     from uamcts.models.scorers import make_scorer
     from uamcts.models.scorers.frames import FramesScorer
-    from uamcts.scenes.state import State
+    from uamcts.domain.state import State
 
     frames = FramesScorer(checkpoint=checkpoint)
     facts_scorer = make_scorer("learned")

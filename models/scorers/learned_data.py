@@ -1,6 +1,6 @@
 """Training data of the learned scorer and prior: symbolic expert plans of the TRAINING task family.
 
-Never T1-T5: the tasks come from :func:`uamcts.scenes.tasks.training_tasks` (whose triples are
+Never T1-T5: the tasks come from :func:`uamcts.domain.tasks.training_tasks` (whose triples are
 disjoint from T1-T5's by construction; :func:`build_dataset` checks it again).
 
 For every training task and every (layout, seed): the initial state of
@@ -60,7 +60,7 @@ def progress_label(task, facts: np.ndarray, remaining: int | None, label: str = 
 
 def _optimal_plan(facts: np.ndarray, task) -> tuple | None:
     """An A* plan from ``facts`` to the task's goal; None when there is none (or the search limit)."""
-    from uamcts.scenes.astar import search
+    from uamcts.domain.astar import search
 
     try:
         return search(facts, task.goal).plan
@@ -120,10 +120,10 @@ def build_dataset(
 ) -> Dataset:
     """See the module docstring. Deterministic given the arguments."""
     _check_label(label)
-    from uamcts.scenes import domain as D
-    from uamcts.scenes.initial import layout_names, sample_initial
-    from uamcts.scenes.astar import PlanningError, search
-    from uamcts.scenes.tasks import EVALUATION_TRIPLES, training_tasks
+    from uamcts.domain import rules as D
+    from uamcts.domain.initial import layout_names, sample_initial
+    from uamcts.domain.astar import PlanningError, search
+    from uamcts.domain.tasks import EVALUATION_TRIPLES, training_tasks
 
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -204,7 +204,7 @@ def build_dataset(
               "seeds_per_task": seeds_per_task, "walks_per_state": walks_per_state, "walk_len": walk_len,
               "replan_fraction": replan_fraction, "seed": seed, "label": label, "progress_examples": len(P),
               "action_examples": len(AL), "build_s": round(time.perf_counter() - t0, 2),
-              "source": "symbolic expert plans (A*) of uamcts.scenes.tasks.training_tasks; never T1-T5"},
+              "source": "symbolic expert plans (A*) of uamcts.domain.tasks.training_tasks; never T1-T5"},
     )
 
 
@@ -232,10 +232,10 @@ def add_policy_states(
     there, while on unseen tasks it makes others (fetching the pan before clearing the sink
     basin), so the rollouts must wander further than the prior itself would.
     """
-    from uamcts.scenes import domain as D
-    from uamcts.scenes.initial import layout_names, sample_initial
-    from uamcts.scenes.astar import search
-    from uamcts.scenes.tasks import training_tasks
+    from uamcts.domain import rules as D
+    from uamcts.domain.initial import layout_names, sample_initial
+    from uamcts.domain.astar import search
+    from uamcts.domain.tasks import training_tasks
 
     if checkpoint.config.kind != "prior":
         raise ConfigError(f"DAgger rolls out a prior, got a {checkpoint.config.kind} checkpoint")

@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from uamcts.models.scorers.task_text import TEMPLATES, TaskSpec, spec_encoding
-from uamcts.scenes.vocabulary import (
+from uamcts.domain.vocabulary import (
     ACTIONS,
     APPLIANCE_INDEX,
     APPLIANCES,
@@ -168,7 +168,7 @@ _A_PUT_DOOR = np.array([_REC_OPEN[_A_REC[i]] if ACTIONS[i].verb is Verb.PUT and 
 _A_IS_PUT = np.array([a.verb is Verb.PUT for a in ACTIONS], dtype=np.float32)
 
 # receptacle capacities (the domain's rule: a full receptacle refuses a put)
-from uamcts.scenes.domain import CAPACITY as _CAPACITY  # noqa: E402
+from uamcts.domain.rules import CAPACITY as _CAPACITY  # noqa: E402
 
 _CAP = np.array([_CAPACITY[r.name] for r in RECEPTACLES], dtype=np.float32)  # [NR]
 

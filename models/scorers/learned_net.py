@@ -17,7 +17,7 @@ whose metadata key ``uamcts`` holds a JSON header::
     format            "uamcts-learned-model"
     format_version    1
     kind              "scorer" or "prior"
-    vocabulary_hash   uamcts.scenes.vocabulary.vocabulary_hash() at training time
+    vocabulary_hash   uamcts.domain.vocabulary.vocabulary_hash() at training time
     config            the network configuration (LearnedConfig)
     training          provenance: dataset counts, command, time, final losses
     tensors_sha256    sha256 over every tensor's name, dtype, shape and bytes, in name order
@@ -41,7 +41,7 @@ import numpy as np
 
 from uamcts.errors import CheckpointError
 from uamcts.models.safetensors_io import MODEL_FILE, verify_checksums, write_checkpoint_file
-from uamcts.scenes.vocabulary import vocabulary_hash
+from uamcts.domain.vocabulary import vocabulary_hash
 
 FORMAT = "uamcts-learned-model"
 FORMAT_VERSION = 1

@@ -39,8 +39,8 @@ from uamcts.errors import BackendError, ConfigError
 from uamcts.models.observation import Observation
 from uamcts.models.scorers.base import BINS, ScorerBackend, distribution_stats
 from uamcts.models.scorers.calibration import voc
-from uamcts.scenes.state import State
-from uamcts.scenes.vocabulary import OBJECT_INDEX, OBJECTS, OPENABLES
+from uamcts.domain.state import State
+from uamcts.domain.vocabulary import OBJECT_INDEX, OBJECTS, OPENABLES
 
 #: The published VOC the default noise is set to match (GVL, Gemini-2.5-Pro, Open X-Embodiment).
 TARGET_VOC = 0.54

@@ -23,7 +23,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from uamcts.scenes.vocabulary import OBJECT_INDEX, OBJECTS, RECEPTACLE_INDEX, RECEPTACLES
+from uamcts.domain.vocabulary import OBJECT_INDEX, OBJECTS, RECEPTACLE_INDEX, RECEPTACLES
 
 TEMPLATES = ("place", "clean_place", "slice_place", "heat_place", "cool_place")
 
@@ -173,10 +173,10 @@ def spec_encoding(spec: TaskSpec) -> np.ndarray:
 
 def goal_specs(goal) -> list[TaskSpec]:
     """The :class:`TaskSpec` of each object goal of ``goal`` (a grounded
-    :class:`uamcts.scenes.astar.Goal`), in the goal's order: what a model trained on the
+    :class:`uamcts.domain.astar.Goal`), in the goal's order: what a model trained on the
     single-object family reads, one object goal at a time. A goal that names no object (only
     doors and switches) has one spec that names nothing."""
-    from uamcts.scenes.goals import object_goal_spec, object_goals
+    from uamcts.domain.goals import object_goal_spec, object_goals
 
     specs = [TaskSpec(*object_goal_spec(og)) for og in object_goals(goal)]
     return specs or [TaskSpec("place", None, None)]
@@ -186,8 +186,8 @@ def active_spec(goal, facts: np.ndarray) -> tuple[TaskSpec, int, int]:
     """(spec, k, n): the first object goal whose literals do not all hold in ``facts`` (the last
     one when all hold: what is left is the tidying), how many come before it, and how many
     there are."""
-    from uamcts.scenes.goals import object_goals
-    from uamcts.scenes.vocabulary import FACT_INDEX
+    from uamcts.domain.goals import object_goals
+    from uamcts.domain.vocabulary import FACT_INDEX
 
     facts = np.asarray(facts, dtype=bool)
     ogs = object_goals(goal)

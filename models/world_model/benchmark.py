@@ -46,7 +46,7 @@ def _inputs(n: int = 512):
 
 
 def measure(quick: bool = False, checkpoint=None) -> dict:
-    from uamcts.scenes.vocabulary import NUM_ACTIONS
+    from uamcts.domain.vocabulary import NUM_ACTIONS
 
     from .checkpoint import load_checkpoint
     from .inference import EnsembleWorldModel, NumpyEnsemble, TorchEnsemble, _fast_states

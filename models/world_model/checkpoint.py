@@ -4,7 +4,7 @@ The safetensors metadata holds one key, ``uamcts``, a JSON object::
 
     format            "uamcts-world-model"
     format_version    1
-    vocabulary_hash   uamcts.scenes.vocabulary.vocabulary_hash() of the scene it was trained on
+    vocabulary_hash   uamcts.domain.vocabulary.vocabulary_hash() of the scene it was trained on
     config            the WMConfig (members, hidden sizes, heads, residual, ...)
     normalisation     feature mean / std and feature-delta mean / std (lists of floats)
     source            "symbolic" or "physics": where the training transitions came from
@@ -32,7 +32,7 @@ import numpy as np
 
 from uamcts.errors import CheckpointError
 from uamcts.models.safetensors_io import MODEL_FILE, verify_checksums, write_checkpoint_file
-from uamcts.scenes.vocabulary import vocabulary_hash
+from uamcts.domain.vocabulary import vocabulary_hash
 
 from .network import Normaliser, WMConfig, output_layout, structure_for, tower_dims
 

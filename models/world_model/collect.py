@@ -1,7 +1,7 @@
 """Collecting world-model transitions: the exploration policy, jobs, parallel resumable collection.
 
 **Policy** (:class:`ExplorationPolicy`). Every episode is one training task of the task family
-(:func:`uamcts.scenes.tasks.task_family`, never T1-T5) in one layout from one seed. At each step,
+(:func:`uamcts.domain.tasks.task_family`, never T1-T5) in one layout from one seed. At each step,
 outside an expert segment, the policy starts one with probability ``p_expert``: the optimal
 symbolic plan (A*) from the current facts to the task's goal, of which it follows a random prefix
 (2 to 12 actions, or the whole plan one time in three); a failed action ends the segment.
@@ -51,8 +51,8 @@ from pathlib import Path
 import numpy as np
 
 from uamcts.errors import ConfigError, DatasetError
-from uamcts.scenes import domain as D
-from uamcts.scenes.vocabulary import NUM_ACTIONS, vocabulary_hash
+from uamcts.domain import rules as D
+from uamcts.domain.vocabulary import NUM_ACTIONS, vocabulary_hash
 
 from .dataset import (
     KIND,
@@ -105,7 +105,7 @@ class ExplorationPolicy:
         self.expert_steps = 0
 
     def _plan(self, facts) -> list[int]:
-        from uamcts.scenes.astar import PlanningError, search
+        from uamcts.domain.astar import PlanningError, search
 
         try:
             plan = [a.index for a in search(facts, self.task.goal, max_nodes=self.cfg.max_nodes).plan]
@@ -164,7 +164,7 @@ class Job:
 
 
 def _episode_spec(job: Job, rng: np.random.Generator):
-    from uamcts.scenes.tasks import TASKS, task_family
+    from uamcts.domain.tasks import TASKS, task_family
 
     lo = 0 if job.subset == "train" else TRAIN_SEED_LIMIT
     env_seed = int(rng.integers(lo, lo + TRAIN_SEED_LIMIT))
@@ -181,7 +181,7 @@ def _episode_spec(job: Job, rng: np.random.Generator):
 def run_episode(source, task, layout: str, env_seed: int, rng, policy: PolicyConfig, buf: TransitionBuffer,
                 episode: int, budget: int, expert_only: bool = False, subset: str = "train") -> dict:
     """One episode into ``buf`` (at most ``budget`` transitions); returns its metadata."""
-    from uamcts.scenes.astar import search
+    from uamcts.domain.astar import search
 
     state = source.reset(task, layout, env_seed)
     if expert_only:

@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from uamcts.errors import DatasetError
-from uamcts.scenes.outcome import Violation
-from uamcts.scenes.state import NUM_FEATURES
-from uamcts.scenes.vocabulary import NUM_ACTIONS, NUM_FACTS, vocabulary_hash
+from uamcts.domain.outcome import Violation
+from uamcts.domain.state import NUM_FEATURES
+from uamcts.domain.vocabulary import NUM_ACTIONS, NUM_FACTS, vocabulary_hash
 
 SCHEMA_VERSION = 2
 READABLE_SCHEMAS = (1, 2)  # schema 1: no probe column (read as no probes)

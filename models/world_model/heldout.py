@@ -112,9 +112,9 @@ def all_action_set(seeds: int = 4, seed: int = 0, layouts=None) -> Transitions:
     every row is a probe: the state's episode and its step along the plan; the state after the
     last action (the goal) is included.
     """
-    from uamcts.scenes.astar import search
-    from uamcts.scenes.tasks import TASKS
-    from uamcts.scenes.vocabulary import NUM_ACTIONS
+    from uamcts.domain.astar import search
+    from uamcts.domain.tasks import TASKS
+    from uamcts.domain.vocabulary import NUM_ACTIONS
 
     from .collect import HELDOUT_LAYOUT, TRAIN_LAYOUTS, TRAIN_SEED_LIMIT
     from .dataset import TransitionBuffer
@@ -146,7 +146,7 @@ def all_action_set(seeds: int = 4, seed: int = 0, layouts=None) -> Transitions:
 
 def all_action_metrics(model, data: Transitions) -> dict:
     """What the planner needs: p_success and next facts of every action at the visited states."""
-    from uamcts.scenes.vocabulary import ACTIONS
+    from uamcts.domain.vocabulary import ACTIONS
 
     B = 4096
     preds = [model.predict(data.facts[s:s + B], data.features[s:s + B], data.actions[s:s + B], details=True)
@@ -214,7 +214,7 @@ def rollout_match(model, data: Transitions, max_h: int = MAX_HORIZON) -> dict[in
 
 def subset_metrics(model, data: Transitions, max_h: int = MAX_HORIZON) -> tuple[dict, dict]:
     """(metrics, raw one-step arrays for pooling and plots)."""
-    from uamcts.scenes.vocabulary import FACTS
+    from uamcts.domain.vocabulary import FACTS
 
     B = 4096
     preds = [model.predict(data.facts[s:s + B], data.features[s:s + B], data.actions[s:s + B], details=True)

@@ -35,8 +35,8 @@ from typing import Sequence
 import numpy as np
 
 from uamcts.errors import ConfigError
-from uamcts.scenes.state import NUM_FEATURES, State
-from uamcts.scenes.vocabulary import NUM_ACTIONS, NUM_FACTS
+from uamcts.domain.state import NUM_FEATURES, State
+from uamcts.domain.vocabulary import NUM_ACTIONS, NUM_FACTS
 
 from . import kernels
 from .checkpoint import Checkpoint, load_checkpoint

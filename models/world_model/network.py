@@ -32,8 +32,8 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from uamcts.errors import ConfigError
-from uamcts.scenes.state import NUM_FEATURES
-from uamcts.scenes.vocabulary import NUM_ACTIONS, NUM_FACTS
+from uamcts.domain.state import NUM_FEATURES
+from uamcts.domain.vocabulary import NUM_ACTIONS, NUM_FACTS
 
 from .structure import NEG, FactStructure, build_structure
 

@@ -1,12 +1,12 @@
 """Transition sources: where collected transitions come from.
 
 A source has ``name``, ``reset(task, layout, seed) -> State`` and ``step(action) -> (State,
-Outcome, done)``: a world (:mod:`uamcts.scenes.world`) per layout, behind one object, since a
+Outcome, done)``: a world (:mod:`uamcts.domain.world`) per layout, behind one object, since a
 collection's episodes move between layouts.
 
 ``symbolic``
     The symbolic domain with synthesised features
-    (:class:`uamcts.scenes.symbolic_world.SymbolicWorld`, whose docstring says how the features
+    (:class:`uamcts.sim.symbolic_world.SymbolicWorld`, whose docstring says how the features
     are made). Datasets and checkpoints made from it are labelled ``source: symbolic``.
 ``physics``
     The same exploration policy executed in physics through the gymnasium environment
@@ -23,15 +23,15 @@ import importlib
 import importlib.util
 
 from uamcts.errors import DatasetError, UnknownNameError
-from uamcts.scenes.outcome import Outcome
-from uamcts.scenes.state import State
-from uamcts.scenes.symbolic_world import PARKING, SymbolicWorld
+from uamcts.domain.outcome import Outcome
+from uamcts.domain.state import State
+from uamcts.sim.symbolic_world import PARKING, SymbolicWorld
 
 SOURCES = ("symbolic", "physics")
 
 
 class SymbolicSource:
-    """The symbolic worlds (:class:`uamcts.scenes.symbolic_world.SymbolicWorld`, one per layout)
+    """The symbolic worlds (:class:`uamcts.sim.symbolic_world.SymbolicWorld`, one per layout)
     as a transition source; ``probe`` answers an action from a state without moving on."""
 
     name = "symbolic"

@@ -1,6 +1,6 @@
 """How the world model reads and writes the fact vector: categorical groups plus free bits.
 
-The fact vector (``uamcts.scenes.vocabulary.FACTS``) has mutually exclusive groups:
+The fact vector (``uamcts.domain.vocabulary.FACTS``) has mutually exclusive groups:
 
 * ``at(*)``: the robot is at one station (or none);
 * ``holding(*)``: the hand holds at most one object;
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uamcts.scenes.vocabulary import FACTS, NUM_FACTS, OBJECTS
+from uamcts.domain.vocabulary import FACTS, NUM_FACTS, OBJECTS
 
 NEG = -1e4  # logit of a padding class
 

@@ -433,7 +433,7 @@ def train(data: Transitions, out, **kwargs) -> dict:
 
 
 def _num_actions() -> int:
-    from uamcts.scenes.vocabulary import NUM_ACTIONS
+    from uamcts.domain.vocabulary import NUM_ACTIONS
 
     return NUM_ACTIONS
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from uamcts.scenes.geometry import rotate_z
-from uamcts.scenes.outcome import Violation
+from uamcts.sim.geometry import rotate_z
+from uamcts.domain.outcome import Violation
 from uamcts.skills import grasp as g
 from uamcts.skills.motion import Motion, MotionFailure
 from uamcts.skills.primitives.hand import (
@@ -103,7 +103,7 @@ def _grasp_turn_release(ctx: Motion, part: str, site: int, R, turn, speed) -> Mo
 
 
 def _appliances():
-    from uamcts.scenes.vocabulary import APPLIANCES
+    from uamcts.domain.vocabulary import APPLIANCES
 
     return APPLIANCES
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from uamcts.scenes.outcome import Violation
-from uamcts.scenes.predicates import held_object, object_location
-from uamcts.scenes.vocabulary import receptacle_spec
+from uamcts.domain.outcome import Violation
+from uamcts.sim.predicates import held_object, object_location
+from uamcts.domain.vocabulary import receptacle_spec
 from uamcts.skills.motion import Motion, MotionFailure
 from uamcts.skills.primitives.stations import NO_BACKOFF, WORK_BACKOFF, at_station_pose, back_off, untwist
 

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 
-from uamcts.scenes.geometry import Pose2D
-from uamcts.scenes.outcome import Violation
-from uamcts.scenes.vocabulary import receptacle_spec
+from uamcts.sim.geometry import Pose2D
+from uamcts.domain.outcome import Violation
+from uamcts.domain.vocabulary import receptacle_spec
 from uamcts.skills import grasp as g
 from uamcts.skills.motion import Motion, MotionFailure
 from uamcts.skills.primitives.hand import (

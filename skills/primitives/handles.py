@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uamcts.scenes.outcome import Violation
+from uamcts.domain.outcome import Violation
 from uamcts.skills import grasp as g
 from uamcts.skills.motion import Motion, MotionFailure
 from uamcts.skills.primitives.hand import axis_rotation

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from uamcts.scenes.outcome import Violation
-from uamcts.scenes.vocabulary import ReceptacleKind
+from uamcts.domain.outcome import Violation
+from uamcts.domain.vocabulary import ReceptacleKind
 from uamcts.skills.motion import Motion, MotionFailure
 from uamcts.skills.primitives.hand import base_axes, hand_height
 from uamcts.skills.primitives.stations import back_off

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 
-from uamcts.scenes.outcome import Violation
-from uamcts.scenes.predicates import object_location
-from uamcts.scenes.vocabulary import receptacle_spec
+from uamcts.domain.outcome import Violation
+from uamcts.sim.predicates import object_location
+from uamcts.domain.vocabulary import receptacle_spec
 from uamcts.skills import grasp as g
 from uamcts.skills.config import GraspMode
 from uamcts.skills.motion import Motion, MotionFailure

@@ -7,11 +7,11 @@ import math
 
 import numpy as np
 
-from uamcts.scenes.fixtures import PLACEMENT_WALL_MARGIN, placement_depth
-from uamcts.scenes.objects import footprint_circles
-from uamcts.scenes.outcome import Violation
-from uamcts.scenes.predicates import held_object, object_location
-from uamcts.scenes.vocabulary import receptacle_spec
+from uamcts.sim.fixtures import PLACEMENT_WALL_MARGIN, placement_depth
+from uamcts.sim.objects import footprint_circles
+from uamcts.domain.outcome import Violation
+from uamcts.sim.predicates import held_object, object_location
+from uamcts.domain.vocabulary import receptacle_spec
 from uamcts.skills import grasp as g
 from uamcts.skills.motion import Motion, MotionFailure
 from uamcts.skills.primitives.hand import (
@@ -30,7 +30,7 @@ PUT_PASSES = ((True, False), (False, False), (False, True))
 
 def _footprint_circles(ctx: Motion, obj: str, turn: np.ndarray | None = None) -> list[tuple[np.ndarray, float]]:
     """The object's footprint as it is held now, turned by ``turn`` about its origin (see
-    :func:`uamcts.scenes.objects.footprint_circles`)."""
+    :func:`uamcts.sim.objects.footprint_circles`)."""
     k = ctx.k
     oi = k.km.objects[obj]
     R = k.data.xmat[oi.body].reshape(3, 3)

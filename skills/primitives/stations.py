@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 
-from uamcts.scenes.geometry import Pose2D, wrap_angle
-from uamcts.scenes.outcome import Violation
+from uamcts.sim.geometry import Pose2D, wrap_angle
+from uamcts.domain.outcome import Violation
 from uamcts.skills import grasp as g
 from uamcts.skills.motion import Motion, MotionFailure
 
@@ -129,7 +129,7 @@ def _turn_held_clear(ctx: Motion, poses: list[Pose2D]) -> MotionFailure | float 
 
 def navigate(ctx: Motion, station: str) -> MotionFailure | None:
     """NavigateTo(station): the arm tucked, the base along the layout's collision-free path."""
-    from uamcts.scenes.predicates import current_station
+    from uamcts.sim.predicates import current_station
 
     here = current_station(ctx.k)
     if here == station:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import dataclasses
 
 from uamcts.agent import AgentConfig
-from uamcts.scenes.outcome import Outcome, Violation
-from uamcts.scenes.astar import goal_from_literals
-from uamcts.scenes.tasks import Subgoal, get_task
+from uamcts.domain.outcome import Outcome, Violation
+from uamcts.domain.astar import goal_from_literals
+from uamcts.domain.tasks import Subgoal, get_task
 
 #: the agents of the tests: tiny budgets (the tests check the loop, not the planner's quality)
 FULL = AgentConfig(world="symbolic", method="full", num_simulations=8, max_steps=4)

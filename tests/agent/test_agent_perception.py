@@ -9,7 +9,7 @@ from uamcts.agent.config import AgentConfig
 from uamcts.agent.perception import (PrivilegedPerception, belief_diff, belief_errors,
                                      make_perception)
 from uamcts.errors import ConfigError, UnknownNameError
-from uamcts.scenes.state import State
+from uamcts.domain.state import State
 
 
 def test_perception_is_checked_and_needs_physics_to_be_learned():

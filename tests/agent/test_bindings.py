@@ -7,12 +7,12 @@ import pytest
 
 from uamcts.agent.bindings import BoundPrior, BoundScorer, KitchenTaskModel, TaskView, task_view
 from uamcts.models.observation import Observation
-from uamcts.scenes import domain as D
-from uamcts.scenes.initial import sample_initial
-from uamcts.scenes.astar import search
-from uamcts.scenes.state import NUM_FEATURES, State
-from uamcts.scenes.tasks import get_task
-from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS
+from uamcts.domain import rules as D
+from uamcts.domain.initial import sample_initial
+from uamcts.domain.astar import search
+from uamcts.domain.state import NUM_FEATURES, State
+from uamcts.domain.tasks import get_task
+from uamcts.domain.vocabulary import ACTIONS, NUM_ACTIONS
 
 T2 = get_task("T2")
 

@@ -159,7 +159,7 @@ def test_a_later_planner_field_at_its_old_behaviour_keeps_the_hash():
 def test_the_physics_step_is_resolved_into_the_hash():
     """A physics episode's hash holds the step it runs at: the default (None) and the same value
     written out hash alike, the earlier 2 ms does not; the symbolic world has none."""
-    from uamcts.scenes.kitchen_model import TIMESTEP
+    from uamcts.sim.kitchen_model import TIMESTEP
 
     default = AgentConfig()
     assert default.physics_timestep() == TIMESTEP == 0.004
@@ -207,7 +207,7 @@ def test_agent_config_from_arguments():
 def test_an_arm_the_skills_are_not_validated_on_gets_a_note(capsys):
     """In physics, an arm the expert sweep has not validated gets one line on stderr naming the
     arms that work; a validated arm, or the symbolic world, gets none."""
-    from uamcts.scenes.robots import ROBOTS, unvalidated_robot_note
+    from uamcts.sim.robots import ROBOTS, unvalidated_robot_note
 
     agent_config(_parse(["--robot", "Kinova3"]))
     err = capsys.readouterr().err
@@ -267,7 +267,7 @@ def test_make_world_unknown():
 
 
 def test_symbolic_world_has_no_frames_and_is_seeded():
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.tasks import get_task
 
     w = make_world("symbolic")
     assert w.name == "symbolic" and w.frame() is None

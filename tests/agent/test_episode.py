@@ -15,9 +15,9 @@ from agent_helpers import (FULL, WM, FailingWorld, RecordingWorld, initial_stati
 from uamcts.agent import FEASIBILITY_KINDS, Agent, AgentConfig, EpisodeResult, StepRecord
 from uamcts.agent.worlds import SymbolicWorld
 from uamcts.errors import UnknownNameError
-from uamcts.scenes.outcome import Violation
-from uamcts.scenes.tasks import get_task
-from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS
+from uamcts.domain.outcome import Violation
+from uamcts.domain.tasks import get_task
+from uamcts.domain.vocabulary import ACTIONS, NUM_ACTIONS
 
 STEP_FIELDS = {f.name for f in dataclasses.fields(StepRecord)}
 END_REASONS = {"success", "step_limit", "unrecoverable"}
@@ -305,8 +305,8 @@ def test_default_step_limit_is_twice_the_optimal_plan_plus_ten(monkeypatch):
 
 
 def _optimal(task, seed):
-    from uamcts.scenes.initial import sample_initial
-    from uamcts.scenes.astar import search
+    from uamcts.domain.initial import sample_initial
+    from uamcts.domain.astar import search
 
     return search(sample_initial(task, "galley", np.random.default_rng(seed)).facts(), task).length
 

@@ -7,7 +7,7 @@ import pytest
 from uamcts.agent.figures import (imagined_line, plot_episode, plot_imagined,
                                   plot_root_uncertainty, plot_tree, plot_trees_side_by_side,
                                   root_actions)
-from uamcts.scenes.vocabulary import ACTIONS
+from uamcts.domain.vocabulary import ACTIONS
 
 
 def _png(path):
@@ -75,7 +75,7 @@ def wide_wm_search(wm_agent):
     from uamcts.agent.bindings import KitchenTaskModel
     from uamcts.agent.config import AgentConfig
     from uamcts.planner import Planner
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.tasks import get_task
 
     state = wm_agent.world().reset(get_task("T1"), 0)
     cfg = AgentConfig(world="symbolic", method="wm").planner_config()
@@ -119,7 +119,7 @@ def test_imagined_line_of_a_fresh_search(wm_agent):
     # right after the search, the principal variation starts with the chosen action
     from uamcts.agent.bindings import KitchenTaskModel
     from uamcts.planner import Planner
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.tasks import get_task
 
     state = wm_agent.world().reset(get_task("T1"), 0)
     result = Planner(wm_agent.config.planner_config()).search(

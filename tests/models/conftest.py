@@ -11,7 +11,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 import numpy as np
 import pytest
 
-from uamcts.scenes.state import State
+from uamcts.domain.state import State
 
 
 class Reply:

@@ -21,8 +21,8 @@ from uamcts.errors import BackendError, ConfigError
 from uamcts.models import Observation, make_prior, make_scorer
 from uamcts.models.backend import BackendFallbackError
 from uamcts.models.http import HttpClient, HttpError
-from uamcts.scenes.state import State
-from uamcts.scenes.vocabulary import action
+from uamcts.domain.state import State
+from uamcts.domain.vocabulary import action
 
 KEY = "sk-test-SECRET123"
 KEY_ENV = "UAMCTS_TEST_KEY"

@@ -7,7 +7,7 @@ import pytest
 from uamcts.errors import ConfigError
 from uamcts.models.grounders import GoalGrounder, Grounding, make_grounder
 from uamcts.models.grounders.cascade import CascadeGrounder
-from uamcts.scenes.goals import make_goal
+from uamcts.domain.goals import make_goal
 
 
 class _Second(GoalGrounder):

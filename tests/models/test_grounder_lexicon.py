@@ -9,7 +9,7 @@ import pytest
 
 from uamcts.models.grounders import lexicon as L
 from uamcts.models.grounders.lexicon import Mention, mentions, normalise, stem, verb_kind
-from uamcts.scenes.vocabulary import APPLIANCES, OBJECTS, RECEPTACLES
+from uamcts.domain.vocabulary import APPLIANCES, OBJECTS, RECEPTACLES
 
 OBJECT_NAMES = {o.name for o in OBJECTS}
 RECEPTACLE_NAMES = {r.name for r in RECEPTACLES}

@@ -19,10 +19,10 @@ from uamcts.models.grounders import (
     nearest_goals,
 )
 from uamcts.models.grounders.llm import goal_schema, read_answer
-from uamcts.scenes.goals import TIDY_FALSE, format_goal, parse_goal, same_goal
-from uamcts.scenes.initial import sample_initial
-from uamcts.scenes.tasks import TASKS, Scenario, get_task
-from uamcts.scenes.goals import goal_task
+from uamcts.domain.goals import TIDY_FALSE, format_goal, parse_goal, same_goal
+from uamcts.domain.initial import sample_initial
+from uamcts.domain.tasks import TASKS, Scenario, get_task
+from uamcts.domain.goals import goal_task
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -125,7 +125,7 @@ def test_everything_on_a_place_names_what_the_observation_shows(rules):
 
 
 def _fact_keys(facts):
-    from uamcts.scenes.vocabulary import FACTS
+    from uamcts.domain.vocabulary import FACTS
 
     return [f.key for f in FACTS], list(facts)
 
@@ -157,7 +157,7 @@ def test_registry_and_options():
 
 # -- the refused corpus -----------------------------------------------------------------------
 
-CORPUS = ROOT / "scenes" / "suites" / "refused_instructions.json"
+CORPUS = ROOT / "domain" / "suites" / "refused_instructions.json"
 
 
 def _corpus():
@@ -261,7 +261,7 @@ def test_llamacpp_grounder_answers_within_the_schema():
         # fallback) made of vocabulary facts, whatever it means
         assert g.usage()["fallbacks"] == 0, g.usage()
         if r.goal is not None:
-            assert all(k in __import__("uamcts.scenes.vocabulary", fromlist=["FACT_INDEX"]).FACT_INDEX
+            assert all(k in __import__("uamcts.domain.vocabulary", fromlist=["FACT_INDEX"]).FACT_INDEX
                        for k in r.goal.true + r.goal.false)
 
 

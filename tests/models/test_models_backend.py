@@ -207,7 +207,7 @@ def test_priors_and_scorers_are_model_backends_with_the_old_stats(state, task):
 
 
 def test_scorer_strict_counts_every_observation_then_raises(task):
-    from uamcts.scenes.state import State
+    from uamcts.domain.state import State
 
     class Half(ScorerBackend):
         name = "half"

@@ -11,8 +11,8 @@ from uamcts.models.observation import Observation, observation_key
 from uamcts.models.perception.network import ProgressConfig
 from uamcts.models.scorers.frames import FramesScorer
 from uamcts.models.scorers.frames_train import FramesTrainSettings, shard_task, train
-from uamcts.scenes.cameras import Frames
-from uamcts.scenes.state import State
+from uamcts.sim.cameras import Frames
+from uamcts.domain.state import State
 
 TINY = ProgressConfig(size=16, channels=(8, 8), code=16, hidden=16, text=8, members=3)
 

@@ -21,8 +21,8 @@ from uamcts.errors import ConfigError  # noqa: E402
 from uamcts.models import Observation, describe, make_prior, make_scorer  # noqa: E402
 from uamcts.models.priors.base import SYSTEM_PROMPT, build_prior_prompt  # noqa: E402
 from uamcts.models.scorers.hf_scorer import build_hf_progress_prompt  # noqa: E402
-from uamcts.scenes.state import State  # noqa: E402
-from uamcts.scenes.vocabulary import ACTIONS, action  # noqa: E402
+from uamcts.domain.state import State  # noqa: E402
+from uamcts.domain.vocabulary import ACTIONS, action  # noqa: E402
 
 FEW = [action(n) for n in ("navigate(cabinet)", "open(cabinet)", "pickup(mug)", "put(microwave)")]
 TASK = "put the mug in the microwave"

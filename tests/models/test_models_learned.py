@@ -18,8 +18,8 @@ from uamcts.models.scorers.learned_net import (
     train_model,
 )
 from uamcts.models.scorers.task_text import parse_instruction
-from uamcts.scenes.tasks import TASKS, get_task, training_tasks
-from uamcts.scenes.vocabulary import ACTIONS
+from uamcts.domain.tasks import TASKS, get_task, training_tasks
+from uamcts.domain.vocabulary import ACTIONS
 
 FAST = TrainSettings(epochs=6, batch_size=64, lr=5e-3, seed=0, time_budget_s=30.0, val_fraction=0.0)
 
@@ -136,7 +136,7 @@ def test_damaged_files_are_refused(tmp_path, tiny_scorer):
 
 
 def test_the_header_is_json_with_provenance(tmp_path, tiny_scorer):
-    from uamcts.scenes.vocabulary import vocabulary_hash
+    from uamcts.domain.vocabulary import vocabulary_hash
 
     ckpt, _ = tiny_scorer
     p = save_checkpoint(tmp_path / "h", ckpt)
@@ -197,8 +197,8 @@ def tiny_prior(tiny_data):
 
 def test_a_dagger_round_labels_the_visited_states_with_an_optimal_action(tiny_data, tiny_prior):
     from uamcts.models.scorers.learned_data import add_policy_states, progress_label
-    from uamcts.scenes import domain as D
-    from uamcts.scenes.astar import search
+    from uamcts.domain import rules as D
+    from uamcts.domain.astar import search
 
     ckpt, _ = tiny_prior
     more = add_policy_states(tiny_data, ckpt, seeds_per_task=1, temperature=2.0, explore=0.3, seed=3)
@@ -254,9 +254,9 @@ def test_bad_dagger_arguments_exit_2(tmp_path):
 
 def test_the_blended_progress_label_moves_with_every_optimal_action():
     from uamcts.models.scorers.learned_data import PLAN_HORIZON, progress_label
-    from uamcts.scenes import domain as D
-    from uamcts.scenes.initial import sample_initial
-    from uamcts.scenes.astar import search
+    from uamcts.domain import rules as D
+    from uamcts.domain.initial import sample_initial
+    from uamcts.domain.astar import search
 
     task = training_tasks(8)[3]
     facts = sample_initial(task, "galley", np.random.default_rng(0)).facts()
@@ -276,8 +276,8 @@ def test_the_blended_progress_label_moves_with_every_optimal_action():
 
 def test_closing_the_target_before_its_object_is_in_it_is_an_action_input():
     from uamcts.models.scorers.learned_features import ACTION_DIM, action_inputs
-    from uamcts.scenes import domain as D
-    from uamcts.scenes.initial import sample_initial
+    from uamcts.domain import rules as D
+    from uamcts.domain.initial import sample_initial
 
     task = get_task("T2")
     spec = parse_instruction(task.instruction)

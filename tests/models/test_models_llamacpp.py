@@ -30,8 +30,8 @@ from uamcts.models.priors.llamacpp import (  # noqa: E402
     server_available,
     smollm2_gguf,
 )
-from uamcts.scenes.state import State  # noqa: E402
-from uamcts.scenes.vocabulary import ACTIONS, action  # noqa: E402
+from uamcts.domain.state import State  # noqa: E402
+from uamcts.domain.vocabulary import ACTIONS, action  # noqa: E402
 
 pytestmark = pytest.mark.slow
 

@@ -7,8 +7,8 @@ import pytest
 
 from uamcts.models import CallCache, Observation, call_key, describe
 from uamcts.models.observation import action_text, as_observation, observation_key, task_instruction
-from uamcts.scenes.state import State
-from uamcts.scenes.vocabulary import ACTIONS, action
+from uamcts.domain.state import State
+from uamcts.domain.vocabulary import ACTIONS, action
 
 
 def test_describe_reads_like_the_brief():

@@ -11,7 +11,7 @@ import pytest
 from uamcts.errors import ConfigError, UnknownNameError
 from uamcts.models import Observation, make_prior
 from uamcts.models.priors import LABELS, PRIOR_NAMES, build_prior_prompt
-from uamcts.scenes.vocabulary import ACTIONS, action
+from uamcts.domain.vocabulary import ACTIONS, action
 
 FEW = [action(n) for n in ("navigate(cabinet)", "open(cabinet)", "pickup(mug)", "open(microwave)",
                            "put(microwave)", "close(microwave)")]

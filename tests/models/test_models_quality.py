@@ -10,8 +10,8 @@ import pytest
 from uamcts.cli import main
 from uamcts.errors import ConfigError, UnknownNameError
 from uamcts.models.quality import TRAJECTORY_LABEL, evaluate_models, expert_trajectories
-from uamcts.scenes.tasks import TASKS
-from uamcts.scenes.vocabulary import ACTIONS
+from uamcts.domain.tasks import TASKS
+from uamcts.domain.vocabulary import ACTIONS
 
 
 @pytest.fixture(scope="module")

@@ -19,11 +19,11 @@ from uamcts.errors import ConfigError, UnknownNameError  # noqa: E402
 from uamcts.models import BackendFallbackError, Observation, describe, make_prior  # noqa: E402
 from uamcts.models.priors.base import SYSTEM_PROMPT, build_prior_prompt  # noqa: E402
 from uamcts.models.priors.saycan import LM_NAMES, SayCanPrior  # noqa: E402
-from uamcts.scenes.domain import applicable  # noqa: E402
-from uamcts.scenes.initial import initial_facts  # noqa: E402
-from uamcts.scenes.state import NUM_FEATURES, State  # noqa: E402
-from uamcts.scenes.tasks import get_task  # noqa: E402
-from uamcts.scenes.vocabulary import ACTIONS, action  # noqa: E402
+from uamcts.domain.rules import applicable  # noqa: E402
+from uamcts.domain.initial import initial_facts  # noqa: E402
+from uamcts.domain.state import NUM_FEATURES, State  # noqa: E402
+from uamcts.domain.tasks import get_task  # noqa: E402
+from uamcts.domain.vocabulary import ACTIONS, action  # noqa: E402
 
 T1 = get_task("T1")
 SPECIAL = ["<unk>", "<pad>", "<s>", "</s>", "<|im_start|>", "<|im_end|>"]

@@ -19,8 +19,8 @@ from uamcts.models.scorers.oracle import (
     simulated_voc,
     synthetic_trajectories,
 )
-from uamcts.scenes.state import State
-from uamcts.scenes.vocabulary import STATIONS
+from uamcts.domain.state import State
+from uamcts.domain.vocabulary import STATIONS
 
 
 def test_registry():
@@ -88,7 +88,7 @@ def test_relevant_objects_sources(make_task):
 
 
 def test_oracle_reads_real_tasks():
-    tasks = pytest.importorskip("uamcts.scenes.tasks")
+    tasks = pytest.importorskip("uamcts.domain.tasks")
     t = tasks.TASKS[0]
     objs = relevant_objects(t)
     assert objs and all(isinstance(o, str) for o in objs)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+from uamcts.sim.kitchen import Kitchen, KitchenConfig
 from uamcts.skills.executor import Executor
 
 

@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uamcts.scenes.kitchen import Placement
-from uamcts.scenes.outcome import Violation
-from uamcts.scenes.predicates import held_object, read_state
+from uamcts.sim.kitchen import Placement
+from uamcts.domain.outcome import Violation
+from uamcts.sim.predicates import held_object, read_state
 
 TABLE = Placement("dining_table", {"apple": "dining_table", "knife": "dining_table", "bread": "dining_table"})
 BLADE = np.array([0.055, 0.0, 0.0])  # the blade's centre in the knife's frame

@@ -12,9 +12,9 @@ from gymnasium.utils.env_checker import check_env
 
 from uamcts.errors import ConfigError
 from uamcts.skills.env import KitchenEnv
-from uamcts.scenes.outcome import Outcome
-from uamcts.scenes.state import NUM_FEATURES, State
-from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS, NUM_FACTS
+from uamcts.domain.outcome import Outcome
+from uamcts.domain.state import NUM_FEATURES, State
+from uamcts.domain.vocabulary import ACTIONS, NUM_ACTIONS, NUM_FACTS
 
 RESET_INFO = {"state", "initial", "progress", "success"}
 STEP_INFO = {"outcome", "state", "success", "progress", "violation", "action", "predicted_facts"}
@@ -29,7 +29,7 @@ def env():
 
 def _precondition_action(env) -> int:
     """An action whose precondition fails in the current state (instant: nothing moves)."""
-    from uamcts.scenes.domain import precondition_failure
+    from uamcts.domain.rules import precondition_failure
 
     facts = env.state.facts
     return next(a.index for a in ACTIONS if precondition_failure(facts, a) and a.verb.value == "put")

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uamcts.scenes.kitchen import Placement
-from uamcts.scenes.outcome import Violation
-from uamcts.scenes.predicates import HELD_APERTURE, finger_aperture, held_object
+from uamcts.sim.kitchen import Placement
+from uamcts.domain.outcome import Violation
+from uamcts.sim.predicates import HELD_APERTURE, finger_aperture, held_object
 from uamcts.skills import grasp as g
 from uamcts.skills.config import GraspMode, SkillConfig
 from uamcts.skills.executor import Executor
@@ -128,7 +128,7 @@ def test_touchdown_holds_once_the_object_presses_on_something_but_the_robot(kitc
 
 
 def test_the_held_objects_way_is_checked_against_the_fixtures(physical_pick):
-    from uamcts.scenes.geometry import Pose2D
+    from uamcts.sim.geometry import Pose2D
 
     kitchen, ex = physical_pick
     motion = ex.motion
@@ -146,7 +146,7 @@ def test_the_held_objects_way_is_checked_against_the_fixtures(physical_pick):
 
 
 def test_the_bases_way_is_cut_every_5_cm_and_a_tenth_of_a_radian():
-    from uamcts.scenes.geometry import Pose2D
+    from uamcts.sim.geometry import Pose2D
     from uamcts.skills.primitives.stations import _way
 
     way = _way([Pose2D(0, 0, 0), Pose2D(1.0, 0, 0), Pose2D(1.0, 0, 1.0)])

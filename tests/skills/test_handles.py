@@ -10,8 +10,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from uamcts.scenes.kitchen import Placement
-from uamcts.scenes.outcome import Violation
+from uamcts.sim.kitchen import Placement
+from uamcts.domain.outcome import Violation
 from uamcts.skills.motion import MotionFailure
 from uamcts.skills.primitives import doors
 from uamcts.skills.primitives.handles import close_on_part, hinge_arc, part_geoms, part_of

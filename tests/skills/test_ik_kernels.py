@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from uamcts.scenes.tasks import get_task
+from uamcts.domain.tasks import get_task
 from uamcts.skills import ik_kernels as K
 
 

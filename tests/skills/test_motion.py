@@ -10,9 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from uamcts.scenes.geometry import Pose2D
-from uamcts.scenes.outcome import Violation
-from uamcts.scenes.tasks import get_task
+from uamcts.sim.geometry import Pose2D
+from uamcts.domain.outcome import Violation
+from uamcts.domain.tasks import get_task
 
 
 def test_the_servo_applies_pd_with_gravity_compensation_and_the_base_velocity_law(kitchen):

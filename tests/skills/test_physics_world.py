@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uamcts.scenes.tasks import get_task
-from uamcts.scenes.vocabulary import ACTION_INDEX
-from uamcts.scenes.world import WorldObserver
+from uamcts.domain.tasks import get_task
+from uamcts.domain.vocabulary import ACTION_INDEX
+from uamcts.domain.world import WorldObserver
 from uamcts.skills.world import PhysicsWorld
 
 pytestmark = pytest.mark.slow

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uamcts.scenes import predicates
-from uamcts.scenes.kitchen import Kitchen, KitchenConfig, Placement
-from uamcts.scenes.outcome import Outcome, Violation
-from uamcts.scenes.predicates import held_object, read_state
-from uamcts.scenes.tasks import get_task
-from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS
+from uamcts.sim import predicates
+from uamcts.sim.kitchen import Kitchen, KitchenConfig, Placement
+from uamcts.domain.outcome import Outcome, Violation
+from uamcts.sim.predicates import held_object, read_state
+from uamcts.domain.tasks import get_task
+from uamcts.domain.vocabulary import ACTIONS, NUM_ACTIONS
 from uamcts.skills.config import GraspMode, SkillConfig
 from uamcts.skills.executor import Executor
 

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from uamcts.scenes.kitchen import Placement
-from uamcts.scenes.predicates import read_state
+from uamcts.sim.kitchen import Placement
+from uamcts.sim.predicates import read_state
 from uamcts.skills.motion import MotionFailure
 from uamcts.skills.primitives import doors, hand, pick, place
 
@@ -95,7 +95,7 @@ def test_paths_are_followed_no_faster_than_the_lag_allows(ex):
 def test_fingers_close_across_a_slices_faces_not_its_diagonal(kitchen, ex):
     import mujoco
 
-    from uamcts.scenes.geometry import yaw_quat
+    from uamcts.sim.geometry import yaw_quat
 
     kitchen.reset(FRIDGE, seed=0)
     oi = kitchen.km.objects["bread_slice"]
@@ -274,7 +274,7 @@ def test_the_check_model_follows_the_fixtures_to_each_episode(kitchen, ex):
 def test_the_door_clearance_finds_the_forearm_of_any_arm():
     """The elbow and forearm are found by joint, not by the Panda's link names: with the IIWA
     ("link_3") the door check found no links and raised an IndexError out of open(fridge)."""
-    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+    from uamcts.sim.kitchen import Kitchen, KitchenConfig
     from uamcts.skills.executor import Executor
 
     k = Kitchen(KitchenConfig(robot="IIWA"))
@@ -293,7 +293,7 @@ def test_the_ur5e_stands_with_its_upper_arm_right_of_the_base():
     the branch with the upper arm on the right, and give the Panda's hand poses."""
     import mujoco
 
-    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+    from uamcts.sim.kitchen import Kitchen, KitchenConfig
     from uamcts.skills.executor import Executor
 
     k = Kitchen(KitchenConfig(robot="UR5e"))
@@ -333,8 +333,8 @@ def test_a_door_no_posture_seed_clears_is_opened_from_a_restart(monkeypatch):
     physics. Without the restarts it is refused, before anything moves."""
     import dataclasses
 
-    from uamcts.scenes import robots
-    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+    from uamcts.sim import robots
+    from uamcts.sim.kitchen import Kitchen, KitchenConfig
     from uamcts.skills.executor import Executor
 
     monkeypatch.setitem(robots.ROBOTS, "UR5e", dataclasses.replace(robots.ROBOTS["UR5e"], **UR5E_LEFT_BRANCH))
@@ -358,7 +358,7 @@ def test_a_continuous_joint_keeps_its_target():
     """Kinova3's joints 1, 3, 5 and 7 turn without limits, and MuJoCo gives such a joint the
     range [0, 0]: clipped to it, every target of those joints became 0, and the arm swung out of
     its home posture on the first move (into the open fridge door)."""
-    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+    from uamcts.sim.kitchen import Kitchen, KitchenConfig
     from uamcts.skills.executor import Executor
 
     k = Kitchen(KitchenConfig(robot="Kinova3"))
@@ -389,7 +389,7 @@ def test_planning_limits_bound_the_ik_and_the_joint_targets():
     """A UR5e's joints turn two full turns each; its shoulder lift is planned in [-pi, 0] (from a
     random start, IK landed with the shoulder turned over backwards, the forearm pressed against
     the fridge door). The physics model keeps the arm's own limits."""
-    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
+    from uamcts.sim.kitchen import Kitchen, KitchenConfig
     from uamcts.skills.executor import Executor
 
     k = Kitchen(KitchenConfig(robot="UR5e"))

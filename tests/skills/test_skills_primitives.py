@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from uamcts.errors import ConfigError
-from uamcts.scenes.kitchen import Placement
-from uamcts.scenes.outcome import Outcome, Violation
-from uamcts.scenes.predicates import held_object, read_state
-from uamcts.scenes.vocabulary import NUM_ACTIONS
+from uamcts.sim.kitchen import Placement
+from uamcts.domain.outcome import Outcome, Violation
+from uamcts.sim.predicates import held_object, read_state
+from uamcts.domain.vocabulary import NUM_ACTIONS
 from uamcts.skills.executor import resolve_action
 
 TABLE = Placement("dining_table", {"apple": "dining_table", "knife": "dining_table", "bread": "dining_table"})
@@ -253,7 +253,7 @@ def test_an_ik_program_without_solution_is_unreachable_and_the_world_is_not_roll
     """quadprog finding no step within the joint limits is a target out of reach, not a broken
     simulation: the action is an ``unreachable`` violation (the episode goes on), and the world
     is not restored to its snapshot as it is after ``sim_unstable``."""
-    from uamcts.scenes.vocabulary import Verb
+    from uamcts.domain.vocabulary import Verb
     from uamcts.skills import executor
     from uamcts.skills.ik import IKInfeasible
 

@@ -10,7 +10,7 @@ def measure(quick: bool = False) -> dict:
     from uamcts.agent import Agent, AgentConfig
     from uamcts.agent.bindings import BoundPrior, BoundScorer, KitchenTaskModel, task_view
     from uamcts.planner import Planner
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.tasks import get_task
     from uamcts.agent.worlds import SymbolicWorld
 
     out: dict = {}

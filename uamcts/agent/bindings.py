@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from uamcts.scenes.state import State
-from uamcts.scenes.tasks import Task
-from uamcts.scenes.vocabulary import ACTIONS
+from uamcts.domain.state import State
+from uamcts.domain.tasks import Task
+from uamcts.domain.vocabulary import ACTIONS
 
 
 @dataclass(frozen=True)
@@ -57,13 +57,13 @@ class KitchenTaskModel:
     """The planner's ``TaskModel``: reward 1 on the transition that reaches the goal, terminal there.
 
     The goal is the one the agent understood from the instruction (a
-    :class:`uamcts.scenes.astar.Goal`), tested on the (imagined) facts: the reward the paper's
+    :class:`uamcts.domain.astar.Goal`), tested on the (imagined) facts: the reward the paper's
     MCTS maximises. It is never the task's own goal, which only the referee knows. Progress
     shaping comes from the scorer, not from here.
     """
 
     def __init__(self, goal, uncertainty: float = 0.0):
-        from uamcts.scenes.tasks import Task as _Task
+        from uamcts.domain.tasks import Task as _Task
 
         self.goal = goal.goal if isinstance(goal, _Task) else goal
         #: u_goal, read by a planner with lambda_goal > 0
@@ -89,7 +89,7 @@ class BoundScorer:
     """``ProgressScorer`` protocol over a :class:`uamcts.models.ScorerBackend` and one task.
 
     A scorer that reads pixels (``accepts_images``) is shown each state, imagined or observed, as
-    rendered by ``renderer`` (an :class:`uamcts.scenes.imagine.ImaginedRenderer`: the State
+    rendered by ``renderer`` (an :class:`uamcts.sim.imagine.ImaginedRenderer`: the State
     written into a scratch copy of the kitchen).
     """
 
@@ -122,12 +122,12 @@ class FrameSource:
 
     The state the agent observed now is shown the real capture of the robot's cameras in the
     live kitchen; any other state (imagined by the world model) is written into a scratch
-    kitchen (:class:`uamcts.scenes.imagine.ImaginedRenderer`) and captured by the same cameras
+    kitchen (:class:`uamcts.sim.imagine.ImaginedRenderer`) and captured by the same cameras
     there. Call :meth:`observe` after every observation."""
 
     def __init__(self, kitchen, size: int):
-        from uamcts.scenes.cameras import RobotCameras
-        from uamcts.scenes.imagine import ImaginedRenderer
+        from uamcts.sim.cameras import RobotCameras
+        from uamcts.sim.imagine import ImaginedRenderer
 
         self.kitchen = kitchen
         self.live = RobotCameras(kitchen, size)

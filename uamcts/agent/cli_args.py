@@ -32,7 +32,7 @@ from pathlib import Path
 
 from uamcts.agent.config import GRASP_MODES, PERCEPTIONS, AgentConfig
 from uamcts.errors import ConfigError
-from uamcts.scenes.robots import note_unvalidated_robot, robot_help
+from uamcts.sim.robots import note_unvalidated_robot, robot_help
 from uamcts.planner.config import PROFILES
 
 _DEFAULT = AgentConfig.__dataclass_fields__
@@ -115,7 +115,7 @@ SEED_HELP = f"0-{MAX_SEED}"
 def timestep_arg(text: str) -> float:
     """An argparse ``type`` for ``--timestep``: a finite step in the kitchen's range."""
     value = float_arg("--timestep", lo=0.0, lo_open=True)(text)
-    from uamcts.scenes.kitchen import MAX_TIMESTEP, MIN_TIMESTEP
+    from uamcts.sim.kitchen import MAX_TIMESTEP, MIN_TIMESTEP
 
     if not MIN_TIMESTEP <= value <= MAX_TIMESTEP:
         raise _bad("--timestep", text, f"a physics step from {MIN_TIMESTEP} to {MAX_TIMESTEP} s")

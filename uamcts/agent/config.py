@@ -128,8 +128,8 @@ class AgentConfig:
 
         self._check_types()
         from uamcts.models import PRIOR_NAMES, SCORER_NAMES
-        from uamcts.scenes.layout_names import LAYOUT_NAMES
-        from uamcts.scenes.robots import robot_spec
+        from uamcts.domain.layout_names import LAYOUT_NAMES
+        from uamcts.sim.robots import robot_spec
 
         if self.method not in METHODS:
             raise UnknownNameError("method", self.method, METHODS)
@@ -157,7 +157,7 @@ class AgentConfig:
         if int(self.revisit_limit) < 0:
             raise ConfigError(f"revisit_limit must be >= 0, got {self.revisit_limit}")
         if self.timestep is not None:
-            from uamcts.scenes.kitchen import timestep_problem
+            from uamcts.sim.kitchen import timestep_problem
 
             problem = timestep_problem(self.timestep)
             if problem:
@@ -237,7 +237,7 @@ class AgentConfig:
         """The physics step the episode runs at (None in the symbolic world: no physics)."""
         if self.world != "physics":
             return None
-        from uamcts.scenes.kitchen_model import TIMESTEP
+        from uamcts.sim.kitchen_model import TIMESTEP
 
         return float(TIMESTEP if self.timestep is None else self.timestep)
 

@@ -33,7 +33,7 @@ from uamcts.agent.bindings import (BoundPrior, BoundScorer, ExperiencedWorldMode
 from uamcts.agent.config import AgentConfig
 from uamcts.agent.perception import belief_diff, belief_errors
 from uamcts.agent.worlds import make_world
-from uamcts.scenes.vocabulary import ACTIONS, NUM_ACTIONS
+from uamcts.domain.vocabulary import ACTIONS, NUM_ACTIONS
 
 #: Violation kinds that count as feasibility violations in Table I (timeouts and simulator
 #: instability are failures of the executor, counted separately).
@@ -98,7 +98,7 @@ class EpisodeResult:
     backends: dict[str, Any]
     config_hash: str
     trace: list[StepRecord] = field(default_factory=list)
-    #: the goal the agent understood and planned for (``uamcts.scenes.goals.goal_to_dict``), the
+    #: the goal the agent understood and planned for (``uamcts.domain.goals.goal_to_dict``), the
     #: grounder's confidence, and whether it is the task's true goal (REFEREE: only the
     #: evaluation knows the true goal)
     goal: dict[str, Any] | None = None
@@ -193,7 +193,7 @@ class Agent:
         if self.scorer is None or not getattr(self.scorer, "accepts_images", False):
             return None
         if getattr(self, "_renderer", None) is None:
-            from uamcts.scenes.imagine import ImaginedRenderer
+            from uamcts.sim.imagine import ImaginedRenderer
 
             self._renderer = ImaginedRenderer(self.config.layout, self.config.robot,
                                               width=128, like=getattr(world, "kitchen", None))
@@ -249,8 +249,8 @@ class Agent:
         when the agent's own goal holds but the true one does not, it has nothing left to do
         (``believed_done``)."""
         from uamcts.planner import Planner
-        from uamcts.scenes.goals import goal_to_dict, same_goal
-        from uamcts.scenes.tasks import get_task
+        from uamcts.domain.goals import goal_to_dict, same_goal
+        from uamcts.domain.tasks import get_task
 
         task = get_task(task) if isinstance(task, str) else task
         cfg = self.config
@@ -434,7 +434,7 @@ def _narrowed(legal: np.ndarray, mask: np.ndarray) -> np.ndarray:
 def _goal_fact_indices(goal) -> tuple[int, ...]:
     """The facts a goal names (its true and false literals; the tidy clause's doors and
     appliances)."""
-    from uamcts.scenes.vocabulary import FACT_INDEX
+    from uamcts.domain.vocabulary import FACT_INDEX
 
     keys = list(getattr(goal, "true", ())) + list(getattr(goal, "false", ()))
     return tuple(FACT_INDEX[k] for k in keys if k in FACT_INDEX)
@@ -455,8 +455,8 @@ def _timestep(world) -> float:
 
 
 def _optimal_length(task, layout: str, seed: int) -> int:
-    from uamcts.scenes.initial import sample_initial
-    from uamcts.scenes.astar import search
+    from uamcts.domain.initial import sample_initial
+    from uamcts.domain.astar import search
 
     facts = sample_initial(task, layout, np.random.default_rng(int(seed))).facts()
     try:
@@ -467,7 +467,7 @@ def _optimal_length(task, layout: str, seed: int) -> int:
 
 def _goal_reachable(state, task) -> bool:
     """REFEREE (privileged, evaluation only): can any action sequence still reach the goal?"""
-    from uamcts.scenes.astar import NoPlanError, SearchLimitError, search
+    from uamcts.domain.astar import NoPlanError, SearchLimitError, search
 
     try:
         search(state.facts, task, max_nodes=50_000)

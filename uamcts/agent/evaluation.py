@@ -333,7 +333,7 @@ def backend_error_row(cfg: AgentConfig, spec: EpisodeSpec, err: BaseException,
     """The row of an episode that an error ended before or during its run: failed, nothing
     executed, the error's message in ``error`` (the fields of every row, so every reader takes
     it as it is)."""
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.tasks import get_task
 
     task = get_task(spec.task)
     return {

@@ -16,7 +16,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from uamcts.scenes.vocabulary import ACTIONS
+from uamcts.domain.vocabulary import ACTIONS
 
 
 def _plt():

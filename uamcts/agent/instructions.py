@@ -68,7 +68,7 @@ def with_grounder(config, args: argparse.Namespace):
 class EpisodeTask:
     """The task an episode is judged on, the text the agent is told, and who judges."""
 
-    task: object  # uamcts.scenes.tasks.Task
+    task: object  # uamcts.domain.tasks.Task
     instruction: str | None  # None: the task's own text
     judged: str  # "task" | "self-judged" | "--goal"
 
@@ -76,8 +76,8 @@ class EpisodeTask:
 def episode_task(args: argparse.Namespace, grounder) -> EpisodeTask:
     """What ``uamcts plan`` runs: ``--task`` (T1-T5 or ``<suite>/<id>``), or an
     ``--instruction`` alone (self-judged, or judged against ``--goal``)."""
-    from uamcts.scenes.goals import goal_task, parse_goal
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.goals import goal_task, parse_goal
+    from uamcts.domain.tasks import get_task
 
     text = getattr(args, "instruction", None)
     if text is not None and not text.strip():
@@ -106,7 +106,7 @@ def initial_observation(task, layout: str, seed: int):
     """The facts the episode starts from (what the robot sees before it acts)."""
     import numpy as np
 
-    from uamcts.scenes.initial import sample_initial
+    from uamcts.domain.initial import sample_initial
 
     return sample_initial(task, layout, np.random.default_rng(int(seed))).facts()
 

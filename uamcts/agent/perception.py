@@ -17,7 +17,7 @@ import numpy as np
 
 from uamcts.agent.config import PERCEPTIONS
 from uamcts.errors import ConfigError, UnknownNameError
-from uamcts.scenes.state import State
+from uamcts.domain.state import State
 
 
 
@@ -81,7 +81,7 @@ class LearnedPerception(Perception):
                               "no cameras")
         if kitchen is not self._kitchen:
             from uamcts.models.perception.estimator import StateEstimator
-            from uamcts.scenes.cameras import RobotCameras
+            from uamcts.sim.cameras import RobotCameras
 
             self.close()
             self._cameras = RobotCameras(kitchen, self.model.size)
@@ -124,7 +124,7 @@ def belief_errors(belief: State, truth: State) -> int:
 def belief_diff(belief: State, truth: State) -> list[str]:
     """The facts the belief gets wrong: ``+f`` believed but false, ``-f`` true but not believed
     (REFEREE: evaluation only)."""
-    from uamcts.scenes.vocabulary import FACTS
+    from uamcts.domain.vocabulary import FACTS
 
     return [("+" if belief.facts[i] else "-") + FACTS[i].key
             for i in np.flatnonzero(belief.facts != truth.facts)]

@@ -3,19 +3,19 @@
 ``physics`` is the execution domain of the paper's evaluation (the "real world"): every action is
 a real motion in MuJoCo (:class:`uamcts.skills.world.PhysicsWorld`), and its failures are
 feasibility violations. ``symbolic`` executes the same actions in the symbolic domain
-(:class:`uamcts.scenes.symbolic_world.SymbolicWorld`, features synthesised): no physics, for fast
+(:class:`uamcts.sim.symbolic_world.SymbolicWorld`, features synthesised): no physics, for fast
 planner studies and tests. Every result records which world it ran in.
 
-Both implement :class:`uamcts.scenes.world.World`: ``reset(task, seed) -> State``,
+Both implement :class:`uamcts.domain.world.World`: ``reset(task, seed) -> State``,
 ``step(action) -> (State, Outcome)``, ``frame(camera, width, height) -> uint8[H, W, 3] | None``,
-``close()``, and observers (:class:`uamcts.scenes.world.WorldObserver`) for videos and monitors.
+``close()``, and observers (:class:`uamcts.domain.world.WorldObserver`) for videos and monitors.
 """
 
 from __future__ import annotations
 
 from uamcts.errors import UnknownNameError
-from uamcts.scenes.symbolic_world import SymbolicWorld
-from uamcts.scenes.world import FrameRecorder, World, WorldObserver
+from uamcts.sim.symbolic_world import SymbolicWorld
+from uamcts.domain.world import FrameRecorder, World, WorldObserver
 
 WORLDS = ("physics", "symbolic")
 

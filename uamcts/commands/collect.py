@@ -17,7 +17,7 @@ MAX_TRANSITIONS = 10_000_000
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from uamcts.agent.cli_args import CAPS, SEED_HELP, float_arg, int_arg, seed_arg
-    from uamcts.scenes.vocabulary import NUM_ACTIONS
+    from uamcts.domain.vocabulary import NUM_ACTIONS
 
     parser.add_argument("--transitions", type=int_arg("--transitions", 1, MAX_TRANSITIONS),
                         required=True, metavar="N",

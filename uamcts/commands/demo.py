@@ -37,8 +37,8 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.agent.cli_args import (agent_config, check_output_dir, check_world_model,
                                        output_error)
     from uamcts.errors import ConfigError, UnknownNameError
-    from uamcts.scenes.render import CAMERAS
-    from uamcts.scenes.tasks import get_task
+    from uamcts.sim.render import CAMERAS
+    from uamcts.domain.tasks import get_task
 
     task = get_task(args.task)
     if args.camera not in CAMERAS:
@@ -150,7 +150,7 @@ def _first_decision(agent, result, seed: int, method: str):
     for the goal the agent understood."""
     from uamcts.agent.bindings import KitchenTaskModel
     from uamcts.planner import Planner
-    from uamcts.scenes.goals import goal_from_dict
+    from uamcts.domain.goals import goal_from_dict
 
     state = agent.initial_state
     if state is None or result.goal is None:
@@ -166,7 +166,7 @@ def _first_decision(agent, result, seed: int, method: str):
 def _report(result, files: dict, first, wall: float) -> str:
     from uamcts.agent.figures import imagined_line
 
-    from uamcts.scenes.goals import describe_goal, goal_from_dict
+    from uamcts.domain.goals import describe_goal, goal_from_dict
 
     understood = ("nothing (not understood)" if result.goal is None else
                   f"`{result.goal['text']}` ({describe_goal(goal_from_dict(result.goal))})")

@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.errors import ConfigError, UnknownNameError
     from uamcts.models.grounders import GROUNDER_NAMES, make_grounder
     from uamcts.models.grounders.evaluation import evaluate_grounder, render_markdown
-    from uamcts.scenes.suites import load_suite
+    from uamcts.domain.suites import load_suite
 
     names = [n.strip() for n in args.grounders.split(",") if n.strip()]
     if not names:

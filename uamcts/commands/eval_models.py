@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.errors import UnknownNameError
     from uamcts.models import PRIOR_NAMES, SCORER_NAMES
     from uamcts.models.quality import evaluate_models, summary_lines
-    from uamcts.scenes.initial import check_layout
+    from uamcts.domain.initial import check_layout
 
     # every argument before the first backend loads
     priors, scorers = _names(args.priors, "--priors"), _names(args.scorers, "--scorers")

@@ -52,9 +52,9 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.errors import ConfigError, UnknownNameError
     from uamcts.models.perception.evaluation import evaluate_perception
     from uamcts.models.perception.model import PerceptionModel
-    from uamcts.scenes.layout_names import LAYOUT_NAMES
-    from uamcts.scenes.robots import robot_spec
-    from uamcts.scenes.tasks import TASK_IDS
+    from uamcts.domain.layout_names import LAYOUT_NAMES
+    from uamcts.sim.robots import robot_spec
+    from uamcts.domain.tasks import TASK_IDS
 
     seeds = parse_seeds(args.seeds, "--seeds", max_count=1000)
     layouts = [s for s in args.layout.split(",") if s]

@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '{"id", "instruction", "goal": [...], "tidy": true} entries')
     parser.add_argument("--rewordings", action="store_true",
                         help="also run every episode with each shipped rewording of its task "
-                             "(a suite's own; scenes/suites/table1_rewordings.json for T1-T5); "
+                             "(a suite's own; domain/suites/table1_rewordings.json for T1-T5); "
                              "reported separately")
     parser.add_argument("--methods", default="wm,wm+vlm,wm+llm,full",
                         help="comma-separated methods (default: all four of Table I)")
@@ -72,9 +72,9 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.agent.dirlock import LOCK, hold_directory
     from uamcts.agent.evaluation import RESULTS, connect_ray, make_specs
     from uamcts.errors import ConfigError, UnknownNameError
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.tasks import get_task
 
-    from uamcts.scenes.suites import load_suite
+    from uamcts.domain.suites import load_suite
 
     if args.suite is not None:
         suite_tasks = load_suite(args.suite)
@@ -239,7 +239,7 @@ def _check_understood(config, tasks, reworded, seed: int, force: bool) -> None:
     episodes run and count as the agent understood them."""
     from uamcts.agent.instructions import check_understood, initial_observation
     from uamcts.models.grounders import make_grounder
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.tasks import get_task
 
     with make_grounder(config.grounder, **config.grounder_options) as grounder:
         for t in tasks:

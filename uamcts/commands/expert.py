@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from uamcts.scenes.robots import robot_help
+from uamcts.sim.robots import robot_help
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,10 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uamcts.agent.cli_args import check_output_file, output_file
-    from uamcts.scenes.layout_names import LAYOUT_NAMES
-    from uamcts.scenes.render import CAMERAS
-    from uamcts.scenes.robots import note_unvalidated_robot, robot_spec
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.layout_names import LAYOUT_NAMES
+    from uamcts.sim.render import CAMERAS
+    from uamcts.sim.robots import note_unvalidated_robot, robot_spec
+    from uamcts.domain.tasks import get_task
     from uamcts.errors import UnknownNameError
     from uamcts.skills.config import SkillConfig
     from uamcts.skills.expert import run_expert
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.video, "--video", suffix=".mp4")
 
         def callback(kitchen):
-            from uamcts.scenes.render import KitchenRenderer
+            from uamcts.sim.render import KitchenRenderer
 
             if "r" not in renderer:
                 renderer["r"] = KitchenRenderer(kitchen, 480, 320)

@@ -30,8 +30,8 @@ def run(args: argparse.Namespace) -> int:
     from uamcts.errors import ConfigError
     from uamcts.models.grounders import make_grounder, nearest_goals
     from uamcts.models.grounders.base import NotUnderstoodError
-    from uamcts.scenes.initial import check_layout
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.initial import check_layout
+    from uamcts.domain.tasks import get_task
 
     if not args.text.strip():
         raise ConfigError(f"TEXT must not be empty, got {args.text!r}")

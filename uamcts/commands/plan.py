@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _goal_line(grounding) -> str:
-    from uamcts.scenes.goals import describe_goal, format_goal
+    from uamcts.domain.goals import describe_goal, format_goal
 
     if grounding.goal is None:
         return "no goal"

@@ -10,7 +10,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     # the agent's defaults, which are the kitchen's (tests/test_cli.py): the layouts' module
     # would import robosuite to build the parser of every command
     from uamcts.agent.cli_args import CAPS, SEED_HELP, agent_field_defaults, int_arg, seed_arg
-    from uamcts.scenes.render import DEFAULT_CAMERA
+    from uamcts.sim.render import DEFAULT_CAMERA
 
     defaults = agent_field_defaults()
     DEFAULT_LAYOUT, DEFAULT_ROBOT = defaults.layout, defaults.robot
@@ -30,10 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from uamcts.agent.cli_args import check_output_file, output_file
     from uamcts.errors import UnknownNameError
-    from uamcts.scenes.initial import check_layout
-    from uamcts.scenes.render import CAMERAS
-    from uamcts.scenes.robots import robot_spec
-    from uamcts.scenes.tasks import get_task
+    from uamcts.domain.initial import check_layout
+    from uamcts.sim.render import CAMERAS
+    from uamcts.sim.robots import robot_spec
+    from uamcts.domain.tasks import get_task
 
     # every argument before the kitchen is built
     out = check_output_file(args.out, "--out", suffix=".png")
@@ -43,9 +43,9 @@ def run(args: argparse.Namespace) -> int:
     check_layout(args.layout)
     robot_spec(args.robot)
 
-    from uamcts.scenes.kitchen import Kitchen, KitchenConfig
-    from uamcts.scenes.predicates import read_state
-    from uamcts.scenes.render import KitchenRenderer, save_png
+    from uamcts.sim.kitchen import Kitchen, KitchenConfig
+    from uamcts.sim.predicates import read_state
+    from uamcts.sim.render import KitchenRenderer, save_png
 
     kitchen = Kitchen(KitchenConfig(layout=args.layout, robot=args.robot))
     initial = kitchen.reset_task(task, args.seed)

@@ -25,11 +25,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def rows(layout: str = "galley", task_ids=None, with_plan: bool = False,
          suite: str | None = None) -> list[dict]:
-    from uamcts.scenes.goals import format_goal
-    from uamcts.scenes.initial import check_layout, sample_initial
-    from uamcts.scenes.astar import search
-    from uamcts.scenes.suites import load_suite
-    from uamcts.scenes.tasks import TASKS, get_task
+    from uamcts.domain.goals import format_goal
+    from uamcts.domain.initial import check_layout, sample_initial
+    from uamcts.domain.astar import search
+    from uamcts.domain.suites import load_suite
+    from uamcts.domain.tasks import TASKS, get_task
 
     check_layout(layout)
     rewordings: dict[str, tuple[str, ...]] = {}

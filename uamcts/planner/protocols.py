@@ -2,7 +2,7 @@
 
 States are opaque to the planner. It only needs a hashable *key* when transpositions, subtree
 reuse or caching are switched on: by default ``state.key`` if the state has one (the kitchen
-:class:`uamcts.scenes.state.State` has the packed fact vector), else the state itself if it is
+:class:`uamcts.domain.state.State` has the packed fact vector), else the state itself if it is
 hashable; pass ``state_key=`` to :class:`uamcts.planner.Planner` to choose another one.
 
 All calls are batched: a sequence of B states in, arrays of B values out. Arrays may be numpy

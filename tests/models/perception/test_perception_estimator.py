@@ -9,10 +9,10 @@ import pytest
 from uamcts.models.perception.estimator import StateEstimator
 from uamcts.models.perception.model import Percept
 from uamcts.models.perception.network import FEATURE_TARGETS
-from uamcts.scenes.cameras import Frames
-from uamcts.scenes.kitchen import Kitchen, KitchenConfig
-from uamcts.scenes.tasks import get_task
-from uamcts.scenes.vocabulary import FACT_INDEX, NUM_FACTS, action
+from uamcts.sim.cameras import Frames
+from uamcts.sim.kitchen import Kitchen, KitchenConfig
+from uamcts.domain.tasks import get_task
+from uamcts.domain.vocabulary import FACT_INDEX, NUM_FACTS, action
 
 
 def percept(facts: dict[str, float] | None = None) -> Percept:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from uamcts.models.perception.evaluation import summarise, voc
-from uamcts.scenes.vocabulary import FACT_INDEX, NUM_FACTS
+from uamcts.domain.vocabulary import FACT_INDEX, NUM_FACTS
 
 
 def test_voc_ranks_progress_against_time():

@@ -7,8 +7,8 @@ import numpy as np
 from uamcts.models.perception.labels import (ENTITIES, ENTITY_INDEX, FACT_KINDS, MIN_PIXELS,
                                              entity_of_geom, fact_entities, observable,
                                              pixel_counts)
-from uamcts.scenes.kitchen_model import build_kitchen_model
-from uamcts.scenes.vocabulary import FACT_INDEX, NUM_FACTS
+from uamcts.sim.kitchen_model import build_kitchen_model
+from uamcts.domain.vocabulary import FACT_INDEX, NUM_FACTS
 
 
 def test_fact_kinds():

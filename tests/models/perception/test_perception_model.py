@@ -13,8 +13,8 @@ from uamcts.models.perception.labels import ENTITIES
 from uamcts.models.perception.model import PerceptionModel
 from uamcts.models.perception.network import FEATURE_TARGETS, PerceptionConfig
 from uamcts.models.perception.train import TrainSettings, train
-from uamcts.scenes.state import NUM_FEATURES
-from uamcts.scenes.vocabulary import FACT_INDEX, NUM_FACTS
+from uamcts.domain.state import NUM_FEATURES
+from uamcts.domain.vocabulary import FACT_INDEX, NUM_FACTS
 
 TINY = PerceptionConfig(size=16, channels=(8, 8), code=16, hidden=32)
 

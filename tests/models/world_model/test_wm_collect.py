@@ -13,8 +13,8 @@ import pytest
 from uamcts.errors import DatasetError
 from uamcts.models.world_model import collect as C
 from uamcts.models.world_model.dataset import load_dataset, read_manifest
-from uamcts.scenes.tasks import EVALUATION_TRIPLES, TASK_IDS
-from uamcts.scenes.vocabulary import vocabulary_hash
+from uamcts.domain.tasks import EVALUATION_TRIPLES, TASK_IDS
+from uamcts.domain.vocabulary import vocabulary_hash
 
 
 def _collect(out, n=400, **kw):

@@ -16,7 +16,7 @@ from uamcts.models.world_model.dataset import (
     violation_of,
     write_shard,
 )
-from uamcts.scenes.outcome import Violation
+from uamcts.domain.outcome import Violation
 
 
 def test_shard_roundtrip(tiny_data, tmp_path):

@@ -9,7 +9,7 @@ import numpy as np
 from uamcts.models.world_model.checkpoint import load_checkpoint
 from uamcts.models.world_model.heldout import evaluate, rollout_match, summary_lines
 from uamcts.models.world_model.inference import NumpyEnsemble
-from uamcts.scenes.tasks import TASK_IDS
+from uamcts.domain.tasks import TASK_IDS
 
 
 def test_eval_sets_are_unseen(tiny_eval):
@@ -43,7 +43,7 @@ class _Oracle:
 
     def predict(self, facts, features, actions, details=False):
         from uamcts.models.world_model.inference import Prediction
-        from uamcts.scenes import domain as D
+        from uamcts.domain import rules as D
 
         nxt = np.stack([D.apply(f, int(a))[0] for f, a in zip(facts, actions)])
         ok = np.array([D.apply(f, int(a))[1] is None for f, a in zip(facts, actions)], float)

@@ -8,8 +8,8 @@ import pytest
 from uamcts.models.world_model.checkpoint import load_checkpoint
 from uamcts.models.world_model.inference import EnsembleWorldModel, NumpyEnsemble, load_world_model
 from uamcts.planner.protocols import WorldModel
-from uamcts.scenes.state import State
-from uamcts.scenes.vocabulary import NUM_ACTIONS
+from uamcts.domain.state import State
+from uamcts.domain.vocabulary import NUM_ACTIONS
 
 
 @pytest.fixture(scope="module")

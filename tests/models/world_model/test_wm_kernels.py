@@ -9,7 +9,7 @@ from uamcts.errors import ConfigError
 from uamcts.models.world_model import kernels
 from uamcts.models.world_model.checkpoint import load_checkpoint
 from uamcts.models.world_model.inference import NumpyEnsemble
-from uamcts.scenes.vocabulary import NUM_ACTIONS
+from uamcts.domain.vocabulary import NUM_ACTIONS
 
 from optional import missing  # noqa: E402
 

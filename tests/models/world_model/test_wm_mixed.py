@@ -15,7 +15,7 @@ from uamcts.errors import ConfigError, DatasetError
 from uamcts.models.world_model import collect as C
 from uamcts.models.world_model.dataset import load_dataset, load_datasets
 from uamcts.models.world_model.train import TrainConfig, _mixed_sample
-from uamcts.scenes.outcome import Outcome, Violation
+from uamcts.domain.outcome import Outcome, Violation
 
 PUT_CABINET = 23  # put(cabinet): fails in the stand-in physics below, as a loaf under the roof does
 
@@ -34,7 +34,7 @@ class _StandInKitchenEnv:
 
     def step(self, action):
         if action == PUT_CABINET:
-            from uamcts.scenes.state import State
+            from uamcts.domain.state import State
 
             s = State(self.src.facts, self.src.features)
             out = Outcome(False, Violation.UNREACHABLE, "stand-in physics: no way under the roof")

@@ -10,8 +10,8 @@ import pytest
 from uamcts.errors import ConfigError, DatasetError
 from uamcts.models.world_model import collect as C
 from uamcts.models.world_model.dataset import load_dataset, read_manifest
-from uamcts.scenes import domain as D
-from uamcts.scenes.vocabulary import NUM_ACTIONS
+from uamcts.domain import rules as D
+from uamcts.domain.vocabulary import NUM_ACTIONS
 
 
 def _collect(out, n=600, probes=3, **kw):
@@ -91,7 +91,7 @@ def test_all_action_subset_and_metrics(tiny_ckpt):
     from uamcts.models.world_model.checkpoint import load_checkpoint
     from uamcts.models.world_model.heldout import all_action_metrics, all_action_set
     from uamcts.models.world_model.inference import NumpyEnsemble
-    from uamcts.scenes.tasks import TASKS
+    from uamcts.domain.tasks import TASKS
 
     data = all_action_set(seeds=1, seed=0, layouts=("galley",))
     assert len(data) % NUM_ACTIONS == 0 and data.probe.all()

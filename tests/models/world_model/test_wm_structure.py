@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from uamcts.models.world_model.structure import STRUCTURE, build_structure
-from uamcts.scenes.vocabulary import FACTS, NUM_FACTS
+from uamcts.domain.vocabulary import FACTS, NUM_FACTS
 
 
 def test_every_fact_is_in_exactly_one_head():

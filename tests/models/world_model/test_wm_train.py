@@ -11,7 +11,7 @@ from uamcts.models.world_model.dataset import TransitionBuffer
 from uamcts.models.world_model.inference import NumpyEnsemble
 from uamcts.models.world_model.network import WMConfig
 from uamcts.models.world_model.train import TrainConfig, split_episodes, train
-from uamcts.scenes.vocabulary import ACTIONS, FACTS, Verb
+from uamcts.domain.vocabulary import ACTIONS, FACTS, Verb
 
 
 def test_training_lowers_the_loss_and_writes_its_reports(tiny_ckpt):
@@ -28,7 +28,7 @@ def test_training_lowers_the_loss_and_writes_its_reports(tiny_ckpt):
 def _toy_navigation(n_episodes=60, steps=30, seed=0):
     """A deterministic toy: from kitchen states, navigate(s) moves the robot to station s."""
     from uamcts.models.world_model.sources import SymbolicSource
-    from uamcts.scenes.tasks import training_tasks
+    from uamcts.domain.tasks import training_tasks
 
     rng = np.random.default_rng(seed)
     nav = [a.index for a in ACTIONS if a.verb is Verb.NAVIGATE]

@@ -1,1 +1,0 @@
-"""The physics kitchen: vocabulary, State, symbolic domain, tasks, MuJoCo scenes and rendering."""
