@@ -1,8 +1,9 @@
 """The packages import one another in one direction only: no cycle between them, counting every
 import statement, at module level or inside a function (a deferred import is a dependency too).
 
-Layers, from the bottom: ``uamcts`` (errors, threads, provenance), ``uamcts.planner`` (depends on
-nothing but the bottom), ``uamcts.domain`` (the symbolic domain), ``uamcts.sim`` (the simulated kitchen), ``uamcts.skills``, ``uamcts.models``, ``uamcts.agent``,
+Layers, from the bottom: ``uamcts`` (errors, threads, provenance); ``uamcts.planner`` and
+``uamcts.domain`` (the symbolic domain), each depending on nothing but the bottom;
+``uamcts.sim`` (the simulated kitchen); ``uamcts.skills``; ``uamcts.models``; ``uamcts.agent``;
 ``uamcts.commands`` and the command line (``uamcts.cli``, ``uamcts.benchmarks``).
 """
 
@@ -98,3 +99,14 @@ def test_the_planner_depends_on_nothing_but_the_bottom_layer():
 def test_the_cycle_finder_finds_one():
     assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert _cycle({"a": {"b"}, "b": {"c"}}) is None
+
+
+def test_the_symbolic_domain_depends_on_nothing_but_the_bottom_layer_and_never_on_physics():
+    edges, where = _graph()
+    assert edges.get("uamcts.domain", set()) <= {"uamcts"}, where
+    physics = {"mujoco", "robosuite", "mink"}
+    for f in (ROOT / "domain").rglob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text(), str(f))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+            assert not {n.split(".")[0] for n in names} & physics, f"{f.name} imports {names}"
