@@ -39,7 +39,7 @@ WORK = [
     "uamcts.models.world_model.collect.collect",
     "uamcts.models.world_model.train.train",
     "uamcts.models.world_model.heldout.eval_sets",
-    "uamcts.models.scorers.learned_data.build_dataset",
+    "uamcts.models.learned.data.build_dataset",
     "uamcts.models.quality.evaluate_models",
     "uamcts.benchmarks.run_benchmarks",
     "uamcts.agent.evaluation.sweep",

@@ -7,7 +7,7 @@ the first whose literals do not hold yet, as the (template, object, target) of t
 family the network was trained on
 (:func:`uamcts.models.scorers.task_text.active_spec`). It scores every action of the vocabulary from
 its verb, its index and its relations to the parsed roles, the robot and the doors
-(:func:`uamcts.models.scorers.learned_features.action_inputs`); trained by cross-entropy on the
+(:func:`uamcts.models.learned.features.action_inputs`); trained by cross-entropy on the
 A* expert's next action along the training tasks' plans and replanned perturbed states.
 
 P(a) = softmax(logits / ``temperature``) averaged over the ensemble members, restricted to the
@@ -40,8 +40,8 @@ def checkpoint_action_probabilities(checkpoint, facts: np.ndarray, instruction: 
 
     ``goal``: the understood goal (each state reads its active object goal); None: the
     instruction's parse (the single-object family's training tasks, where both agree)."""
-    from uamcts.models.scorers.learned_features import action_inputs, state_inputs
-    from uamcts.models.scorers.learned_net import prior_forward
+    from uamcts.models.learned.features import action_inputs, state_inputs
+    from uamcts.models.learned.network import prior_forward
     from uamcts.models.scorers.task_text import active_spec, parse_instruction
 
     cfg = checkpoint.config
@@ -70,7 +70,7 @@ class LearnedPrior(PriorBackend):
 
     def __init__(self, *, checkpoint=None, temperature: float = 1.0, **kw: Any):
         super().__init__(**kw)
-        from uamcts.models.scorers.learned_net import load_checkpoint
+        from uamcts.models.learned.network import load_checkpoint
 
         if temperature <= 0:
             raise ConfigError("temperature must be > 0")

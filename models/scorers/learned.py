@@ -25,8 +25,8 @@ import numpy as np
 
 from uamcts.models.observation import Observation
 from uamcts.models.scorers.base import ScorerBackend, members_phi_u
-from uamcts.models.scorers.learned_features import state_inputs
-from uamcts.models.scorers.learned_net import load_checkpoint, scorer_forward
+from uamcts.models.learned.features import state_inputs
+from uamcts.models.learned.network import load_checkpoint, scorer_forward
 from uamcts.models.scorers.task_text import (active_spec, goal_label, parse_instruction,
                                              understood_goal)
 

@@ -22,7 +22,7 @@ from uamcts.models.safetensors_io import (
     read_checkpoint_file,
     write_checkpoint_file,
 )
-from uamcts.models.scorers import learned_net as LN
+from uamcts.models.learned import network as LN
 from uamcts.models.world_model import checkpoint as CK
 from uamcts.models.world_model.network import Normaliser
 

@@ -10,7 +10,7 @@ import pytest
 from uamcts.errors import CheckpointError
 from uamcts.models import make_prior, make_scorer
 from uamcts.models.observation import Observation
-from uamcts.models.scorers.learned_net import (
+from uamcts.models.learned.network import (
     LearnedConfig,
     TrainSettings,
     load_checkpoint,
@@ -26,7 +26,7 @@ FAST = TrainSettings(epochs=6, batch_size=64, lr=5e-3, seed=0, time_budget_s=30.
 
 @pytest.fixture(scope="module")
 def tiny_data():
-    from uamcts.models.scorers.learned_data import build_dataset
+    from uamcts.models.learned.data import build_dataset
 
     return build_dataset(6, seeds_per_task=1, walks_per_state=1, walk_len=2, replan_fraction=0.1,
                          layouts=("galley",))
@@ -80,8 +80,8 @@ def test_training_data_never_holds_evaluation_tasks(tiny_data):
 
 def test_checkpoint_round_trip_gives_identical_predictions(tmp_path, tiny_scorer, t1_trajectory):
     from uamcts.models.scorers.learned import LearnedScorer
-    from uamcts.models.scorers.learned_features import state_inputs
-    from uamcts.models.scorers.learned_net import scorer_forward
+    from uamcts.models.learned.features import state_inputs
+    from uamcts.models.learned.network import scorer_forward
 
     ckpt, _ = tiny_scorer
     path = save_checkpoint(tmp_path / "sc", ckpt)
@@ -196,7 +196,7 @@ def tiny_prior(tiny_data):
 
 
 def test_a_dagger_round_labels_the_visited_states_with_an_optimal_action(tiny_data, tiny_prior):
-    from uamcts.models.scorers.learned_data import add_policy_states, progress_label
+    from uamcts.models.learned.data import add_policy_states, progress_label
     from uamcts.domain import rules as D
     from uamcts.domain.astar import search
 
@@ -221,7 +221,7 @@ def test_a_dagger_round_labels_the_visited_states_with_an_optimal_action(tiny_da
 
 def test_dagger_refuses_a_scorer_checkpoint(tiny_data, tiny_scorer):
     from uamcts.errors import ConfigError
-    from uamcts.models.scorers.learned_data import add_policy_states
+    from uamcts.models.learned.data import add_policy_states
 
     with pytest.raises(ConfigError, match="rolls out a prior"):
         add_policy_states(tiny_data, tiny_scorer[0])
@@ -253,7 +253,7 @@ def test_bad_dagger_arguments_exit_2(tmp_path):
 
 
 def test_the_blended_progress_label_moves_with_every_optimal_action():
-    from uamcts.models.scorers.learned_data import PLAN_HORIZON, progress_label
+    from uamcts.models.learned.data import PLAN_HORIZON, progress_label
     from uamcts.domain import rules as D
     from uamcts.domain.initial import sample_initial
     from uamcts.domain.astar import search
@@ -275,7 +275,7 @@ def test_the_blended_progress_label_moves_with_every_optimal_action():
 
 
 def test_closing_the_target_before_its_object_is_in_it_is_an_action_input():
-    from uamcts.models.scorers.learned_features import ACTION_DIM, action_inputs
+    from uamcts.models.learned.features import ACTION_DIM, action_inputs
     from uamcts.domain import rules as D
     from uamcts.domain.initial import sample_initial
 

@@ -28,7 +28,7 @@ MAX_LR, MAX_TIME_BUDGET_S, MAX_THREADS, MAX_TEMPERATURE = 10.0, 7 * 24 * 3600, 2
 
 def add_common_arguments(parser: argparse.ArgumentParser, kind: str) -> None:
     from uamcts.agent.cli_args import SEED_HELP, float_arg, int_arg, seed_arg
-    from uamcts.models.scorers.learned_net import CHECKPOINT_DIR
+    from uamcts.models.learned.network import CHECKPOINT_DIR
 
     members, epochs = (5, 30) if kind == "scorer" else (1, 30)
     parser.add_argument("--out", default=str(CHECKPOINT_DIR / f"{kind}_learned"), metavar="DIR",
@@ -95,8 +95,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_kind(args: argparse.Namespace, kind: str) -> int:
     from uamcts.agent.cli_args import write_output_text
     from uamcts.errors import ConfigError
-    from uamcts.models.scorers.learned_data import add_policy_states, build_dataset
-    from uamcts.models.scorers.learned_net import LearnedConfig, TrainSettings, save_checkpoint, train_model
+    from uamcts.models.learned.data import add_policy_states, build_dataset
+    from uamcts.models.learned.network import LearnedConfig, TrainSettings, save_checkpoint, train_model
 
     if args.tasks < 1 or args.members < 1 or args.hidden < 1 or args.epochs < 1:
         raise ConfigError("--tasks, --members, --hidden and --epochs must be positive")
@@ -106,7 +106,7 @@ def run_kind(args: argparse.Namespace, kind: str) -> int:
                           "and --dagger-explore in [0, 1]")
     check_output(args.out)
     if kind == "scorer" and args.dagger_rounds:  # the prior of the rollouts, before the data
-        from uamcts.models.scorers.learned_net import load_checkpoint
+        from uamcts.models.learned.network import load_checkpoint
 
         prior = load_checkpoint(args.dagger_prior, kind="prior")
     progress = not args.no_progress

@@ -223,7 +223,7 @@ def add_policy_states(
 ) -> Dataset:
     """One DAgger round: ``data`` plus the states a trained prior visits (see the module doc).
 
-    ``checkpoint`` is a :class:`~uamcts.models.scorers.learned_net.LearnedCheckpoint` of kind
+    ``checkpoint`` is a :class:`~uamcts.models.learned.network.LearnedCheckpoint` of kind
     prior. The tasks are ``data``'s training tasks (rebuilt from its meta, never T1-T5); each
     rollout starts from a fresh initial state and lasts at most ``step_factor`` times the
     optimal plan's length plus 5 actions, or until the goal holds or no plan remains. The prior

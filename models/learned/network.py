@@ -8,7 +8,7 @@ Each member trains on its own bootstrap weights (Poisson(1) per example) and ini
 
 **Prior network** (per member): the state inputs -> ``hidden`` (ReLU) = h; per action,
 relu(h W_h + x_a W_a + b) -> ``hidden`` -> 1 logit, x_a the action inputs of
-:func:`~uamcts.models.scorers.learned_features.action_inputs`; P(a) = softmax over the actions,
+:func:`~uamcts.models.learned.features.action_inputs`; P(a) = softmax over the actions,
 averaged over members. Trained by cross-entropy on the expert's next action.
 
 **Checkpoint**: one safetensors file (``model.safetensors``; a path may name it or its directory)
@@ -77,7 +77,7 @@ class LearnedCheckpoint:
 
 # -- shapes ------------------------------------------------------------------------------------
 def tensor_shapes(cfg: LearnedConfig) -> dict[str, tuple[int, ...]]:
-    from uamcts.models.scorers.learned_features import ACTION_DIM, state_dim
+    from uamcts.models.learned.features import ACTION_DIM, state_dim
 
     K, H, D = cfg.members, cfg.hidden, state_dim(cfg.raw_facts)
     if cfg.kind == "scorer":
@@ -161,7 +161,7 @@ def load_checkpoint(path=None, kind: str = "scorer") -> LearnedCheckpoint:
 
 # -- inputs of a dataset -----------------------------------------------------------------------
 def _inputs(facts, task_of, instructions, cfg: LearnedConfig, actions: bool = False):
-    from uamcts.models.scorers.learned_features import action_inputs, state_dim, state_inputs
+    from uamcts.models.learned.features import action_inputs, state_dim, state_inputs
     from uamcts.models.scorers.task_text import parse_instruction
 
     X = np.zeros((len(facts), state_dim(cfg.raw_facts)), np.float32)
@@ -234,7 +234,7 @@ def _t_prior(p, X, A):
 
 def train_model(data, cfg: LearnedConfig, ts: TrainSettings = TrainSettings(), *, progress: bool = False,
                 log=None) -> tuple[LearnedCheckpoint, dict]:
-    """Train a scorer or prior (``cfg.kind``) on a :class:`~.learned_data.Dataset`."""
+    """Train a scorer or prior (``cfg.kind``) on a :class:`~uamcts.models.learned.data.Dataset`."""
     import torch
 
     torch.set_num_threads(max(1, ts.threads))
