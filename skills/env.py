@@ -48,7 +48,11 @@ class KitchenEnv(gym.Env):
         if max_steps <= 0:
             raise ConfigError(f"max_steps must be positive, got {max_steps}")
         self.task = get_task(task) if isinstance(task, str) else task
-        self.world = PhysicsWorld(layout, robot, skill_config, timestep)
+        from uamcts.sim.kitchen import KitchenConfig
+
+        step = {} if timestep is None else {"timestep": float(timestep)}
+        kitchen = KitchenConfig(layout=layout, robot=robot, **step)
+        self.world = PhysicsWorld(kitchen, skill_config)
         self.max_steps = int(max_steps)
         self.render_size = render_size
         self.camera = camera

@@ -9,8 +9,6 @@ which is how videos are recorded without touching the motion code. The gymnasium
 
 from __future__ import annotations
 
-import dataclasses
-
 from uamcts.sim.kitchen import Kitchen, KitchenConfig
 from uamcts.domain.outcome import Outcome
 from uamcts.sim.predicates import read_state
@@ -19,23 +17,26 @@ from uamcts.domain.world import World, WorldObserver
 
 
 class PhysicsWorld(World):
-    """One kitchen (``layout``, ``robot``, physics step ``timestep``: None for the validated
-    default) and the skills that move in it. ``state`` is the last observed state, ``initial``
-    the episode's initial conditions, ``task`` its task."""
+    """One kitchen (``kitchen``: its :class:`KitchenConfig`, which owns the layout, the robot and
+    the physics step; None for the defaults) and the skills that move in it (``skills``: a
+    :class:`~uamcts.skills.config.SkillConfig`). ``state`` is the last observed state,
+    ``initial`` the episode's initial conditions, ``task`` its task."""
 
     name = "physics"
 
-    def __init__(self, layout: str = "galley", robot: str = "Panda", skill_config=None,
-                 timestep: float | None = None):
+    def __init__(self, kitchen: KitchenConfig | None = None, skills=None):
         super().__init__()
+        from uamcts.errors import ConfigError
         from uamcts.skills.config import SkillConfig
 
-        kitchen_config = KitchenConfig(layout=layout, robot=robot)
-        if timestep is not None:
-            kitchen_config = dataclasses.replace(kitchen_config, timestep=timestep)
-        self._kitchen = Kitchen(kitchen_config)
-        self.layout = layout
-        self.skill_config = skill_config or SkillConfig()
+        if kitchen is None:
+            kitchen = KitchenConfig()
+        if not isinstance(kitchen, KitchenConfig):
+            raise ConfigError(f"kitchen must be a KitchenConfig (layout, robot, timestep, ...), "
+                              f"got {type(kitchen).__name__}")
+        self._kitchen = Kitchen(kitchen)
+        self.layout = kitchen.layout
+        self.skill_config = skills or SkillConfig()
         self._executor = None
         self._renderers: dict[tuple[int, int], object] = {}
         self.task = None

@@ -109,13 +109,14 @@ def run_job(job: Job, out_dir: Path) -> Path | None:
     from uamcts.domain.astar import PlanningError, search
     from uamcts.sim.cameras import Randomisation, RobotCameras
     from uamcts.domain.vocabulary import STATIONS
+    from uamcts.sim.kitchen import KitchenConfig
     from uamcts.skills.world import PhysicsWorld
 
     target = out_dir / f"{job.name}.npz"
     if target.exists():
         return None
     rng = np.random.default_rng([job.seed, 7919, sum(map(ord, job.task + job.layout))])
-    world = PhysicsWorld(job.layout, job.robot)
+    world = PhysicsWorld(KitchenConfig(layout=job.layout, robot=job.robot))
     state = world.reset(resolve_task(job.task), job.seed)
     kitchen = world.kitchen
     geom_entity = entity_of_geom(kitchen.km)

@@ -52,9 +52,10 @@ def run_episode(model, task_id: str, seed: int, layout: str, robot: str, scorers
     from uamcts.models.perception.estimator import StateEstimator
     from uamcts.domain.astar import PlanningError, search
     from uamcts.sim.cameras import RobotCameras
+    from uamcts.sim.kitchen import KitchenConfig
     from uamcts.skills.world import PhysicsWorld
 
-    world = PhysicsWorld(layout, robot)
+    world = PhysicsWorld(KitchenConfig(layout=layout, robot=robot))
     truth = world.reset(task_id, seed)
     cams = RobotCameras(world.kitchen, model.size)
     est = StateEstimator(model, cams, world.kitchen)

@@ -338,3 +338,25 @@ def test_numpy_integers_and_paths_are_still_accepted(tmp_path):
     c = AgentConfig(world="symbolic", num_simulations=np.int64(8), max_steps=np.int32(3))
     assert c.planner_config().num_simulations == 8
     assert AgentConfig(world="symbolic", world_model=tmp_path / "wm").world_model == tmp_path / "wm"
+
+
+def test_the_kitchen_config_owns_the_layout_robot_and_physics_step():
+    from uamcts.sim.kitchen import KitchenConfig
+    from uamcts.sim.kitchen_model import TIMESTEP
+
+    c = AgentConfig(layout="island", robot="UR5e", timestep=0.002, grasp="physical")
+    k = c.kitchen_config()
+    assert isinstance(k, KitchenConfig)
+    assert (k.layout, k.robot, k.timestep) == ("island", "UR5e", 0.002)
+    assert c.physics_timestep() == 0.002
+    assert AgentConfig().kitchen_config().timestep == TIMESTEP == AgentConfig().physics_timestep()
+    assert c.skill_config().grasp_mode == "physical"
+    symbolic = AgentConfig(world="symbolic")
+    assert symbolic.skill_config() is None and symbolic.physics_timestep() is None
+
+
+def test_a_physics_world_takes_a_kitchen_config_and_nothing_else():
+    from uamcts.skills.world import PhysicsWorld
+
+    with pytest.raises(ConfigError, match="KitchenConfig"):
+        PhysicsWorld("island")

@@ -233,13 +233,29 @@ class AgentConfig:
     def replace(self, **changes: Any) -> "AgentConfig":
         return dataclasses.replace(self, **changes)
 
+    def kitchen_config(self):
+        """The :class:`uamcts.sim.kitchen.KitchenConfig` of this configuration: the one owner of
+        the layout, the robot and the physics step from here down (the world, the kitchen)."""
+        from uamcts.sim.kitchen import KitchenConfig
+
+        if self.timestep is None:
+            return KitchenConfig(layout=self.layout, robot=self.robot)
+        return KitchenConfig(layout=self.layout, robot=self.robot, timestep=float(self.timestep))
+
+    def skill_config(self):
+        """The :class:`uamcts.skills.config.SkillConfig` of this configuration (None in the
+        symbolic world: no skills run there)."""
+        if self.world != "physics":
+            return None
+        from uamcts.skills.config import SkillConfig
+
+        return SkillConfig(grasp_mode=self.grasp)
+
     def physics_timestep(self) -> float | None:
         """The physics step the episode runs at (None in the symbolic world: no physics)."""
         if self.world != "physics":
             return None
-        from uamcts.sim.kitchen_model import TIMESTEP
-
-        return float(TIMESTEP if self.timestep is None else self.timestep)
+        return float(self.kitchen_config().timestep)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)

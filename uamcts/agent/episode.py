@@ -179,13 +179,7 @@ class Agent:
     def world(self):
         if self._world is None:
             c = self.config
-            skills = None
-            if c.world == "physics":
-                from uamcts.skills.config import SkillConfig
-
-                skills = SkillConfig(grasp_mode=c.grasp)
-            self._world = make_world(c.world, c.layout, c.robot, skill_config=skills,
-                                     timestep=c.physics_timestep())
+            self._world = make_world(c.world, c.kitchen_config(), c.skill_config())
         return self._world
 
     def _imagined_renderer(self, world):

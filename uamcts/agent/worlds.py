@@ -20,15 +20,19 @@ from uamcts.domain.world import FrameRecorder, World, WorldObserver
 WORLDS = ("physics", "symbolic")
 
 
-def make_world(name: str, layout: str = "galley", robot: str = "Panda", skill_config=None,
-               timestep: float | None = None) -> World:
-    """``timestep``: the physics step (None: the kitchen's default; the symbolic world has none)."""
+def make_world(name: str, kitchen=None, skills=None) -> World:
+    """The world ``name`` of the kitchen ``kitchen`` (a :class:`uamcts.sim.kitchen.KitchenConfig`:
+    layout, robot, physics step; None for the defaults) with the skills ``skills`` (a
+    :class:`uamcts.skills.config.SkillConfig`, physics only). The symbolic world reads only the
+    layout."""
     if name == "physics":
         from uamcts.skills.world import PhysicsWorld
 
-        return PhysicsWorld(layout, robot, skill_config, timestep)
+        return PhysicsWorld(kitchen, skills)
     if name == "symbolic":
-        return SymbolicWorld(layout)
+        from uamcts.domain.layout_names import DEFAULT_LAYOUT
+
+        return SymbolicWorld(DEFAULT_LAYOUT if kitchen is None else kitchen.layout)
     raise UnknownNameError("world", name, WORLDS)
 
 
