@@ -335,3 +335,41 @@ def test_bad_input_gives_clear_errors():
         Planner({"num_simulations": 3})  # type: ignore[arg-type]
     with pytest.raises(ProtocolError):
         UniformPrior(0)
+
+
+def test_the_root_record_is_what_the_search_saw_and_the_root_mask_narrows_the_choice():
+    w = FactWorld(n=4, ordered=2, risky=[1])
+    scorer, prior = w.scorer(), w.prior()
+    s0 = w.initial()
+    seen = []
+
+    def mask(legal, imagined_next):
+        seen.append(list(imagined_next))
+        legal[0] = False  # the best action, masked by the caller
+        return legal
+
+    planner = Planner(preset("full", num_simulations=32))
+    r = planner.search(s0, w, scorer, prior, rng=0, root_mask=mask, record_root=True)
+    ns, p, u = w.step([s0] * w.num_actions, np.arange(w.num_actions))
+    assert seen == [ns] and r.root.next_states == ns
+    assert np.array_equal(r.root.p_success, p) and np.array_equal(r.root.u_wm, u)
+    phi, uv = scorer.score([s0])
+    assert (r.root.phi, r.root.u_vlm) == (float(phi[0]), float(uv[0]))
+    P, upi = prior.distribution(s0)
+    assert np.allclose(r.root.prior, P, atol=1e-12) and r.root.u_pi == pytest.approx(upi)
+    assert r.action != 0 and r.visits[0] == 0
+    plain = Planner(preset("full", num_simulations=32)).search(s0, w, scorer, prior, rng=0)
+    assert plain.root is None and plain.action == 0
+
+
+def test_a_root_mask_that_leaves_nothing_legal_is_a_protocol_error():
+    w = FactWorld(n=3)
+    with pytest.raises(ProtocolError, match="root_mask"):
+        Planner(preset("full", num_simulations=8)).search(
+            w.initial(), w, root_mask=lambda legal, ns: np.zeros_like(legal))
+
+
+def test_without_a_scorer_or_prior_the_root_record_says_so():
+    w = FactWorld(n=3)
+    r = Planner(preset("wm", num_simulations=8)).search(w.initial(), w, record_root=True)
+    assert r.root.phi is None and r.root.prior is None and len(r.root.next_states) == 6

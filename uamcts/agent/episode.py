@@ -289,6 +289,16 @@ class Agent:
             end_reason = "success"
         elif goal is None:
             end_reason = "not_understood"
+        def root_mask(state):
+            def narrow(legal, imagined_next):
+                if cfg.mask_no_ops:
+                    legal = _narrowed(legal, _no_op_mask(imagined_next, state))
+                if cfg.revisit_limit:
+                    legal = _narrowed(legal, _revisit_mask(imagined_next, observed,
+                                                           cfg.revisit_limit))
+                return legal
+            return narrow if (cfg.mask_no_ops or cfg.revisit_limit) else None
+
         for step in range(max_steps if end_reason == "step_limit" else 0):
             if goal.satisfied(state.facts):
                 end_reason = "believed_done"  # the agent's goal holds; the referee's does not
@@ -297,31 +307,30 @@ class Agent:
             for a, n in failed.get(state.key, {}).items():
                 if n > cfg.retry_limit:
                     legal[a] = False
-            # every action imagined once from here: for the revisit mask and for the record (the
-            # correction only touches actions the root mask excludes, so the chosen action's
-            # entry is the network's own belief)
-            all_next, all_p, all_u = imagination.step([state] * NUM_ACTIONS, np.arange(NUM_ACTIONS))
-            # the agent's own masks narrow the choice, never empty it: an episode is only
-            # unrecoverable when every action has failed past the retry limit
-            if cfg.mask_no_ops:
-                legal = _narrowed(legal, _no_op_mask(all_next, state))
-            if cfg.revisit_limit:
-                legal = _narrowed(legal, _revisit_mask(all_next, observed, cfg.revisit_limit))
+            # an episode is only unrecoverable when every action has failed past the retry
+            # limit: the agent's own masks (root_mask) narrow the choice, never empty it
             if not legal.any():
                 end_reason = "unrecoverable"
                 break
             t0 = time.perf_counter()
+            # the search imagines every action from here once; the masks and this step's record
+            # read what it saw (the correction only touches actions the root mask excludes, so
+            # the chosen action's entry is the network's own belief)
             result = planner.search(state, imagination, scorer, prior, task=task_model,
-                                    rng=rng, legal=legal)
+                                    rng=rng, legal=legal, root_mask=root_mask(state),
+                                    record_root=True)
             a = int(result.action)
+            root = result.root
+            all_next, all_p, all_u = root.next_states, root.p_success, root.u_wm
             if self.first_search is None:
                 # a copy: the planner re-roots and grows this tree in the next decisions
                 self.first_search = copy.deepcopy(result)
-            phi = u_vlm = u_pi = p_a = None
-            if scorer is not None:
+            phi, u_vlm, u_pi = root.phi, root.u_vlm, root.u_pi
+            p_a = None if root.prior is None else float(root.prior[a])
+            if phi is None and scorer is not None:  # a method whose search reads no Phi
                 ph, uv = scorer.score([state])
                 phi, u_vlm = float(ph[0]), float(uv[0])
-            if prior is not None:
+            if root.prior is None and prior is not None:  # a method whose search reads no prior
                 probs, up = prior.distribution(state)
                 u_pi, p_a = float(up), float(probs[a])
             t1 = time.perf_counter()

@@ -29,7 +29,7 @@ from uamcts.planner.protocols import (
     default_state_key,
     normalised_entropy,
 )
-from uamcts.planner.search import Planner, SearchResult, search
+from uamcts.planner.search import Planner, RootRecord, SearchResult, search
 from uamcts.planner.shaping import shaped_return, shaped_reward
 from uamcts.planner.tree import Tree
 from uamcts.planner.ucb import combined_uncertainty, hybrid_ucb
@@ -43,6 +43,7 @@ __all__ = [
     "Prior",
     "ProgressScorer",
     "ProtocolError",
+    "RootRecord",
     "SearchResult",
     "TablePrior",
     "TaskModel",

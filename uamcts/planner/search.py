@@ -52,6 +52,23 @@ _NEG_INF = float("-inf")
 
 
 @dataclass
+class RootRecord:
+    """What the search saw at its root, for the caller's record of the step (no model is asked
+    again after the search): every action imagined from the root once (``next_states``,
+    ``p_success``, ``u_wm``: the world model's own answers, before any mask), the root's Phi and
+    u_vlm (None when the search used no scorer) and the prior's P(a | root) and u_pi as the
+    prior gave them, before masks and noise (None when it used no prior)."""
+
+    next_states: list
+    p_success: np.ndarray
+    u_wm: np.ndarray
+    phi: float | None
+    u_vlm: float | None
+    prior: np.ndarray | None
+    u_pi: float | None
+
+
+@dataclass
 class SearchResult:
     """What one search returns. Arrays are over the A actions of the root."""
 
@@ -65,6 +82,7 @@ class SearchResult:
     stop_reason: str              # "budget", "decided" (cannot be overtaken), "goal", "reused"
     tree: Tree
     stats: dict[str, int] = field(default_factory=dict)
+    root: RootRecord | None = None  # with ``record_root``: what the search saw at its root
 
     def policy(self, temperature: float = 1.0) -> np.ndarray:
         """Visit distribution N^(1/T) / sum (T -> 0: one-hot on the chosen action)."""
@@ -127,7 +145,9 @@ class Planner:
     def search(self, root: Any, world_model: Any, scorer: Any = None, prior: Any = None, *,
                task: Any = None, rng: np.random.Generator | int | None = None,
                legal: Sequence[bool] | np.ndarray | None = None,
-               num_simulations: int | None = None) -> SearchResult:
+               num_simulations: int | None = None,
+               root_mask: Callable[[np.ndarray, list], np.ndarray] | None = None,
+               record_root: bool = False) -> SearchResult:
         """Plan from ``root`` and return the chosen action with the search statistics.
 
         world_model  implements ``WorldModel`` (``num_actions`` and batched ``step``)
@@ -141,6 +161,11 @@ class Planner:
         legal        optional bool[A] mask of the root's actions (the task's ``legal_mask``, if
                      any, applies at every node)
         num_simulations  overrides ``config.num_simulations`` for this call
+        root_mask    optional ``root_mask(legal, imagined_next) -> bool[A]``: narrows the root's
+                     legal actions from every action imagined once from the root (the agent's
+                     no-op and revisit masks); it must leave at least one action legal
+        record_root  return what the search saw at its root (:class:`RootRecord`) in
+                     ``result.root``: every action imagined, Phi and the prior of the root
         """
         cfg = self.config
         A = getattr(world_model, "num_actions", None)
@@ -179,7 +204,7 @@ class Planner:
         gc.disable()
         try:
             return _Search(self, cfg, A, budget, world_model, scorer, prior, use_prior, task,
-                           rng, legal, root).run()
+                           rng, legal, root, root_mask, record_root).run()
         finally:
             if gc_was_enabled:
                 gc.enable()
@@ -196,7 +221,7 @@ class _Search:
     config, and the loop of simulations built from them (:meth:`loop`)."""
 
     def __init__(self, planner, cfg, A, budget, wm, scorer, prior, use_prior, task, rng, legal,
-                 root):
+                 root, root_mask=None, record_root=False):
         self.p, self.cfg, self.A, self.budget = planner, cfg, A, budget
         self.use_prior, self.task, self.rng, self.legal = use_prior, task, rng, legal
         self.root_state = root
@@ -212,6 +237,18 @@ class _Search:
                               use_scorer=self.use_scorer, key=self.key,
                               caches=planner._caches if cfg.cache else None,
                               feasible_threshold=max(cfg.prune_below, 0.5), stats=self.stats)
+        self.root_row = None
+        if root_mask is not None or record_root:
+            # every action from the root, once (memoised like any state's): the caller's masks
+            # and its record of the step read this, so nothing is imagined twice per decision
+            self.root_row = self.im.imagine_all(root)
+        if root_mask is not None:
+            base = np.ones(A, dtype=bool) if legal is None else legal
+            legal = np.asarray(root_mask(base.copy(), self.root_row[0]), dtype=bool).reshape(-1)
+            if legal.shape != (A,) or not legal.any():
+                raise ProtocolError("root_mask must return a bool[A] mask with an action legal")
+            self.legal = legal
+        self.record_root = record_root
         # the task's own uncertainty (u_goal), the same for every edge of this search
         u_task = (cfg.lambda_goal * float(getattr(task, "uncertainty", 0.0) or 0.0)
                   if cfg.lambda_goal else 0.0)
@@ -295,7 +332,25 @@ class _Search:
         return SearchResult(
             action=int(best), visits=n, q=t.q(root), u=np.asarray(e.u, dtype=np.float64),
             prior=np.asarray(P, dtype=np.float64), value=t.value(root),
-            simulations_used=used, stop_reason=reason, tree=t, stats=dict(self.stats))
+            simulations_used=used, stop_reason=reason, tree=t, stats=dict(self.stats),
+            root=self.root_record() if self.record_root else None)
+
+    def root_record(self) -> RootRecord:
+        """The root's row, Phi and prior, read from the search's memo tables (a model is asked
+        only where the search never asked it: with ``cache`` off)."""
+        s = self.root_state
+        ns, ps, uw = self.root_row[0], self.root_row[1], self.root_row[2]
+        phi = u_vlm = None
+        if self.use_scorer:
+            ph, uv = self.im.score([s])
+            phi, u_vlm = float(ph[0]), float(uv[0])
+        probs = u_pi = None
+        if self.use_prior:
+            P, up = self.im.priors([s])[0]
+            probs, u_pi = np.asarray(P, dtype=np.float64), float(up)
+        return RootRecord(next_states=list(ns), p_success=np.asarray(ps, dtype=np.float64),
+                          u_wm=np.asarray(uw, dtype=np.float64), phi=phi, u_vlm=u_vlm,
+                          prior=probs, u_pi=u_pi)
 
     # -- the loop of simulations ------------------------------------------------------------------
     def loop(self, t: Tree, budget: int) -> tuple[int, str]:
@@ -397,4 +452,4 @@ def _visited_q_bounds(t: Tree) -> tuple[float, float]:
     return lo, hi
 
 
-__all__ = ["Planner", "SearchResult", "search"]
+__all__ = ["Planner", "RootRecord", "SearchResult", "search"]
