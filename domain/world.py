@@ -1,6 +1,6 @@
 """The one interface of every world the agent acts in, and the observers that watch it.
 
-A world is where actions are executed: the physics kitchen (:class:`uamcts.skills.world.
+A world is where actions are executed: the physics kitchen (:class:`uamcts.skills.physics_world.
 PhysicsWorld`, the "real world" of the evaluation) or the symbolic domain
 (:class:`uamcts.sim.symbolic_world.SymbolicWorld`, no physics). Both have the same lifecycle,
 in the manner of dm_control's composer:

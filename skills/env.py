@@ -43,7 +43,7 @@ class KitchenEnv(gym.Env):
         timestep: float | None = None,
     ):
         from uamcts.domain.tasks import get_task
-        from uamcts.skills.world import PhysicsWorld
+        from uamcts.skills.physics_world import PhysicsWorld
 
         if max_steps <= 0:
             raise ConfigError(f"max_steps must be positive, got {max_steps}")

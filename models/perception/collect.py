@@ -110,7 +110,7 @@ def run_job(job: Job, out_dir: Path) -> Path | None:
     from uamcts.sim.cameras import Randomisation, RobotCameras
     from uamcts.domain.vocabulary import STATIONS
     from uamcts.sim.kitchen import KitchenConfig
-    from uamcts.skills.world import PhysicsWorld
+    from uamcts.skills.physics_world import PhysicsWorld
 
     target = out_dir / f"{job.name}.npz"
     if target.exists():

@@ -53,7 +53,7 @@ def run_episode(model, task_id: str, seed: int, layout: str, robot: str, scorers
     from uamcts.domain.astar import PlanningError, search
     from uamcts.sim.cameras import RobotCameras
     from uamcts.sim.kitchen import KitchenConfig
-    from uamcts.skills.world import PhysicsWorld
+    from uamcts.skills.physics_world import PhysicsWorld
 
     world = PhysicsWorld(KitchenConfig(layout=layout, robot=robot))
     truth = world.reset(task_id, seed)

@@ -11,7 +11,7 @@ collection's episodes move between layouts.
 ``physics``
     The same exploration policy executed in physics through the gymnasium environment
     ``uamcts.skills.env.KitchenEnv`` (a thin adapter over
-    :class:`uamcts.skills.world.PhysicsWorld`): ``KitchenEnv(layout=...)``, ``reset(seed=...,
+    :class:`uamcts.skills.physics_world.PhysicsWorld`): ``KitchenEnv(layout=...)``, ``reset(seed=...,
     options={"task": task})`` whose observation has ``facts`` and ``features``, and
     ``step(action_index)`` whose info has ``outcome`` (an Outcome) and ``state`` (a State);
     ``done`` is the env's terminated or truncated (its 60-step limit).

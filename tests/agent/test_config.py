@@ -356,7 +356,7 @@ def test_the_kitchen_config_owns_the_layout_robot_and_physics_step():
 
 
 def test_a_physics_world_takes_a_kitchen_config_and_nothing_else():
-    from uamcts.skills.world import PhysicsWorld
+    from uamcts.skills.physics_world import PhysicsWorld
 
     with pytest.raises(ConfigError, match="KitchenConfig"):
         PhysicsWorld("island")

@@ -8,7 +8,7 @@ import pytest
 from uamcts.domain.tasks import get_task
 from uamcts.domain.vocabulary import ACTION_INDEX
 from uamcts.domain.world import WorldObserver
-from uamcts.skills.world import PhysicsWorld
+from uamcts.skills.physics_world import PhysicsWorld
 
 pytestmark = pytest.mark.slow
 

@@ -1,7 +1,7 @@
 """Where the agent's actions are executed: the physics kitchen, or the symbolic domain.
 
 ``physics`` is the execution domain of the paper's evaluation (the "real world"): every action is
-a real motion in MuJoCo (:class:`uamcts.skills.world.PhysicsWorld`), and its failures are
+a real motion in MuJoCo (:class:`uamcts.skills.physics_world.PhysicsWorld`), and its failures are
 feasibility violations. ``symbolic`` executes the same actions in the symbolic domain
 (:class:`uamcts.sim.symbolic_world.SymbolicWorld`, features synthesised): no physics, for fast
 planner studies and tests. Every result records which world it ran in.
@@ -26,7 +26,7 @@ def make_world(name: str, kitchen=None, skills=None) -> World:
     :class:`uamcts.skills.config.SkillConfig`, physics only). The symbolic world reads only the
     layout."""
     if name == "physics":
-        from uamcts.skills.world import PhysicsWorld
+        from uamcts.skills.physics_world import PhysicsWorld
 
         return PhysicsWorld(kitchen, skills)
     if name == "symbolic":
@@ -39,7 +39,7 @@ def make_world(name: str, kitchen=None, skills=None) -> World:
 def __getattr__(name: str):
     # PhysicsWorld by its old address, without importing the skills for the symbolic world
     if name == "PhysicsWorld":
-        from uamcts.skills.world import PhysicsWorld
+        from uamcts.skills.physics_world import PhysicsWorld
 
         return PhysicsWorld
     raise AttributeError(name)

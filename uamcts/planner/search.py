@@ -9,11 +9,11 @@ the config once per search. One simulation:
    :func:`~uamcts.planner.selection.action_selection`): from the root by Eq. 5 until an edge
    leads to a node that is not expanded yet (or is terminal, or closes a cycle with
    transpositions, or lies at ``max_depth``).
-2. *Leaf evaluation* (:func:`uamcts.planner.evaluation.evaluate_new` and
-   :func:`~uamcts.planner.evaluation.leaf_value`): expansion of the new leaves
+2. *Leaf evaluation* (:func:`uamcts.planner.leaf_evaluation.evaluate_new` and
+   :func:`~uamcts.planner.leaf_evaluation.leaf_value`): expansion of the new leaves
    (:class:`uamcts.planner.expansion.Expansion`: the prior, one ``world_model.step`` of every
    legal action, the scorer, the task; per edge r' of Eq. 1 and u of Eq. 4), then a rollout of horizon H in the world model with the return G of Eq. 2
-   (:func:`uamcts.planner.evaluation.rollout`, p_success-weighted).
+   (:func:`uamcts.planner.leaf_evaluation.rollout`, p_success-weighted).
 3. *Backup* (:func:`uamcts.planner.backup.backward`) along the path:
    ``g <- p * (r' + gamma * g) - (1 - p) * violation_penalty``; N(s, a) += 1, W(s, a) += g,
    Q = W / N, N(s) += 1.
@@ -39,7 +39,7 @@ import numpy as np
 from uamcts.errors import ConfigError
 from uamcts.planner.config import PlannerConfig
 from uamcts.planner.backup import backward
-from uamcts.planner.evaluation import evaluate_new, leaf_value, rollout
+from uamcts.planner.leaf_evaluation import evaluate_new, leaf_value, rollout
 from uamcts.planner.expansion import Expansion, renormalised
 from uamcts.planner.imagination import Imagination, SearchCaches
 from uamcts.planner.protocols import NullTask, ProtocolError, default_state_key
