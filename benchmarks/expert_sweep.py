@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", default="0-4", help="seeds: 0-4, 0,3,7 or mixed (default: 0-4)")
     p.add_argument("--layout", default="galley", help="comma-separated layouts (default: galley)")
     p.add_argument("--robot", default="Panda", help="comma-separated robots (default: Panda)")
-    p.add_argument("--grasp", default="assisted", help="grasp mode: assisted (default) or physical")
+    p.add_argument("--grasp", default="physical", help="grasp mode: physical (default) or assisted")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default: 2)")
     p.add_argument("--timestep", type=float, default=None,
                    help="physics step in seconds (default: the kitchen's, 0.004)")

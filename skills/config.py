@@ -23,7 +23,7 @@ class GraspMode(str, Enum):
 
 @dataclass(frozen=True)
 class SkillConfig:
-    grasp_mode: GraspMode = GraspMode.ASSISTED
+    grasp_mode: GraspMode = GraspMode.PHYSICAL
     # Cartesian speeds of the hand and the base
     hand_speed: float = 0.35  # m/s
     hand_turn_speed: float = 1.5  # rad/s

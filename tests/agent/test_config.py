@@ -151,9 +151,12 @@ def test_a_later_planner_field_at_its_old_behaviour_keeps_the_hash():
         assert getattr(PlannerConfig(), name) == default
         assert name in base.to_dict()["planner_resolved"]
     assert base.replace(planner={"shaping_gamma": 1.0}).config_hash() != base.config_hash()
-    # the hash of Table I's shipped rows (benchmarks/results/table1, written before
-    # shaping_gamma existed) is still the default full method's
-    assert AgentConfig(method="full").config_hash() == "ccc28231b136"
+    # the hash of the rows kept by the weld (benchmarks/results/table1_assisted_grasps, written
+    # before shaping_gamma existed and when the weld was the default) is still theirs
+    assert AgentConfig(method="full", grasp="assisted").config_hash() == "ccc28231b136"
+    # the default grasp (friction) hashes as the rows that asked for it by name
+    assert AgentConfig(method="full").config_hash() == \
+        AgentConfig(method="full", grasp="physical").config_hash() != "ccc28231b136"
 
 
 def test_the_physics_step_is_resolved_into_the_hash():
@@ -284,9 +287,9 @@ def test_symbolic_world_has_no_frames_and_is_seeded():
 # -- strict_backends and field checking ------------------------------------------------------
 def test_strict_backends_is_in_the_config_and_its_hash_only_when_true():
     """Off (the default), the field is neither in to_dict (config.json) nor in the hash, so every
-    configuration from before it keeps its hash: the kept Table I rows' (ccc28231b136) and a
-    symbolic one's, both computed before the field existed."""
-    default = AgentConfig(method="full")
+    configuration from before it keeps its hash: the Table I rows kept by the weld (ccc28231b136)
+    and a symbolic one's, both computed before the field existed."""
+    default = AgentConfig(method="full", grasp="assisted")
     assert "strict_backends" not in default.to_dict()
     assert default.config_hash() == "ccc28231b136"
     assert AgentConfig(world="symbolic", num_simulations=8, max_steps=3).config_hash() == SYMBOLIC_HASH

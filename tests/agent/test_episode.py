@@ -386,10 +386,14 @@ def test_every_result_names_what_the_agent_is_given_that_a_robot_would_not_have(
     # physics, without building the kitchen: the labels come from the configuration
     phys = Agent(dataclasses.replace(WM, world="physics")).backends()
     assert phys["perception"].startswith("privileged") and "simulator" in phys["perception"]
-    assert phys["grasp"] == _grasp_label("assisted") and "simulator assist" in phys["grasp"]
-    friction = Agent(dataclasses.replace(WM, world="physics", grasp="physical")).backends()
-    assert friction["grasp"].startswith("physical") and "friction" in friction["grasp"]
-    assert dataclasses.replace(WM, world="physics", grasp="physical").config_hash() != \
+    # friction by default; the weld only when asked for, and named a simulator assist
+    assert phys["grasp"] == _grasp_label("physical") and "friction" in phys["grasp"]
+    weld = Agent(dataclasses.replace(WM, world="physics", grasp="assisted")).backends()
+    assert weld["grasp"] == _grasp_label("assisted") and "simulator assist" in weld["grasp"]
+    assert dataclasses.replace(WM, world="physics", grasp="assisted").config_hash() != \
         dataclasses.replace(WM, world="physics").config_hash()
-    # at its default the field is not hashed: every configuration before it keeps its hash
-    assert "grasp" not in dataclasses.replace(WM, world="physics").to_dict()
+    # the weld, the default of every configuration kept before, is not hashed, so they keep
+    # their hashes; the default friction hashes as the runs that named it
+    assert "grasp" not in dataclasses.replace(WM, world="physics", grasp="assisted").to_dict()
+    assert dataclasses.replace(WM, world="physics").to_dict()["grasp"] == "physical"
+    assert "grasp" not in dataclasses.replace(WM, world="symbolic").to_dict()

@@ -60,7 +60,7 @@ def test_squeeze_grows_with_weight_and_lever_within_the_hands_limits(kitchen):
 def test_the_physical_mode_turns_the_noslip_solver_on_and_assisted_off(kitchen):
     Executor(kitchen, SkillConfig(grasp_mode=GraspMode.PHYSICAL))
     assert kitchen.model.opt.noslip_iterations == g.NOSLIP_ITERATIONS
-    Executor(kitchen, SkillConfig())
+    Executor(kitchen, SkillConfig(grasp_mode=GraspMode.ASSISTED))
     assert kitchen.model.opt.noslip_iterations == 0
 
 
@@ -72,7 +72,7 @@ def physical_pick(kitchen):
     o = ex.execute("pickup(apple)")
     assert o.success, o.detail
     yield kitchen, ex
-    Executor(kitchen, SkillConfig())  # the module's kitchen back to the assisted options
+    Executor(kitchen, SkillConfig(grasp_mode=GraspMode.ASSISTED))  # the module's kitchen back to the weld's options
 
 
 def test_a_friction_hold_is_watched_and_a_slip_is_its_own_violation(physical_pick):

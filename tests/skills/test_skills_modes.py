@@ -22,15 +22,16 @@ def _welds_active(kitchen) -> bool:
     return bool(kitchen.data.eq_active[list(kitchen.km.grasp_welds.values())].any())
 
 
-def test_default_grasp_mode_is_assisted():
-    assert SkillConfig().grasp_mode is GraspMode.ASSISTED
+def test_default_grasp_mode_is_friction_only():
+    assert SkillConfig().grasp_mode is GraspMode.PHYSICAL
+    assert SkillConfig(grasp_mode="assisted").grasp_mode is GraspMode.ASSISTED
     assert SkillConfig(grasp_mode="physical").grasp_mode is GraspMode.PHYSICAL
 
 
 def test_assisted_pickup_welds_after_contact(kitchen):
     kitchen.reset(TABLE, seed=0)
     kitchen.servo.gripper_closed = False
-    o = Executor(kitchen).execute("pickup(apple)")
+    o = Executor(kitchen, SkillConfig(grasp_mode="assisted")).execute("pickup(apple)")
     assert o.success, o.detail
     assert kitchen.grasped == "apple" and _welds_active(kitchen)
     assert read_state(kitchen).holds("holding", "apple")

@@ -409,9 +409,9 @@ def add_agent_arguments(parser: argparse.ArgumentParser, *, method: bool = True)
                              "validated at; a shorter step is slower and closer to continuous "
                              "physics)")
     parser.add_argument("--grasp", default=d.grasp, choices=GRASP_MODES,
-                        help="how the hand holds in physics: assisted (default: a weld once both "
-                             "finger pads touch, a simulator assist named in every result) or "
-                             "physical (friction only)")
+                        help="how the hand holds in physics: physical (default: friction only) "
+                             "or assisted (a weld once both finger pads touch, a simulator "
+                             "assist named in every result)")
     parser.add_argument("--perception", default=d.perception, choices=PERCEPTIONS,
                         help="what the agent plans from in physics: privileged (default: the "
                              "simulator's state, named so in every result) or learned (the head "
@@ -469,7 +469,7 @@ def agent_config(args: argparse.Namespace, method: str | None = None) -> AgentCo
     config = AgentConfig(
         method=method or getattr(args, "method", "full"), num_simulations=args.simulations,
         max_steps=args.max_steps, world=args.world, layout=args.layout, robot=args.robot,
-        timestep=getattr(args, "timestep", None), grasp=getattr(args, "grasp", "assisted"),
+        timestep=getattr(args, "timestep", None), grasp=getattr(args, "grasp", None),
         perception=getattr(args, "perception", "privileged"),
         scorer=args.scorer, prior=args.prior,
         world_model=args.world_model, retry_limit=args.retry_limit,

@@ -80,9 +80,11 @@ class AgentConfig:
                     planning on a uniform prior unnoticed. In config.json and the hash only when
                     True, so every configuration from before the field keeps its hash
     grasp           how the hand holds in physics (:class:`uamcts.skills.config.GraspMode`):
-                    ``assisted`` (default: a weld once both finger pads touch, a simulator
-                    assist named in every row) or ``physical`` (friction only). In config.json
-                    and the hash only when not ``assisted``
+                    ``physical`` (friction only: what None means in physics, the default) or
+                    ``assisted`` (a weld once both finger pads touch: a simulator assist, named
+                    so in every row). Not a setting of the symbolic world (None there). In
+                    config.json and the hash when ``physical``; ``assisted``, the default of
+                    the runs kept before, is left out so that they keep their hashes
     grounder        the goal grounder that reads the instruction
                     (:func:`uamcts.models.grounders.make_grounder`: ``rules``, ``embedding``,
                     ``openai``, ``llamacpp``, ``hf``, ``cascade``); the planner's reward and
@@ -118,7 +120,7 @@ class AgentConfig:
     planner: dict[str, Any] = field(default_factory=dict)
     timestep: float | None = None
     strict_backends: bool = False
-    grasp: str = "assisted"
+    grasp: str | None = None
     grounder: str = "rules"
     grounder_options: dict[str, Any] = field(default_factory=dict)
     perception: str = "privileged"
@@ -165,11 +167,12 @@ class AgentConfig:
             if self.world != "physics":
                 raise ConfigError(f"timestep is a setting of the physics world; the {self.world} "
                                   "world has no physics step")
-        if self.grasp not in GRASP_MODES:
-            raise UnknownNameError("grasp mode", self.grasp, GRASP_MODES)
-        if self.grasp != "assisted" and self.world != "physics":
-            raise ConfigError(f"grasp is a setting of the physics world; the {self.world} world "
-                              "has no hand")
+        if self.grasp is not None:
+            if self.grasp not in GRASP_MODES:
+                raise UnknownNameError("grasp mode", self.grasp, GRASP_MODES)
+            if self.world != "physics":
+                raise ConfigError(f"grasp is a setting of the physics world; the {self.world} "
+                                  "world has no hand")
         if self.scorer == "frames" and self.world != "physics" and self.uses_scorer:
             raise ConfigError(f"the frames scorer reads the robot's cameras: the {self.world} "
                               "world has none")
@@ -242,6 +245,13 @@ class AgentConfig:
             return KitchenConfig(layout=self.layout, robot=self.robot)
         return KitchenConfig(layout=self.layout, robot=self.robot, timestep=float(self.timestep))
 
+    def grasp_mode(self) -> str | None:
+        """How the hand holds in this configuration: ``grasp``, else :data:`DEFAULT_GRASP` in
+        physics; None in the symbolic world (no hand)."""
+        if self.world != "physics":
+            return None
+        return DEFAULT_GRASP if self.grasp is None else self.grasp
+
     def skill_config(self):
         """The :class:`uamcts.skills.config.SkillConfig` of this configuration (None in the
         symbolic world: no skills run there)."""
@@ -249,7 +259,7 @@ class AgentConfig:
             return None
         from uamcts.skills.config import SkillConfig
 
-        return SkillConfig(grasp_mode=self.grasp)
+        return SkillConfig(grasp_mode=self.grasp_mode())
 
     def physics_timestep(self) -> float | None:
         """The physics step the episode runs at (None in the symbolic world: no physics)."""
@@ -259,7 +269,12 @@ class AgentConfig:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        for name, default in (("strict_backends", False), ("grasp", "assisted"), ("grounder", "rules"),
+        # resolved, then left out where it says what the runs kept before assumed (no hand in the
+        # symbolic world, a weld in physics), so that they keep their hashes
+        d["grasp"] = self.grasp_mode()
+        if d["grasp"] in (None, "assisted"):
+            del d["grasp"]
+        for name, default in (("strict_backends", False), ("grounder", "rules"),
                               ("grounder_options", {}), ("planner_profile", "agent"),
                               ("perception", "privileged")):
             if d[name] == default:
@@ -293,6 +308,8 @@ class AgentConfig:
 #: the skills' grasp modes (``uamcts.skills.config.GraspMode``), named here so that a configuration
 #: of the symbolic world never imports the physics stack
 GRASP_MODES = ("assisted", "physical")
+#: the grasp of a physics episode that names none: friction only, as a real arm holds
+DEFAULT_GRASP = "physical"
 #: what the agent plans from (``uamcts.agent.perception``), named here for the same reason
 PERCEPTIONS = ("privileged", "learned")
 
@@ -304,7 +321,7 @@ _FIELD_TYPES: dict[str, tuple] = {
     "world_model": (str, os.PathLike, None), "scorer_options": (dict,), "prior_options": (dict,),
     "retry_limit": (Integral,), "revisit_limit": (Integral,), "mask_no_ops": (bool,),
     "planner_profile": (str,), "planner": (dict,), "timestep": (Real, None), "strict_backends": (bool,),
-    "grasp": (str,), "grounder": (str,), "grounder_options": (dict,), "perception": (str,),
+    "grasp": (str, None), "grounder": (str,), "grounder_options": (dict,), "perception": (str,),
 }
 _NUMBERS = (Integral, Real)
 _TYPE_WORDS = {str: "a string", Integral: "an integer", Real: "a number",

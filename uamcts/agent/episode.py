@@ -173,7 +173,7 @@ class Agent:
         # row and table says it
         out["perception"] = self.perception.label
         if self.config.world == "physics":
-            out["grasp"] = _grasp_label(self.config.grasp)
+            out["grasp"] = _grasp_label(self.config.grasp_mode())
         return out
 
     def world(self):

@@ -15,7 +15,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed_arg(), default=0, help=f"episode seed, {SEED_HELP} (default: 0)")
     parser.add_argument("--layout", default="galley", help="kitchen layout (default: galley)")
     parser.add_argument("--robot", default="Panda", help=robot_help())
-    parser.add_argument("--grasp", default="assisted", help="grasp mode: assisted (default) or physical")
+    parser.add_argument("--grasp", default="physical", help="grasp mode: physical (default: friction only) "
+                        "or assisted (a weld once both finger pads touch: a simulator assist)")
     parser.add_argument("--video", default=None, metavar="FILE.mp4",
                         help="record the episode (missing parent directories are created)")
     parser.add_argument("--camera", default="follow", help="video camera (default: follow)")
