@@ -643,3 +643,23 @@ def test_trend_by_an_unknown_key_exits_2_listing_the_valid_keys(sweep_dir, tmp_p
     line, _ = _one_error_line(capsys, "unknown setting 'nope.nope'", "prior_options.<option>",
                               "num_simulations")
     assert "same value" not in line
+
+
+def test_report_reads_a_kept_folder_and_writes_nothing_into_it_unless_told_where(sweep_dir, tmp_path,
+                                                                                capsys):
+    import gzip
+
+    d = _copy(sweep_dir, tmp_path / "kept")
+    (d / "results.jsonl.gz").write_bytes(gzip.compress((d / "results.jsonl").read_bytes()))
+    (d / "results.jsonl").unlink()
+    for name in ("table.md", "table.csv", "success.png"):
+        (d / name).unlink(missing_ok=True)
+    before = sorted(p.name for p in d.iterdir())
+    assert main(["report", str(d), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["finished"] == 4 and s["missing"] == []
+    assert sorted(p.name for p in d.iterdir()) == before
+    out = tmp_path / "report_of_kept"
+    assert main(["report", str(d), "--out", str(out)]) == 0
+    assert "| full |" in (out / "table.md").read_text() and _png(out / "success.png")
+    assert sorted(p.name for p in d.iterdir()) == before

@@ -300,6 +300,8 @@ CASES: list[tuple[list[str], str]] = [
     ([*EVAL, "--episodes", "1"], "--out"),
     # -- report
     (["report", "{missing}"], "missing"),
+    (["report", "{sweep}", "--out", "{file}"], "a_file.txt"),
+    (["report", "{sweep}", "--out", ""], "''"),
     (["report", "{file}"], "a_file.txt"),
     (["report", "{empty}"], "empty"),
     (["report", "{junk}"], "junk"),

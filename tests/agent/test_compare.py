@@ -35,9 +35,13 @@ def test_the_same_rows_under_another_configuration_and_code_match_and_are_the_sa
 def test_every_outcome_field_that_differs_is_named_and_wall_times_are_not_outcomes():
     a = _row()
     for field, other in (("success", False), ("end_reason", "step_limit"), ("steps", 19),
-                         ("simulations", 58), ("feasibility_violations", 1), ("violations", 1),
-                         ("violation_kinds", {"collision": 1}), ("sim_time_s", 141.2000001)):
+                         ("simulations", 58), ("violations", 1), ("sim_time_s", 141.2000001)):
         assert outcome_differences(a, dict(a, **{field: other})) == {field: [a[field], other]}
+    # the feasibility count is read from the kinds (by the present FEASIBILITY_KINDS)
+    assert outcome_differences(a, dict(a, violation_kinds={"collision": 1})) == {
+        "violation_kinds": [{}, {"collision": 1}], "feasibility_violations": [0, 1]}
+    assert outcome_differences(a, dict(a, violation_kinds={"timeout": 1})) == {
+        "violation_kinds": [{}, {"timeout": 1}]}
     assert set(OUTCOME_FIELDS) == {"success", "end_reason", "steps", "simulations",
                                    "feasibility_violations", "violations", "violation_kinds",
                                    "sim_time_s"}
@@ -118,3 +122,13 @@ def test_compare_rows_reports_the_largest_sim_time_gap_and_the_tolerance_it_used
             assert "0 or more" in str(err)
         else:
             raise AssertionError(f"tolerance {bad} accepted")
+
+
+def test_a_slip_is_a_feasibility_violation_in_rows_written_before_it_was_counted():
+    from uamcts.agent.metrics import FEASIBILITY_KINDS, feasibility_violations, summarise
+
+    assert "slip" in FEASIBILITY_KINDS and "timeout" not in FEASIBILITY_KINDS
+    old = _row(violations=2, feasibility_violations=1, violation_kinds={"slip": 1, "drop": 1})
+    assert feasibility_violations(old) == 2
+    assert summarise([old])["violations"] == 2
+    assert outcome_differences(old, dict(old, feasibility_violations=2)) == {}

@@ -28,7 +28,7 @@ from collections import defaultdict
 from typing import Any, Iterable, Sequence
 
 from uamcts.agent.config import methods_in_order
-from uamcts.agent.metrics import summarise
+from uamcts.agent.metrics import feasibility_violations, summarise
 from uamcts.agent.report import count_or_dash, rate_or_dash
 
 # what an episode's row says happened; equal on both sides means the episode was the same
@@ -71,6 +71,11 @@ def outcome_differences(a: dict[str, Any], b: dict[str, Any],
     within ``sim_time_tolerance`` seconds of each other count as equal."""
     out = {}
     for f in OUTCOME_FIELDS:
+        if f == "feasibility_violations":  # counted by the present kinds on both sides
+            fa, fb = feasibility_violations(a), feasibility_violations(b)
+            if fa != fb:
+                out[f] = [fa, fb]
+            continue
         if a.get(f) == b.get(f):
             continue
         if f == "sim_time_s" and sim_time_tolerance > 0:

@@ -28,6 +28,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from uamcts.agent.metrics import FEASIBILITY_KINDS
 from uamcts.agent.bindings import (BoundPrior, BoundScorer, ExperiencedWorldModel,
                                    KitchenTaskModel, task_view)
 from uamcts.agent.config import AgentConfig
@@ -37,7 +38,6 @@ from uamcts.domain.vocabulary import ACTIONS, NUM_ACTIONS
 
 #: Violation kinds that count as feasibility violations in Table I (timeouts and simulator
 #: instability are failures of the executor, counted separately).
-FEASIBILITY_KINDS = ("collision", "drop", "precondition", "unreachable")
 
 
 @dataclass

@@ -21,6 +21,21 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+#: the violations that count as feasibility violations (Table I's last number): the primitive
+#: failed in the world. A slip is friction's drop: the object moved in the hand. Timeouts and an
+#: unstable simulation are the executor's own failures, counted apart in ``violation_kinds``.
+FEASIBILITY_KINDS = ("collision", "drop", "precondition", "unreachable", "slip")
+
+
+def feasibility_violations(row: dict[str, Any]) -> int:
+    """A row's feasibility violations, counted from its ``violation_kinds`` by the present
+    :data:`FEASIBILITY_KINDS` (so rows written before ``slip`` was counted read as the present
+    rows do); the stored count where a row has no kinds."""
+    kinds = row.get("violation_kinds")
+    if isinstance(kinds, dict):
+        return sum(int(n) for k, n in kinds.items() if k in FEASIBILITY_KINDS)
+    return int(row.get("feasibility_violations", 0))
+
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """The 95% Wilson score interval of a binomial proportion (0, 1 for n = 0)."""
@@ -41,7 +56,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     n = len(rows)
     wins = [r for r in rows if r["success"]]
     steps = sum(int(r["steps"]) for r in rows)
-    fv = sum(int(r["feasibility_violations"]) for r in rows)
+    fv = sum(feasibility_violations(r) for r in rows)
     lo, hi = wilson_interval(len(wins), n)
     return {
         "episodes": n,

@@ -4,6 +4,9 @@ A sweep writes its report when it finishes; one that was stopped (killed, out of
 only ``results.jsonl``. This renders ``table.md``, ``table.csv`` and the plots from the finished
 episodes without running any, and says how many of the planned ones (``config.json``) are
 missing. Resuming is still ``uamcts eval`` with the same arguments.
+
+A folder kept under ``benchmarks/results/`` holds ``results.jsonl.gz`` instead: it is read, and
+nothing is written into it unless ``--out`` names where the report goes.
 """
 
 from __future__ import annotations
@@ -16,11 +19,15 @@ from pathlib import Path
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dir", metavar="DIR", help="a directory written by uamcts eval")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument("--out", default=None, metavar="OUT",
+                        help="write table.md, table.csv and the plots here (default: DIR itself; "
+                             "a kept folder with results.jsonl.gz only is never written to, so "
+                             "without --out its summary is printed and nothing written)")
 
 
 def run(args: argparse.Namespace) -> int:
     from uamcts.agent.config import METHODS
-    from uamcts.agent.evaluation import RESULTS, ResultsStore, episode_key
+    from uamcts.agent.evaluation import RESULTS, episode_key, read_rows
     from uamcts.agent.metrics import fallback_table, ordering_pairs, table
     from uamcts.agent.report import backends_summary, code_counts, print_summary, write_report
     from uamcts.errors import ConfigError
@@ -28,14 +35,20 @@ def run(args: argparse.Namespace) -> int:
     if not args.dir.strip():  # Path("") is the working directory: never what was meant
         raise ConfigError(f"DIR must name a directory written by `uamcts eval --out DIR`, got {args.dir!r}")
     out = Path(args.dir)
-    if not (out / RESULTS).is_file():
-        raise ConfigError(f"{out}: no {RESULTS} here; DIR must be a directory written by "
-                          "`uamcts eval --out DIR`")
-    store = ResultsStore(out)
+    kept = not (out / RESULTS).is_file() and (out / (RESULTS + ".gz")).is_file()
+    target = None
+    if args.out is not None:
+        if not args.out.strip():
+            raise ConfigError(f"--out must name a directory, got {args.out!r}")
+        target = Path(args.out)
+        if target.exists() and not target.is_dir():
+            raise ConfigError(f"--out {target}: exists and is not a directory")
+    elif not kept:
+        target = out
     # read only: lines that are no row are skipped with one warning, the file left as it is
     # (a sweep may be appending to it; the next `uamcts eval` sets them aside)
-    rows = store.load(repair=False)
-    config = _config(out)
+    config = _config(out) if out.is_dir() else None
+    rows = read_rows(out)
     canonical = [r for r in rows if not r.get("reworded_instruction")]
     if config is not None:
         tasks, methods, seeds = config["tasks"], config["methods"], config["seeds"]
@@ -60,12 +73,22 @@ def run(args: argparse.Namespace) -> int:
               f"finished" + (f", {len(missing)} missing (resume with the command above)"
                              if missing else "") + "  \n"
               f"Backends: {backends_summary(canonical)}  \nCode: {code_counts(canonical)}")
-    paths = write_report(canonical, tasks, methods, out, header)
     summary = {"out": str(out), "finished": finished, "planned": planned_n,
                "missing": missing, "table": table(canonical, tasks, methods),
                "paired": ordering_pairs(canonical, methods),
                "fallbacks": fallback_table(canonical, tasks, methods)}
-    print_summary(summary, out, paths, as_json=args.json)
+    if target is None:  # a kept folder, and no --out: print, write nothing
+        from uamcts.agent.report import finite, render_table_md
+
+        if args.json:
+            print(json.dumps(finite(summary), indent=2))
+        else:
+            print(render_table_md(canonical, tasks, methods, header))
+            print(f"(a kept folder: nothing written; --out DIR writes the report there)")
+        return 0
+    target.mkdir(parents=True, exist_ok=True)
+    paths = write_report(canonical, tasks, methods, target, header)
+    print_summary(summary, target, paths, as_json=args.json)
     return 0
 
 
