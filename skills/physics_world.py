@@ -37,6 +37,12 @@ class PhysicsWorld(World):
         self._kitchen = Kitchen(kitchen)
         self.layout = kitchen.layout
         self.skill_config = skills or SkillConfig()
+        # the grasp mode's physics options (the noslip solver by friction) from the start, so that
+        # every reset settles the scene under the options its episode runs with, the first one
+        # included (the executor, built on first use, would set them only at the first step)
+        from uamcts.skills.grasp import configure
+
+        configure(self._kitchen, self.skill_config.grasp_mode)
         self._executor = None
         self._renderers: dict[tuple[int, int], object] = {}
         self.task = None
