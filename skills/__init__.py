@@ -3,7 +3,7 @@
 Public API:
     Executor(kitchen, SkillConfig()).execute(action) -> Outcome
     execute(kitchen, action)                            one-shot, caches an Executor on the kitchen
-    SkillConfig, GraspMode                              configuration (assisted grasps by default)
+    SkillConfig, GraspMode                              configuration (friction grasps by default)
     run_expert(task, seed, layout, robot)               the optimal symbolic plan in physics
 See docs/skills.md.
 """
