@@ -241,9 +241,8 @@ class AgentConfig:
         the layout, the robot and the physics step from here down (the world, the kitchen)."""
         from uamcts.sim.kitchen import KitchenConfig
 
-        if self.timestep is None:
-            return KitchenConfig(layout=self.layout, robot=self.robot)
-        return KitchenConfig(layout=self.layout, robot=self.robot, timestep=float(self.timestep))
+        step = {} if self.timestep is None else {"timestep": float(self.timestep)}
+        return KitchenConfig(layout=self.layout, robot=self.robot, **step)
 
     def grasp_mode(self) -> str | None:
         """How the hand holds in this configuration: ``grasp``, else :data:`DEFAULT_GRASP` in

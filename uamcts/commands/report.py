@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(finite(summary), indent=2))
         else:
             print(render_table_md(canonical, tasks, methods, header))
-            print(f"(a kept folder: nothing written; --out DIR writes the report there)")
+            print("(a kept folder: nothing written; --out DIR writes the report there)")
         return 0
     target.mkdir(parents=True, exist_ok=True)
     paths = write_report(canonical, tasks, methods, target, header)
