@@ -6,7 +6,15 @@ phrasings; the ``hf`` grounder (SmolLM2-135M and its adapter trained here) reads
 and is slower (seconds a text on two cores). The cascade keeps the rules' reading when it is
 sure (``sure``), and its refusals of what the kitchen cannot do or what contradicts itself (the
 rules read those clearly); every other text is asked of the second grounder, whose reading is
-taken where it understands it, else the rules' own answer stands.
+taken where it understands it and it passes two checks, else the rules' own answer stands:
+
+- **every object its goal names is named in the text** (a vocabulary phrase of the object, or for
+  a slice its loaf or a slice phrase): a language model trained to answer with vocabulary facts
+  writes some object into a request the kitchen cannot do ("heat the knife" read as a hot mug);
+  the rules' lexicon says which objects a text names, whatever the grammar around them;
+- **it does not drop what the rules read**: where the rules' own reading holds every literal of
+  the language model's and more, the rules' reading stands (the small model's measured failure is
+  writing one object goal of a composition, docs/language.md).
 
 Options: ``second`` (a registry name, default ``hf``), ``second_options`` (its keyword options),
 ``sure`` (the rules' confidence kept without asking, default 0.95), ``threshold``.
@@ -50,6 +58,7 @@ class CascadeGrounder(GoalGrounder):
         self._second_spec = (second, dict(second_options or {}))
         self._second: GoalGrounder | None = None
         self.asked = 0  # texts the second grounder was asked
+        self.rejected = {"unnamed_object": 0, "fewer_literals": 0}  # its readings not taken, by check
 
     @property
     def second(self) -> GoalGrounder:
@@ -71,7 +80,7 @@ class CascadeGrounder(GoalGrounder):
         return {**super().info(), "sure": self.sure, "second": name, "second_options": options}
 
     def usage(self) -> dict[str, Any]:
-        out = {**super().usage(), "second_asked": self.asked}
+        out = {**super().usage(), "second_asked": self.asked, "second_rejected": dict(self.rejected)}
         if self._second is not None:
             out["second"] = self._second.usage()
         return out
@@ -85,6 +94,16 @@ class CascadeGrounder(GoalGrounder):
         self.asked += 1
         second = self.second.ground(instruction, facts)
         if second.understood(self.threshold):
+            unnamed = objects_not_named(second.goal, instruction)
+            if unnamed:
+                self.rejected["unnamed_object"] += 1
+                reason = (f"{second.grounder} read {', '.join(unnamed)}, which the text does not name"
+                          if first.goal is None else first.reason)
+                return Grounding(first.goal, first.confidence if first.goal is not None else 0.0,
+                                 "cascade:rules", reason=reason)
+            if first.goal is not None and _literals(second.goal) < _literals(first.goal):
+                self.rejected["fewer_literals"] += 1
+                return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
             return Grounding(second.goal, second.confidence, f"cascade:{second.grounder}",
                              reason=second.reason)
         return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
@@ -95,4 +114,31 @@ class CascadeGrounder(GoalGrounder):
         super().close()
 
 
-__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS"]
+def _literals(goal) -> frozenset:
+    from uamcts.domain.goals import goal_key
+
+    true, false = goal_key(goal)
+    return frozenset(true) | frozenset(f"not {k}" for k in false)
+
+
+def objects_not_named(goal, text: str) -> list[str]:
+    """The objects of ``goal``'s object goals that ``text`` names nowhere (lexicon mentions: the
+    object's own phrases; for a slice also its loaf's, or a slice phrase such as "a slice")."""
+    from uamcts.domain.goals import object_goals
+    from uamcts.domain.vocabulary import object_spec
+    from uamcts.models.grounders.lexicon import mentions, normalise
+
+    said = mentions(normalise(text))
+    objects = {m.name for m in said if m.kind == "object"}
+    slice_words = any(m.kind == "pronoun" and ("slice" in m.name or "piece" in m.name or "cut" in m.name)
+                      for m in said)
+    out = []
+    for og in object_goals(goal):
+        loaf = object_spec(og.obj).slice_of
+        if og.obj in objects or (loaf is not None and (loaf in objects or slice_words)):
+            continue
+        out.append(og.obj)
+    return out
+
+
+__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "objects_not_named"]

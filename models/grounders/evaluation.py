@@ -12,8 +12,14 @@ Three kinds of text, each with its truth:
   when it is not understood;
 * **more sets**, each written by someone who saw neither the grounders nor the other
   rewordings: ``heldout_*``, ``test_*`` and ``dev3_*`` (``domain/suites/``), each read once as a
-  blind test when it was written and developed on since, and ``test3_*``, the blind test of the
-  grounder as it stands (written after it was last revised; never developed on).
+  blind test when it was written and developed on since; ``test3_*``, the blind test of the
+  rules grounder as it stands (written after it was last revised; never developed on); and
+  ``test4_*``, written after the cascade's checks and the retrained ``hf`` adapter, in three
+  voices none of the earlier sets uses (a chef's orders, the end state wished for, a careful
+  non-native email): the blind test of both.
+
+``sets`` picks the rewording and refusal sets read (:data:`SET_NAMES`; ``dev`` is the first
+three kinds' own files); the canonical instructions are always read.
 
 Each text is grounded on its task's first observation (seed 0), as the agent grounds it.
 """
@@ -44,9 +50,21 @@ DEV3_REWORDINGS = SUITES_DIR / "dev3_rewordings.json"
 DEV3_REFUSED = SUITES_DIR / "dev3_refused.json"
 TEST3_REWORDINGS = SUITES_DIR / "test3_rewordings.json"
 TEST3_REFUSED = SUITES_DIR / "test3_refused.json"
+TEST4_REWORDINGS = SUITES_DIR / "test4_rewordings.json"
+TEST4_REFUSED = SUITES_DIR / "test4_refused.json"
 #: (label, rewordings file, refused file) of the rewording sets besides the suites' own
 EXTRA_SETS = (("heldout", HELDOUT_REWORDINGS, HELDOUT_REFUSED), ("test", TEST_REWORDINGS, TEST_REFUSED),
-              ("dev3", DEV3_REWORDINGS, DEV3_REFUSED), ("test3", TEST3_REWORDINGS, TEST3_REFUSED))
+              ("dev3", DEV3_REWORDINGS, DEV3_REFUSED), ("test3", TEST3_REWORDINGS, TEST3_REFUSED),
+              ("test4", TEST4_REWORDINGS, TEST4_REFUSED))
+#: the sets ``evaluate_grounder(sets=...)`` can pick
+SET_NAMES = ("dev",) + tuple(name for name, _r, _p in EXTRA_SETS)
+
+
+def set_of(row: dict[str, Any]) -> str:
+    """The set a text row belongs to: ``dev`` for T1-T5's and the suites' own rewordings and the
+    first refused corpus, else the extra set's label (``test3``, ...)."""
+    label = row["set"].split("-")[0]
+    return label if label in SET_NAMES else "dev"
 
 
 def task_texts(suites: Sequence[str] = ("unseen",)) -> list[dict[str, Any]]:
@@ -114,15 +132,23 @@ def sample_texts(rows: list[dict[str, Any]], per_set: int, seed: int = 0) -> lis
 
 
 def evaluate_grounder(grounder, suites: Sequence[str] = ("unseen",), layout: str = "galley",
-                      progress=None, sample: int | None = None, seed: int = 0) -> dict[str, Any]:
+                      progress=None, sample: int | None = None, seed: int = 0,
+                      sets: Sequence[str] | None = None) -> dict[str, Any]:
     """Accuracy by set and kind, refusals by reason, confidence bins, latency (see the module).
-    ``sample``: read a seeded sample of that many texts per set (:func:`sample_texts`)."""
+    ``sample``: read a seeded sample of that many texts per set (:func:`sample_texts`);
+    ``sets``: only these rewording and refusal sets (:data:`SET_NAMES`), canonical texts all."""
     from uamcts.domain.goals import format_goal, same_goal
     from uamcts.domain.initial import sample_initial
 
     threshold = grounder.threshold
     rows = task_texts(suites)
     refused = refused_texts()
+    if sets is not None:
+        unknown = [x for x in sets if x not in SET_NAMES]
+        if unknown:
+            raise ConfigError(f"unknown text set {unknown[0]!r}; valid: {', '.join(SET_NAMES)}")
+        rows = [r for r in rows if r["kind"] == "canonical" or set_of(r) in sets]
+        refused = [r for r in refused if set_of(r) in sets]
     if sample is not None:
         rows, refused = sample_texts(rows, sample, seed), sample_texts(refused, sample, seed)
     total = len(rows) + len(refused)

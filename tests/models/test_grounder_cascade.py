@@ -11,9 +11,10 @@ from uamcts.domain.goals import make_goal
 
 
 class _Second(GoalGrounder):
-    """A second grounder that reads every text as one goal, and counts what it is asked."""
+    """A second grounder that reads every text as ``READS``, and counts what it is asked."""
 
     name = "second"
+    READS = ["in(apple,fridge)"]
 
     def __init__(self, **kw):
         super().__init__(**kw)
@@ -21,7 +22,7 @@ class _Second(GoalGrounder):
 
     def _ground(self, instruction, facts):
         self.texts.append(instruction)
-        return Grounding(make_goal(["in(apple,fridge)"], []), 0.9, self.name)
+        return Grounding(make_goal(self.READS, []), 0.9, self.name)
 
 
 @pytest.fixture
@@ -40,10 +41,49 @@ def test_a_sure_reading_of_the_rules_is_kept_without_asking(cascade):
 
 
 def test_what_the_rules_cannot_read_is_asked_of_the_second(cascade):
-    g = cascade.ground("xyzzy plugh")
-    assert cascade.second.texts == ["xyzzy plugh"] and cascade.asked == 1
+    text = "the apple, fridge wise, if you would be so kind as to sort it"
+    g = cascade.ground(text)
+    assert cascade.second.texts == [text] and cascade.asked == 1
     assert g.grounder == "cascade:second" and g.goal.true == ("in(apple,fridge)",)
     assert cascade.usage()["second_asked"] == 1
+
+
+def test_a_second_reading_of_an_object_the_text_never_names_is_not_taken(cascade):
+    # a language model answering with vocabulary facts writes an apple into a request about
+    # nothing the kitchen holds; the rules' lexicon sees no apple in the text
+    g = cascade.ground("xyzzy plugh")
+    assert cascade.second.texts == ["xyzzy plugh"]
+    assert not g.understood(cascade.threshold) and g.grounder == "cascade:rules"
+    assert "apple" in g.reason and "does not name" in g.reason
+    assert cascade.usage()["second_rejected"]["unnamed_object"] == 1
+
+
+def test_a_second_reading_that_drops_what_the_rules_read_is_not_taken(cascade):
+    # the rules read both object goals (unsure: "maybe"); the second writes one of them
+    text = "Put the mug in the microwave and the apple somewhere cold maybe"
+    first = make_grounder("rules").ground(text)
+    assert 0 < first.confidence < cascade.sure and len(first.goal.true) == 3
+    _Second.READS = ["in(mug,microwave)"]
+    try:
+        g = cascade.ground(text)
+    finally:
+        _Second.READS = ["in(apple,fridge)"]
+    assert g.grounder == "cascade:rules" and g.goal == first.goal
+    assert cascade.usage()["second_rejected"]["fewer_literals"] == 1
+
+
+@pytest.mark.parametrize("goal, text, unnamed", [
+    (["hot(mug)"], "heat the knife", ["mug"]),
+    (["in(bread_slice,fridge)"], "cut a piece off the loaf n chill it", []),
+    (["in(bread_slice,fridge)"], "put the thing you cut in the fridge", []),
+    (["in(tomato_slice,fridge)"], "put a slice of bread in the fridge", ["tomato_slice"]),
+    (["clean(mug)", "in(mug,microwave)", "on(pan,burner_left)"], "Pls wash teh mugs n nuke em", ["pan"]),
+])
+def test_objects_not_named(goal, text, unnamed):
+    from uamcts.domain.goals import parse_goal
+    from uamcts.models.grounders.cascade import objects_not_named
+
+    assert objects_not_named(parse_goal(goal), text) == unnamed
 
 
 def test_refusals_the_rules_read_clearly_stand(cascade):

@@ -26,6 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sample", type=_sample_size, default=None, metavar="N",
                         help="read a seeded sample of N rewordings and N refused texts of every set "
                              "(canonical instructions all), for slow grounders; default: every text")
+    parser.add_argument("--sets", default=None, metavar="S1,S2",
+                        help="rewording and refusal sets to read: dev, heldout, test, dev3, test3, "
+                             "test4 (default: all; the canonical instructions are always read)")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="write grounding.md and grounding.json here")
     parser.add_argument("--json", action="store_true", help="print the reports as JSON")
@@ -58,6 +61,14 @@ def run(args: argparse.Namespace) -> int:
     suites = [s.strip() for s in args.suites.split(",") if s.strip()]
     for s in suites:
         load_suite(s)  # a bad suite exits 2 before any grounder loads
+    sets = None
+    if args.sets is not None:
+        from uamcts.models.grounders.evaluation import SET_NAMES
+
+        sets = [x.strip() for x in args.sets.split(",") if x.strip()]
+        bad = [x for x in sets if x not in SET_NAMES] or ([] if sets else [args.sets])
+        if bad:
+            raise ConfigError(f"--sets: unknown set {bad[0]!r}; valid: {', '.join(SET_NAMES)}")
     options = json_object(args.grounder_options, "--grounder-options", "grounder options")
     out = check_output_dir(args.out, "--out", must_be_empty_or_resumable="grounding.json") \
         if args.out else None
@@ -68,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
                 if not args.json and sys.stderr.isatty():
                     print(f"\r{n}: {done}/{total}", end="", file=sys.stderr, flush=True)
 
-            reports.append(evaluate_grounder(g, suites, progress=progress, sample=args.sample))
+            reports.append(evaluate_grounder(g, suites, progress=progress, sample=args.sample,
+                                            sets=sets))
     md = render_markdown(reports)
     if args.json:
         print(json.dumps(reports, indent=2))
