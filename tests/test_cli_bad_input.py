@@ -259,6 +259,8 @@ CASES: list[tuple[list[str], str]] = [
     (["plan", "--world", "symbolic", "--grasp", "physical"], "grasp"),
     (["eval", "--grasp", "welded"], "welded"),
     (["eval-grounders", "--sample", "0"], "'0'"),
+    (["eval-grounders", "--sets", "test9"], "test9"),
+    (["eval-grounders", "--sets", ","], "','"),
     (["eval-grounders", "--sample", "many"], "'many'"),
     (["eval-grounders", "--out", "{file}"], "a_file.txt"),
     (["eval-grounders", "--out", "/proc/nope/g"], "/proc/nope/g"),

@@ -368,3 +368,20 @@ def test_a_sample_keeps_every_canonical_text_and_n_of_each_set_the_same_for_ever
     assert [r["text"] for r in sample_texts(rows, 3, seed=1)] != [r["text"] for r in a]
     refused = sample_texts(refused_texts(), 2)
     assert len(refused) == 2 * len({r["set"] for r in refused_texts()})
+
+
+def test_evaluation_reads_only_the_sets_asked_and_every_canonical_text():
+    from uamcts.models.grounders import make_grounder
+    from uamcts.models.grounders.evaluation import evaluate_grounder, set_of, task_texts
+
+    rows = task_texts(("unseen",))
+    assert {set_of(r) for r in rows} == {"dev", "heldout", "test", "dev3", "test3", "test4"}
+    with make_grounder("rules") as g:
+        rep = evaluate_grounder(g, ("unseen",), sets=["test4"])
+        with pytest.raises(ConfigError, match="test9"):
+            evaluate_grounder(g, ("unseen",), sets=["test9"])
+    by_set = rep["accuracy"]["by_set"]
+    assert set(by_set) == {"table1/canonical", "unseen/canonical", "test4-table1/reworded",
+                           "test4-unseen/reworded"}
+    assert by_set["test4-table1/reworded"]["n"] == 15 and by_set["test4-unseen/reworded"]["n"] == 75
+    assert set(rep["refusals"]["by_set"]) == {"test4"} and rep["refusals"]["by_set"]["test4"]["n"] == 30
