@@ -468,10 +468,13 @@ def usage_delta(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]
     """``after - before`` of two :meth:`ModelBackend.usage` dicts (one episode's usage)."""
     out: dict[str, Any] = {}
     for k, v in after.items():
-        if isinstance(v, dict):
+        if isinstance(v, dict) and all(isinstance(n, (int, float)) and not isinstance(n, bool)
+                                       for n in v.values()):
             b = before.get(k) or {}
             d = {r: n - b.get(r, 0) for r, n in v.items() if n - b.get(r, 0)}
             out[k] = d
+        elif isinstance(v, dict):  # a nested backend's own usage (a cascade's second grounder)
+            out[k] = usage_delta(before.get(k) or {}, v)
         elif isinstance(v, (int, float)) and not isinstance(v, bool):
             d = v - before.get(k, 0)
             out[k] = round(d, 3) if isinstance(d, float) else d

@@ -236,7 +236,9 @@ _REGISTRY: dict[str, str] = {
     "cascade": "uamcts.models.grounders.cascade:CascadeGrounder",
 }
 GROUNDER_NAMES: tuple[str, ...] = tuple(_REGISTRY)
-DEFAULT_GROUNDER = "rules"
+#: the rules where they are sure, SmolLM2 and its adapter where not (docs/language.md: it reads
+#: more of a new person's phrasing than the rules alone, and refuses as much)
+DEFAULT_GROUNDER = "cascade"
 
 
 def grounder_class(name: str) -> type[GoalGrounder]:

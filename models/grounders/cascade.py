@@ -16,6 +16,11 @@ taken where it understands it and it passes two checks, else the rules' own answ
   the language model's and more, the rules' reading stands (the small model's measured failure is
   writing one object goal of a composition, docs/language.md).
 
+A text that names nothing in the kitchen (no object, receptacle or appliance the lexicon knows)
+is refused without asking: no reading of it could pass the first check. Where the second
+grounder cannot be built (its extra not installed: ``pip install 'uamcts[hf-grounder]'``), the
+rules' answer stands, counted in ``usage()["second_unavailable"]`` with the reason.
+
 Options: ``second`` (a registry name, default ``hf``), ``second_options`` (its keyword options),
 ``sure`` (the rules' confidence kept without asking, default 0.95), ``threshold``.
 """
@@ -59,6 +64,8 @@ class CascadeGrounder(GoalGrounder):
         self._second: GoalGrounder | None = None
         self.asked = 0  # texts the second grounder was asked
         self.rejected = {"unnamed_object": 0, "fewer_literals": 0}  # its readings not taken, by check
+        self.unavailable: str | None = None  # why the second grounder could not be built
+        self.unavailable_count = 0
 
     @property
     def second(self) -> GoalGrounder:
@@ -81,6 +88,8 @@ class CascadeGrounder(GoalGrounder):
 
     def usage(self) -> dict[str, Any]:
         out = {**super().usage(), "second_asked": self.asked, "second_rejected": dict(self.rejected)}
+        if self.unavailable is not None:
+            out["second_unavailable"] = {"count": self.unavailable_count, "reason": self.unavailable}
         if self._second is not None:
             out["second"] = self._second.usage()
         return out
@@ -91,8 +100,18 @@ class CascadeGrounder(GoalGrounder):
             return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
         if first.goal is None and first.reason.startswith(DEFINITE_REFUSALS):
             return Grounding(None, 0.0, "cascade:rules", reason=first.reason)
+        if not names_a_kitchen_thing(instruction):
+            return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
+        if self.unavailable is None:
+            try:
+                second_grounder = self.second
+            except (ImportError, ConfigError) as e:  # its extra missing (options were checked above)
+                self.unavailable = f"{type(e).__name__}: {e}"
+        if self.unavailable is not None:
+            self.unavailable_count += 1
+            return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
         self.asked += 1
-        second = self.second.ground(instruction, facts)
+        second = second_grounder.ground(instruction, facts)
         if second.understood(self.threshold):
             unnamed = objects_not_named(second.goal, instruction)
             if unnamed:
@@ -112,6 +131,14 @@ class CascadeGrounder(GoalGrounder):
         if self._second is not None:
             self._second.close()
         super().close()
+
+
+def names_a_kitchen_thing(text: str) -> bool:
+    """Whether ``text`` names an object, a receptacle or an appliance of the kitchen (the
+    lexicon's phrases)."""
+    from uamcts.models.grounders.lexicon import mentions, normalise
+
+    return any(m.kind in ("object", "receptacle", "appliance", "group") for m in mentions(normalise(text)))
 
 
 def _literals(goal) -> frozenset:
@@ -141,4 +168,4 @@ def objects_not_named(goal, text: str) -> list[str]:
     return out
 
 
-__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "objects_not_named"]
+__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "names_a_kitchen_thing", "objects_not_named"]

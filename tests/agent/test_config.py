@@ -152,11 +152,17 @@ def test_a_later_planner_field_at_its_old_behaviour_keeps_the_hash():
         assert name in base.to_dict()["planner_resolved"]
     assert base.replace(planner={"shaping_gamma": 1.0}).config_hash() != base.config_hash()
     # the hash of the rows kept by the weld (benchmarks/results/table1_assisted_grasps, written
-    # before shaping_gamma existed and when the weld was the default) is still theirs
-    assert AgentConfig(method="full", grasp="assisted").config_hash() == "ccc28231b136"
-    # the default grasp (friction) hashes as the rows that asked for it by name
-    assert AgentConfig(method="full").config_hash() == \
-        AgentConfig(method="full", grasp="physical").config_hash() != "ccc28231b136"
+    # before shaping_gamma existed, when the weld and the rules grounder were the defaults) is
+    # still theirs
+    assert AgentConfig(method="full", grasp="assisted", grounder="rules").config_hash() == "ccc28231b136"
+    # the friction grasp hashes as the rows that asked for it by name
+    rules = AgentConfig(method="full", grounder="rules")
+    assert rules.config_hash() == AgentConfig(method="full", grasp="physical", grounder="rules").config_hash() \
+        != "ccc28231b136"
+    # the default grounder (the cascade) is hashed by name; the rules, the default before, are not
+    assert "grounder" not in rules.to_dict()
+    assert AgentConfig(method="full").to_dict()["grounder"] == "cascade"
+    assert AgentConfig(method="full").config_hash() != rules.config_hash()
 
 
 def test_the_physics_step_is_resolved_into_the_hash():

@@ -49,13 +49,46 @@ def test_what_the_rules_cannot_read_is_asked_of_the_second(cascade):
 
 
 def test_a_second_reading_of_an_object_the_text_never_names_is_not_taken(cascade):
-    # a language model answering with vocabulary facts writes an apple into a request about
-    # nothing the kitchen holds; the rules' lexicon sees no apple in the text
-    g = cascade.ground("xyzzy plugh")
-    assert cascade.second.texts == ["xyzzy plugh"]
+    # a language model answering with vocabulary facts writes an apple into a request about a
+    # thing the kitchen does not hold; the rules' lexicon sees no apple in the text
+    text = "put the kettle in the fridge, if you would be so kind as to sort it"
+    g = cascade.ground(text)
+    assert cascade.second.texts == [text]
     assert not g.understood(cascade.threshold) and g.grounder == "cascade:rules"
-    assert "apple" in g.reason and "does not name" in g.reason
     assert cascade.usage()["second_rejected"]["unnamed_object"] == 1
+
+
+def test_a_text_that_names_nothing_in_the_kitchen_is_refused_without_asking(cascade):
+    from uamcts.models.grounders.cascade import names_a_kitchen_thing
+
+    g = cascade.ground("xyzzy plugh")
+    assert not g.understood(cascade.threshold) and cascade._second is None
+    assert not names_a_kitchen_thing("fly to the moon") and names_a_kitchen_thing("the frying pan")
+
+
+def test_a_second_grounder_that_cannot_be_built_leaves_the_rules_answer(monkeypatch):
+    import uamcts.models.grounders.base as base
+
+    monkeypatch.setitem(base._REGISTRY, "second", f"{__name__}:_Missing")
+    cascade = make_grounder("cascade", second="second")
+    text = "the apple, fridge wise, if you would be so kind as to sort it"
+    g = cascade.ground(text)
+    assert g.grounder == "cascade:rules" and g.goal == make_grounder("rules").ground(text).goal
+    assert cascade.ground(text + " now").grounder == "cascade:rules"
+    missing = cascade.usage()["second_unavailable"]
+    assert missing["count"] == 2 and "uamcts[hf-grounder]" in missing["reason"]
+
+
+class _Missing(GoalGrounder):
+    """A second grounder whose model is not installed."""
+
+    name = "missing"
+
+    def __init__(self, **kw):
+        raise ConfigError("cannot load the model (pip install 'uamcts[hf-grounder]')")
+
+    def _ground(self, instruction, facts):  # pragma: no cover - never built
+        raise AssertionError
 
 
 def test_a_second_reading_that_drops_what_the_rules_read_is_not_taken(cascade):

@@ -188,6 +188,17 @@ def test_usage_delta_gives_one_episodes_usage():
                                           "breaker_opens": 0}
 
 
+def test_usage_delta_reads_a_nested_backends_usage():
+    # a cascade grounder reports its second grounder's usage inside its own
+    before = {"calls": 2, "second_rejected": {"unnamed_object": 1},
+              "second": {"calls": 1, "fallback_reasons": {}}}
+    after = {"calls": 5, "second_rejected": {"unnamed_object": 1, "fewer_literals": 2},
+             "second": {"calls": 3, "fallback_reasons": {"timeout": 1}}}
+    assert usage_delta(before, after) == {"calls": 3, "second_rejected": {"fewer_literals": 2},
+                                          "second": {"calls": 2, "fallback_reasons": {"timeout": 1}}}
+    assert usage_delta({}, {"second": {"calls": 1}}) == {"second": {"calls": 1}}
+
+
 # -- priors and scorers on the base ----------------------------------------------------------------
 
 

@@ -89,8 +89,10 @@ class AgentConfig:
                     (:func:`uamcts.models.grounders.make_grounder`: ``rules``, ``embedding``,
                     ``openai``, ``llamacpp``, ``hf``, ``cascade``); the planner's reward and
                     terminal test are the goal it understood, never the task's own. ``grounder_options`` are its
-                    keyword options (``{"threshold": 0.5}``). Both in config.json and the hash
-                    only when not at their defaults
+                    keyword options (``{"threshold": 0.5}``). Default ``cascade``. The grounder
+                    is in config.json and the hash by name, except ``rules`` (the default of the
+                    runs kept before, so that they keep their hashes); the options only when
+                    given
 
     perception      what the agent plans from (:mod:`uamcts.agent.perception`): ``privileged``
                     (default: the simulator's state, named so in every row) or ``learned`` (the
@@ -121,7 +123,7 @@ class AgentConfig:
     timestep: float | None = None
     strict_backends: bool = False
     grasp: str | None = None
-    grounder: str = "rules"
+    grounder: str = "cascade"
     grounder_options: dict[str, Any] = field(default_factory=dict)
     perception: str = "privileged"
 
@@ -273,7 +275,11 @@ class AgentConfig:
         d["grasp"] = self.grasp_mode()
         if d["grasp"] in (None, "assisted"):
             del d["grasp"]
-        for name, default in (("strict_backends", False), ("grounder", "rules"),
+        # the grounder: ``rules``, the default of the runs kept before, is left out (the cascade
+        # reads every canonical instruction as the rules do, and is hashed by name)
+        if d["grounder"] == "rules":
+            del d["grounder"]
+        for name, default in (("strict_backends", False),
                               ("grounder_options", {}), ("planner_profile", "agent"),
                               ("perception", "privileged")):
             if d[name] == default:

@@ -49,7 +49,9 @@ def grounder_settings(args: argparse.Namespace) -> tuple[str, dict]:
     from uamcts.models.options import check_options
     from uamcts.errors import UnknownNameError
 
-    name = getattr(args, "grounder", None) or "rules"
+    from uamcts.models.grounders import DEFAULT_GROUNDER
+
+    name = getattr(args, "grounder", None) or DEFAULT_GROUNDER
     if name not in GROUNDER_NAMES:
         raise UnknownNameError("grounder", name, GROUNDER_NAMES)
     options = json_object(getattr(args, "grounder_options", None), "--grounder-options",

@@ -13,11 +13,12 @@ import sys
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from uamcts.models.grounders import GROUNDER_NAMES
+    from uamcts.models.grounders import DEFAULT_GROUNDER, GROUNDER_NAMES
 
-    parser.add_argument("--grounders", default="rules", metavar="G1,G2",
+    parser.add_argument("--grounders", default=DEFAULT_GROUNDER, metavar="G1,G2",
                         help=f"grounders to measure, comma separated: {', '.join(GROUNDER_NAMES)} "
-                             "(default: rules)")
+                             f"(default: {DEFAULT_GROUNDER}, the agent's; reading every text takes "
+                             "it minutes on 2 cores, --sample N fewer)")
     parser.add_argument("--suites", default="unseen", metavar="S1,S2",
                         help="suites whose tasks are read besides T1-T5 (shipped names or "
                              "FILE.json; default: unseen)")
