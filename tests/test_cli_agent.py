@@ -59,7 +59,8 @@ def test_plan_trace_and_out_file(tmp_path, capsys):
 def test_plan_text(capsys):
     assert main(["plan", "--task", "T2", "--method", "wm", *SMALL]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[0].startswith("understood (rules, confidence 1.00): in(bread_slice,fridge), tidy")
+    # the default grounder: the rules, sure of T2's own text, answer for the cascade
+    assert out[0].startswith("understood (cascade:rules, confidence 1.00): in(bread_slice,fridge), tidy")
     assert out[1].lstrip().startswith("1. ")
     summary = next(line for line in out if line.startswith("T2 seed 0 [wm, symbolic]"))
     assert "simulations" in summary and "feasibility violations" in summary

@@ -295,10 +295,11 @@ def test_strict_backends_is_in_the_config_and_its_hash_only_when_true():
     """Off (the default), the field is neither in to_dict (config.json) nor in the hash, so every
     configuration from before it keeps its hash: the Table I rows kept by the weld (ccc28231b136)
     and a symbolic one's, both computed before the field existed."""
-    default = AgentConfig(method="full", grasp="assisted")
+    default = AgentConfig(method="full", grasp="assisted", grounder="rules")
     assert "strict_backends" not in default.to_dict()
     assert default.config_hash() == "ccc28231b136"
-    assert AgentConfig(world="symbolic", num_simulations=8, max_steps=3).config_hash() == SYMBOLIC_HASH
+    assert AgentConfig(world="symbolic", num_simulations=8, max_steps=3,
+                       grounder="rules").config_hash() == SYMBOLIC_HASH
     strict = default.replace(strict_backends=True)
     assert strict.to_dict()["strict_backends"] is True
     assert strict.config_hash() != default.config_hash()

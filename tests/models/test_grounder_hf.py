@@ -143,7 +143,7 @@ def test_target_tokens_decode_back_to_the_literals():
 
 @pytest.mark.slow
 def test_the_shipped_checkpoint_reads_t1_to_t5_as_measured():
-    """The shipped adapter (389 CPU steps, its README) reads 2 of T1-T5's canonical instructions
+    """The shipped adapter (its README) read 2 of T1-T5's canonical instructions at 389 steps
     right above the threshold: this holds it to that, and to its contract on every answer (a
     goal that parses, or a refusal; a confidence in [0, 1]; nonsense refused)."""
     from uamcts.models.grounders import make_grounder
