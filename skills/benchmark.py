@@ -115,15 +115,14 @@ def expert_episode(max_steps: int | None = None, task: str = TASK) -> dict[str, 
     """The seed-0 expert episode of ``task`` with every primitive timed (see the module doc)."""
     from uamcts.skills.env import KitchenEnv
     from uamcts.domain.astar import search
-    from uamcts.skills.executor import Executor
 
     t0 = time.perf_counter()
     env = KitchenEnv(task, layout=LAYOUT, robot=ROBOT)
     _, info = env.reset(seed=SEED)
     plan = search(info["initial"].facts(), env.task.goal).plan
     steps_run = plan if max_steps is None else plan[:max_steps]
-    env._executor = ex = Executor(env.kitchen, env.skill_config)
-    motion = ex.motion
+    # the world's own executor, the one env.step runs (a second one would time nothing)
+    motion = env.executor.motion
     wall: dict[str, list[float]] = defaultdict(list)
     phys: dict[str, list[float]] = defaultdict(list)
     physics_steps = 0

@@ -115,3 +115,14 @@ def test_real_registry_names_modules():
     assert SECTIONS["kitchen"].module == "uamcts.sim.benchmark"
     assert benchmarks._module_exists("uamcts.planner.benchmark")
     assert benchmarks._module_exists("uamcts.sim.benchmark")
+
+
+@pytest.mark.slow
+def test_the_skills_section_times_the_executor_the_episode_runs():
+    """The overhead ratio divides the primitives' wall time by the physics time of the executor
+    that ran them: a bench that timed another executor read 0 s of physics (a ratio of nan)."""
+    from uamcts.skills.benchmark import expert_episode
+
+    out = expert_episode(max_steps=2)
+    assert out["expert_mj_step_wall_s"] > 0
+    assert math.isfinite(out["executor_overhead_ratio"]) and out["executor_overhead_ratio"] > 1.0
