@@ -60,6 +60,13 @@ EXTRA_SETS = (("heldout", HELDOUT_REWORDINGS, HELDOUT_REFUSED), ("test", TEST_RE
 SET_NAMES = ("dev",) + tuple(name for name, _r, _p in EXTRA_SETS)
 
 
+def check_sets(sets: Sequence[str]) -> None:
+    """A ConfigError naming the first of ``sets`` that is not in :data:`SET_NAMES`."""
+    unknown = [x for x in sets if x not in SET_NAMES]
+    if unknown:
+        raise ConfigError(f"unknown text set {unknown[0]!r}; valid: {', '.join(SET_NAMES)}")
+
+
 def set_of(row: dict[str, Any]) -> str:
     """The set a text row belongs to: ``dev`` for T1-T5's and the suites' own rewordings and the
     first refused corpus, else the extra set's label (``test3``, ...)."""
@@ -144,9 +151,7 @@ def evaluate_grounder(grounder, suites: Sequence[str] = ("unseen",), layout: str
     rows = task_texts(suites)
     refused = refused_texts()
     if sets is not None:
-        unknown = [x for x in sets if x not in SET_NAMES]
-        if unknown:
-            raise ConfigError(f"unknown text set {unknown[0]!r}; valid: {', '.join(SET_NAMES)}")
+        check_sets(sets)
         rows = [r for r in rows if r["kind"] == "canonical" or set_of(r) in sets]
         refused = [r for r in refused if set_of(r) in sets]
     if sample is not None:

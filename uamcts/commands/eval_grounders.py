@@ -64,12 +64,13 @@ def run(args: argparse.Namespace) -> int:
         load_suite(s)  # a bad suite exits 2 before any grounder loads
     sets = None
     if args.sets is not None:
-        from uamcts.models.grounders.evaluation import SET_NAMES
+        from uamcts.models.grounders.evaluation import check_sets
 
         sets = [x.strip() for x in args.sets.split(",") if x.strip()]
-        bad = [x for x in sets if x not in SET_NAMES] or ([] if sets else [args.sets])
-        if bad:
-            raise ConfigError(f"--sets: unknown set {bad[0]!r}; valid: {', '.join(SET_NAMES)}")
+        try:
+            check_sets(sets or [args.sets])
+        except ConfigError as e:
+            raise ConfigError(f"--sets: {e}") from None
     options = json_object(args.grounder_options, "--grounder-options", "grounder options")
     out = check_output_dir(args.out, "--out", must_be_empty_or_resumable="grounding.json") \
         if args.out else None
