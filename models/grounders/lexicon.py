@@ -19,14 +19,18 @@ OBJECT_PHRASES: dict[str, tuple[str, ...]] = {
     "mug": ("mug", "coffee mug", "coffee cup", "tea mug"),
     "bread": ("bread loaf", "loaf of bread", "loaf", "bread"),
     "bread_slice": ("bread slice", "slice of bread", "piece of bread", "slice of the bread",
-                    "toast", "slice of the loaf", "slice of loaf"),
+                    "toast", "slice of the loaf", "slice of loaf") + tuple(
+                        f"{piece} {src} the {loaf}" for piece in ("slice", "piece")
+                        for src in ("off", "from", "cut from", "cut off") for loaf in ("loaf", "bread")),
     "knife": ("knife", "kitchen knife", "blade"),
     "apple": ("apple",),
     "pan": ("pan", "frying pan", "skillet", "frypan"),
     "bowl": ("bowl",),
     "cup": ("cup", "glass"),
     "tomato": ("tomato",),
-    "tomato_slice": ("tomato slice", "slice of tomato", "slice of the tomato", "piece of tomato"),
+    "tomato_slice": ("tomato slice", "slice of tomato", "slice of the tomato", "piece of tomato") + tuple(
+        f"{piece} {src} the tomato" for piece in ("slice", "piece")
+        for src in ("off", "from", "cut from", "cut off")),
     "sponge": ("sponge",),
 }
 
@@ -74,6 +78,15 @@ APPLIANCE_GROUPS: dict[str, tuple[str, ...]] = {
     "burners": ("burner_left", "burner_right"),
     "hob": ("burner_left", "burner_right"),
     "cooker": ("burner_left", "burner_right"),
+    "rings": ("burner_left", "burner_right"),
+    "hobs": ("burner_left", "burner_right"),
+    "both rings": ("burner_left", "burner_right"),
+    "both burners": ("burner_left", "burner_right"),
+    "both hobs": ("burner_left", "burner_right"),
+    "two burners": ("burner_left", "burner_right"),
+    "two rings": ("burner_left", "burner_right"),
+    "stovetop": ("burner_left", "burner_right"),
+    "cooktop": ("burner_left", "burner_right"),
 }
 
 #: verbs, by what they ask for
@@ -82,16 +95,16 @@ VERBS: dict[str, tuple[str, ...]] = {
               "drop", "carry", "transfer", "stash", "stick", "lay", "pop", "shelve", "serve",
               "deliver", "take", "get", "have", "make", "ensure", "want", "should", "must", "needs",
               "need", "belong", "belongs", "sit", "rest", "load", "hang", "plonk", "park", "shove", "plop",
-              "tuck"),
+              "tuck", "lie"),
     "discard": ("throw", "toss", "discard", "dispose", "bin", "trash", "chuck", "ditch", "rid",
-                "junk", "scrap", "dump"),
+                "junk", "scrap", "dump", "86"),
     "clean": ("clean", "wash", "rinse", "scrub", "wipe", "cleanse"),
     "heat": ("heat", "warm", "cook", "reheat", "microwave", "nuke", "zap"),
     "cool": ("cool", "chill", "refrigerate", "freeze"),
     "slice": ("slice", "cut", "chop", "dice"),
     "open": ("open",),
     "close": ("close", "shut"),
-    "switch": ("turn", "switch", "start", "run", "stop", "light", "ignite", "fire"),
+    "switch": ("turn", "switch", "start", "run", "stop", "light", "ignite", "fire", "kill"),
     "pickup": ("pick", "grab", "fetch", "hold", "lift"),
     "goto": ("go", "goes", "walk", "head", "navigate", "drive", "wait", "stand", "stay"),
     "clear": ("clear", "empty", "unload"),
@@ -101,7 +114,8 @@ _VERB_OF = {w: k for k, ws in VERBS.items() for w in ws}
 _IRREGULAR = {"cut": "cut", "put": "put", "set": "set", "left": "leave", "kept": "keep",
               "threw": "throw", "thrown": "throw", "brought": "bring", "took": "take",
               "taken": "take", "shut": "shut", "got": "get", "made": "make", "laid": "lay",
-              "froze": "freeze", "frozen": "freeze", "stuck": "stick", "hung": "hang"}
+              "froze": "freeze", "frozen": "freeze", "stuck": "stick", "hung": "hang",
+              "lying": "lie", "lies": "lie", "lay": "lay"}
 
 #: adjectives that ask for a property of the object they qualify
 ADJECTIVES: dict[str, str] = {
@@ -131,7 +145,7 @@ quickly slowly same other another which what who whom whose where how why time w
 leaving want wanted like done finished keep before door doors drawers appliances switches
 finish finishing end ending please thanks thank cheers whoever someone somebody anyone mess
 oh give apart except besides once done worry bother mind could would can kindly whole entire
-nice about else till until along together
+nice about else till until along together straight directly only
 messy rest left leftover remaining used using help thing one ones there'll be
 
 """.split())

@@ -129,6 +129,9 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
     (re.compile(rf"\b(?:{_LEAVE_NOTHING})\b"), _DOORS_FALSE),
     (re.compile(rf"\b(?:{_LEAVE_NOTHING_ON})\b"), _OFF_FALSE),
     (re.compile(_ALL_CLOSED_OFF), TIDY_FALSE),
+    # a kitchen closed for the night: "close down", "shut it all down"
+    (re.compile(r"\b(?:close|shut|closing|shutting) (?:it all |everything |the (?:whole )?(?:place|kitchen) )?"
+                r"down\b(?!\s+(?:the|a|an|that|this|it|them)\b)"), TIDY_FALSE),
     (re.compile(r"\bnothing (?:but|except|other than|apart from)\b"), _OFF_FALSE),
     (re.compile(r"\b(?:everything|all)(?: else)? (?:except|but|apart from|other than) "
                 r"[a-z ]{1,40}? (?:off|switched off|turned off)\b"), _OFF_FALSE),
@@ -139,7 +142,7 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
                 rf"(?<!both )\b{_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b"), _DOORS_FALSE),
     (re.compile(rf"\b(?:close|closing|shut|shutting)(?: up)? {_ALL_DOORS}\b|"
                 r"\b(?:close|closing|shut|shutting) (?:everything(?: else)?|it all|them all)\b|"
-                r"\b(?:close|shut) up(?: after (?:yourself|you))?\b(?!\s+(?:the|a|an|that|this|"
+                r"\b(?:close|shut) up(?: (?:after|behind) (?:yourself|you))?\b(?!\s+(?:the|a|an|that|this|"
                 r"it|them)\b)|\b(?:there is|there are|with) (?:not |no )(?:a |any |one )?(?:single )?"
                 r"(?:doors?|drawers?)(?: left)? open\b|"
                 rf"\bnothing(?: at all| else)? {_STATE_VERBS}(?:left )?open(?:ed)?\b|"
@@ -156,7 +159,9 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
                 r"\bnothing (?:should be |is |left )?(?:left )?open(?:ed)? or (?:left )?(?:on|"
                 r"running|switched on)\b|\bnot(?:hing)? (?:left )?open or on\b|"
                 r"\bappliances? (?:are |all )?(?:off|switched off|turned off)\b|"
-                r"\b(?:anything|nothing) (?:left )?(?:on|running)\b"), _OFF_FALSE),
+                r"\b(?:anything|nothing) (?:left )?(?:on|running)\b|"
+                r"\bno (?:appliances?|switch(?:es)?)(?: is| are| should be| left| still| switched| turned)* "
+                r"(?:on|running|going)\b"), _OFF_FALSE),
 )
 _EXCEPTION_RE = re.compile(r"\b(?:other|else|apart from|except|but|besides)\b")
 #: "no need to tidy up", "you do not have to tidy anything else": no tidiness asked
@@ -248,7 +253,18 @@ _FRAMES = re.compile(
     r"(?<=,) ?(?:dear|love|mate|my dear)\b(?= ?[,.?!]|$)|"
     r"\b(?:last )?step (?:\d+|one|two|three|four|five|six|seven|eight|nine|ten)\b|"
     r"\blast step\b|\blastly\b|(?:^|(?<=[.;!?:]) )last\b(?= ?,| \w)|"
-    r"\bgo (?:a)?round\b(?= \w+ing\b)")
+    r"\bgo (?:a)?round\b(?= \w+ing\b)|"
+    # the sign-offs and greetings of a kitchen's calls and of a letter
+    r"\bheard\b(?= ?[?!.,]|$)|\byes,? chef\b|\bbehind\b(?= ?[!.]|$)|(?:^|(?<=[.;!?] ))(?:go,? )*go\b(?= ?[!.]|$)|"
+    r"(?:^|(?<=[.;!?,] ))(?:hello|hi|hey|good (?:day|morning|afternoon|evening)|dear (?:robot|sir|madam|friend))\b|"
+    r"\b(?:many|kind|best|warm) (?:thanks|regards|wishes)\b|\bregards\b|\bin advance\b|"
+    r"\bi (?:would |want to |wish to )?(?:like to |kindly |want to )?ask (?:you )?(?:for )?(?:one|a) "
+    r"(?:small |little )?(?:thing|favou?r)\b|\bi (?:kindly )?(?:ask|request)(?: you)?(?: that| to)?\b|"
+    r"\bplease you\b(?= \w)|"
+    # the end state wished for: "when I get back I'd like to find ..."
+    r"\bwhen i (?:get|come|walk|am|arrive|return|m)?\s?(?:back|home|in|here)\b|"
+    r"\bi (?:would )?(?:like|love|want|wish|expect|hope)(?= (?:to )?(?:find|see|walk in|come home)\b)|"
+    r"\b(?:to )?(?:find|see|walk in to|come home to|come back to)(?= (?:the|a|an|my|every|all|both)\b)")
 #: "every appliance, the hob included, off": an aside inside the phrase
 _INCLUDED = re.compile(r",\s*(?:the |that |including the )?[a-z ]{1,25}? included\s*,")
 _SINGLE = re.compile(r"\b(every|each|any|a) single\b")
@@ -263,6 +279,11 @@ _UNDER_TAP = re.compile(r"\bunder (?:the |some )?(?:running )?(?:tap|faucet|wate
 #: a noun that is a verb too: "slice in the fridge" (no object after the verb) is the slice
 _NOUN_VERB = re.compile(r"(^|[,;:.] ?|\band |\bthen )(slice|piece)s? (?=(?:in|into|on|onto|to|goes|"
                         r"go|should|must|needs)\b)")
+#: "the knife which is in the drawer:": where a thing is now, not where it must go
+_WHERE_NOW = re.compile(r"\b(?:which|that) (?:is|are|was|were|sits|lies|stands) (?:now |currently |still |"
+                        r"already )?(?:in|on|inside|at) (?:the |a )?(?:[a-z]+ ){0,2}?[a-z]+(?= ?[,:;.]|$)")
+#: "left not in order": a state of the kitchen, no place
+_IN_ORDER = re.compile(r"\b(?:not |out of )?in (?:good |proper )?order\b(?! to\b)")
 #: words a typo may be corrected to, and words that are read already (never corrected)
 _TYPO_AFTER = frozenset(("the", "a", "an", "my", "your", "our", "in", "into", "on", "onto", "to",
                          "from", "of", "that", "this", "clean", "hot", "cold"))
@@ -345,6 +366,8 @@ def plain_request(text: str) -> str:
     text = _SEE_THAT.sub(" make sure ", text)
     text = _UNDER_TAP.sub(" ", text)
     text = _NOUN_VERB.sub(r"\1the \2 ", text)
+    text = _WHERE_NOW.sub(" ", text)
+    text = _IN_ORDER.sub(" ", text)
     return " ".join(text.split())
 
 
@@ -517,6 +540,9 @@ def parse_clause(text: str) -> _Clause:
         # "clean the mug", "you've cut a slice": a verb before a determiner or a pronoun; "a clean
         # mug", "clean knife on the table": an adjective right before its noun
         follower = next((x.group(0) for x in words[i + 1:]), "")
+        if word in ADJECTIVES and i > 0 and in_mention(words[i - 1].start()) and any(
+                m.end == words[i - 1].end() and m.kind in ("object", "pronoun") for m in ms):
+            continue  # "the bowl clean in the cupboard": said of the thing before (read there)
         as_verb = verb_kind(word) is not None and (
             follower in _DETERMINERS or follower in ("it", "them", "up", "off", "out", "one")
             or follower == "")
@@ -585,6 +611,8 @@ def parse_clause(text: str) -> _Clause:
             if re.search(r"\b(into|onto|to|in to|on to)\s+(?:the |a |your )?$", text[:m.start]):
                 c.destinations.add(m.start)
             continue
+        if m.kind == "pronoun" and re.search(r"\b(?:with|beside|next to|by|near)\s+$", text[:m.start]):
+            continue  # "the cup on the table with it": a neighbour, not a request
         if m.kind == "pronoun" and m.name in ("in there", "into it", "inside it", "in it", "on it",
                                               "on there", "onto it", "there"):
             if m.name != "there" or {"place", "discard"} & set(c.verbs):
@@ -629,7 +657,8 @@ def parse_clause(text: str) -> _Clause:
                     and after_m[k + 1].start() not in prenominal:
                 thing.props.append((ADJECTIVES[after[k + 1]], neg))
                 k += 2
-        if j < len(after) and after[j] == "inside" and m.kind == "object":
+        if j < len(after) and after[j] == "inside" and m.kind == "object" and not (
+                j + 1 < len(after) and (after[j + 1] in _DETERMINERS or after[j + 1] == "of")):
             thing.loc = "inside:"  # "with the mug inside": in the clause's receptacle
         c.things.append(thing)
     # adjectives that qualify nothing named here ("washed", "heated up")
@@ -761,7 +790,9 @@ class RulesGrounder(GoalGrounder):
                 c.things = pending + c.things
                 pending = []
             things_kinds = {t.kind for t in c.things}
-            if not c.verbs and not c.locs and len(c.things) >= 3 and len(things_kinds) >= 2:
+            if not c.verbs and not c.locs and len(c.things) >= 3 and len(things_kinds) >= 2 and \
+                    not (things_kinds <= {"appliance", "receptacle", "group", "burner", "door"}
+                         and c.particles & {"on", "off", "running", "open", "closed", "shut"}):
                 confidence *= 0.2  # "fridge mug the open drawer burner apple": no request shape
             recs_here = [t.name for t in c.things if t.kind == "receptacle"] + \
                 [n for _, k, n in c.locs if k == "receptacle"]
@@ -785,6 +816,10 @@ class RulesGrounder(GoalGrounder):
                 carried = [(v, w) for v, w in zip(prev.verbs, prev.verb_words)
                            if not (v in ("clean", "heat", "cool", "slice") and not c.things)
                            and (objects_here or c.locs or v in ("switch", "open", "close"))]
+                if c.particles & {"on", "off", "running", "going"}:
+                    carried = [(v, w) for v, w in carried if v not in ("open", "close")]
+                if c.particles & {"open", "closed", "shut"}:
+                    carried = [(v, w) for v, w in carried if v != "switch"]
                 c.verbs = [v for v, _ in carried]
                 c.verb_words = [w for _, w in carried]
                 c.negated = c.negated or prev.negated
@@ -879,11 +914,11 @@ class RulesGrounder(GoalGrounder):
             elif t.kind == "pronoun" and t.name == "it" and any(
                     x.kind == "object" and x.start < t.start for x in c.things):
                 # "nuke the mug till it is hot": the mug
-                o = [x.name for x in c.things if x.kind == "object" and x.start < t.start][-1]
-                out = [(n, th) for n, th in out if n != o] + [(o, t)]
-                for x in c.things:
-                    if x.kind == "object" and x.name == o:
-                        x.props.extend(t.props)
+                thing = [x for x in c.things if x.kind == "object" and x.start < t.start][-1]
+                thing.props.extend(t.props)
+                if thing.loc is None:
+                    thing.loc = t.loc
+                out = [(n, th) for n, th in out if n != thing.name] + [(thing.name, thing)]
             elif t.kind == "pronoun":
                 if explicit >= 2 and t.name in ("both", "them both", "both of them"):
                     continue  # "the tomato and the bread both go ...": a quantifier, no pronoun
@@ -945,7 +980,7 @@ class RulesGrounder(GoalGrounder):
         if "slice" in verbs:
             # "cut the bread slice" (an existing slice), not "cut a slice of bread" (a new one)
             named_slices = [t.name for t in c.things if t.kind == "object" and t.name in _LOAF_OF
-                            and not re.search(r"\b(slice|piece)s? of\b",
+                            and not re.search(r"\b(slice|piece)s? (?:of|off|from|cut from)\b",
                                               c.text[t.start:t.start + 40])]
             if named_slices and not [t for t in c.things if t.kind == "object"
                                      and t.name in _SLICE_OF]:
@@ -1043,7 +1078,17 @@ class RulesGrounder(GoalGrounder):
                 r.impossible.append(f"{receptacle_spec(name).text} has no door to open or close")
         closing = "close" in verbs or bool(c.particles & {"closed", "shut"})
         opening = "open" in verbs or "open" in c.particles
+        state_of = {}
+        if closing and opening:
+            # "the fridge open and the drawer shut": each door takes the state word after it
+            state_of = _door_states(c, doors)
         for name in doors:
+            if name in state_of:
+                if state_of[name] is None:
+                    r.impossible.append(f"the goal contradicts itself: the {name} both open and "
+                                        "closed")
+                    continue
+                closing, opening = state_of[name] == "closed", state_of[name] == "open"
             lit = f"open({name})"
             if closing and not opening:
                 if neg:
@@ -1075,7 +1120,11 @@ class RulesGrounder(GoalGrounder):
                     switched.append(receptacle_spec(name).appliance)
             if not switched and pronoun_its and last_appliance:
                 switched.append(last_appliance)
-        off = "off" in c.particles or "stop" in c.verb_words
+        if "switch" in verbs and c.particles & {"on", "off"}:
+            for name in receptacle_themes:
+                if name not in _APPLIANCE_NAMES and receptacle_spec(name).appliance is None:
+                    r.impossible.append(f"{receptacle_spec(name).text} does not switch on or off")
+        off = "off" in c.particles or bool({"stop", "kill"} & set(c.verb_words))
         on = ("on" in c.particles or "running" in c.particles or "going" in c.particles
               or {"start", "run", "light", "ignite", "fire"} & set(c.verb_words)) and not off
         for name in dict.fromkeys(switched):
@@ -1144,6 +1193,31 @@ class RulesGrounder(GoalGrounder):
             confidence *= 0.3 ** len(ambiguous)
         return Grounding(goal, float(confidence), self.name,
                          reason="; ".join(dict.fromkeys(ambiguous)))
+
+
+_STATE_WORD = re.compile(r"\b(open|opened|closed|shut|close)\b")
+
+
+def _door_states(c: _Clause, doors: list[str]) -> dict[str, str | None]:
+    """Each door's state in a clause that says both open and closed: the state word after the
+    door's mention (before the next door), else the last one before it; ``None`` for a door said
+    both open and closed."""
+    marks = [(t.start, t.name) for t in c.things if t.kind == "receptacle" and t.name in doors]
+    words = [(m.start(), "open" if m.group(1).startswith("open") else "closed")
+             for m in _STATE_WORD.finditer(c.text)]
+    out: dict[str, str | None] = {}
+    for i, (pos, name) in enumerate(marks):
+        end = marks[i + 1][0] if i + 1 < len(marks) else len(c.text)
+        after = [w for p, w in words if pos < p < end]
+        before = [w for p, w in words if p < pos]
+        state = after[0] if after else (before[-1] if before else None)
+        if state is None:
+            continue
+        if name in out and out[name] != state:
+            out[name] = None
+        elif name not in out:
+            out[name] = state
+    return out
 
 
 def _objects_at(facts: np.ndarray, receptacle: str) -> list[str]:
