@@ -105,7 +105,7 @@ _DOOR = rf"(?:doors?{_AND_DRAWER}|drawers?{_AND_DOOR}|cupboards?)"
 _ALL_DOORS = rf"(?:{_Q_ONE} {_DOOR}|{_Q_MANY} {_DOORS})"
 _OFF_WORDS = (r"(?:everything(?: else)?|all(?: the)? (?:other )?(?:appliances|switches|burners|"
               r"things)|every (?:other )?(?:appliance|switch)|anything(?: else)?|all the rest|"
-              r"the rest|all(?: else)?|it all)")
+              r"the rest|all(?: else)?|it all|the lot)")
 _STATE_VERBS = (r"(?:should |must |need to |have to |ought to |will |are to )?(?:be |are |is |"
                 r"left |kept |being |stay |remain |end up |ends up |get |stays |remains )?")
 _LEAVE_NOTHING = (r"(?:do not|never) leave (?:any|a|a single|one) (?:doors?|drawers?) open|"
@@ -398,6 +398,19 @@ def tidy_phrases(text: str) -> tuple[str, list[str], bool]:
         if not kept:
             continue
         literals.extend(lits)
+    # "everything off: tap, microwave, both rings": the list after a tidying phrase names what
+    # it already asked for
+    for colon in re.finditer(r":", text):
+        k = colon.start() - 1
+        while k >= 0 and text[k] == " ":
+            k -= 1
+        if k < 0 or not cut[k]:
+            continue
+        end = _SENTENCE_RE.search(text, colon.end())
+        end = end.start() if end else len(text)
+        if _only_switches_and_doors(text[colon.end():end]):
+            for i in range(colon.start(), end):
+                cut[i] = True
     # every pattern reads the whole text ("nothing open or on" is doors and switches), then
     # what they read is cut out
     out, i = [], 0
@@ -410,6 +423,23 @@ def tidy_phrases(text: str) -> tuple[str, list[str], bool]:
             out.append(text[i])
             i += 1
     return "".join(out), list(dict.fromkeys(literals)), exception
+
+
+_LIST_WORDS = frozenset(("the", "and", "both", "off", "too", "also", "all", "closed", "shut", "doors",
+                         "door", "drawer", "drawers"))
+
+
+def _only_switches_and_doors(piece: str) -> bool:
+    """A list naming appliances and doors only ("tap, microwave, both rings")."""
+    ms = mentions(piece)
+    if not ms or any(m.kind not in ("appliance", "group", "receptacle", "burner", "door") or (
+            m.kind == "receptacle" and m.name not in _OPENABLE_NAMES
+            and receptacle_spec(m.name).appliance is None) for m in ms):
+        return False
+    rest = piece
+    for m in sorted(ms, key=lambda m: -m.start):
+        rest = rest[:m.start] + " " + rest[m.end:]
+    return all(w in _LIST_WORDS for w in _WORD_RE.findall(rest))
 
 
 def split_clauses(text: str) -> list[tuple[str, bool]]:
@@ -627,12 +657,16 @@ def parse_clause(text: str) -> _Clause:
                 c.quantified = m.name
             c.src.append(m.name)
             continue
-        if role == "beside":
-            continue  # "next to a clean mug": a neighbour, not a request
         if m.kind == "object" and re.search(r"\b(along with|together with|as well as|with the rest "
                                             r"of)\s+(?:the |a )?$", text[:m.start]):
             c.along.append(m.name)  # "the knife ... along with the sponge": the same request
             continue
+        if m.kind == "object" and c.locs and re.search(r"\bwith\s+(?:the |a )?$", text[:m.start]) \
+                and not re.match(r"\s*(?:inside|in it|in there)\b", text[m.end:]):
+            c.along.append(m.name)  # "in the drawer with the sponge": there too
+            continue
+        if role == "beside":
+            continue  # "next to a clean mug": a neighbour, not a request
         thing = _Thing(m.kind, m.name, m.start)
         for pos, p in adjective_at.items():
             if pos < m.start and _only_determiners_between(text, pos, m.start):
@@ -769,8 +803,13 @@ class RulesGrounder(GoalGrounder):
             switchable_only = (not c.verbs and not c.bare_props and not c.locs and c.things
                                and all(t.kind in ("receptacle", "appliance", "group", "burner")
                                        for t in c.things) and not c.particles)
-            if switchable_only and history and len(c.things) == 1 and c.things[0].kind == \
-                    "receptacle" and not re.search(r"\b(on|off|open|closed|shut|running)\b",
+            # "kill the tap, the microwave and both burners": the list goes on with the verb
+            continues_switch = prev is not None and not sentence_start and bool(
+                set(prev.verbs) & {"switch", "open", "close"})
+            if switchable_only and continues_switch:
+                pass
+            elif switchable_only and history and len(c.things) == 1 and c.things[0].kind == \
+                    "receptacle" and not re.search(r"\b(on|off|open|closed?|shut|running)\b",
                                                    following):
                 # "knife: wash it, then dining table": where the things named last go
                 c.locs = [(c.things[0].start, "receptacle", c.things[0].name)]
@@ -782,6 +821,9 @@ class RulesGrounder(GoalGrounder):
                             and all(t.kind == "object" and not t.props for t in c.things)
                             and not c.particles and not sentence_start is None)
             if objects_only and index + 1 < len(pieces) and not pieces[index + 1][1]:
+                slices = [t.name for t in c.things if t.name in _LOAF_OF]
+                if slices:
+                    last_slice = slices[-1]  # "one slice off the loaf, the slice in the fridge"
                 pending_objects.extend(t.name for t in c.things)
                 history.append([t.name for t in c.things])
                 continue
@@ -899,6 +941,8 @@ class RulesGrounder(GoalGrounder):
             for _, k, n in c.locs:
                 if k == "receptacle" and n in _BURNERS:
                     last_burner = n
+                if k == "receptacle" and receptacle_spec(n).appliance:
+                    last_appliance = receptacle_spec(n).appliance  # "pan on the ring and light it"
             prev = c
         return self._conclude(r, tidy_false, exception, confidence)
 
