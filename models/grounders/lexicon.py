@@ -36,7 +36,7 @@ OBJECT_PHRASES: dict[str, tuple[str, ...]] = {
 
 #: extra phrases per receptacle
 RECEPTACLE_PHRASES: dict[str, tuple[str, ...]] = {
-    "fridge": ("fridge", "refrigerator", "icebox"),
+    "fridge": ("fridge", "refrigerator", "icebox", "cooler"),
     "drawer": ("drawer", "kitchen drawer", "cutlery drawer"),
     "sink_basin": ("sink basin", "sink", "basin"),
     "microwave": ("microwave", "microwave oven"),
@@ -146,6 +146,7 @@ leaving want wanted like done finished keep before door doors drawers appliances
 finish finishing end ending please thanks thank cheers whoever someone somebody anyone mess
 oh give apart except besides once done worry bother mind could would can kindly whole entire
 nice about else till until along together straight directly only
+whatsoever possibly perhaps naturally awfully quite rather obliged
 messy rest left leftover remaining used using help thing one ones there'll be
 
 """.split())
@@ -178,6 +179,11 @@ def normalise(text: str) -> str:
     t = re.sub(r"\s*(->|=>|-->|→)\s*", " into ", t)
     t = t.replace("+", " and ").replace("&", " and ")
     t = re.sub(r"\bpls\b|\bplz\b", "please", t)
+    # a phone's shorthand: "wash the mug n put it away", "w the knife", "u", "ur"
+    t = re.sub(r"\bn\b", "and", t)
+    t = re.sub(r"\bw\b(?=\s+(?:the|a|an|it|that|this|my|your)\b)", "with", t)
+    t = re.sub(r"\bu\b", "you", t)
+    t = re.sub(r"\bur\b", "your", t)
     t = re.sub(r"[^a-z0-9.,;:!?()\s-]", " ", t)
     t = t.replace("-", " ")
     return " ".join(t.split())

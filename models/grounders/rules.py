@@ -103,8 +103,9 @@ _DOORS = rf"(?:doors{_AND_DRAWER}|drawers{_AND_DOOR}|cupboards)"
 _DOOR = rf"(?:doors?{_AND_DRAWER}|drawers?{_AND_DOOR}|cupboards?)"
 #: every door: "every door", "all the doors", "doors" (a door alone is a particular one)
 _ALL_DOORS = rf"(?:{_Q_ONE} {_DOOR}|{_Q_MANY} {_DOORS})"
-_OFF_WORDS = (r"(?:everything(?: else)?|all(?: the)? (?:other )?(?:appliances|switches|burners|"
-              r"things)|every (?:other )?(?:appliance|switch)|anything(?: else)?|all the rest|"
+_OFF_WORDS = (r"(?:everything(?: else)?|all(?: the)? (?:other )?(?:appliances?|switches|burners|"
+              r"things|machines)|(?:the )?other (?:things|appliances|machines)(?: all)?|"
+              r"every (?:other )?(?:appliance|switch|machine)|anything(?: else)?|all the rest|"
               r"the rest|all(?: else)?|it all|the lot)")
 _STATE_VERBS = (r"(?:should |must |need to |have to |ought to |will |are to )?(?:be |are |is |"
                 r"left |kept |being |stay |remain |end up |ends up |get |stays |remains )?")
@@ -140,6 +141,9 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
                 r"\bclean up after (?:yourself|you)\b|\bput everything back in order\b"), TIDY_FALSE),
     (re.compile(rf"\b(?:with |and )?{_ALL_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b|"
                 rf"(?<!both )\b{_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b"), _DOORS_FALSE),
+    (re.compile(rf"\b(?:{_ALL_DOORS}|(?:the )?(?:other )?{_DOORS}|doors? all) (?:you |please |all )?"
+                r"(?:close|shut)(?: (?:it|them))?\b(?! (?:the|a|an)\b)"), _DOORS_FALSE),
+    (re.compile(rf"\b{_OFF_WORDS} (?:you |please |all )?(?:switch|turn)(?:ed)? off\b"), _OFF_FALSE),
     (re.compile(rf"\b(?:close|closing|shut|shutting)(?: up)? {_ALL_DOORS}\b|"
                 r"\b(?:close|closing|shut|shutting) (?:everything(?: else)?|it all|them all)\b|"
                 r"\b(?:close|shut) up(?: (?:after|behind) (?:yourself|you))?\b(?!\s+(?:the|a|an|that|this|"
@@ -298,7 +302,7 @@ _NOT_TYPOS = frozenset(("garage", "cable", "fable", "sable", "gable", "pink", "l
                         "wink", "mink", "zinc", "sing", "sine", "break", "breed", "broad", "tread",
                         "dread", "bread", "ample", "apply", "maple", "fridges", "grass", "class",
                         "brass", "glade", "bland", "blame", "blaze", "trace", "track", "thrash",
-                        "basis", "raisin", "cooler", "booker", "hooker", "tables", "stable",
+                        "basis", "raisin", "booker", "hooker", "tables", "stable",
                         "stone", "stoves", "store", "stole", "strove", "burger", "drawn", "drawl",
                         "knives", "spongy", "tomb", "mugs", "bowel", "bowls", "howl", "fowl",
                         "cupboards", "hobo", "dusting"))
@@ -499,6 +503,10 @@ def _split_and(piece: str) -> list[str]:
                             piece, before[-1], False) == "loc":
                     joined = False
                 break
+            if w.group(0) in ADJECTIVES and verb_kind(w.group(0)) is not None and w.start() == pos:
+                follower = _WORD_RE.findall(piece[w.end():])[:1]
+                if follower and (follower[0] in _DETERMINERS or follower[0] in ("it", "them")):
+                    break  # "chill the cup and warm the mug": a second verb
             if w.group(0) in _DETERMINERS or w.group(0) in ADJECTIVES:
                 continue
             break
@@ -657,6 +665,10 @@ def parse_clause(text: str) -> _Clause:
                 c.quantified = m.name
             c.src.append(m.name)
             continue
+        if m.kind == "object" and object_spec(m.name).is_knife and re.search(
+                r"\bwith\s+(?:the |a |your )?$", text[:m.start]) and (
+                not c.locs or "slice" in [verb_kind(w) for w in _WORD_RE.findall(text[:m.start])]):
+            continue  # "cut a slice with the knife": the tool, not a thing to move
         if m.kind == "object" and re.search(r"\b(along with|together with|as well as|with the rest "
                                             r"of)\s+(?:the |a )?$", text[:m.start]):
             c.along.append(m.name)  # "the knife ... along with the sponge": the same request
@@ -855,8 +867,10 @@ class RulesGrounder(GoalGrounder):
                 # the verb carries over, except one that changes an object: "wash it, then onto
                 # the burner" puts it on the burner
                 objects_here = any(t.kind in ("object", "pronoun") for t in c.things)
+                own_place = c.locs and any(t.kind == "object" for t in c.things)
                 carried = [(v, w) for v, w in zip(prev.verbs, prev.verb_words)
-                           if not (v in ("clean", "heat", "cool", "slice") and not c.things)
+                           if not (v in ("clean", "heat", "cool", "slice") and (
+                               not c.things or own_place))
                            and (objects_here or c.locs or v in ("switch", "open", "close"))]
                 if c.particles & {"on", "off", "running", "going"}:
                     carried = [(v, w) for v, w in carried if v not in ("open", "close")]
