@@ -667,7 +667,8 @@ def parse_clause(text: str) -> _Clause:
             continue
         if m.kind == "object" and object_spec(m.name).is_knife and re.search(
                 r"\bwith\s+(?:the |a |your )?$", text[:m.start]) and (
-                not c.locs or "slice" in [verb_kind(w) for w in _WORD_RE.findall(text[:m.start])]):
+                "slice" in [verb_kind(w) for w in _WORD_RE.findall(text)]
+                or (len(ms) == 1 and re.match(r"\s*with\b", text))):
             continue  # "cut a slice with the knife": the tool, not a thing to move
         if m.kind == "object" and re.search(r"\b(along with|together with|as well as|with the rest "
                                             r"of)\s+(?:the |a )?$", text[:m.start]):
