@@ -63,7 +63,9 @@ for _side in ("left", "right"):
         for hand in ("", " hand") for noun in ("burner", "hob", "ring", "stove burner",
                                                "cooker ring", "plate")) + tuple(
         f"{_side}{hand} {noun} {prep} the {what}" for hand in ("", " hand")
-        for noun in ("burner", "hob", "ring") for prep in ("of", "on") for what in ("stove", "cooker"))
+        for noun in ("burner", "hob", "ring") for prep in ("of", "on") for what in ("stove", "cooker")) + tuple(
+        f"{_side}{hand} {pre}{noun}" for pre in ("stove ", "cooker ", "gas ") for hand in ("", " hand")
+        for noun in ("burner", "ring", "hob"))
 
 #: appliances, as switched things (the microwave and the burners are receptacles too)
 APPLIANCE_PHRASES: dict[str, tuple[str, ...]] = {

@@ -108,7 +108,8 @@ _OFF_WORDS = (r"(?:everything(?: else)?|all(?: the)? (?:other )?(?:appliances?|s
               r"every (?:other )?(?:appliance|switch|machine)|anything(?: else)?|all the rest|"
               r"the rest|all(?: else)?|it all|the lot)")
 _STATE_VERBS = (r"(?:should |must |need to |have to |ought to |will |are to )?(?:be |are |is |"
-                r"left |kept |being |stay |remain |end up |ends up |get |stays |remains )?")
+                r"left |kept |being |stay |remain |end up |ends up |get |stays |remains |has been |"
+                r"have been |has been left |have been left )?(?:properly |firmly |securely |all |fully )?")
 _LEAVE_NOTHING = (r"(?:do not|never) leave (?:any|a|a single|one) (?:doors?|drawers?) open|"
                   r"(?:do not|never) leave (?:anything|any thing|stuff) (?:open|opened)")
 _LEAVE_NOTHING_EITHER = (r"(?:do not|never) leave (?:anything|any thing|stuff|a thing) (?:open|opened) "
@@ -142,8 +143,11 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
     (re.compile(rf"\b(?:with |and )?{_ALL_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b|"
                 rf"(?<!both )\b{_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b"), _DOORS_FALSE),
     (re.compile(rf"\b(?:{_ALL_DOORS}|(?:the )?(?:other )?{_DOORS}|doors? all) (?:you |please |all )?"
-                r"(?:close|shut)(?: (?:it|them))?\b(?! (?:the|a|an)\b)"), _DOORS_FALSE),
-    (re.compile(rf"\b{_OFF_WORDS} (?:you |please |all )?(?:switch|turn)(?:ed)? off\b"), _OFF_FALSE),
+                r"(?:close|shut|closing)(?: (?:it|them))?\b(?! (?:the|a|an)\b)"), _DOORS_FALSE),
+    (re.compile(rf"\b{_OFF_WORDS} (?:you |please |all )?(?:switch|turn)(?:ed|ing)? off\b"), _OFF_FALSE),
+    # "close everything and switch off": off with nothing named is everything off
+    (re.compile(r"\b(?:and |then )(?:switch|turn)(?:ing)? off(?= ?(?:[.,;!?]|please\b|after\b|at the end\b|$))"),
+     _OFF_FALSE),
     (re.compile(rf"\b(?:close|closing|shut|shutting)(?: up)? {_ALL_DOORS}\b|"
                 r"\b(?:close|closing|shut|shutting) (?:everything(?: else)?|it all|them all)\b|"
                 r"\b(?:close|shut) up(?: (?:after|behind) (?:yourself|you))?\b(?!\s+(?:the|a|an|that|this|"
@@ -393,7 +397,7 @@ def tidy_phrases(text: str) -> tuple[str, list[str], bool]:
                     cut[i] = True  # said, but not asked for
                 continue
             kept.append(m)
-            before = text[max(0, m.start() - 40):m.start()]
+            before = text[max(0, m.start() - 60):m.start()]
             if _EXCEPTION_RE.search(text[m.start():m.end() + 30]) or re.search(
                     r"\b(?:apart from|except(?: for)?|other than|besides)\b", before):
                 exception = True
@@ -579,7 +583,8 @@ def parse_clause(text: str) -> _Clause:
         # mug", "clean knife on the table": an adjective right before its noun
         follower = next((x.group(0) for x in words[i + 1:]), "")
         if word in ADJECTIVES and i > 0 and in_mention(words[i - 1].start()) and any(
-                m.end == words[i - 1].end() and m.kind in ("object", "pronoun") for m in ms):
+                m.end == words[i - 1].end() and m.kind in ("object", "pronoun") for m in ms) and \
+                follower not in _DETERMINERS and follower not in ("it", "them", "one"):
             continue  # "the bowl clean in the cupboard": said of the thing before (read there)
         as_verb = verb_kind(word) is not None and (
             follower in _DETERMINERS or follower in ("it", "them", "up", "off", "out", "one")
@@ -839,6 +844,8 @@ class RulesGrounder(GoalGrounder):
                     last_slice = slices[-1]  # "one slice off the loaf, the slice in the fridge"
                 pending_objects.extend(t.name for t in c.things)
                 history.append([t.name for t in c.things])
+                if sentence_start:
+                    prev = c  # "Knife and sponge, both in the drawer.": no verb from before
                 continue
             if pending and (c.particles & {"on", "off", "running", "open", "closed", "shut"}
                             or set(c.verbs) & {"switch", "open", "close"}):
@@ -991,6 +998,9 @@ class RulesGrounder(GoalGrounder):
     def _resolve(pronoun: str, history: list[list[str]], last_slice: str | None,
                  c: _Clause) -> list[str]:
         last = history[-1] if history else []
+        if pronoun == "it" and last_slice and re.search(r"\b(?:rest|remainder|what is left) of\s+$",
+                                                        c.text[:_pronoun_start(c, pronoun)]):
+            return [_LOAF_OF[last_slice]]  # "the slice in the fridge, the rest of it in the bin"
         if "cut" in pronoun or "slice" in pronoun or "piece" in pronoun:
             if last_slice:
                 return [last_slice]
@@ -1040,7 +1050,8 @@ class RulesGrounder(GoalGrounder):
             # "cut the bread slice" (an existing slice), not "cut a slice of bread" (a new one)
             named_slices = [t.name for t in c.things if t.kind == "object" and t.name in _LOAF_OF
                             and not re.search(r"\b(slice|piece)s? (?:of|off|from|cut from)\b",
-                                              c.text[t.start:t.start + 40])]
+                                              c.text[t.start:t.start + 40])
+                            and not re.search(r"\b(?:a|an|one|1|me a|me one)\s+$", c.text[:t.start])]
             if named_slices and not [t for t in c.things if t.kind == "object"
                                      and t.name in _SLICE_OF]:
                 r.impossible.append(f"{object_spec(named_slices[0]).text} cannot be sliced again")
@@ -1252,6 +1263,10 @@ class RulesGrounder(GoalGrounder):
             confidence *= 0.3 ** len(ambiguous)
         return Grounding(goal, float(confidence), self.name,
                          reason="; ".join(dict.fromkeys(ambiguous)))
+
+
+def _pronoun_start(c: _Clause, pronoun: str) -> int:
+    return next((t.start for t in c.things if t.kind == "pronoun" and t.name == pronoun), 0)
 
 
 _STATE_WORD = re.compile(r"\b(open|opened|closed|shut|close)\b")
