@@ -53,7 +53,7 @@ _COUNTER_OF = {"counter_fridge": ("fridge", "refrigerator"), "counter_drawer": (
 _BESIDE = ("beside", "next to", "by", "near", "at", "above", "over", "on", "nearest", "closest to")
 for _name, _things in _COUNTER_OF.items():
     RECEPTACLE_PHRASES[_name] = tuple(
-        f"{word} {prep} the {thing}" for thing in _things for prep in _BESIDE
+        f"{word} {prep}{the} {thing}" for thing in _things for prep in _BESIDE for the in (" the", "")
         for word in ("counter", "countertop", "worktop")) + tuple(
         f"{thing} {word}" for thing in _things for word in ("counter", "countertop", "worktop"))
 
@@ -237,7 +237,8 @@ def _patterns() -> list[tuple[re.Pattern, str, str]]:
               "it", "them", "both", "both of them", "them both", "those", "the same", "that one",
               "this one", "both of those", "all of them", "in there", "into it",
               "inside it", "in it", "on it", "on there", "onto it", "there", "each",
-              "each of them"):
+              "each of them", "the rest", "what is left", "the remainder", "the leftover",
+              "the leftovers", "what remains", "the rest of it"):
         pats.append((p, "pronoun", p))
     for p in ("door", "the door", "its door", "that door", "the doors", "both doors"):
         pats.append((p, "door", p))
@@ -247,9 +248,16 @@ def _patterns() -> list[tuple[re.Pattern, str, str]]:
     pats = [(normalise(p), kind, name) for p, kind, name in pats]
     pats.sort(key=lambda x: -len(x[0]))
     # nouns may be plural; pronouns are what they are ("its" is no "it")
+    # "the rest" alone is what is left of a thing cut; "the rest of the tomato" names it
     return [(re.compile(r"\b" + re.escape(p) + (r"\b" if kind in ("pronoun", "door") else
-                                                r"(?:e?s)?\b")), kind, name)
+                                                r"(?:e?s)?\b") + (r"(?!\s+of\b)" if name in _REST
+                                                                   else "")), kind, name)
             for p, kind, name in pats]
+
+
+#: what is left of a thing cut
+_REST = frozenset(("the rest", "what is left", "the remainder", "the leftover", "the leftovers",
+                   "what remains"))
 
 
 def mentions(text: str) -> list[Mention]:

@@ -906,7 +906,9 @@ class RulesGrounder(GoalGrounder):
             objects = self._objects(c, history, last_slice)
             if c.along and history:
                 objects = [(o, _Thing("object", o, -1)) for o in history[-1]] + objects
-            objects += [(o, _Thing("object", o, -1)) for o in c.along]
+            # "put it in the drawer along with the sponge": the sponge goes there too
+            along_loc = f"{c.locs[-1][1]}:{c.locs[-1][2]}" if c.locs else None
+            objects += [(o, _Thing("object", o, -1, [], along_loc)) for o in c.along]
             if pending_objects and objects and (c.locs or c.verbs):
                 # "cup, bowl -> cabinet": the list before shares the request
                 first = objects[0][1]
@@ -1001,6 +1003,8 @@ class RulesGrounder(GoalGrounder):
         if pronoun == "it" and last_slice and re.search(r"\b(?:rest|remainder|what is left) of\s+$",
                                                         c.text[:_pronoun_start(c, pronoun)]):
             return [_LOAF_OF[last_slice]]  # "the slice in the fridge, the rest of it in the bin"
+        if pronoun in _REST:
+            return [_LOAF_OF[last_slice]] if last_slice else list(last[-1:])
         if "cut" in pronoun or "slice" in pronoun or "piece" in pronoun:
             if last_slice:
                 return [last_slice]
@@ -1263,6 +1267,11 @@ class RulesGrounder(GoalGrounder):
             confidence *= 0.3 ** len(ambiguous)
         return Grounding(goal, float(confidence), self.name,
                          reason="; ".join(dict.fromkeys(ambiguous)))
+
+
+#: what is left of a thing cut: the loaf or the tomato itself
+_REST = ("the rest", "what is left", "the remainder", "the leftover", "the leftovers",
+         "what remains", "the rest of it")
 
 
 def _pronoun_start(c: _Clause, pronoun: str) -> int:
