@@ -16,7 +16,10 @@ Three kinds of text, each with its truth:
   rules grounder as it stands (written after it was last revised; never developed on); and
   ``test4_*``, written after the cascade's checks and the retrained ``hf`` adapter, in three
   voices none of the earlier sets uses (a chef's orders, the end state wished for, a careful
-  non-native email): the blind test of both.
+  non-native email): the blind test of both, developed on since; and ``test5_*``, written
+  after the rules were revised on ``test3`` and ``test4`` (a phone's text message, a checklist
+  note, requests said negatively or conditionally): the blind test of the rules and the cascade
+  as they stand.
 
 ``sets`` picks the rewording and refusal sets read (:data:`SET_NAMES`; ``dev`` is the first
 three kinds' own files); the canonical instructions are always read.
@@ -52,10 +55,12 @@ TEST3_REWORDINGS = SUITES_DIR / "test3_rewordings.json"
 TEST3_REFUSED = SUITES_DIR / "test3_refused.json"
 TEST4_REWORDINGS = SUITES_DIR / "test4_rewordings.json"
 TEST4_REFUSED = SUITES_DIR / "test4_refused.json"
+TEST5_REWORDINGS = SUITES_DIR / "test5_rewordings.json"
+TEST5_REFUSED = SUITES_DIR / "test5_refused.json"
 #: (label, rewordings file, refused file) of the rewording sets besides the suites' own
 EXTRA_SETS = (("heldout", HELDOUT_REWORDINGS, HELDOUT_REFUSED), ("test", TEST_REWORDINGS, TEST_REFUSED),
               ("dev3", DEV3_REWORDINGS, DEV3_REFUSED), ("test3", TEST3_REWORDINGS, TEST3_REFUSED),
-              ("test4", TEST4_REWORDINGS, TEST4_REFUSED))
+              ("test4", TEST4_REWORDINGS, TEST4_REFUSED), ("test5", TEST5_REWORDINGS, TEST5_REFUSED))
 #: the sets ``evaluate_grounder(sets=...)`` can pick
 SET_NAMES = ("dev",) + tuple(name for name, _r, _p in EXTRA_SETS)
 

@@ -346,6 +346,63 @@ def test_rules_reads_coordination(rules, text, want):
     assert r.understood()
 
 
+T = "tidy"
+
+
+@pytest.mark.parametrize("text, want", [
+    # a kitchen's calls: both rings, 86, kill, a list after the tidying phrase, sign-offs
+    ("Bowl straight in the sink. Close down: doors shut, tap, microwave and both rings off. Heard?",
+     f"in(bowl,sink_basin), {T}"),
+    ("86 the tomato. Kill the tap, the microwave and both burners, and shut every door.",
+     f"in(tomato,trash_can), {T}"),
+    ("Cup in the cabinet, then everything off: tap, microwave, both hobs. All doors shut.",
+     f"in(cup,cabinet), {T}"),
+    ("Pan on the left ring and light it.", "on(pan,burner_left), is_on(burner_left)"),
+    # the end state wished for
+    ("When I get home I'd like to find the bowl clean in the cabinet and the cup in the fridge, "
+     "every door closed and no appliance running.",
+     f"clean(bowl), in(bowl,cabinet), in(cup,fridge), {T}"),
+    # a letter's greetings and requests
+    ("Good day, I kindly ask you to put the apple into the fridge. Best regards.",
+     "in(apple,fridge)"),
+    # a phone's shorthand and a learner's word order
+    ("pls rinse the cup n stick it in the cupboard, then close everything n switch off thx",
+     f"clean(cup), in(cup,cabinet), {T}"),
+    ("1. Cup put in sink. 2. All doors you close, every appliance you switch off.",
+     f"in(cup,sink_basin), {T}"),
+    # a slice named before its pronoun; what is left of the thing cut
+    ("One slice off the tomato, the slice in the fridge, the rest in the bin.",
+     "in(tomato_slice,fridge), in(tomato,trash_can)"),
+    ("Cut a slice of bread with the knife and put it in the fridge.", "in(bread_slice,fridge)"),
+    # a change verb does not carry to a clause that places its own object
+    ("Heat the mug and put it on the dining table, apple in the fridge.",
+     "hot(mug), on(mug,dining_table), in(apple,fridge)"),
+    ("Chill the apple and warm the cup.", "cold(apple), hot(cup)"),
+    # a predicative adjective belongs to the thing before it
+    ("I want the knife clean in the drawer and the pan on the right burner.",
+     "clean(knife), in(knife,drawer), on(pan,burner_right)"),
+    # a thing along with another goes where it goes; where a thing is now is no request
+    ("Put the knife in the drawer with the sponge.", "in(knife,drawer), in(sponge,drawer)"),
+    ("The mug which is in the sink: wash it and put it on the dining table.",
+     "clean(mug), on(mug,dining_table)"),
+    # each door takes its own state word
+    ("Leave the fridge open and the cabinet closed.", "open(fridge), not open(cabinet)"),
+])
+def test_rules_reads_calls_notes_and_wishes(rules, text, want):
+    got, r = _read(rules, text)
+    assert got is not None and same_goal(r.goal, parse_goal(want)), (got, r.reason)
+    assert r.understood(), r.confidence
+
+
+@pytest.mark.parametrize("text, reason", [
+    ("Switch on the fridge.", "does not switch"),
+    ("I'd like to find the cabinet door open and the cabinet door shut.", "contradicts"),
+])
+def test_rules_refuses_switching_a_fixture_and_a_door_both_ways(rules, text, reason):
+    r = rules.ground(text)
+    assert not r.understood() and reason in r.reason, (r.goal, r.reason)
+
+
 def test_adjectives_said_together_all_count(rules):
     r = rules.ground("Put a cup that is both hot and cold in the sink")
     assert not r.understood() and "contradicts" in r.reason
@@ -375,7 +432,7 @@ def test_evaluation_reads_only_the_sets_asked_and_every_canonical_text():
     from uamcts.models.grounders.evaluation import evaluate_grounder, set_of, task_texts
 
     rows = task_texts(("unseen",))
-    assert {set_of(r) for r in rows} == {"dev", "heldout", "test", "dev3", "test3", "test4"}
+    assert {set_of(r) for r in rows} == {"dev", "heldout", "test", "dev3", "test3", "test4", "test5"}
     with make_grounder("rules") as g:
         rep = evaluate_grounder(g, ("unseen",), sets=["test4"])
         with pytest.raises(ConfigError, match="test9"):
