@@ -36,10 +36,10 @@ OBJECT_PHRASES: dict[str, tuple[str, ...]] = {
 
 #: extra phrases per receptacle
 RECEPTACLE_PHRASES: dict[str, tuple[str, ...]] = {
-    "fridge": ("fridge", "refrigerator", "icebox", "cooler"),
+    "fridge": ("fridge", "refrigerator", "icebox", "cooler", "frig"),
     "drawer": ("drawer", "kitchen drawer", "cutlery drawer"),
     "sink_basin": ("sink basin", "sink", "basin"),
-    "microwave": ("microwave", "microwave oven"),
+    "microwave": ("microwave", "microwave oven", "micro"),
     "cabinet": ("cabinet", "cupboard", "countertop cabinet"),
     "trash_can": ("trash can", "trash", "bin", "garbage", "garbage can", "rubbish bin", "waste bin",
                   "dustbin", "rubbish", "trash bin"),
@@ -70,7 +70,7 @@ for _side in ("left", "right"):
 #: appliances, as switched things (the microwave and the burners are receptacles too)
 APPLIANCE_PHRASES: dict[str, tuple[str, ...]] = {
     "faucet": ("faucet", "tap", "water", "sink tap", "kitchen tap"),
-    "microwave": ("microwave",),
+    "microwave": ("microwave", "micro"),
     "burner_left": ("left burner",),
     "burner_right": ("right burner",),
 }
@@ -170,6 +170,9 @@ class Mention:
 def normalise(text: str) -> str:
     """Lower case, plain quotes and dashes, contractions spelt out, one space between words."""
     t = str(text).lower()
+    # a note's lines and bullets ("- mug -> cupboard\n- apple -> fridge") are its sentences
+    t = re.sub(r"^\s*(?:[-*\u2022]|\d+[.)])\s+", "", t)
+    t = re.sub(r"\s*\n\s*(?:[-*\u2022]\s+|\d+[.)]\s+)?", ". ", t.strip())
     t = (t.replace("\u2019", "'").replace("\u2018", "'").replace("\u201c", '"')
          .replace("\u201d", '"').replace("\u2013", " ").replace("\u2014", " "))
     t = re.sub(r"\bcan't\b", "can not", t)
@@ -186,6 +189,10 @@ def normalise(text: str) -> str:
     t = re.sub(r"\bw\b(?=\s+(?:the|a|an|it|that|this|my|your)\b)", "with", t)
     t = re.sub(r"\bu\b", "you", t)
     t = re.sub(r"\bur\b", "your", t)
+    t = re.sub(r"\br\b", "are", t)
+    t = re.sub(r"\bincl\b\.?", "including", t)
+    t = re.sub(r"\bty\b|\bthnx\b|\btnx\b", "thanks", t)
+    t = re.sub(r"\b(everything|anything|nothing|something)s\b", r"\1", t)
     t = re.sub(r"[^a-z0-9.,;:!?()\s-]", " ", t)
     t = t.replace("-", " ")
     return " ".join(t.split())

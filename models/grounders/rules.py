@@ -131,6 +131,12 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
     (re.compile(rf"\b(?:{_LEAVE_NOTHING})\b"), _DOORS_FALSE),
     (re.compile(rf"\b(?:{_LEAVE_NOTHING_ON})\b"), _OFF_FALSE),
     (re.compile(_ALL_CLOSED_OFF), TIDY_FALSE),
+    # "if a door is open shut it, if something is on turn it off"
+    (re.compile(r"\bif (?:a|any|one|some) (?:doors?|drawers?)(?: is| are)?(?: still| left)? open,? (?:then )?"
+                r"(?:please )?(?:shut|close) (?:it|them)\b"), _DOORS_FALSE),
+    (re.compile(r"\bif (?:something|anything|an appliance|any appliance)(?: is| are)?(?: still| left)? "
+                r"(?:on|running|switched on),? (?:then )?(?:please )?(?:turn|switch) (?:it|them) off\b"),
+     _OFF_FALSE),
     # a kitchen closed for the night: "close down", "shut it all down"
     (re.compile(r"\b(?:close|shut|closing|shutting) (?:it all |everything |the (?:whole )?(?:place|kitchen) )?"
                 r"down\b(?!\s+(?:the|a|an|that|this|it|them)\b)"), TIDY_FALSE),
@@ -141,7 +147,8 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
                 r"\bleave (?:the kitchen|everything|the place) (?:tidy|neat|as you found it)\b|"
                 r"\bclean up after (?:yourself|you)\b|\bput everything back in order\b"), TIDY_FALSE),
     (re.compile(rf"\b(?:with |and )?{_ALL_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b|"
-                rf"(?<!both )\b{_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b"), _DOORS_FALSE),
+                rf"(?<!both )(?<!fridge )(?<!cupboard )(?<!cabinet )(?<!microwave )(?<!drawer )"
+                rf"(?<!refrigerator )\b{_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b"), _DOORS_FALSE),
     (re.compile(rf"\b(?:{_ALL_DOORS}|(?:the )?(?:other )?{_DOORS}|doors? all) (?:you |please |all )?"
                 r"(?:close|shut|closing)(?: (?:it|them))?\b(?! (?:the|a|an)\b)"), _DOORS_FALSE),
     (re.compile(rf"\b{_OFF_WORDS} (?:you |please |all )?(?:switch|turn)(?:ed|ing)? off\b"), _OFF_FALSE),
@@ -287,6 +294,18 @@ _UNDER_TAP = re.compile(r"\bunder (?:the |some )?(?:running )?(?:tap|faucet|wate
 #: a noun that is a verb too: "slice in the fridge" (no object after the verb) is the slice
 _NOUN_VERB = re.compile(r"(^|[,;:.] ?|\band |\bthen )(slice|piece)s? (?=(?:in|into|on|onto|to|goes|"
                         r"go|should|must|needs)\b)")
+#: "neither the cup nor the bowl should ...": both should not
+_NEITHER_NOR = re.compile(r"\bneither (.{1,40}?) nor (.{1,40}?) (should|must|can|will|is|are|ought to|needs to|need to)(?! not)\b")
+#: "shouldn't be anywhere but the fridge": in the fridge
+_ONLY_THERE = re.compile(r"\b(should|must|can|will|is|are|ought to)? ?not (?:be |end up |go |stay |sit )?"
+                         r"(?:left )?anywhere (?:but|except|other than|apart from|besides|else than)"
+                         r"(?: in| on| inside| at)? ")
+_BUT_THERE = re.compile(r"\banywhere (?:but|except|other than|apart from) (?:in |on |inside |at )?")
+#: "shouldn't be out of the cabinet": in it
+_NOT_OUT_OF = re.compile(r"\b(should|must|is|are|will)? ?not (?:be |end up |stay |sit )?(?:left )?out of\b")
+#: "isn't dirty", "shouldn't still be dirty", "not left dirty": clean
+_NOT_DIRTY = re.compile(r"\b(should|must|is|are|will|ought to)? ?not (?:still |be |end up |be left |"
+                        r"be still |left |stay |remain )*(?:dirty|filthy|grimy|unwashed)\b")
 #: "the knife which is in the drawer:": where a thing is now, not where it must go
 _WHERE_NOW = re.compile(r"\b(?:which|that) (?:is|are|was|were|sits|lies|stands) (?:now |currently |still |"
                         r"already )?(?:in|on|inside|at) (?:the |a )?(?:[a-z]+ ){0,2}?[a-z]+(?= ?[,:;.]|$)")
@@ -355,6 +374,10 @@ def correct_typos(text: str) -> tuple[str, int]:
                 or stem(word) in known or word.rstrip("s") in known):
             continue
         near = [x for x in nouns if x[0] == word[0] and _edit1(word, x)]
+        if len(near) > 1:
+            # "frige": one edit from "fridge" and from "frig", two words for one thing
+            named = {m.name for x in near for m in mentions(x)}
+            near = sorted(near, key=len)[-1:] if len(named) == 1 else near
         if len(near) != 1:
             continue
         out.append(text[pos:w.start()] + near[0])
@@ -374,6 +397,11 @@ def plain_request(text: str) -> str:
     text = _SEE_THAT.sub(" make sure ", text)
     text = _UNDER_TAP.sub(" ", text)
     text = _NOUN_VERB.sub(r"\1the \2 ", text)
+    text = _NEITHER_NOR.sub(r"\1 and \2 \3 not", text)
+    text = _ONLY_THERE.sub(r"\1 in ", text)
+    text = _BUT_THERE.sub(" in ", text)
+    text = _NOT_OUT_OF.sub(r"\1 in", text)
+    text = _NOT_DIRTY.sub(r"\1 clean", text)
     text = _WHERE_NOW.sub(" ", text)
     text = _IN_ORDER.sub(" ", text)
     return " ".join(text.split())
@@ -530,7 +558,7 @@ def _role(text: str, m: Mention, switching: bool) -> str:
     microwave": with a switching verb, on and off are particles, not places)."""
     before = " ".join(_words_before(text, m.start, 5))
     for _ in range(3):
-        before = re.sub(r"\b(the|a|an|some|your|my|our|that|this|its)\s*$", "", before).strip()
+        before = re.sub(r"\b(the|a|an|some|your|my|our|that|this|its|same|very)\s*$", "", before).strip()
     if switching and re.search(r"\b(on|off)$", before):
         return "theme"
     if re.search(r"\b(out of|outside|away from|outside of)$", before):
@@ -762,6 +790,7 @@ class _Reading:
     impossible: list[str] = field(default_factory=list)
     ambiguous: list[tuple[str, tuple[str, ...]]] = field(default_factory=list)
     placed: set[str] = field(default_factory=set)
+    receptacles_named: list[str] = field(default_factory=list)  # every one, in order
 
 
 class RulesGrounder(GoalGrounder):
@@ -788,6 +817,7 @@ class RulesGrounder(GoalGrounder):
         pieces = _split(text)
         for index, (text_c, sentence_start, colon) in enumerate(pieces):
             c = parse_clause(text_c)
+            _same_place(c, r)
             following = pieces[index + 1][0] if index + 1 < len(pieces) else ""
             if c.unknown_places and not c.locs:
                 r.impossible.append(f"there is no {c.unknown_places[0]} in this kitchen")
@@ -904,6 +934,9 @@ class RulesGrounder(GoalGrounder):
                 if cut:
                     last_slice = _SLICE_OF.get(cut[0], cut[0])
             objects = self._objects(c, history, last_slice)
+            named_slices = [o for o, t in objects if o in _LOAF_OF and t.kind == "object"]
+            if named_slices and "slice" not in c.verbs:
+                last_slice = named_slices[-1]  # "one slice off the bread. that slice ..."
             if c.along and history:
                 objects = [(o, _Thing("object", o, -1)) for o in history[-1]] + objects
             # "put it in the drawer along with the sponge": the sponge goes there too
@@ -949,6 +982,7 @@ class RulesGrounder(GoalGrounder):
                 history.append(list(dict.fromkeys(named)))
             recs = [t.name for t in c.things if t.kind == "receptacle"] + \
                    [n for _, k, n in c.locs if k == "receptacle"]
+            r.receptacles_named.extend(recs)
             if recs:
                 # "the apple in the fridge and the loaf in the cabinet, and shut both": a clause
                 # that continues the one before adds its places to those it named
@@ -1147,6 +1181,10 @@ class RulesGrounder(GoalGrounder):
                                                                  "both of them")
                              for t in c.things) and ({"close", "open"} & verbs):
             doors = [n for n in last_receptacles if n in _OPENABLE_NAMES][-2:]
+            if len(doors) < 2:
+                # "3) close both of those": the last two doors named, in earlier lines too
+                recent = [n for n in reversed(r.receptacles_named) if n in _OPENABLE_NAMES]
+                doors = list(dict.fromkeys(recent))[:2][::-1]
         for name in receptacle_themes:
             if name not in _OPENABLE_NAMES and verbs & {"open", "close"} and not objects:
                 r.impossible.append(f"{receptacle_spec(name).text} has no door to open or close")
@@ -1272,6 +1310,25 @@ class RulesGrounder(GoalGrounder):
 #: what is left of a thing cut: the loaf or the tomato itself
 _REST = ("the rest", "what is left", "the remainder", "the leftover", "the leftovers",
          "what remains", "the rest of it")
+
+
+_SAME_PLACE = re.compile(r"\b(?:the )?same (?:place|spot|receptacle|one) as (?:the |a |that )?$")
+
+
+def _same_place(c: _Clause, r: _Reading) -> None:
+    """"cup -> same place as the bowl": the place the bowl was asked to be, named in its stead."""
+    for t in list(c.things):
+        if t.kind != "object" or not _SAME_PLACE.search(c.text[:t.start]):
+            continue
+        where = [lit.split(",")[1].rstrip(")") for lit in r.true
+                 if lit.startswith(("in(", "on(")) and lit.split("(")[1].split(",")[0] == t.name]
+        if not where:
+            continue
+        c.things.remove(t)
+        c.locs.append((t.start, "receptacle", where[-1]))
+        for other in c.things:
+            if other.kind in ("object", "pronoun") and other.loc is None:
+                other.loc = f"receptacle:{where[-1]}"
 
 
 def _pronoun_start(c: _Clause, pronoun: str) -> int:
