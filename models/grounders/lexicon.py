@@ -193,6 +193,7 @@ def normalise(text: str) -> str:
     t = re.sub(r"\bincl\b\.?", "including", t)
     t = re.sub(r"\bty\b|\bthnx\b|\btnx\b", "thanks", t)
     t = re.sub(r"\b(everything|anything|nothing|something)s\b", r"\1", t)
+    t = re.sub(r"\b(every|any|no|some)thin\b", r"\1thing", t)
     t = re.sub(r"[^a-z0-9.,;:!?()\s-]", " ", t)
     t = t.replace("-", " ")
     return " ".join(t.split())

@@ -149,7 +149,9 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
     (re.compile(rf"\b(?:with |and )?{_ALL_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b|"
                 rf"(?<!both )(?<!fridge )(?<!cupboard )(?<!cabinet )(?<!microwave )(?<!drawer )"
                 rf"(?<!refrigerator )\b{_DOORS} (?:all )?{_STATE_VERBS}(?:closed|shut)\b"), _DOORS_FALSE),
-    (re.compile(rf"\b(?:{_ALL_DOORS}|(?:the )?(?:other )?{_DOORS}|doors? all) (?:you |please |all )?"
+    # "neither of those two should be left open" is read as "both ... not" (plain_request)
+    (re.compile(rf"(?<!fridge )(?<!cupboard )(?<!cabinet )(?<!microwave )(?<!drawer )(?<!refrigerator )"
+                rf"\b(?:{_ALL_DOORS}|(?:the )?(?:other )?{_DOORS}|doors? all) (?:you |please |all )?"
                 r"(?:close|shut|closing)(?: (?:it|them))?\b(?! (?:the|a|an)\b)"), _DOORS_FALSE),
     (re.compile(rf"\b{_OFF_WORDS} (?:you |please |all )?(?:switch|turn)(?:ed|ing)? off\b"), _OFF_FALSE),
     # "close everything and switch off": off with nothing named is everything off
@@ -296,6 +298,8 @@ _NOUN_VERB = re.compile(r"(^|[,;:.] ?|\band |\bthen )(slice|piece)s? (?=(?:in|in
                         r"go|should|must|needs)\b)")
 #: "neither the cup nor the bowl should ...": both should not
 _NEITHER_NOR = re.compile(r"\bneither (.{1,40}?) nor (.{1,40}?) (should|must|can|will|is|are|ought to|needs to|need to)(?! not)\b")
+_NEITHER = re.compile(r"\bneither (?:of them |of those |of those two |of the two |one )?(should|must|is|are|"
+                      r"will|ought to)(?! not)\b")
 #: "shouldn't be anywhere but the fridge": in the fridge
 _ONLY_THERE = re.compile(r"\b(should|must|can|will|is|are|ought to)? ?not (?:be |end up |go |stay |sit )?"
                          r"(?:left )?anywhere (?:but|except|other than|apart from|besides|else than)"
@@ -398,6 +402,7 @@ def plain_request(text: str) -> str:
     text = _UNDER_TAP.sub(" ", text)
     text = _NOUN_VERB.sub(r"\1the \2 ", text)
     text = _NEITHER_NOR.sub(r"\1 and \2 \3 not", text)
+    text = _NEITHER.sub(r"both \1 not", text)
     text = _ONLY_THERE.sub(r"\1 in ", text)
     text = _BUT_THERE.sub(" in ", text)
     text = _NOT_OUT_OF.sub(r"\1 in", text)
@@ -480,26 +485,35 @@ def _only_switches_and_doors(piece: str) -> bool:
 
 def split_clauses(text: str) -> list[tuple[str, bool]]:
     """(clause, starts a sentence) pieces of a normalised text (see the module docstring)."""
-    return [(c, first) for c, first, _colon in _split(text)]
+    return [(c, first) for c, first, _colon, _sub in _split(text)]
 
 
-def _split(text: str) -> list[tuple[str, bool, bool]]:
-    """(clause, starts a sentence, ends at a colon) pieces."""
+#: words that open a clause of time or condition: its negation is its own ("don't close the
+#: fridge once the cup is in it" asks the cup in)
+_SUBORDINATORS = frozenset(("once", "when", "while", "before", "after", "so that"))
+
+
+def _split(text: str) -> list[tuple[str, bool, bool, bool]]:
+    """(clause, starts a sentence, ends at a colon, opened by "once", "when", ...) pieces."""
     out = []
     for sentence in _SENTENCE_RE.split(text):
         first = True
         pos = 0
-        cuts = [(m.start(), m.end(), m.group(0) == ":") for m in _PIECE_RE.finditer(sentence)]
-        cuts.append((len(sentence), len(sentence), False))
-        for a, b, colon in cuts:
+        cuts = [(m.start(), m.end(), m.group(0)) for m in _PIECE_RE.finditer(sentence)]
+        cuts.append((len(sentence), len(sentence), ""))
+        opened_by = ""
+        for a, b, word in cuts:
             piece = sentence[pos:a].strip()
             pos = b
             if not piece:
+                opened_by = word or opened_by
                 continue
             parts = _split_and(piece)
             for k, part in enumerate(parts):
-                out.append((part, first, colon and k == len(parts) - 1))
+                out.append((part, first, word == ":" and k == len(parts) - 1,
+                            k == 0 and opened_by in _SUBORDINATORS))
                 first = False
+            opened_by = word
     return out
 
 
@@ -630,7 +644,8 @@ def parse_clause(text: str) -> _Clause:
         if word in _PARTICLES:
             c.particles.add(word)
             continue
-        if word in STOPWORDS or word.isdigit() or word in ("of", "de", "with", "wants", "goes"):
+        if word in STOPWORDS or word.isdigit() or word in ("of", "de", "with", "wants", "goes",
+                                                           "ends", "ended", "including"):
             continue
         c.unknown.append(word)
     c.keeps = (bool(set(c.verb_words) & _KEEP_WORDS) or "running" in c.particles
@@ -815,7 +830,7 @@ class RulesGrounder(GoalGrounder):
         pending: list[_Thing] = []  # "the tap, the burners and the microwave off": a list first
         pending_objects: list[str] = []  # "cup, bowl -> cabinet"
         pieces = _split(text)
-        for index, (text_c, sentence_start, colon) in enumerate(pieces):
+        for index, (text_c, sentence_start, colon, subordinate) in enumerate(pieces):
             c = parse_clause(text_c)
             _same_place(c, r)
             following = pieces[index + 1][0] if index + 1 < len(pieces) else ""
@@ -905,7 +920,7 @@ class RulesGrounder(GoalGrounder):
                 # the verb carries over, except one that changes an object: "wash it, then onto
                 # the burner" puts it on the burner
                 objects_here = any(t.kind in ("object", "pronoun") for t in c.things)
-                own_place = c.locs and any(t.kind == "object" for t in c.things)
+                own_place = c.locs and any(t.kind in ("object", "pronoun") for t in c.things)
                 carried = [(v, w) for v, w in zip(prev.verbs, prev.verb_words)
                            if not (v in ("clean", "heat", "cool", "slice") and (
                                not c.things or own_place))
@@ -916,7 +931,7 @@ class RulesGrounder(GoalGrounder):
                     carried = [(v, w) for v, w in carried if v != "switch"]
                 c.verbs = [v for v, _ in carried]
                 c.verb_words = [w for _, w in carried]
-                c.negated = c.negated or prev.negated
+                c.negated = c.negated or (prev.negated and not subordinate)
                 c.keeps = c.keeps or prev.keeps
                 if "switch" in c.verbs:
                     c.particles |= prev.particles & {"on", "off"}
