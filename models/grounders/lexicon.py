@@ -246,7 +246,8 @@ def _patterns() -> list[tuple[re.Pattern, str, str]]:
               "this one", "both of those", "all of them", "in there", "into it",
               "inside it", "in it", "on it", "on there", "onto it", "there", "each",
               "each of them", "the rest", "what is left", "the remainder", "the leftover",
-              "the leftovers", "what remains", "the rest of it"):
+              "the leftovers", "what remains", "the rest of it", "the same slice", "that same slice",
+              "the same piece", "that same piece", "this same slice"):
         pats.append((p, "pronoun", p))
     for p in ("door", "the door", "its door", "that door", "the doors", "both doors"):
         pats.append((p, "door", p))

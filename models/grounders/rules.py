@@ -897,6 +897,8 @@ class RulesGrounder(GoalGrounder):
                 c.things = pending + c.things
                 pending = []
             things_kinds = {t.kind for t in c.things}
+            if _run_together(c.text) >= 2:
+                confidence *= 0.2  # "fridge mug the open drawer burner apple": nouns run together
             if not c.verbs and not c.locs and len(c.things) >= 3 and len(things_kinds) >= 2 and \
                     not (things_kinds <= {"appliance", "receptacle", "group", "burner", "door"}
                          and c.particles & {"on", "off", "running", "open", "closed", "shut"}):
@@ -948,10 +950,10 @@ class RulesGrounder(GoalGrounder):
                        + c.src if o in _SLICE_OF or o in _LOAF_OF]
                 if cut:
                     last_slice = _SLICE_OF.get(cut[0], cut[0])
-            objects = self._objects(c, history, last_slice)
-            named_slices = [o for o, t in objects if o in _LOAF_OF and t.kind == "object"]
+            named_slices = [t.name for t in c.things if t.kind == "object" and t.name in _LOAF_OF]
             if named_slices and "slice" not in c.verbs:
                 last_slice = named_slices[-1]  # "one slice off the bread. that slice ..."
+            objects = self._objects(c, history, last_slice)
             if c.along and history:
                 objects = [(o, _Thing("object", o, -1)) for o in history[-1]] + objects
             # "put it in the drawer along with the sponge": the sponge goes there too
@@ -1344,6 +1346,13 @@ def _same_place(c: _Clause, r: _Reading) -> None:
         for other in c.things:
             if other.kind in ("object", "pronoun") and other.loc is None:
                 other.loc = f"receptacle:{where[-1]}"
+
+
+def _run_together(text: str) -> int:
+    """How many pairs of things a clause names side by side with nothing between ("fridge mug",
+    "burner apple"): no request says two things that way ("the fridge door" is one thing)."""
+    ms = [m for m in mentions(text) if m.kind in ("object", "receptacle", "appliance", "burner", "group")]
+    return sum(1 for a, b in zip(ms, ms[1:]) if not text[a.end:b.start].strip())
 
 
 def _pronoun_start(c: _Clause, pronoun: str) -> int:

@@ -387,6 +387,21 @@ T = "tidy"
      "clean(mug), on(mug,dining_table)"),
     # each door takes its own state word
     ("Leave the fridge open and the cabinet closed.", "open(fridge), not open(cabinet)"),
+    # a note's lines, and "the same place as"
+    ("- bowl -> sink\n- cup -> same place as the bowl\n- close all doors",
+     "in(bowl,sink_basin), in(cup,sink_basin), not open(fridge), not open(drawer), "
+     "not open(microwave), not open(cabinet)"),
+    ("1) cup -> cabinet\n2) apple -> fridge\n3) shut both of those",
+     "in(cup,cabinet), in(apple,fridge), not open(cabinet), not open(fridge)"),
+    # said negatively: "anywhere but", "not dirty", "neither ... nor"
+    ("The bowl shouldn't be anywhere but the fridge, and the pan shouldn't still be dirty.",
+     "in(bowl,fridge), clean(pan)"),
+    ("Neither the cup nor the mug should be anywhere but the cabinet.",
+     "in(cup,cabinet), in(mug,cabinet)"),
+    ("If a door is open shut it, if something is on turn it off, and the apple in the bin.",
+     f"in(apple,trash_can), {T}"),
+    # a clause opened by "once" keeps its own negation
+    ("Don't close the microwave once the bowl is in it.", "in(bowl,microwave), open(microwave)"),
 ])
 def test_rules_reads_calls_notes_and_wishes(rules, text, want):
     got, r = _read(rules, text)
@@ -394,8 +409,13 @@ def test_rules_reads_calls_notes_and_wishes(rules, text, want):
     assert r.understood(), r.confidence
 
 
+def test_rules_lowers_its_confidence_for_things_run_together(rules):
+    assert not rules.ground("Sink mug the closed fridge bowl apple.").understood()
+
+
 @pytest.mark.parametrize("text, reason", [
     ("Switch on the fridge.", "does not switch"),
+    ("the bowl in the sink and the same bowl on the table", "two places"),
     ("I'd like to find the cabinet door open and the cabinet door shut.", "contradicts"),
 ])
 def test_rules_refuses_switching_a_fixture_and_a_door_both_ways(rules, text, reason):
@@ -432,7 +452,7 @@ def test_evaluation_reads_only_the_sets_asked_and_every_canonical_text():
     from uamcts.models.grounders.evaluation import evaluate_grounder, set_of, task_texts
 
     rows = task_texts(("unseen",))
-    assert {set_of(r) for r in rows} == {"dev", "heldout", "test", "dev3", "test3", "test4", "test5"}
+    assert {set_of(r) for r in rows} == {"dev", "heldout", "test", "dev3", "test3", "test4", "test5", "test6"}
     with make_grounder("rules") as g:
         rep = evaluate_grounder(g, ("unseen",), sets=["test4"])
         with pytest.raises(ConfigError, match="test9"):
