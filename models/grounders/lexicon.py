@@ -149,6 +149,7 @@ finish finishing end ending please thanks thank cheers whoever someone somebody 
 oh give apart except besides once done worry bother mind could would can kindly whole entire
 nice about else till until along together straight directly only
 whatsoever possibly perhaps naturally awfully quite rather obliged
+um uh uhm er erm hmm hey yeah yep cool alright including
 messy rest left leftover remaining used using help thing one ones there'll be
 
 """.split())

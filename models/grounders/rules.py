@@ -107,7 +107,7 @@ _OFF_WORDS = (r"(?:everything(?: else)?|all(?: the)? (?:other )?(?:appliances?|s
               r"things|machines)|(?:the )?other (?:things|appliances|machines)(?: all)?|"
               r"every (?:other )?(?:appliance|switch|machine)|anything(?: else)?|all the rest|"
               r"the rest|all(?: else)?|it all|the lot)")
-_STATE_VERBS = (r"(?:should |must |need to |have to |ought to |will |are to )?(?:be |are |is |"
+_STATE_VERBS = (r"(?:should |must |need to |have to |ought to |will |are to |to |could |would |can )?(?:be |are |is |"
                 r"left |kept |being |stay |remain |end up |ends up |get |stays |remains |has been |"
                 r"have been |has been left |have been left )?(?:properly |firmly |securely |all |fully )?")
 _LEAVE_NOTHING = (r"(?:do not|never) leave (?:any|a|a single|one) (?:doors?|drawers?) open|"
@@ -296,6 +296,41 @@ _UNDER_TAP = re.compile(r"\bunder (?:the |some )?(?:running )?(?:tap|faucet|wate
 #: a noun that is a verb too: "slice in the fridge" (no object after the verb) is the slice
 _NOUN_VERB = re.compile(r"(^|[,;:.] ?|\band |\bthen )(slice|piece)s? (?=(?:in|into|on|onto|to|goes|"
                         r"go|should|must|needs)\b)")
+#: a speaker correcting themselves: "in the drawer, no wait, I mean the fridge"
+_CORRECTION = re.compile(r",?\s*\b(?:no,? wait|no,? sorry|sorry,? no|no,? i mean|sorry,? i mean|or rather|"
+                         r"make that|no,? actually|actually no|scratch that|wait,? no)\b,?\s*(?:i mean,?\s*)?")
+#: restating the same thing: "the bread, uh, the loaf I mean"
+_RESTATED = re.compile(r",?\s*\bi mean\b,?")
+_PREPOSITIONS = frozenset(("in", "into", "on", "onto", "to", "inside", "at"))
+
+
+def _self_corrected(text: str) -> str:
+    """The text as the speaker meant it: what a correction replaces is dropped ("put it in the
+    drawer, no wait, I mean the fridge" puts it in the fridge); "I mean" alone restates."""
+    for _ in range(4):
+        m = _CORRECTION.search(text)
+        if m is None:
+            break
+        after = [x for x in mentions(text[m.end():])]
+        before = [x for x in mentions(text[:m.start()])]
+        start = None
+        if after:
+            same = [x for x in before if _kind_class(x.kind) == _kind_class(after[0].kind)]
+            if same and len(_WORD_RE.findall(text[same[-1].end:m.start()])) <= 2:
+                start = same[-1].start
+        if start is None:
+            # "on the right, no sorry, the left burner": back to the preposition
+            words = list(_WORD_RE.finditer(text[:m.start()]))[-4:]
+            cut = [w for w in words if w.group(0) in _PREPOSITIONS]
+            start = cut[-1].end() if cut else (words[-1].start() if words else m.start())
+        text = text[:start] + " " + text[m.end():]
+    return _RESTATED.sub(" ", text)
+
+
+def _kind_class(kind: str) -> str:
+    return "place" if kind in ("receptacle", "burner", "group", "appliance") else kind
+
+
 #: "neither the cup nor the bowl should ...": both should not
 _NEITHER_NOR = re.compile(r"\bneither (.{1,40}?) nor (.{1,40}?) (should|must|can|will|is|are|ought to|needs to|need to)(?! not)\b")
 _NEITHER = re.compile(r"\bneither (?:of them |of those |of those two |of the two |one )?(should|must|is|are|"
@@ -401,6 +436,7 @@ def plain_request(text: str) -> str:
     text = _SEE_THAT.sub(" make sure ", text)
     text = _UNDER_TAP.sub(" ", text)
     text = _NOUN_VERB.sub(r"\1the \2 ", text)
+    text = _self_corrected(text)
     text = _NEITHER_NOR.sub(r"\1 and \2 \3 not", text)
     text = _NEITHER.sub(r"both \1 not", text)
     text = _ONLY_THERE.sub(r"\1 in ", text)
@@ -441,7 +477,7 @@ def tidy_phrases(text: str) -> tuple[str, list[str], bool]:
         literals.extend(lits)
     # "everything off: tap, microwave, both rings": the list after a tidying phrase names what
     # it already asked for
-    for colon in re.finditer(r":", text):
+    for colon in re.finditer(r"[:,]", text):
         k = colon.start() - 1
         while k >= 0 and text[k] == " ":
             k -= 1
@@ -449,7 +485,10 @@ def tidy_phrases(text: str) -> tuple[str, list[str], bool]:
             continue
         end = _SENTENCE_RE.search(text, colon.end())
         end = end.start() if end else len(text)
-        if _only_switches_and_doors(text[colon.end():end]):
+        listed = text[colon.end():end]
+        if colon.group(0) == "," and re.search(r"\b(?:off|on|closed|shut|open)\b", listed):
+            continue  # "doors shut, tap and microwave off": a request of its own
+        if _only_switches_and_doors(listed):
             for i in range(colon.start(), end):
                 cut[i] = True
     # every pattern reads the whole text ("nothing open or on" is doors and switches), then
@@ -467,7 +506,7 @@ def tidy_phrases(text: str) -> tuple[str, list[str], bool]:
 
 
 _LIST_WORDS = frozenset(("the", "and", "both", "off", "too", "also", "all", "closed", "shut", "doors",
-                         "door", "drawer", "drawers"))
+                         "door", "drawer", "drawers", "of", "it", "including", "even"))
 
 
 def _only_switches_and_doors(piece: str) -> bool:
@@ -659,7 +698,7 @@ def parse_clause(text: str) -> _Clause:
                 break
             if x.group(0) in _DETERMINERS:
                 continue
-            if x.group(0) in c.unknown:
+            if x.group(0) in c.unknown and x.group(0) not in _NOT_PLACES:
                 c.unknown_places.append(x.group(0))
             break
     c.starts_unknown = bool(words) and words[0].group(0) in c.unknown
@@ -775,16 +814,38 @@ def parse_clause(text: str) -> _Clause:
     return c
 
 
+#: words after "in" or "on" that are times and manners, not places this kitchen lacks
+_NOT_PLACES = frozenset(("morning", "evening", "afternoon", "night", "lunch", "dinner", "breakfast",
+                         "tonight", "tomorrow", "minute", "moment", "while", "hour", "week", "day",
+                         "time", "future", "meantime", "case", "general", "particular", "fact",
+                         "since", "order", "advance", "place", "total", "turn", "turns", "there",
+                         "between", "person", "hurry", "bit", "second", "sec", "half", "way"))
+
 _PAST = frozenset(("left", "was", "were", "been", "had", "gone", "forgot", "forgotten", "about"))
+
+
+#: "the loaf is still in the fridge", "the mug has been sitting dirty", "the pan got shoved in":
+#: how things are now, said without asking for anything
+_STATE_TOLD = re.compile(r"\b(?:is|are|was|were) (?:still|again|already|currently|now|just|all still|"
+                         r"sitting|lying|left|standing|hanging|been)\b|\b(?:has|have|had) (?:been|gone|"
+                         r"ended up|got|gotten)\b|\bgot (?:shoved|left|put|stuck|dumped|thrown)\b|"
+                         r"\b(?:whoever|somebody|someone|the kids|they) (?:\w+ ){0,3}?(?:put|left|made|used|"
+                         r"shoved)\b")
+_ASKS = re.compile(r"\b(?:should|must|needs?|has to|have to|wants?|belongs?|can go|goes|go|ought|"
+                   r"please|would like|want|like it|could you|can you|so)\b")
 
 
 def _describes(c: _Clause) -> bool:
     """A clause that tells how things are ("somebody left the drawer open", "I'm about to load
-    the fridge"): it starts with someone and speaks in the past or of what is coming."""
+    the fridge", "the loaf is still in the fridge"): it starts with someone and speaks in the past
+    or of what is coming, or says how a thing is now and asks nothing."""
     words = _WORD_RE.findall(c.text)
-    return bool(words) and words[0] in _SUBJECTS and words[0] not in ("the", "a", "an", "it",
-                                                                      "this", "that") and bool(
-        _PAST & set(words[1:4]))
+    if bool(words) and words[0] in _SUBJECTS and words[0] not in ("the", "a", "an", "it", "this",
+                                                                    "that") and bool(
+            _PAST & set(words[1:4])):
+        return True
+    return bool(_STATE_TOLD.search(c.text)) and not _ASKS.search(c.text) and not (
+        set(c.verbs) - {"place", "goto"})
 
 
 def _only_determiners_between(text: str, a: int, b: int) -> bool:
@@ -1250,9 +1311,14 @@ class RulesGrounder(GoalGrounder):
             if not switched and pronoun_its and last_appliance:
                 switched.append(last_appliance)
         if "switch" in verbs and c.particles & {"on", "off"}:
-            for name in receptacle_themes:
-                if name not in _APPLIANCE_NAMES and receptacle_spec(name).appliance is None:
-                    r.impossible.append(f"{receptacle_spec(name).text} does not switch on or off")
+            for t in c.things:
+                if t.kind != "receptacle" or t.name in _APPLIANCE_NAMES or \
+                        receptacle_spec(t.name).appliance is not None:
+                    continue
+                # "switch on the refrigerator", "turn the fridge on": the verb's own object
+                if re.search(r"\b(?:switch|turn|flip|flick)\w*\s+(?:on |off )?(?:the |that |this )?$",
+                             c.text[:t.start]):
+                    r.impossible.append(f"{receptacle_spec(t.name).text} does not switch on or off")
         off = "off" in c.particles or bool({"stop", "kill"} & set(c.verb_words))
         on = ("on" in c.particles or "running" in c.particles or "going" in c.particles
               or {"start", "run", "light", "ignite", "fire"} & set(c.verb_words)) and not off
