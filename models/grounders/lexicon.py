@@ -179,6 +179,12 @@ def normalise(text: str) -> str:
     t = re.sub(r"\bcan't\b", "can not", t)
     t = re.sub(r"\bwon't\b", "will not", t)
     t = re.sub(r"n't\b", " not", t)
+    # "the tap's running" is "the tap is running"; "the fridge's door" is the fridge door
+    t = re.sub(r"'s been\b", " has been", t)
+    t = re.sub(r"'s\b(?= (?:running|on|off|open|opened|closed|shut|still|in|inside|dirty|sitting|"
+               r"lying|standing|hanging|gone|got|all|not|fine|empty|full|already|now|just|going|"
+               r"out|back|ready|done|past|over|there|here|too|so|very|stale|mushy|dripping|humming|"
+               r"burning|a|the)\b)", " is", t)
     t = re.sub(r"'s\b", "", t)
     t = re.sub(r"'(ll|re|ve|d|m)\b", "", t)
     # a note's shorthand: "mug -> microwave", "cup + apple", "bowl & cup", "pls"

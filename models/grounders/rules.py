@@ -202,7 +202,7 @@ _PARTICLES = frozenset(("on", "off", "up", "away", "out", "down", "back", "runni
 _PREDICATIVE = frozenset(("is", "are", "be", "stays", "stay", "remains", "remain", "gets", "get",
                           "ends", "end", "up", "becomes", "become", "left", "kept", "was", "been",
                           "nice", "and", "very", "really", "properly", "both", "nicely", "good",
-                          "should", "must", "needs", "to", "all"))
+                          "should", "must", "needs", "to", "all", "has", "have", "had"))
 _DETERMINERS = frozenset(("the", "a", "an", "some", "your", "my", "our", "both", "that", "this",
                           "its", "nice", "fresh", "freshly", "properly", "very", "really", "nicely",
                           "freshly", "spotless"))
@@ -550,7 +550,7 @@ def _split(text: str) -> list[tuple[str, bool, bool, bool]]:
             parts = _split_and(piece)
             for k, part in enumerate(parts):
                 out.append((part, first, word == ":" and k == len(parts) - 1,
-                            k == 0 and opened_by in _SUBORDINATORS))
+                            opened_by in _SUBORDINATORS))
                 first = False
             opened_by = word
     return out
@@ -835,6 +835,12 @@ _ASKS = re.compile(r"\b(?:should|must|needs?|has to|have to|wants?|belongs?|can 
                    r"please|would like|want|like it|could you|can you|so)\b")
 
 
+def _told_by_someone(c: _Clause) -> bool:
+    words = _WORD_RE.findall(c.text)
+    return bool(words) and words[0] in _SUBJECTS and words[0] not in ("the", "a", "an", "it",
+                                                                      "this", "that")
+
+
 def _describes(c: _Clause) -> bool:
     """A clause that tells how things are ("somebody left the drawer open", "I'm about to load
     the fridge", "the loaf is still in the fridge"): it starts with someone and speaks in the past
@@ -966,7 +972,8 @@ class RulesGrounder(GoalGrounder):
                 confidence *= 0.2  # "fridge mug the open drawer burner apple": no request shape
             recs_here = [t.name for t in c.things if t.kind == "receptacle"] + \
                 [n for _, k, n in c.locs if k == "receptacle"]
-            if _describes(c) or (describing and not c.verbs):
+            if (_describes(c) and not (subordinate and not _told_by_someone(c))) or (
+                    describing and not c.verbs):
                 describing = True
                 # "somebody left the drawer open": how things are, not what to do; it still
                 # names what later pronouns refer to ("... so don't close it")
