@@ -117,7 +117,7 @@ _IRREGULAR = {"cut": "cut", "put": "put", "set": "set", "left": "leave", "kept":
               "threw": "throw", "thrown": "throw", "brought": "bring", "took": "take",
               "taken": "take", "shut": "shut", "got": "get", "made": "make", "laid": "lay",
               "froze": "freeze", "frozen": "freeze", "stuck": "stick", "hung": "hang",
-              "lying": "lie", "lies": "lie", "lay": "lay"}
+              "lying": "lie", "lies": "lie", "lay": "lay", "lit": "light"}
 
 #: adjectives that ask for a property of the object they qualify
 ADJECTIVES: dict[str, str] = {

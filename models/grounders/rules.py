@@ -202,7 +202,13 @@ _PARTICLES = frozenset(("on", "off", "up", "away", "out", "down", "back", "runni
 _PREDICATIVE = frozenset(("is", "are", "be", "stays", "stay", "remains", "remain", "gets", "get",
                           "ends", "end", "up", "becomes", "become", "left", "kept", "was", "been",
                           "nice", "and", "very", "really", "properly", "both", "nicely", "good",
-                          "should", "must", "needs", "to", "all", "has", "have", "had"))
+                          "should", "must", "needs", "to", "all", "has", "have", "had", "could",
+                          "would", "can", "will", "might", "may"))
+#: words between a thing and what is said of it: "the mug could end up clean"
+_PREDICATIVE_CHAIN = frozenset(("is", "are", "be", "been", "could", "would", "can", "will", "should",
+                                "must", "end", "ends", "ended", "up", "get", "gets", "got", "stay",
+                                "stays", "remain", "remains", "left", "kept", "has", "have", "all",
+                                "both", "nice", "nicely", "properly", "really", "very", "to"))
 _DETERMINERS = frozenset(("the", "a", "an", "some", "your", "my", "our", "both", "that", "this",
                           "its", "nice", "fresh", "freshly", "properly", "very", "really", "nicely",
                           "freshly", "spotless"))
@@ -524,7 +530,7 @@ def _only_switches_and_doors(piece: str) -> bool:
 
 def split_clauses(text: str) -> list[tuple[str, bool]]:
     """(clause, starts a sentence) pieces of a normalised text (see the module docstring)."""
-    return [(c, first) for c, first, _colon, _sub in _split(text)]
+    return [(c, first) for c, first, _colon, _sub, _q in _split(text)]
 
 
 #: words that open a clause of time or condition: its negation is its own ("don't close the
@@ -532,10 +538,13 @@ def split_clauses(text: str) -> list[tuple[str, bool]]:
 _SUBORDINATORS = frozenset(("once", "when", "while", "before", "after", "so that"))
 
 
-def _split(text: str) -> list[tuple[str, bool, bool, bool]]:
-    """(clause, starts a sentence, ends at a colon, opened by "once", "when", ...) pieces."""
+def _split(text: str) -> list[tuple[str, bool, bool, bool, bool]]:
+    """(clause, starts a sentence, ends at a colon, opened by "once", "when", ..., in a question)
+    pieces."""
     out = []
-    for sentence in _SENTENCE_RE.split(text):
+    ends = [m.group(0) for m in _SENTENCE_RE.finditer(text)]
+    for n_sentence, sentence in enumerate(_SENTENCE_RE.split(text)):
+        question = n_sentence < len(ends) and ends[n_sentence] == "?"
         first = True
         pos = 0
         cuts = [(m.start(), m.end(), m.group(0)) for m in _PIECE_RE.finditer(sentence)]
@@ -550,7 +559,7 @@ def _split(text: str) -> list[tuple[str, bool, bool, bool]]:
             parts = _split_and(piece)
             for k, part in enumerate(parts):
                 out.append((part, first, word == ":" and k == len(parts) - 1,
-                            opened_by in _SUBORDINATORS))
+                            opened_by in _SUBORDINATORS, question))
                 first = False
             opened_by = word
     return out
@@ -663,9 +672,17 @@ def parse_clause(text: str) -> _Clause:
         # "clean the mug", "you've cut a slice": a verb before a determiner or a pronoun; "a clean
         # mug", "clean knife on the table": an adjective right before its noun
         follower = next((x.group(0) for x in words[i + 1:]), "")
-        if word in ADJECTIVES and i > 0 and in_mention(words[i - 1].start()) and any(
-                m.end == words[i - 1].end() and m.kind in ("object", "pronoun") for m in ms) and \
-                follower not in _DETERMINERS and follower not in ("it", "them", "one"):
+        back = i - 1
+        while back >= 0 and words[back].group(0) in _PREDICATIVE_CHAIN and not in_mention(
+                words[back].start()):
+            back -= 1
+        things_before = [m for m in ms if m.kind in ("object", "pronoun") and m.end <= w.start()]
+        coordinated = len(things_before) >= 2 and re.fullmatch(
+            r"\s*(?:,|and|,\s*and)\s+(?:the |a |an |both )?", text[things_before[-2].end:things_before[-1].start])
+        if word in ADJECTIVES and back >= 0 and in_mention(words[back].start()) and any(
+                m.end == words[back].end() and m.kind in ("object", "pronoun") for m in ms) and \
+                follower not in _DETERMINERS and follower not in ("it", "them", "one") and \
+                not coordinated:
             continue  # "the bowl clean in the cupboard": said of the thing before (read there)
         as_verb = verb_kind(word) is not None and (
             follower in _DETERMINERS or follower in ("it", "them", "up", "off", "out", "one")
@@ -831,8 +848,12 @@ _STATE_TOLD = re.compile(r"\b(?:is|are|was|were) (?:still|again|already|currentl
                          r"ended up|got|gotten)\b|\bgot (?:shoved|left|put|stuck|dumped|thrown)\b|"
                          r"\b(?:whoever|somebody|someone|the kids|they) (?:\w+ ){0,3}?(?:put|left|made|used|"
                          r"shoved)\b")
+#: "the microwave is open and the tap is running": a state, told
+_STATE_IS = re.compile(r"\b(?:is|are) (?:all |both )?(?:open|opened|on|running|dirty|going|dripping|humming|"
+                       r"burning|empty|full|stale|mushy|grubby|greasy|filthy|out)\b")
 _ASKS = re.compile(r"\b(?:should|must|needs?|has to|have to|wants?|belongs?|can go|goes|go|ought|"
-                   r"please|would like|want|like it|could you|can you|so)\b")
+                   r"please|would like|want|like it|could you|can you|so|make sure|ensure|see that|i like|"
+                   r"i need|let)\b")
 
 
 def _told_by_someone(c: _Clause) -> bool:
@@ -841,17 +862,20 @@ def _told_by_someone(c: _Clause) -> bool:
                                                                       "this", "that")
 
 
-def _describes(c: _Clause) -> bool:
+def _describes(c: _Clause, question: bool = False) -> bool:
     """A clause that tells how things are ("somebody left the drawer open", "I'm about to load
     the fridge", "the loaf is still in the fridge"): it starts with someone and speaks in the past
-    or of what is coming, or says how a thing is now and asks nothing."""
+    or of what is coming, or says how a thing is now and asks nothing. In a question ("could the
+    fridge be shut and the tap off?") a state is what is asked for."""
     words = _WORD_RE.findall(c.text)
     if bool(words) and words[0] in _SUBJECTS and words[0] not in ("the", "a", "an", "it", "this",
                                                                     "that") and bool(
             _PAST & set(words[1:4])):
         return True
-    return bool(_STATE_TOLD.search(c.text)) and not _ASKS.search(c.text) and not (
-        set(c.verbs) - {"place", "goto"})
+    if question or _ASKS.search(c.text) or set(c.verbs) - {"place", "goto", "close", "open",
+                                                            "switch"}:
+        return False
+    return bool(_STATE_TOLD.search(c.text) or _STATE_IS.search(c.text))
 
 
 def _only_determiners_between(text: str, a: int, b: int) -> bool:
@@ -897,7 +921,7 @@ class RulesGrounder(GoalGrounder):
         pending: list[_Thing] = []  # "the tap, the burners and the microwave off": a list first
         pending_objects: list[str] = []  # "cup, bowl -> cabinet"
         pieces = _split(text)
-        for index, (text_c, sentence_start, colon, subordinate) in enumerate(pieces):
+        for index, (text_c, sentence_start, colon, subordinate, question) in enumerate(pieces):
             c = parse_clause(text_c)
             _same_place(c, r)
             following = pieces[index + 1][0] if index + 1 < len(pieces) else ""
@@ -972,7 +996,7 @@ class RulesGrounder(GoalGrounder):
                 confidence *= 0.2  # "fridge mug the open drawer burner apple": no request shape
             recs_here = [t.name for t in c.things if t.kind == "receptacle"] + \
                 [n for _, k, n in c.locs if k == "receptacle"]
-            if (_describes(c) and not (subordinate and not _told_by_someone(c))) or (
+            if (_describes(c, question) and not (subordinate and not _told_by_someone(c))) or (
                     describing and not c.verbs):
                 describing = True
                 # "somebody left the drawer open": how things are, not what to do; it still
@@ -1271,7 +1295,8 @@ class RulesGrounder(GoalGrounder):
                 recent = [n for n in reversed(r.receptacles_named) if n in _OPENABLE_NAMES]
                 doors = list(dict.fromkeys(recent))[:2][::-1]
         for name in receptacle_themes:
-            if name not in _OPENABLE_NAMES and verbs & {"open", "close"} and not objects:
+            if name not in _OPENABLE_NAMES and verbs & {"open", "close"} and not objects and not (
+                    c.particles & {"on", "off", "running"} and receptacle_spec(name).appliance):
                 r.impossible.append(f"{receptacle_spec(name).text} has no door to open or close")
         closing = "close" in verbs or bool(c.particles & {"closed", "shut"})
         opening = "open" in verbs or "open" in c.particles
