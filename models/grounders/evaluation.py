@@ -20,8 +20,10 @@ Three kinds of text, each with its truth:
   after the rules were revised on ``test3`` and ``test4`` (a phone's text message, a checklist
   note, requests said negatively or conditionally), developed on since; and ``test6_*``,
   written while the rules were revised on ``test5`` (a transcribed voice command with fillers
-  and self-corrections, a story that tells how things are and why, a question or a wish): the
-  blind test of the rules and the cascade as they stand.
+  and self-corrections, a story that tells how things are and why, a question or a wish),
+  developed on since; and ``test7_*``, written while the rules were revised on ``test6``
+  (a message relayed in reported speech, a work order in the passive voice, casual American
+  speech): the blind test of the rules and the cascade as they stand.
 
 ``sets`` picks the rewording and refusal sets read (:data:`SET_NAMES`; ``dev`` is the first
 three kinds' own files); the canonical instructions are always read.
@@ -61,11 +63,13 @@ TEST5_REWORDINGS = SUITES_DIR / "test5_rewordings.json"
 TEST5_REFUSED = SUITES_DIR / "test5_refused.json"
 TEST6_REWORDINGS = SUITES_DIR / "test6_rewordings.json"
 TEST6_REFUSED = SUITES_DIR / "test6_refused.json"
+TEST7_REWORDINGS = SUITES_DIR / "test7_rewordings.json"
+TEST7_REFUSED = SUITES_DIR / "test7_refused.json"
 #: (label, rewordings file, refused file) of the rewording sets besides the suites' own
 EXTRA_SETS = (("heldout", HELDOUT_REWORDINGS, HELDOUT_REFUSED), ("test", TEST_REWORDINGS, TEST_REFUSED),
               ("dev3", DEV3_REWORDINGS, DEV3_REFUSED), ("test3", TEST3_REWORDINGS, TEST3_REFUSED),
               ("test4", TEST4_REWORDINGS, TEST4_REFUSED), ("test5", TEST5_REWORDINGS, TEST5_REFUSED),
-              ("test6", TEST6_REWORDINGS, TEST6_REFUSED))
+              ("test6", TEST6_REWORDINGS, TEST6_REFUSED), ("test7", TEST7_REWORDINGS, TEST7_REFUSED))
 #: the sets ``evaluate_grounder(sets=...)`` can pick
 SET_NAMES = ("dev",) + tuple(name for name, _r, _p in EXTRA_SETS)
 

@@ -402,6 +402,16 @@ T = "tidy"
      f"in(apple,trash_can), {T}"),
     # a clause opened by "once" keeps its own negation
     ("Don't close the microwave once the bowl is in it.", "in(bowl,microwave), open(microwave)"),
+    # a speaker's fillers and self-corrections
+    ("Hey robot, um, put the cup in the drawer, no wait, I mean the cabinet, uh, thanks",
+     "in(cup,cabinet)"),
+    ("OK kitchen, set the pan on the right, no sorry, the left burner", "on(pan,burner_left)"),
+    # a story: how things are now is told, not asked
+    ("The bowl is still dirty and the fridge is open, so wash the bowl and shut the fridge.",
+     "clean(bowl), not open(fridge)"),
+    # a question asks for the states it names
+    ("Could the cup end up clean in the cabinet, with the drawer and the fridge shut?",
+     "clean(cup), in(cup,cabinet), not open(drawer), not open(fridge)"),
 ])
 def test_rules_reads_calls_notes_and_wishes(rules, text, want):
     got, r = _read(rules, text)
@@ -452,7 +462,7 @@ def test_evaluation_reads_only_the_sets_asked_and_every_canonical_text():
     from uamcts.models.grounders.evaluation import evaluate_grounder, set_of, task_texts
 
     rows = task_texts(("unseen",))
-    assert {set_of(r) for r in rows} == {"dev", "heldout", "test", "dev3", "test3", "test4", "test5", "test6"}
+    assert {set_of(r) for r in rows} == {"dev", "heldout", "test", "dev3", "test3", "test4", "test5", "test6", "test7"}
     with make_grounder("rules") as g:
         rep = evaluate_grounder(g, ("unseen",), sets=["test4"])
         with pytest.raises(ConfigError, match="test9"):
