@@ -117,7 +117,7 @@ _IRREGULAR = {"cut": "cut", "put": "put", "set": "set", "left": "leave", "kept":
               "threw": "throw", "thrown": "throw", "brought": "bring", "took": "take",
               "taken": "take", "shut": "shut", "got": "get", "made": "make", "laid": "lay",
               "froze": "freeze", "frozen": "freeze", "stuck": "stick", "hung": "hang",
-              "lying": "lie", "lies": "lie", "lay": "lay", "lit": "light"}
+              "lying": "lie", "lies": "lie", "lay": "lay", "lit": "light", "held": "hold"}
 
 #: adjectives that ask for a property of the object they qualify
 ADJECTIVES: dict[str, str] = {
@@ -149,7 +149,8 @@ finish finishing end ending please thanks thank cheers whoever someone somebody 
 oh give apart except besides once done worry bother mind could would can kindly whole entire
 nice about else till until along together straight directly only
 whatsoever possibly perhaps naturally awfully quite rather obliged
-um uh uhm er erm hmm hey yeah yep cool alright including
+um uh uhm er erm hmm hey yeah yep alright including dude man buddy mate bro totally seriously
+real honestly basically literally
 messy rest left leftover remaining used using help thing one ones there'll be
 
 """.split())

@@ -104,8 +104,8 @@ _DOOR = rf"(?:doors?{_AND_DRAWER}|drawers?{_AND_DOOR}|cupboards?)"
 #: every door: "every door", "all the doors", "doors" (a door alone is a particular one)
 _ALL_DOORS = rf"(?:{_Q_ONE} {_DOOR}|{_Q_MANY} {_DOORS})"
 _OFF_WORDS = (r"(?:everything(?: else)?|all(?: the)? (?:other )?(?:appliances?|switches|burners|"
-              r"things|machines)|(?:the )?other (?:things|appliances|machines)(?: all)?|"
-              r"every (?:other )?(?:appliance|switch|machine)|anything(?: else)?|all the rest|"
+              r"things|machines|stuff)|(?:the )?other (?:things|appliances|machines)(?: all)?|"
+              r"every (?:other |last )?(?:appliance|switch|machine|thing)|anything(?: else)?|all the rest|"
               r"the rest|all(?: else)?|it all|the lot)")
 _STATE_VERBS = (r"(?:should |must |need to |have to |ought to |will |are to |to |could |would |can )?(?:be |are |is |"
                 r"left |kept |being |stay |remain |end up |ends up |get |stays |remains |has been |"
@@ -170,7 +170,8 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
     (re.compile(rf"\b{_OFF_WORDS} {_STATE_VERBS}(?:switched|turned) off\b|"
                 rf"\b{_OFF_WORDS} {_STATE_VERBS}off\b(?!\s+(?:the|a|an|of|from|that|this)\b)|"
                 rf"\b(?:switch|switching|turn|turning|shut) {_OFF_WORDS} off\b|"
-                rf"\b(?:switch|switching|turn|turning|shut) off {_OFF_WORDS}\b|"
+                rf"\b(?:switch|switching|turn|turning|shut|kill|killing) off {_OFF_WORDS}\b|"
+                rf"\b(?:kill|killing) {_OFF_WORDS}(?: that is (?:on|running))?\b|"
                 rf"\bnothing(?: at all| else)? {_STATE_VERBS}(?:left )?(?:on|running|switched on|"
                 r"turned on)\b|"
                 r"\bnothing (?:should be |is |left )?(?:left )?open(?:ed)? or (?:left )?(?:on|"
@@ -277,6 +278,11 @@ _FRAMES = re.compile(
     r"\b(?:last )?step (?:\d+|one|two|three|four|five|six|seven|eight|nine|ten)\b|"
     r"\blast step\b|\blastly\b|(?:^|(?<=[.;!?:]) )last\b(?= ?,| \w)|"
     r"\bgo (?:a)?round\b(?= \w+ing\b)|"
+    r"\b(?:up)?on completion\b|\bwhen (?:it is |that is )?complete(?:d)?\b|\bby the time you (?:are )?"
+    r"(?:finished|done)\b|"
+    r"(?<=,) ?(?:cool|sweet|perfect|easy|great|awesome|got it|you know|ok|okay|nice|sorted|cheers|"
+    r"thanks man|thanks mate|man|dude|mate|buddy)\b(?= ?[,.?!]|$)|"
+    r"(?:^|(?<=[.;!?] ))(?:okay|ok|alright|so|yeah|well|like|hey)(?:,? (?:so|like|dude|man|yeah|then))*\b,?|"
     # the sign-offs and greetings of a kitchen's calls and of a letter
     r"\bheard\b(?= ?[?!.,]|$)|\byes,? chef\b|\bbehind\b(?= ?[!.]|$)|(?:^|(?<=[.;!?] ))(?:go,? )*go\b(?= ?[!.]|$)|"
     r"(?:^|(?<=[.;!?,] ))(?:hello|hi|hey|good (?:day|morning|afternoon|evening)|dear (?:robot|sir|madam|friend))\b|"
@@ -302,6 +308,19 @@ _UNDER_TAP = re.compile(r"\bunder (?:the |some )?(?:running )?(?:tap|faucet|wate
 #: a noun that is a verb too: "slice in the fridge" (no object after the verb) is the slice
 _NOUN_VERB = re.compile(r"(^|[,;:.] ?|\band |\bthen )(slice|piece)s? (?=(?:in|into|on|onto|to|goes|"
                         r"go|should|must|needs)\b)")
+#: a message relayed: "Mum says", "Sam asked me to tell you that", "he said", "she also wants" is kept
+_RELAYED = re.compile(r"\b(?:(?:[a-z]+ ){0,2}?(?:says|said|asked me|wanted me|told me|tells me|asks|asked)"
+                      r"(?: to (?:tell|let|ask|remind|warn) you(?: know)?| to pass (?:it |this )?(?:along|on))?"
+                      r"(?: that| to)?|(?:he|she|they) (?:also )?(?:said|says)(?: that)?)\b(?! (?:the|a|an) "
+                      r"(?:recipe|note|label|box)\b)")
+#: "Work order:", "Required end state:": a heading naming nothing in the kitchen
+_HEADING = re.compile(r"(^|[.;!?] )(?:[a-z]+ ){0,3}(?:order|state|procedure|ticket|task|job|request|"
+                      r"instructions?|note|to do|todo|spec|target|goal|summary)\s*:\s*")
+#: a work order's "is to be washed", "are to go": what should be
+_IS_TO = re.compile(r"\b(?:is|are) to (?=be\b|go\b|remain\b|stay\b|end\b|sit\b)")
+#: "the mug needs a proper wash": it needs washing
+_NEEDS_A = re.compile(r"\b(needs?|wants?|could do with|could use|requires?) an? (?:(?:good|proper|quick|"
+                      r"thorough|nice|real|little) )*(wash|scrub|rinse|clean|warm|chill|heat)\b")
 #: a speaker correcting themselves: "in the drawer, no wait, I mean the fridge"
 _CORRECTION = re.compile(r",?\s*\b(?:no,? wait|no,? sorry|sorry,? no|no,? i mean|sorry,? i mean|or rather|"
                          r"make that|no,? actually|actually no|scratch that|wait,? no)\b,?\s*(?:i mean,?\s*)?")
@@ -443,6 +462,10 @@ def plain_request(text: str) -> str:
     text = _UNDER_TAP.sub(" ", text)
     text = _NOUN_VERB.sub(r"\1the \2 ", text)
     text = _self_corrected(text)
+    text = _RELAYED.sub(" ", text)
+    text = _HEADING.sub(r"\1", text)
+    text = _IS_TO.sub("should ", text)
+    text = _NEEDS_A.sub(r"\1 \2", text)
     text = _NEITHER_NOR.sub(r"\1 and \2 \3 not", text)
     text = _NEITHER.sub(r"both \1 not", text)
     text = _ONLY_THERE.sub(r"\1 in ", text)
@@ -1282,6 +1305,10 @@ class RulesGrounder(GoalGrounder):
         if not doors and any(t.kind == "pronoun" and t.name in ("each", "each of them")
                              for t in c.things) and ({"close", "open"} & verbs):
             doors = [n for n in last_receptacles if n in _OPENABLE_NAMES][-2:]
+        if not doors and not c.things and not c.locs and not objects and c.text.startswith("be ") and (
+                {"open", "close"} & verbs or c.particles & {"open", "closed", "shut"}):
+            # "the drawer left open and also be closed": the same door
+            doors = [n for n in last_receptacles[-1:] if n in _OPENABLE_NAMES]
         if not doors and pronoun_its and ({"open", "close"} & verbs or c.particles & {
                 "open", "closed", "shut"}):
             doors = [n for n in last_receptacles[-1:] if n in _OPENABLE_NAMES]
