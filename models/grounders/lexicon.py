@@ -106,7 +106,7 @@ VERBS: dict[str, tuple[str, ...]] = {
     "slice": ("slice", "cut", "chop", "dice"),
     "open": ("open",),
     "close": ("close", "shut"),
-    "switch": ("turn", "switch", "start", "run", "stop", "light", "ignite", "fire", "kill"),
+    "switch": ("turn", "switch", "start", "run", "stop", "light", "ignite", "fire", "kill", "crank"),
     "pickup": ("pick", "grab", "fetch", "hold", "lift"),
     "goto": ("go", "goes", "walk", "head", "navigate", "drive", "wait", "stand", "stay"),
     "clear": ("clear", "empty", "unload"),
@@ -150,7 +150,7 @@ oh give apart except besides once done worry bother mind could would can kindly 
 nice about else till until along together straight directly only
 whatsoever possibly perhaps naturally awfully quite rather obliged
 um uh uhm er erm hmm hey yeah yep alright including dude man buddy mate bro totally seriously
-real honestly basically literally
+real honestly basically literally he she him her his hers
 messy rest left leftover remaining used using help thing one ones there'll be
 
 """.split())

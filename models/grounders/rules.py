@@ -280,8 +280,8 @@ _FRAMES = re.compile(
     r"\bgo (?:a)?round\b(?= \w+ing\b)|"
     r"\b(?:up)?on completion\b|\bwhen (?:it is |that is )?complete(?:d)?\b|\bby the time you (?:are )?"
     r"(?:finished|done)\b|"
-    r"(?<=,) ?(?:cool|sweet|perfect|easy|great|awesome|got it|you know|ok|okay|nice|sorted|cheers|"
-    r"thanks man|thanks mate|man|dude|mate|buddy)\b(?= ?[,.?!]|$)|"
+    r"(?<=,) ?(?:(?:cool|sweet|perfect|easy|great|awesome|got it|you know|ok|okay|nice|sorted|cheers|"
+    r"thanks man|thanks mate|man|dude|mate|buddy) ?)+\b(?= ?[,.?!]|$)|"
     r"(?:^|(?<=[.;!?] ))(?:okay|ok|alright|so|yeah|well|like|hey)(?:,? (?:so|like|dude|man|yeah|then))*\b,?|"
     # the sign-offs and greetings of a kitchen's calls and of a letter
     r"\bheard\b(?= ?[?!.,]|$)|\byes,? chef\b|\bbehind\b(?= ?[!.]|$)|(?:^|(?<=[.;!?] ))(?:go,? )*go\b(?= ?[!.]|$)|"
@@ -321,6 +321,9 @@ _IS_TO = re.compile(r"\b(?:is|are) to (?=be\b|go\b|remain\b|stay\b|end\b|sit\b)"
 #: "the mug needs a proper wash": it needs washing
 _NEEDS_A = re.compile(r"\b(needs?|wants?|could do with|could use|requires?) an? (?:(?:good|proper|quick|"
                       r"thorough|nice|real|little) )*(wash|scrub|rinse|clean|warm|chill|heat)\b")
+#: "one slice is to be cut from the bread": a slice from the bread
+_SLICE_CUT = re.compile(r"\b(a|one|1) (slice|piece) (?:should be |is |to be |was |being |has been )?(?:cut |taken |"
+                        r"sliced )(off|from) (?:the |that |this )?(loaf|bread|tomato)\b")
 #: a speaker correcting themselves: "in the drawer, no wait, I mean the fridge"
 _CORRECTION = re.compile(r",?\s*\b(?:no,? wait|no,? sorry|sorry,? no|no,? i mean|sorry,? i mean|or rather|"
                          r"make that|no,? actually|actually no|scratch that|wait,? no)\b,?\s*(?:i mean,?\s*)?")
@@ -466,6 +469,7 @@ def plain_request(text: str) -> str:
     text = _HEADING.sub(r"\1", text)
     text = _IS_TO.sub("should ", text)
     text = _NEEDS_A.sub(r"\1 \2", text)
+    text = _SLICE_CUT.sub(r"\1 \2 \3 the \4", text)
     text = _NEITHER_NOR.sub(r"\1 and \2 \3 not", text)
     text = _NEITHER.sub(r"both \1 not", text)
     text = _ONLY_THERE.sub(r"\1 in ", text)
@@ -947,7 +951,11 @@ class RulesGrounder(GoalGrounder):
         for index, (text_c, sentence_start, colon, subordinate, question) in enumerate(pieces):
             c = parse_clause(text_c)
             _same_place(c, r)
-            following = pieces[index + 1][0] if index + 1 < len(pieces) else ""
+            following = ""  # the rest of the sentence
+            for nxt in pieces[index + 1:]:
+                if nxt[1]:
+                    break
+                following += " " + nxt[0]
             if c.unknown_places and not c.locs:
                 r.impossible.append(f"there is no {c.unknown_places[0]} in this kitchen")
             if c.starts_unknown:
