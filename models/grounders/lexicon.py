@@ -97,7 +97,7 @@ VERBS: dict[str, tuple[str, ...]] = {
               "drop", "carry", "transfer", "stash", "stick", "lay", "pop", "shelve", "serve",
               "deliver", "take", "get", "have", "make", "ensure", "want", "should", "must", "needs",
               "need", "belong", "belongs", "sit", "rest", "load", "hang", "plonk", "park", "shove", "plop",
-              "tuck", "lie"),
+              "tuck", "lie", "bung"),
     "discard": ("throw", "toss", "discard", "dispose", "bin", "trash", "chuck", "ditch", "rid",
                 "junk", "scrap", "dump", "86"),
     "clean": ("clean", "wash", "rinse", "scrub", "wipe", "cleanse"),
@@ -150,7 +150,7 @@ oh give apart except besides once done worry bother mind could would can kindly 
 nice about else till until along together straight directly only
 whatsoever possibly perhaps naturally awfully quite rather obliged
 um uh uhm er erm hmm hey yeah yep alright including dude man buddy mate bro totally seriously
-real honestly basically literally he she him her his hers
+real honestly basically literally he she him her his hers righto grand
 messy rest left leftover remaining used using help thing one ones there'll be
 
 """.split())
@@ -202,6 +202,18 @@ def normalise(text: str) -> str:
     t = re.sub(r"\bty\b|\bthnx\b|\btnx\b", "thanks", t)
     t = re.sub(r"\b(everything|anything|nothing|something)s\b", r"\1", t)
     t = re.sub(r"\b(every|any|no|some)thin\b", r"\1thing", t)
+    # a spec's separators: "apple: fridge | mug: table", "MUG [clean]", "{all: closed}", "a/b"
+    t = t.replace("|", ";")
+    t = re.sub(r"[\[\]{}]", " , ", t)
+    t = re.sub(r"(?<=[a-z])/(?=[a-z])", " and ", t)
+    t = re.sub(r"\b(doors?|drawers?|appliances?|switches|burners|everything else|everything|all doors)\s*:\s*",
+               r"\1 ", t)
+    t = re.sub(r"(^|[;,]\s*)(?:state|status|place|location|position|condition|where)\s*:\s*", r"\1 ", t)
+    t = re.sub(r"\b([a-z]+)\s*[:=]\s*(open|closed|shut|on|off|running|going)\b", r"\1 \2", t)
+    t = re.sub(r"\bpower(?:ed)?\s*:?\s*(?:down|off)\b|\bpower(?:ed)? (?:it all |everything )?(?:down|off)\b",
+               " everything off ", t)
+    t = re.sub(r"\b(are|is|be|been) powered (?:down|off)\b", r"\1 switched off", t)
+    t = re.sub(r"\bta\b(?=\s*[.!]?\s*$)", "thanks", t)
     t = re.sub(r"[^a-z0-9.,;:!?()\s-]", " ", t)
     t = t.replace("-", " ")
     return " ".join(t.split())

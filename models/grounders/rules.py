@@ -169,8 +169,8 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
                 r"\b(?:anything|nothing) (?:left )?open\b"), _DOORS_FALSE),
     (re.compile(rf"\b{_OFF_WORDS} {_STATE_VERBS}(?:switched|turned) off\b|"
                 rf"\b{_OFF_WORDS} {_STATE_VERBS}off\b(?!\s+(?:the|a|an|of|from|that|this)\b)|"
-                rf"\b(?:switch|switching|turn|turning|shut) {_OFF_WORDS} off\b|"
-                rf"\b(?:switch|switching|turn|turning|shut|kill|killing) off {_OFF_WORDS}\b|"
+                rf"\b(?:switch|switching|turn|turning|shut|flick|flip) {_OFF_WORDS} off\b|"
+                rf"\b(?:switch|switching|turn|turning|shut|kill|killing|flick|flip) off {_OFF_WORDS}\b|"
                 rf"\b(?:kill|killing) {_OFF_WORDS}(?: that is (?:on|running))?\b|"
                 rf"\bnothing(?: at all| else)? {_STATE_VERBS}(?:left )?(?:on|running|switched on|"
                 r"turned on)\b|"
@@ -278,14 +278,18 @@ _FRAMES = re.compile(
     r"\b(?:last )?step (?:\d+|one|two|three|four|five|six|seven|eight|nine|ten)\b|"
     r"\blast step\b|\blastly\b|(?:^|(?<=[.;!?:]) )last\b(?= ?,| \w)|"
     r"\bgo (?:a)?round\b(?= \w+ing\b)|"
-    r"\b(?:up)?on completion\b|\bwhen (?:it is |that is )?complete(?:d)?\b|\bby the time you (?:are )?"
+    r"\b(?:up)?on completion\b|\bper (?:the|our|my|your) (?:brief|discussion|conversation|last (?:message|email)|"
+    r"request|email|call|meeting)\b|\bin addition\b|\badditionally\b|\bto wrap (?:this|it|things) up\b|"
+    r"\b(?:as|for) (?:a )?follow(?: |-)?up\b|\bgoing forward\b|\bat your (?:earliest )?convenience\b|"
+    r"\bwhen (?:it is |that is )?complete(?:d)?\b|\bby the time you (?:are )?"
     r"(?:finished|done)\b|"
     r"(?<=,) ?(?:(?:cool|sweet|perfect|easy|great|awesome|got it|you know|ok|okay|nice|sorted|cheers|"
     r"thanks man|thanks mate|man|dude|mate|buddy) ?)+\b(?= ?[,.?!]|$)|"
     r"(?:^|(?<=[.;!?] ))(?:okay|ok|alright|so|yeah|well|like|hey)(?:,? (?:so|like|dude|man|yeah|then))*\b,?|"
     # the sign-offs and greetings of a kitchen's calls and of a letter
     r"\bheard\b(?= ?[?!.,]|$)|\byes,? chef\b|\bbehind\b(?= ?[!.]|$)|(?:^|(?<=[.;!?] ))(?:go,? )*go\b(?= ?[!.]|$)|"
-    r"(?:^|(?<=[.;!?,] ))(?:hello|hi|hey|good (?:day|morning|afternoon|evening)|dear (?:robot|sir|madam|friend))\b|"
+    r"(?:^|(?<=[.;!?,] ))(?:hello|hi|hey|good (?:day|morning|afternoon|evening)|dear (?:robot|sir|madam|friend|all|"
+    r"team|everyone|colleagues))\b|"
     r"\b(?:many|kind|best|warm) (?:thanks|regards|wishes)\b|\bregards\b|\bin advance\b|"
     r"\bi (?:would |want to |wish to )?(?:like to |kindly |want to )?ask (?:you )?(?:for )?(?:one|a) "
     r"(?:small |little )?(?:thing|favou?r)\b|\bi (?:kindly )?(?:ask|request)(?: you)?(?: that| to)?\b|"
@@ -733,6 +737,9 @@ def parse_clause(text: str) -> _Clause:
         c.unknown.append(word)
     c.keeps = (bool(set(c.verb_words) & _KEEP_WORDS) or "running" in c.particles
                or " with " in f" {text} " or bool(re.search(r"\b(stays?|remains?|left)\b", text)))
+    if c.verb_words == ["open"] and ms and ms[0].kind == "receptacle" and re.search(
+            rf"^(?:the )?{re.escape(text[ms[0].start:ms[0].end])}(?: door)? (?:is |left |still )?open\b", text):
+        c.keeps = True  # "fridge open" said as it should end, a note's or a spec's end state
     # "in the toaster": a place this kitchen does not have
     for w in words:
         if in_mention(w.start()) or w.group(0) not in ("in", "into", "inside", "onto", "on"):
@@ -958,6 +965,14 @@ class RulesGrounder(GoalGrounder):
                 following += " " + nxt[0]
             if c.unknown_places and not c.locs:
                 r.impossible.append(f"there is no {c.unknown_places[0]} in this kitchen")
+            edge = index == 0 or index == len(pieces) - 1
+            if edge and not c.has_content and not c.particles and len(c.unknown) <= 2 and \
+                    len(_WORD_RE.findall(c.text)) <= 3:
+                # "Righto", "grand", "Regards, Facilities": a greeting, a sign-off or a name at
+                # either end of the text, naming nothing in the kitchen and asking nothing
+                confidence *= 0.9 ** len(c.unknown)
+                prev = c
+                continue
             if c.starts_unknown:
                 # an imperative this grounder does not know ("teach the apple to swim"): it asks
                 # for something, but not anything read here
