@@ -300,6 +300,9 @@ _FRAMES = re.compile(
     r"\b(?:to )?(?:find|see|walk in to|come home to|come back to)(?= (?:the|a|an|my|every|all|both)\b)")
 #: "every appliance, the hob included, off": an aside inside the phrase
 _INCLUDED = re.compile(r",\s*(?:the |that |including the )?[a-z ]{1,25}? included\s*,")
+#: "every appliance, the left burner too, off": an aside inside "every ..."
+_ALL_TOO = re.compile(r"\b((?:every|all|each)(?: the)? (?:appliances?|doors?|switch(?:es)?)|everything),\s*"
+                      r"(?:the |that |even the |including the )?[a-z ]{1,25}?(?: included| too| as well)\s*,")
 _SINGLE = re.compile(r"\b(every|each|any|a) single\b")
 #: "please see that", "check that", "see to it that", "be sure": what the request must make true
 _SEE_THAT = re.compile(r"\b(?:(?:please )?(?:see|check|confirm|make certain)(?: to it)? that|"
@@ -464,6 +467,7 @@ def plain_request(text: str) -> str:
     text = _GIVE_A.sub(r"\2 \1", text)
     text = _SINGLE.sub(r"\1", text)
     text = _INCLUDED.sub(" ", text)
+    text = _ALL_TOO.sub(r"\1 ", text)
     text = _FRAMES.sub(" , ", text)
     text = _SEE_THAT.sub(" make sure ", text)
     text = _UNDER_TAP.sub(" ", text)
@@ -989,7 +993,10 @@ class RulesGrounder(GoalGrounder):
                 if c.unknown:
                     first = _WORD_RE.findall(c.text)[:1]
                     describes = bool(first) and first[0] in _SUBJECTS
-                    confidence *= (0.8 if describes else 0.35) ** len(c.unknown)
+                    # a clause naming nothing in the kitchen and asking nothing: talk around the
+                    # request ("following up on this morning", "as agreed")
+                    names = bool(mentions(c.text))
+                    confidence *= (0.8 if describes or not names else 0.35) ** len(c.unknown)
                 continue
             # a place alone before a colon: the topic of the sentence's verbless clauses
             receptacle_only = (not c.verbs and not c.bare_props and not c.locs and c.things
