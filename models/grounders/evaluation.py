@@ -24,8 +24,10 @@ Three kinds of text, each with its truth:
   developed on since; and ``test7_*``, written while the rules were revised on ``test6``
   (a message relayed in reported speech, a work order in the passive voice, casual American
   speech), developed on since; and ``test8_*``, written while the rules were revised on
-  ``test7`` (a key: value spec of the end state, Australian or Irish speech, a corporate email):
-  the blind test of the rules and the cascade as they stand.
+  ``test7`` (a key: value spec of the end state, Australian or Irish speech, a corporate email),
+  developed on since; and ``test9_*``, written while the rules were revised on ``test8`` (a TV
+  cook demonstrating, a contract's "the Robot shall", a young child): the blind test of the
+  rules and the cascade as they stand.
 
 ``sets`` picks the rewording and refusal sets read (:data:`SET_NAMES`; ``dev`` is the first
 three kinds' own files); the canonical instructions are always read.
@@ -69,12 +71,14 @@ TEST7_REWORDINGS = SUITES_DIR / "test7_rewordings.json"
 TEST7_REFUSED = SUITES_DIR / "test7_refused.json"
 TEST8_REWORDINGS = SUITES_DIR / "test8_rewordings.json"
 TEST8_REFUSED = SUITES_DIR / "test8_refused.json"
+TEST9_REWORDINGS = SUITES_DIR / "test9_rewordings.json"
+TEST9_REFUSED = SUITES_DIR / "test9_refused.json"
 #: (label, rewordings file, refused file) of the rewording sets besides the suites' own
 EXTRA_SETS = (("heldout", HELDOUT_REWORDINGS, HELDOUT_REFUSED), ("test", TEST_REWORDINGS, TEST_REFUSED),
               ("dev3", DEV3_REWORDINGS, DEV3_REFUSED), ("test3", TEST3_REWORDINGS, TEST3_REFUSED),
               ("test4", TEST4_REWORDINGS, TEST4_REFUSED), ("test5", TEST5_REWORDINGS, TEST5_REFUSED),
               ("test6", TEST6_REWORDINGS, TEST6_REFUSED), ("test7", TEST7_REWORDINGS, TEST7_REFUSED),
-              ("test8", TEST8_REWORDINGS, TEST8_REFUSED))
+              ("test8", TEST8_REWORDINGS, TEST8_REFUSED), ("test9", TEST9_REWORDINGS, TEST9_REFUSED))
 #: the sets ``evaluate_grounder(sets=...)`` can pick
 SET_NAMES = ("dev",) + tuple(name for name, _r, _p in EXTRA_SETS)
 
