@@ -87,6 +87,7 @@ _DOORS_FALSE = tuple(f"open({r.name})" for r in OPENABLES)
 _OFF_FALSE = tuple(f"is_on({a.name})" for a in APPLIANCES)
 _APPLIANCE_NAMES = {a.name for a in APPLIANCES}
 _OPENABLE_NAMES = {r.name for r in OPENABLES}
+_RECEPTACLE_NAMES = {r.name for r in RECEPTACLES}
 _SLICE_OF = {o.slice_of: o.name for o in OBJECTS if o.slice_of}
 _LOAF_OF = {v: k for k, v in _SLICE_OF.items()}
 #: what switching an appliance on is for: a request for this property makes it a means
@@ -1426,6 +1427,10 @@ class RulesGrounder(GoalGrounder):
     # -- pieces ------------------------------------------------------------------------------
     @staticmethod
     def _place(r: _Reading, obj: str, target: str, negated: bool) -> None:
+        if target not in _RECEPTACLE_NAMES:
+            # "pop it into the mug": an object named where a place should be
+            r.impossible.append(f"{object_spec(target).text} is not a place to put things")
+            return
         lit = location_fact(obj, target)
         (r.false if negated else r.true).append(lit)
 

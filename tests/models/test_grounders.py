@@ -424,6 +424,8 @@ def test_rules_lowers_its_confidence_for_things_run_together(rules):
 
 
 @pytest.mark.parametrize("text, reason", [
+    # an object where a place should be, in a clause of its own (it crashed the parser once)
+    ("Wash the apple, then into the mug.", "not a place"),
     ("Switch on the fridge.", "does not switch"),
     ("the bowl in the sink and the same bowl on the table", "two places"),
     ("I'd like to find the cabinet door open and the cabinet door shut.", "contradicts"),
