@@ -464,11 +464,12 @@ def test_evaluation_reads_only_the_sets_asked_and_every_canonical_text():
     from uamcts.models.grounders.evaluation import evaluate_grounder, set_of, task_texts
 
     rows = task_texts(("unseen",))
-    assert {set_of(r) for r in rows} == {"dev", "heldout", "test", "dev3", "test3", "test4", "test5", "test6", "test7", "test8", "test9"}
+    assert {set_of(r) for r in rows} == {"dev", "heldout", "test", "dev3", "test3", "test4", "test5", "test6",
+                                         "test7", "test8", "test9"}
     with make_grounder("rules") as g:
         rep = evaluate_grounder(g, ("unseen",), sets=["test4"])
-        with pytest.raises(ConfigError, match="test9"):
-            evaluate_grounder(g, ("unseen",), sets=["test9"])
+        with pytest.raises(ConfigError, match="test99"):
+            evaluate_grounder(g, ("unseen",), sets=["test99"])
     by_set = rep["accuracy"]["by_set"]
     assert set(by_set) == {"table1/canonical", "unseen/canonical", "test4-table1/reworded",
                            "test4-unseen/reworded"}
