@@ -35,7 +35,8 @@ from uamcts.errors import ConfigError
 from uamcts.models.grounders.base import GoalGrounder, Grounding
 
 #: refusals of the rules grounder that stand: it read the request and it cannot be done
-DEFINITE_REFUSALS = ("the kitchen cannot do this", "the goal contradicts itself")
+DEFINITE_REFUSALS = ("the kitchen cannot do this", "the goal contradicts itself", "the goal puts the",
+                     "the goal holds two things", "unknown fact")
 
 
 class CascadeGrounder(GoalGrounder):

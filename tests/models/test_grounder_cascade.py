@@ -120,10 +120,14 @@ def test_objects_not_named(goal, text, unnamed):
 
 
 def test_refusals_the_rules_read_clearly_stand(cascade):
-    for text in ("Slice the mug", "Open the fridge and keep the fridge closed"):
+    from uamcts.models.grounders.cascade import DEFINITE_REFUSALS
+
+    for text in ("Slice the mug", "Open the fridge and keep the fridge closed",
+                 "the apple in the fridge and also on the table",  # two places: a contradiction
+                 "Keep holding the mug and the cup."):  # two things in one hand
         g = cascade.ground(text)
         assert not g.understood(cascade.threshold), text
-        assert g.reason.startswith(("the kitchen cannot do this", "the goal contradicts itself")), g.reason
+        assert g.reason.startswith(DEFINITE_REFUSALS), g.reason
     assert cascade.second.texts == []
 
 
