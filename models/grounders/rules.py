@@ -43,8 +43,9 @@ end.
   things are placed explicitly elsewhere in the instruction.
 
 The confidence is 1 for a text every word of which was read, and falls with each word not
-understood (0.8 each inside a clause that still asked for something or described the scene,
-0.35 each in an imperative that asked for nothing) and with each ambiguity (0.3); 0 when the
+understood (0.8 each inside a clause that still asked for something, described the scene or
+named nothing in the kitchen; 0.9 each in a greeting or sign-off at either end; 0.35 each in an
+imperative that asked for nothing) and with each ambiguity (0.3); 0 when the
 text names nothing in the kitchen, asks for something the domain cannot do, or contradicts
 itself (a reason says which).
 """
