@@ -91,6 +91,11 @@ _HEADING = re.compile(r"(^|[.;!?] )(?:[a-z]+ ){0,3}(?:order|state|procedure|tick
                       r"instructions?|note|to do|todo|spec|target|goal|summary)\s*:\s*")
 #: a work order's "is to be washed", "are to go": what should be
 _IS_TO = re.compile(r"\b(?:is|are) to (?=be\b|go\b|remain\b|stay\b|end\b|sit\b)")
+#: "piping hot", "ice cold", "spotlessly clean": the state itself
+_INTENSIFIED = re.compile(r"\b(?:piping|scalding|boiling|steaming|ice|icy|stone|freezing|really|nice and|"
+                          r"spotlessly|squeaky) (hot|cold|clean|warm|chilled)\b")
+#: "hot and cold at the same time": a time, not a thing
+_AT_ONCE = re.compile(r"\b(?:at the same time|at one and the same time|simultaneously)\b")
 #: "the mug needs a proper wash": it needs washing
 _NEEDS_A = re.compile(rf"\b(needs?|wants?|could do with|could use|requires?) {_ACTION_NOUN}")
 #: "one slice is to be cut from the bread": a slice from the bread
@@ -243,6 +248,8 @@ def plain_request(text: str) -> str:
     text = _HEADING.sub(r"\1", text)
     text = _IS_TO.sub("should ", text)
     text = _NEEDS_A.sub(r"\1 \2", text)
+    text = _INTENSIFIED.sub(r"\1", text)
+    text = _AT_ONCE.sub(" ", text)
     text = _SLICE_CUT.sub(r"\1 \2 \3 the \4", text)
     text = _NEITHER_NOR.sub(r"\1 and \2 \3 not", text)
     text = _NEITHER.sub(r"both \1 not", text)

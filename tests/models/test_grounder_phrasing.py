@@ -16,6 +16,7 @@ from uamcts.models.grounders.phrasing import correct_typos, plain_request
     ("the bowl shouldn't be anywhere but the cabinet", "the bowl should in the cabinet"),
     ("neither the cup nor the mug should be dirty", "the cup and the mug should clean"),
     ("give the pan a proper scrub", "scrub the pan"),
+    ("a cup piping hot and ice cold at the same time", "a cup hot and cold"),
 ])
 def test_plain_request_says_it_plainly(text, plain):
     assert plain_request(normalise(text)) == plain
