@@ -259,7 +259,7 @@ CASES: list[tuple[list[str], str]] = [
     (["plan", "--world", "symbolic", "--grasp", "physical"], "grasp"),
     (["eval", "--grasp", "welded"], "welded"),
     (["eval-grounders", "--sample", "0"], "'0'"),
-    (["eval-grounders", "--sets", "test9"], "test9"),
+    (["eval-grounders", "--sets", "test99"], "test99"),
     (["eval-grounders", "--sets", ","], "','"),
     (["eval-grounders", "--sample", "many"], "'many'"),
     (["eval-grounders", "--out", "{file}"], "a_file.txt"),
