@@ -10,24 +10,11 @@ Three kinds of text, each with its truth:
 * **refused**: texts that name nothing in the kitchen, ask what it cannot do, contradict
   themselves or are too long (``domain/suites/refused_instructions.json``); a reading is correct
   when it is not understood;
-* **more sets**, each written by someone who saw neither the grounders nor the other
-  rewordings: ``heldout_*``, ``test_*`` and ``dev3_*`` (``domain/suites/``), each read once as a
-  blind test when it was written and developed on since; ``test3_*``, the blind test of the
-  rules grounder as it stands (written after it was last revised; never developed on); and
-  ``test4_*``, written after the cascade's checks and the retrained ``hf`` adapter, in three
-  voices none of the earlier sets uses (a chef's orders, the end state wished for, a careful
-  non-native email): the blind test of both, developed on since; and ``test5_*``, written
-  after the rules were revised on ``test3`` and ``test4`` (a phone's text message, a checklist
-  note, requests said negatively or conditionally), developed on since; and ``test6_*``,
-  written while the rules were revised on ``test5`` (a transcribed voice command with fillers
-  and self-corrections, a story that tells how things are and why, a question or a wish),
-  developed on since; and ``test7_*``, written while the rules were revised on ``test6``
-  (a message relayed in reported speech, a work order in the passive voice, casual American
-  speech), developed on since; and ``test8_*``, written while the rules were revised on
-  ``test7`` (a key: value spec of the end state, Australian or Irish speech, a corporate email),
-  developed on since; and ``test9_*``, written while the rules were revised on ``test8`` (a TV
-  cook demonstrating, a contract's "the Robot shall", a young child): the blind test of the
-  rules and the cascade as they stand.
+* **more sets** (:data:`EXTRA_SETS`), each written blind by someone who saw neither the
+  grounders nor the other sets' texts: ``heldout_*``, ``test_*``, ``dev3_*`` and ``test3_*`` to
+  ``test9_*`` (``domain/suites/``; their README says in which voices, docs/language.md which
+  were development data when each figure was measured). Each was a blind test when first read;
+  ``test9_*`` is the one the rules have not been revised on.
 
 ``sets`` picks the rewording and refusal sets read (:data:`SET_NAMES`; ``dev`` is the first
 three kinds' own files); the canonical instructions are always read.
@@ -40,7 +27,6 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -50,35 +36,11 @@ from uamcts.domain.suites import SUITES_DIR
 
 TABLE1_REWORDINGS = SUITES_DIR / "table1_rewordings.json"
 REFUSED = SUITES_DIR / "refused_instructions.json"
-#: rewordings and refusals written blind, after the grounders were built
-HELDOUT_REWORDINGS = SUITES_DIR / "heldout_rewordings.json"
-HELDOUT_REFUSED = SUITES_DIR / "heldout_refused.json"
-#: a second blind set, written after the grounders were revised on the first: the test
-TEST_REWORDINGS = SUITES_DIR / "test_rewordings.json"
-TEST_REFUSED = SUITES_DIR / "test_refused.json"
-#: a third development set, and the blind test of the grounder as it stands
-DEV3_REWORDINGS = SUITES_DIR / "dev3_rewordings.json"
-DEV3_REFUSED = SUITES_DIR / "dev3_refused.json"
-TEST3_REWORDINGS = SUITES_DIR / "test3_rewordings.json"
-TEST3_REFUSED = SUITES_DIR / "test3_refused.json"
-TEST4_REWORDINGS = SUITES_DIR / "test4_rewordings.json"
-TEST4_REFUSED = SUITES_DIR / "test4_refused.json"
-TEST5_REWORDINGS = SUITES_DIR / "test5_rewordings.json"
-TEST5_REFUSED = SUITES_DIR / "test5_refused.json"
-TEST6_REWORDINGS = SUITES_DIR / "test6_rewordings.json"
-TEST6_REFUSED = SUITES_DIR / "test6_refused.json"
-TEST7_REWORDINGS = SUITES_DIR / "test7_rewordings.json"
-TEST7_REFUSED = SUITES_DIR / "test7_refused.json"
-TEST8_REWORDINGS = SUITES_DIR / "test8_rewordings.json"
-TEST8_REFUSED = SUITES_DIR / "test8_refused.json"
-TEST9_REWORDINGS = SUITES_DIR / "test9_rewordings.json"
-TEST9_REFUSED = SUITES_DIR / "test9_refused.json"
-#: (label, rewordings file, refused file) of the rewording sets besides the suites' own
-EXTRA_SETS = (("heldout", HELDOUT_REWORDINGS, HELDOUT_REFUSED), ("test", TEST_REWORDINGS, TEST_REFUSED),
-              ("dev3", DEV3_REWORDINGS, DEV3_REFUSED), ("test3", TEST3_REWORDINGS, TEST3_REFUSED),
-              ("test4", TEST4_REWORDINGS, TEST4_REFUSED), ("test5", TEST5_REWORDINGS, TEST5_REFUSED),
-              ("test6", TEST6_REWORDINGS, TEST6_REFUSED), ("test7", TEST7_REWORDINGS, TEST7_REFUSED),
-              ("test8", TEST8_REWORDINGS, TEST8_REFUSED), ("test9", TEST9_REWORDINGS, TEST9_REFUSED))
+#: (label, rewordings file, refused file) of the sets written blind, besides the suites' own, in
+#: the order they were written
+EXTRA_SETS = tuple((name, SUITES_DIR / f"{name}_rewordings.json", SUITES_DIR / f"{name}_refused.json")
+                   for name in ("heldout", "test", "dev3", "test3", "test4", "test5", "test6",
+                                "test7", "test8", "test9"))
 #: the sets ``evaluate_grounder(sets=...)`` can pick
 SET_NAMES = ("dev",) + tuple(name for name, _r, _p in EXTRA_SETS)
 

@@ -12,7 +12,7 @@ import re
 from dataclasses import dataclass
 from functools import lru_cache
 
-from uamcts.domain.vocabulary import APPLIANCES, OBJECTS, RECEPTACLES
+from uamcts.domain.vocabulary import OBJECTS, RECEPTACLES
 
 #: extra phrases per object (the vocabulary's own text without "the" is always one)
 OBJECT_PHRASES: dict[str, tuple[str, ...]] = {
@@ -248,6 +248,11 @@ def _table(specs, extra: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...
     return out
 
 
+#: what is left of a thing cut: the loaf or the tomato itself ("the rest of it" too)
+REST_PRONOUNS = ("the rest", "what is left", "the remainder", "the leftover", "the leftovers",
+                 "what remains")
+
+
 @lru_cache(maxsize=1)
 def _patterns() -> list[tuple[re.Pattern, str, str]]:
     pats: list[tuple[str, str, str]] = []
@@ -265,9 +270,8 @@ def _patterns() -> list[tuple[re.Pattern, str, str]]:
               "it", "them", "both", "both of them", "them both", "those", "the same", "that one",
               "this one", "both of those", "all of them", "in there", "into it",
               "inside it", "in it", "on it", "on there", "onto it", "there", "each",
-              "each of them", "the rest", "what is left", "the remainder", "the leftover",
-              "the leftovers", "what remains", "the rest of it", "the same slice", "that same slice",
-              "the same piece", "that same piece", "this same slice"):
+              "each of them", "the rest of it", "the same slice", "that same slice",
+              "the same piece", "that same piece", "this same slice") + REST_PRONOUNS:
         pats.append((p, "pronoun", p))
     for p in ("door", "the door", "its door", "that door", "the doors", "both doors"):
         pats.append((p, "door", p))
@@ -279,14 +283,9 @@ def _patterns() -> list[tuple[re.Pattern, str, str]]:
     # nouns may be plural; pronouns are what they are ("its" is no "it")
     # "the rest" alone is what is left of a thing cut; "the rest of the tomato" names it
     return [(re.compile(r"\b" + re.escape(p) + (r"\b" if kind in ("pronoun", "door") else
-                                                r"(?:e?s)?\b") + (r"(?!\s+of\b)" if name in _REST
+                                                r"(?:e?s)?\b") + (r"(?!\s+of\b)" if name in REST_PRONOUNS
                                                                    else "")), kind, name)
             for p, kind, name in pats]
-
-
-#: what is left of a thing cut
-_REST = frozenset(("the rest", "what is left", "the remainder", "the leftover", "the leftovers",
-                   "what remains"))
 
 
 def mentions(text: str) -> list[Mention]:
@@ -306,5 +305,5 @@ def mentions(text: str) -> list[Mention]:
     return found
 
 
-__all__ = ["ADJECTIVES", "APPLIANCE_GROUPS", "LOCATIVE", "Mention", "NEGATIONS", "SOURCE",
+__all__ = ["ADJECTIVES", "APPLIANCE_GROUPS", "LOCATIVE", "Mention", "NEGATIONS", "REST_PRONOUNS", "SOURCE",
            "STOPWORDS", "VERBS", "mentions", "normalise", "stem", "verb_kind"]

@@ -64,6 +64,7 @@ from uamcts.models.grounders.lexicon import (
     APPLIANCE_GROUPS,
     LOCATIVE,
     NEGATIONS,
+    REST_PRONOUNS,
     SOURCE,
     STOPWORDS,
     Mention,
@@ -676,10 +677,7 @@ def _describes(c: _Clause, question: bool = False) -> bool:
     the fridge", "the loaf is still in the fridge"): it starts with someone and speaks in the past
     or of what is coming, or says how a thing is now and asks nothing. In a question ("could the
     fridge be shut and the tap off?") a state is what is asked for."""
-    words = _WORD_RE.findall(c.text)
-    if bool(words) and words[0] in _SUBJECTS and words[0] not in ("the", "a", "an", "it", "this",
-                                                                    "that") and bool(
-            _PAST & set(words[1:4])):
+    if _told_by_someone(c) and bool(_PAST & set(_WORD_RE.findall(c.text)[1:4])):
         return True
     if question or _ASKS.search(c.text) or set(c.verbs) - {"place", "goto", "close", "open",
                                                             "switch"}:
@@ -1254,9 +1252,7 @@ class RulesGrounder(GoalGrounder):
                          reason="; ".join(dict.fromkeys(ambiguous)))
 
 
-#: what is left of a thing cut: the loaf or the tomato itself
-_REST = ("the rest", "what is left", "the remainder", "the leftover", "the leftovers",
-         "what remains", "the rest of it")
+_REST = REST_PRONOUNS + ("the rest of it",)
 
 
 _SAME_PLACE = re.compile(r"\b(?:the )?same (?:place|spot|receptacle|one) as (?:the |a |that )?$")
