@@ -1,0 +1,98 @@
+"""The training texts renamed from people's own sentences (uamcts.models.grounders.voices)."""
+
+import random
+
+import pytest
+
+from uamcts.domain.goals import goal_key, parse_goal
+from uamcts.models.grounders import voices
+from uamcts.models.grounders.lexicon import mentions
+
+
+def _things(text):
+    return [(m.kind, m.name) for m in mentions(text.lower()) if m.kind in ("object", "receptacle")]
+
+
+def test_a_renaming_rewrites_every_mention_and_the_goal_alike():
+    text = "My mug's filthy, so wash it and put the Mug in the cupboard, and the apple in the drawer."
+    goal = parse_goal(["clean(mug)", "in(mug,cabinet)", "in(apple,drawer)"])
+    mapping = {"mug": "cup", "cup": "mug", "apple": "tomato", "tomato": "apple", "cabinet": "fridge",
+               "fridge": "cabinet"}
+    out = voices.transplant(text, goal, mapping, random.Random(0))
+    assert out is not None
+    assert "mug" not in out.lower() and "apple" not in out
+    assert "Cup" in out or "Glass" in out  # the capital kept
+    assert [n for _k, n in _things(out)] == ["cup", "cup", "fridge", "tomato", "drawer"]
+    lits = [voices.rename_literal(x, mapping) for x in ("clean(mug)", "in(mug,cabinet)", "in(apple,drawer)")]
+    assert lits == ["clean(cup)", "in(cup,fridge)", "in(tomato,drawer)"]
+
+
+def test_articles_follow_the_new_word():
+    goal = parse_goal(["in(apple,fridge)"])
+    out = voices.transplant("Grab an apple and put it in the fridge.", goal, {"apple": "mug", "mug": "apple"},
+                            random.Random(0))
+    assert out is not None and out.startswith("Grab a ")
+
+
+def test_a_text_without_a_renamed_thing_is_not_a_new_example():
+    goal = parse_goal(["in(apple,fridge)"])
+    assert voices.transplant("Put the apple in the fridge.", goal, {"bowl": "cup", "cup": "bowl"},
+                             random.Random(0)) is None
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_a_drawn_renaming_keeps_the_goal_possible(seed):
+    goal = parse_goal(["clean(mug)", "in(mug,cabinet)", "hot(apple)", "on(apple,dining_table)", "tidy"])
+    mapping = voices.draw_mapping(random.Random(seed), goal, "wash the mug, heat the apple")
+    lits = [voices.rename_literal(x, mapping) for x in
+            ("clean(mug)", "in(mug,cabinet)", "hot(apple)", "on(apple,dining_table)", "tidy")]
+    renamed = parse_goal(lits)  # raises on a property the object does not have
+    assert "in(" in lits[1] and "on(" in lits[3]  # a container stays a container, a surface a surface
+    assert "fridge" not in lits[1]  # the fridge would cool what was asked hot: it is not drawn here
+    assert set(mapping) == set(mapping.values())  # a bijection
+    assert goal_key(renamed)[1] == goal_key(goal)[1]  # tidy is tidy
+
+
+def test_the_knife_stays_where_a_slice_is_cut_and_the_fridge_where_cold_is_spoken_of():
+    goal = parse_goal(["in(bread_slice,fridge)", "in(knife,sink_basin)", "tidy"])
+    for seed in range(30):
+        m = voices.draw_mapping(random.Random(seed), goal, "cut a slice, keep it cold in the fridge")
+        assert "knife" not in m and "fridge" not in m
+        assert m.get("bread", "bread") in ("bread", "tomato")
+        assert (m.get("bread") == "tomato") == (m.get("bread_slice") == "tomato_slice")
+        assert "sink_basin" not in m and "trash_can" not in m and "microwave" not in m
+
+
+def test_an_answer_names_the_objects_in_the_order_the_text_does():
+    goal = parse_goal(["clean(mug)", "in(mug,cabinet)", "in(apple,fridge)", "tidy"])
+    order = voices.answer_order(goal, "Apple in the fridge first, then wash the mug and put it away.")
+    assert order == ["in(apple,fridge)", "clean(mug)", "in(mug,cabinet)", "tidy"]
+    assert goal_key(parse_goal(order)) == goal_key(goal)
+
+
+def test_voice_examples_never_hold_a_goal_of_table1_or_the_suite(monkeypatch):
+    from uamcts.domain.tasks import TASKS
+    from uamcts.models.grounders.hf import NOT_UNDERSTOOD
+    from uamcts.models.grounders.train_hf import forbidden_goals
+
+    t1 = next(t for t in TASKS if t.id == "T1")
+    texts = [("Give my mug a wash and pop it in the microwave; shut every door and switch it all off.",
+              t1.goal)]
+    monkeypatch.setattr(voices, "source_texts", lambda sets: texts)
+    monkeypatch.setattr(voices, "refused_sources", lambda sets: ["flibber the wonkle"])
+    ex = voices.voice_examples(["dev"], per_text=4, seed=3, refused_copies=2)
+    renamed = [(t, lits) for t, lits in ex if lits != [NOT_UNDERSTOOD]]
+    assert 1 <= len(renamed) <= 4
+    keys = {goal_key(parse_goal(lits)) for _t, lits in renamed}
+    assert len(keys) == len(renamed) and not keys & forbidden_goals()
+    assert ex.count(("flibber the wonkle", [NOT_UNDERSTOOD])) == 2
+    for t, lits in renamed:
+        obj = lits[0].split("(")[1].split(")")[0]  # clean(<the renamed mug>)
+        assert obj != "mug" and obj in [n for _k, n in _things(t)]
+
+
+def test_unknown_source_sets_are_refused():
+    from uamcts.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="test99"):
+        voices.source_texts(["test99"])
