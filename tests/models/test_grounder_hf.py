@@ -143,9 +143,9 @@ def test_target_tokens_decode_back_to_the_literals():
 
 @pytest.mark.slow
 def test_the_shipped_checkpoint_reads_t1_to_t5_as_measured():
-    """The shipped adapter (its README) read 2 of T1-T5's canonical instructions at 389 steps
-    right above the threshold: this holds it to that, and to its contract on every answer (a
-    goal that parses, or a refusal; a confidence in [0, 1]; nonsense refused)."""
+    """The shipped adapter (its README) reads all 5 of T1-T5's canonical instructions: this
+    holds it to 4 of them (a margin for another CPU's arithmetic), and to its contract on every
+    answer (a goal that parses, or a refusal; a confidence in [0, 1]; nonsense refused)."""
     from uamcts.models.grounders import make_grounder
     from uamcts.domain.tasks import TASKS
 
@@ -159,5 +159,5 @@ def test_the_shipped_checkpoint_reads_t1_to_t5_as_measured():
         assert 0.0 <= r.confidence <= 1.0, (t.id, r)
         assert r.goal is not None or not r.understood(), (t.id, r)
         right += bool(r.understood() and same_goal(r.goal, t.goal))
-    assert right >= 2, right
+    assert right >= 4, right
     assert not g.ground("xyzzy plugh frobnicate the quux").understood()

@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(canonical instructions all), for slow grounders; default: every text")
     parser.add_argument("--sets", default=None, metavar="S1,S2",
                         help="rewording and refusal sets to read: dev, heldout, test, dev3, test3 "
-                             "to test9 (default: all; the canonical instructions are always read)")
+                             "to test11 (default: all; the canonical instructions are always read)")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="write grounding.md and grounding.json here")
     parser.add_argument("--json", action="store_true", help="print the reports as JSON")
