@@ -151,6 +151,10 @@ _NOT_OUT_OF = re.compile(r"\b(should|must|is|are|will)? ?not (?:be |end up |stay
 #: "isn't dirty", "shouldn't still be dirty", "not left dirty": clean
 _NOT_DIRTY = re.compile(r"\b(should|must|is|are|will|ought to)? ?not (?:still |be |end up |be left |"
                         r"be still |left |stay |remain )*(?:dirty|filthy|grimy|unwashed)\b")
+#: "the apple cold and hot both": two states asked of one thing, "both" said after them (as a
+#: pronoun it would take the second state away from the thing)
+_STATES_BOTH = re.compile(r"\b(hot|warm|cold|chilled|cool|clean|washed|sliced) and "
+                          r"(hot|warm|cold|chilled|cool|clean|washed|sliced) both\b")
 #: "the knife which is in the drawer:": where a thing is now, not where it must go
 _WHERE_NOW = re.compile(r"\b(?:which|that) (?:is|are|was|were|sits|lies|stands) (?:now |currently |still |"
                         r"already )?(?:in|on|inside|at) (?:the |a )?(?:[a-z]+ ){0,2}?[a-z]+(?= ?[,:;.]|$)")
@@ -257,6 +261,7 @@ def plain_request(text: str) -> str:
     text = _BUT_THERE.sub(" in ", text)
     text = _NOT_OUT_OF.sub(r"\1 in", text)
     text = _NOT_DIRTY.sub(r"\1 clean", text)
+    text = _STATES_BOTH.sub(r"both \1 and \2", text)
     text = _WHERE_NOW.sub(" ", text)
     text = _IN_ORDER.sub(" ", text)
     return " ".join(text.split())
