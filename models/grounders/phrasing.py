@@ -153,8 +153,8 @@ _NOT_DIRTY = re.compile(r"\b(should|must|is|are|will|ought to)? ?not (?:still |b
                         r"be still |left |stay |remain )*(?:dirty|filthy|grimy|unwashed)\b")
 #: "the apple cold and hot both": two states asked of one thing, "both" said after them (as a
 #: pronoun it would take the second state away from the thing)
-_STATES_BOTH = re.compile(r"\b(hot|warm|cold|chilled|cool|clean|washed|sliced) and "
-                          r"(hot|warm|cold|chilled|cool|clean|washed|sliced) both\b")
+_STATE_WORD = r"(hot|warm|cold|chilled|cool|clean|washed|sliced)"
+_STATES_BOTH = re.compile(rf"\b{_STATE_WORD} and {_STATE_WORD} both\b")
 #: "the knife which is in the drawer:": where a thing is now, not where it must go
 _WHERE_NOW = re.compile(r"\b(?:which|that) (?:is|are|was|were|sits|lies|stands) (?:now |currently |still |"
                         r"already )?(?:in|on|inside|at) (?:the |a )?(?:[a-z]+ ){0,2}?[a-z]+(?= ?[,:;.]|$)")

@@ -59,11 +59,6 @@ PLACE_WORDS = {
 }
 
 
-def _capabilities(name: str) -> tuple[bool, bool, bool]:
-    s = object_spec(name)
-    return (s.cleanable, s.heatable, s.coolable)
-
-
 def _asked(goal) -> dict[str, set[str]]:
     """Each object's properties the goal asks for (true or false)."""
     out: dict[str, set[str]] = {}
@@ -83,10 +78,8 @@ def _can(obj: str, props: set[str]) -> bool:
 def draw_mapping(rng: random.Random, goal, text: str) -> dict[str, str]:
     """A renaming of objects and places for ``text`` whose goal is ``goal`` (see the module):
     a bijection on each class, identity where renaming would change what the words mean."""
-    from uamcts.domain.goals import goal_key as _key
-
     asked = _asked(goal)
-    true, false = _key(goal)
+    true, false = goal_key(goal)
     named = set()
     for lit in tuple(true) + tuple(false):
         named |= set(lit.split("(", 1)[1].rstrip(")").split(","))
@@ -146,7 +139,7 @@ def _things(text: str) -> list[tuple[str, str]]:
     return [(m.kind, m.name) for m in mentions(text.lower()) if m.kind in ("object", "receptacle")]
 
 
-def transplant(text: str, goal, mapping: dict[str, str], rng: random.Random) -> str | None:
+def transplant(text: str, mapping: dict[str, str], rng: random.Random) -> str | None:
     """``text`` with every mention of a renamed object or place rewritten, or None where the
     lexicon does not find exactly the renamed things in the result."""
     from uamcts.models.grounders.lexicon import mentions
@@ -174,7 +167,7 @@ def transplant(text: str, goal, mapping: dict[str, str], rng: random.Random) -> 
     if not changed:
         return None
     out = _fix_articles("".join(pieces) + text[last:])
-    expected = [(k, mapping.get(n, n)) for k, n in _things(text)]
+    expected = [(m.kind, mapping.get(m.name, m.name)) for m in found]
     if _things(out) != expected:
         return None
     return out
@@ -237,12 +230,13 @@ def voice_examples(sets: Sequence[str], per_text: int = 6, seed: int = 0,
     bad = forbidden_goals()
     out: list[tuple[str, list[str]]] = []
     for text, goal in source_texts(sets):
+        literals = [x.strip() for x in format_goal(goal).split(", ")]
         seen = set()
         for _ in range(per_text * 4):
             if len(seen) >= per_text:
                 break
             mapping = draw_mapping(rng, goal, text)
-            lits = [rename_literal(x.strip(), mapping) for x in format_goal(goal).split(", ")]
+            lits = [rename_literal(x, mapping) for x in literals]
             try:
                 new_goal = parse_goal(lits)
             except Exception:  # noqa: BLE001 - a renaming the domain refuses: draw again
@@ -250,7 +244,7 @@ def voice_examples(sets: Sequence[str], per_text: int = 6, seed: int = 0,
             key = goal_key(new_goal)
             if key in bad or key in seen:
                 continue
-            new_text = transplant(text, goal, mapping, rng)
+            new_text = transplant(text, mapping, rng)
             if new_text is None:
                 continue
             seen.add(key)

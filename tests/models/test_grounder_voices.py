@@ -15,10 +15,9 @@ def _things(text):
 
 def test_a_renaming_rewrites_every_mention_and_the_goal_alike():
     text = "My mug's filthy, so wash it and put the Mug in the cupboard, and the apple in the drawer."
-    goal = parse_goal(["clean(mug)", "in(mug,cabinet)", "in(apple,drawer)"])
     mapping = {"mug": "cup", "cup": "mug", "apple": "tomato", "tomato": "apple", "cabinet": "fridge",
                "fridge": "cabinet"}
-    out = voices.transplant(text, goal, mapping, random.Random(0))
+    out = voices.transplant(text, mapping, random.Random(0))
     assert out is not None
     assert "mug" not in out.lower() and "apple" not in out
     assert "Cup" in out or "Glass" in out  # the capital kept
@@ -28,15 +27,13 @@ def test_a_renaming_rewrites_every_mention_and_the_goal_alike():
 
 
 def test_articles_follow_the_new_word():
-    goal = parse_goal(["in(apple,fridge)"])
-    out = voices.transplant("Grab an apple and put it in the fridge.", goal, {"apple": "mug", "mug": "apple"},
+    out = voices.transplant("Grab an apple and put it in the fridge.", {"apple": "mug", "mug": "apple"},
                             random.Random(0))
     assert out is not None and out.startswith("Grab a ")
 
 
 def test_a_text_without_a_renamed_thing_is_not_a_new_example():
-    goal = parse_goal(["in(apple,fridge)"])
-    assert voices.transplant("Put the apple in the fridge.", goal, {"bowl": "cup", "cup": "bowl"},
+    assert voices.transplant("Put the apple in the fridge.", {"bowl": "cup", "cup": "bowl"},
                              random.Random(0)) is None
 
 
