@@ -21,6 +21,12 @@ taught.
 
 Which sets are sources is the caller's choice (``train_hf --voice-sets``); a set used here is
 development data from then on, and the adapter's header records the sets.
+
+A second source was written for training alone (``train_hf --written``): the corpus
+``domain/suites/training/written.json``, texts that people of sixteen voices no evaluation set uses
+wrote for goals drawn by :func:`uamcts.models.grounders.train_hf.sample_goal` (never an evaluated
+one: :func:`written_sources` refuses the corpus if one is), with texts to refuse in the same voices.
+Its texts are trained on as written and renamed like the sets' texts.
 """
 
 from __future__ import annotations
@@ -32,7 +38,12 @@ from collections.abc import Sequence
 from typing import Any
 
 from uamcts.domain.goals import TIDY_WORD, format_goal, goal_key, parse_goal
+from uamcts.domain.suites import SUITES_DIR
 from uamcts.domain.vocabulary import OBJECTS, object_spec
+from uamcts.errors import ConfigError
+
+#: texts written for training only, for drawn goals, in voices no evaluation set uses
+WRITTEN_CORPUS = SUITES_DIR / "training" / "written.json"
 
 #: objects that rename among themselves; a sliceable loaf and its slice move as one family
 _FAMILIES = {"bread": ("bread", "bread_slice"), "tomato": ("tomato", "tomato_slice")}
@@ -75,9 +86,10 @@ def _can(obj: str, props: set[str]) -> bool:
                 "sliced": s.sliceable}[p] for p in props)
 
 
-def draw_mapping(rng: random.Random, goal, text: str) -> dict[str, str]:
+def draw_mapping(rng: random.Random, goal, text: str, keep: set[str] = frozenset()) -> dict[str, str]:
     """A renaming of objects and places for ``text`` whose goal is ``goal`` (see the module):
-    a bijection on each class, identity where renaming would change what the words mean."""
+    a bijection on each class, identity where renaming would change what the words mean and on
+    ``keep``."""
     asked = _asked(goal)
     true, false = goal_key(goal)
     named = set()
@@ -86,12 +98,12 @@ def draw_mapping(rng: random.Random, goal, text: str) -> dict[str, str]:
     has_slice = any(n.endswith("_slice") for n in named)
     mapping: dict[str, str] = {}
     # families first: the loaf and the tomato swap, with their slices
-    if rng.random() < 0.5:
+    if rng.random() < 0.5 and not keep & {*_FAMILIES["bread"], *_FAMILIES["tomato"]}:
         for a, b in zip(_FAMILIES["bread"], _FAMILIES["tomato"]):
             if _can(b, asked.get(a, set())) and _can(a, asked.get(b, set())):
                 mapping[a], mapping[b] = b, a
     movable = [o.name for o in OBJECTS if o.name not in ("bread", "bread_slice", "tomato", "tomato_slice")
-               and not o.distractor and not (has_slice and o.is_knife)]
+               and not o.distractor and not (has_slice and o.is_knife) and o.name not in keep]
     # a random bijection of the movable objects that keeps every asked property possible
     for _ in range(20):
         perm = movable[:]
@@ -102,13 +114,17 @@ def draw_mapping(rng: random.Random, goal, text: str) -> dict[str, str]:
             break
     cold_talk = bool(_COLD_WORDS.search(text))
     for cls in _PLACE_CLASSES:
-        pool = [p for p in cls if not (p == "fridge" and cold_talk)]
+        pool = [p for p in cls if not (p == "fridge" and cold_talk) and p not in keep]
         if "fridge" in cls and any(p in asked.get(o, set()) for o in asked for p in ("hot", "cold")):
             pool = [p for p in pool if p != "fridge"]  # the fridge cools what is in it
         perm = pool[:]
         rng.shuffle(perm)
         mapping.update(dict(zip(pool, perm)))
     return {k: v for k, v in mapping.items() if k != v}
+
+
+def _goal_things(literals: Sequence[str]) -> set[str]:
+    return {a for lit in literals if "(" in lit for a in lit.split("(", 1)[1].rstrip(")").split(",")}
 
 
 def rename_literal(lit: str, mapping: dict[str, str]) -> str:
@@ -218,24 +234,61 @@ def refused_sources(sets: Sequence[str]) -> list[str]:
     return [r["text"] for r in refused_texts() if set_of(r) in sets and len(r["text"]) <= 2000]
 
 
+def _written_corpus(path=None) -> dict[str, Any]:
+    return json.loads((path or WRITTEN_CORPUS).read_text())
+
+
+def written_sources(path=None) -> list[tuple[str, Any]]:
+    """(text, goal) of every text of the written training corpus; a ConfigError where a goal does
+    not parse or is an evaluated one (T1-T5's or a suite task's)."""
+    from uamcts.models.grounders.train_hf import forbidden_goals
+
+    bad = forbidden_goals()
+    out = []
+    for i, row in enumerate(_written_corpus(path)["texts"]):
+        try:
+            goal = parse_goal(row["goal"])
+        except Exception as e:  # noqa: BLE001 - named with its row
+            raise ConfigError(f"written corpus row {i}: goal {row['goal']!r} does not parse: {e}") from e
+        if goal_key(goal) in bad:
+            raise ConfigError(f"written corpus row {i}: goal {row['goal']!r} is an evaluated task's goal")
+        out.append((row["text"], goal))
+    return out
+
+
+def written_refusals(path=None) -> list[str]:
+    """The texts to refuse of the written training corpus."""
+    return [r["text"] for r in _written_corpus(path)["refused"]]
+
+
 def voice_examples(sets: Sequence[str], per_text: int = 6, seed: int = 0,
-                   refused_copies: int = 2) -> list[tuple[str, list[str]]]:
+                   refused_copies: int = 2, written: bool = False) -> list[tuple[str, list[str]]]:
     """(instruction, answer literals) pairs: each source text of ``sets`` renamed up to
     ``per_text`` ways (distinct goals, none forbidden), and each text to refuse ``refused_copies``
-    times with the answer ``not understood``."""
+    times with the answer ``not understood``. ``written``: the written corpus's texts too, each
+    once as written and renamed like the sets' texts, and its refusals."""
     from uamcts.models.grounders.hf import NOT_UNDERSTOOD
     from uamcts.models.grounders.train_hf import forbidden_goals
 
     rng = random.Random(seed)
     bad = forbidden_goals()
     out: list[tuple[str, list[str]]] = []
-    for text, goal in source_texts(sets):
+    sources = source_texts(sets)
+    if written:
+        own = written_sources()
+        out += [(text, answer_order(goal, text)) for text, goal in own]
+        sources += own
+    for text, goal in sources:
         literals = [x.strip() for x in format_goal(goal).split(", ")]
+        # a goal's thing the lexicon does not find in the text ("the work plate by the
+        # microwave") would be renamed in the answer and not in the text: it keeps its name
+        found = {name for _kind, name in _things(text)}
+        keep = {x for x in _goal_things(literals) if x not in found}
         seen = set()
         for _ in range(per_text * 4):
             if len(seen) >= per_text:
                 break
-            mapping = draw_mapping(rng, goal, text)
+            mapping = draw_mapping(rng, goal, text, keep=keep)
             lits = [rename_literal(x, mapping) for x in literals]
             try:
                 new_goal = parse_goal(lits)
@@ -249,7 +302,8 @@ def voice_examples(sets: Sequence[str], per_text: int = 6, seed: int = 0,
                 continue
             seen.add(key)
             out.append((new_text, answer_order(new_goal, new_text)))
-    for text in refused_sources(sets):
+    refusals = refused_sources(sets) + (written_refusals() if written else [])
+    for text in refusals:
         out += [(text, [NOT_UNDERSTOOD])] * refused_copies
     return out
 
@@ -261,8 +315,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sets", default="dev")
     ap.add_argument("--show", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--written", action="store_true", help="the written training corpus too")
     a = ap.parse_args(argv)
-    ex = voice_examples(a.sets.split(","), seed=a.seed)
+    ex = voice_examples([x for x in a.sets.split(",") if x], seed=a.seed, written=a.written)
     print(len(ex), "examples")
     random.Random(a.seed).shuffle(ex)
     for t, lits in ex[:a.show]:
@@ -270,8 +325,8 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["answer_order", "draw_mapping", "refused_sources", "rename_literal", "source_texts",
-           "transplant", "voice_examples"]
+__all__ = ["WRITTEN_CORPUS", "answer_order", "draw_mapping", "refused_sources", "rename_literal",
+           "source_texts", "transplant", "voice_examples", "written_refusals", "written_sources"]
 
 
 if __name__ == "__main__":

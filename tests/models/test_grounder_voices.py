@@ -93,3 +93,70 @@ def test_unknown_source_sets_are_refused():
 
     with pytest.raises(ConfigError, match="test99"):
         voices.source_texts(["test99"])
+
+
+def _corpus(tmp_path, texts, refused=()):
+    import json
+
+    p = tmp_path / "written.json"
+    p.write_text(json.dumps({"texts": texts, "refused": [{"text": t, "why": "nonsense"} for t in refused]}))
+    return p
+
+
+def test_the_written_corpus_refuses_an_evaluated_goal_and_a_goal_that_does_not_parse(tmp_path):
+    from uamcts.errors import ConfigError
+
+    ok = {"goal": "in(apple,fridge), on(cup,dining_table)", "voice": "x", "text": "apple in the fridge, cup on the table"}
+    assert len(voices.written_sources(_corpus(tmp_path, [ok]))) == 1
+    t4 = {"goal": "in(apple,trash_can), tidy", "voice": "x", "text": "bin the apple and tidy up"}
+    with pytest.raises(ConfigError, match="row 1: .*evaluated task"):
+        voices.written_sources(_corpus(tmp_path, [ok, t4]))
+    bad = {"goal": "in(apple,moon)", "voice": "x", "text": "apple to the moon"}
+    with pytest.raises(ConfigError, match="row 0: .*does not parse"):
+        voices.written_sources(_corpus(tmp_path, [bad]))
+
+
+def test_written_texts_are_trained_on_as_written_and_renamed(tmp_path, monkeypatch):
+    from uamcts.models.grounders.hf import NOT_UNDERSTOOD
+
+    text = "ok so the apple goes in the fridge and the cup on the table, ta"
+    goal = parse_goal(["in(apple,fridge)", "on(cup,dining_table)"])
+    path = _corpus(tmp_path, [{"goal": "in(apple,fridge), on(cup,dining_table)", "voice": "x", "text": text}],
+                   refused=["blorp snizzle"])
+    monkeypatch.setattr(voices, "WRITTEN_CORPUS", path)
+    monkeypatch.setattr(voices, "source_texts", lambda sets: [])  # the canonical texts are sources
+    monkeypatch.setattr(voices, "refused_sources", lambda sets: [])
+    ex = voices.voice_examples([], per_text=3, seed=1, refused_copies=2, written=True)
+    assert ex[0] == (text, ["in(apple,fridge)", "on(cup,dining_table)"])
+    renamed = [(t, lits) for t, lits in ex[1:] if lits != [NOT_UNDERSTOOD]]
+    assert 1 <= len(renamed) <= 3
+    assert all(goal_key(parse_goal(lits)) != goal_key(goal) and t != text for t, lits in renamed)
+    assert ex.count(("blorp snizzle", [NOT_UNDERSTOOD])) == 2
+    assert voices.voice_examples([], written=False) == []
+
+
+def test_the_shipped_written_corpus_holds_no_evaluated_goal_nor_a_text_twice():
+    import json
+
+    corpus = json.loads(voices.WRITTEN_CORPUS.read_text())
+    sources = voices.written_sources()  # raises on an evaluated or unparsable goal
+    assert len(sources) == len(corpus["texts"]) >= 400
+    assert len({r["voice"] for r in corpus["texts"]}) >= 16
+    assert len(corpus["refused"]) >= 60
+    assert len({t for t, _g in sources}) == len(sources)  # no text twice
+
+
+def test_a_goal_thing_the_lexicon_does_not_find_keeps_its_name(monkeypatch):
+    from uamcts.models.grounders.hf import NOT_UNDERSTOOD
+
+    text = "Put the mug on the work plate next to the microwave and the apple on the table."
+    goal = parse_goal(["on(mug,counter_microwave)", "on(apple,dining_table)"])
+    assert "counter_microwave" not in [n for _k, n in _things(text)]  # the lexicon reads "microwave"
+    monkeypatch.setattr(voices, "source_texts", lambda sets: [(text, goal)])
+    monkeypatch.setattr(voices, "refused_sources", lambda sets: [])
+    ex = [(t, lits) for t, lits in voices.voice_examples(["dev"], per_text=6, seed=0) if lits != [NOT_UNDERSTOOD]]
+    assert len(ex) >= 3
+    for t, lits in ex:
+        assert "work plate next to the microwave" in t
+        assert any(x.endswith(",counter_microwave)") for x in lits)
+        assert "counter_microwave" not in [n for _k, n in _things(t)]
