@@ -5,13 +5,20 @@ of the time on every development set, docs/language.md) and reads few of a new p
 phrasings; the ``hf`` grounder (SmolLM2-135M and its adapter trained here) reads more of them
 and is slower (seconds a text on two cores). The cascade keeps the rules' reading when it is
 sure (``sure``), and its refusals of what the kitchen cannot do or what contradicts itself (the
-rules read those clearly); every other text is asked of the second grounder, whose reading is
-taken where it understands it and it passes two checks, else the rules' own answer stands:
+rules read those clearly; not where the only thing it cannot do is an unknown word after "in" or
+"on", "on Friday", "in this house", which is asked, unless the word names a kitchen thing this
+kitchen lacks or the robot's hand, :data:`~uamcts.models.grounders.lexicon.ABSENT_PLACES` and its
+neighbours); every other text is asked
+of the second grounder, whose reading is taken where it understands it and it passes three
+checks, else the rules' own answer stands:
 
 - **every object its goal names is named in the text** (a vocabulary phrase of the object, or for
   a slice its loaf or a slice phrase): a language model trained to answer with vocabulary facts
   writes some object into a request the kitchen cannot do ("heat the knife" read as a hot mug);
   the rules' lexicon says which objects a text names, whatever the grammar around them;
+- **every place its goal puts an object is named in the text** (a phrase of that place; for a
+  counter, any counter or the fixture it stands beside; for a burner, any burner or the stove): a
+  request for a place the kitchen lacks ("the mug in the car") must not become a place it has;
 - **it does not drop what the rules read**: where the rules' own reading holds every literal of
   the language model's and more, the rules' reading stands (the small model's measured failure is
   writing one object goal of a composition, docs/language.md).
@@ -27,6 +34,7 @@ Options: ``second`` (a registry name, default ``hf``), ``second_options`` (its k
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
@@ -64,7 +72,7 @@ class CascadeGrounder(GoalGrounder):
         self._second_spec = (second, dict(second_options or {}))
         self._second: GoalGrounder | None = None
         self.asked = 0  # texts the second grounder was asked
-        self.rejected = {"unnamed_object": 0, "fewer_literals": 0}  # its readings not taken, by check
+        self.rejected = {"unnamed_object": 0, "unnamed_place": 0, "fewer_literals": 0}  # its readings not taken, by check
         self.unavailable: str | None = None  # why the second grounder could not be built
         self.unavailable_count = 0
 
@@ -99,7 +107,8 @@ class CascadeGrounder(GoalGrounder):
         first = self.first._ground(instruction, facts)
         if first.goal is not None and first.confidence >= self.sure:
             return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
-        if first.goal is None and first.reason.startswith(DEFINITE_REFUSALS):
+        if first.goal is None and first.reason.startswith(DEFINITE_REFUSALS) and \
+                not only_unknown_places(first.reason):
             return Grounding(None, 0.0, "cascade:rules", reason=first.reason)
         if not names_a_kitchen_thing(instruction):
             return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
@@ -118,6 +127,13 @@ class CascadeGrounder(GoalGrounder):
             if unnamed:
                 self.rejected["unnamed_object"] += 1
                 reason = (f"{second.grounder} read {', '.join(unnamed)}, which the text does not name"
+                          if first.goal is None else first.reason)
+                return Grounding(first.goal, first.confidence if first.goal is not None else 0.0,
+                                 "cascade:rules", reason=reason)
+            unplaced = places_not_named(second.goal, instruction)
+            if unplaced:
+                self.rejected["unnamed_place"] += 1
+                reason = (f"{second.grounder} read {', '.join(unplaced)}, which the text does not name"
                           if first.goal is None else first.reason)
                 return Grounding(first.goal, first.confidence if first.goal is not None else 0.0,
                                  "cascade:rules", reason=reason)
@@ -140,6 +156,52 @@ def names_a_kitchen_thing(text: str) -> bool:
     from uamcts.models.grounders.lexicon import mentions, normalise
 
     return any(m.kind in ("object", "receptacle", "appliance", "group") for m in mentions(normalise(text)))
+
+
+_UNKNOWN_PLACE = re.compile(r"^there is no (\S+) in this kitchen$")
+
+
+def only_unknown_places(reason: str) -> bool:
+    """Whether the rules refused only for words after "in" or "on" they do not know, none of
+    them a kitchen thing this kitchen lacks or the robot's own hand (``reason``: the rules'
+    refusal)."""
+    from uamcts.models.grounders.lexicon import ABSENT_OBJECTS, ABSENT_PLACES, SELF_PLACES
+
+    prefix = "the kitchen cannot do this: "
+    if not reason.startswith(prefix):
+        return False
+    absent_words = {w for phrase in ABSENT_PLACES | ABSENT_OBJECTS | SELF_PLACES for w in phrase.split()}
+    for part in reason[len(prefix):].split("; "):
+        m = _UNKNOWN_PLACE.match(part)
+        if m is None or m.group(1) in absent_words:
+            return False
+    return True
+
+
+def places_not_named(goal, text: str) -> list[str]:
+    """The places of ``goal``'s object goals that ``text`` names nowhere: a receptacle by one of
+    its phrases; a counter by any counter phrase, a counter word, or the fixture it stands beside;
+    a burner by any burner phrase or a word for the stove."""
+    from uamcts.domain.goals import object_goals
+    from uamcts.models.grounders.lexicon import _COUNTER_OF, mentions, normalise
+
+    low = normalise(text)
+    said = mentions(low)
+    places = {m.name for m in said if m.kind in ("receptacle", "appliance")}
+    stove = any(m.kind in ("group", "burner") for m in said)  # "the stove", "the hob"
+    counter_words = bool(re.search(r"\b(counter|countertop|worktop|work ?top|work ?surface|surface|side)s?\b", low))
+    out = []
+    for og in object_goals(goal):
+        where = og.where
+        if where is None or where in places:
+            continue
+        if where.startswith("counter_") and (counter_words or any(p.startswith("counter_") for p in places)
+                                             or any(t in low for t in _COUNTER_OF[where])):
+            continue
+        if where.startswith("burner_") and (stove or any(p.startswith("burner_") for p in places)):
+            continue
+        out.append(where)
+    return list(dict.fromkeys(out))
 
 
 def _literals(goal) -> frozenset:
@@ -169,4 +231,5 @@ def objects_not_named(goal, text: str) -> list[str]:
     return out
 
 
-__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "names_a_kitchen_thing", "objects_not_named"]
+__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "names_a_kitchen_thing", "objects_not_named",
+           "only_unknown_places", "places_not_named"]

@@ -89,7 +89,31 @@ APPLIANCE_GROUPS: dict[str, tuple[str, ...]] = {
     "two rings": ("burner_left", "burner_right"),
     "stovetop": ("burner_left", "burner_right"),
     "cooktop": ("burner_left", "burner_right"),
+    # a gas stove's burners, said as the gas ("don't switch on the gas", "both gas burners")
+    "gas": ("burner_left", "burner_right"),
+    "gas burners": ("burner_left", "burner_right"),
+    "gas rings": ("burner_left", "burner_right"),
+    "both gas burners": ("burner_left", "burner_right"),
 }
+
+#: places and appliances people keep in kitchens that this kitchen does not have: a request for
+#: one is refused ("put the mug in the dishwasher"), where an unknown word after "in" or "on"
+#: ("on Friday", "on its own", "in this house") may be anything
+ABSENT_PLACES = frozenset(("dishwasher", "oven", "toaster", "kettle", "blender", "freezer", "washing machine",
+                           "pantry", "shelf", "window sill", "windowsill", "coffee machine", "air fryer",
+                           "grill", "rice cooker", "bookshelf", "larder", "dresser", "sideboard",
+                           "island", "breadbin", "bread bin", "fruit bowl", "rack", "dish rack",
+                           "draining board", "hob top", "range", "aga", "fryer", "sofa", "bath",
+                           "bathroom", "bedroom", "living room", "garage", "garden", "cellar", "attic",
+                           "car"))
+#: things people keep in kitchens that this kitchen does not have ("put the glasses in the teapot")
+ABSENT_OBJECTS = frozenset(("banana", "egg", "eggs", "plate", "plates", "spoon", "fork", "teapot", "cheese",
+                            "milk", "orange", "carrot", "onion", "wine glass", "chopping board", "towel",
+                            "saucepan", "lid", "cereal", "jar", "tin", "can", "bottle", "kettle", "tray",
+                            "colander", "ladle", "spatula", "whisk", "pot", "jug", "teacup", "saucer"))
+#: the robot itself: nothing is put in its hand as a goal ("end holding the mug in your hand")
+SELF_PLACES = frozenset(("hand", "hands", "arm", "arms", "gripper", "pocket", "mouth", "itself",
+                         "themselves", "yourself"))
 
 #: verbs, by what they ask for
 VERBS: dict[str, tuple[str, ...]] = {
@@ -305,5 +329,5 @@ def mentions(text: str) -> list[Mention]:
     return found
 
 
-__all__ = ["ADJECTIVES", "APPLIANCE_GROUPS", "LOCATIVE", "Mention", "NEGATIONS", "REST_PRONOUNS", "SOURCE",
-           "STOPWORDS", "VERBS", "mentions", "normalise", "stem", "verb_kind"]
+__all__ = ["ABSENT_OBJECTS", "ABSENT_PLACES", "ADJECTIVES", "APPLIANCE_GROUPS", "LOCATIVE", "Mention", "NEGATIONS", "REST_PRONOUNS", "SOURCE",
+           "SELF_PLACES", "STOPWORDS", "VERBS", "mentions", "normalise", "stem", "verb_kind"]

@@ -131,6 +131,47 @@ def test_refusals_the_rules_read_clearly_stand(cascade):
     assert cascade.second.texts == []
 
 
+def test_an_unknown_word_after_on_is_asked_and_a_place_the_kitchen_lacks_is_refused(cascade):
+    from uamcts.models.grounders.cascade import only_unknown_places
+
+    text = "Base to Unit: apple in the fridge. Negative on ignition. Over."
+    first = make_grounder("rules").ground(text)
+    assert first.goal is None and only_unknown_places(first.reason), first.reason
+    g = cascade.ground(text)
+    assert cascade.second.texts == [text] and g.grounder == "cascade:second"
+    for text in ("Put the apple in the dishwasher", "Pop the apple in the toaster"):
+        g = cascade.ground(text)
+        assert not g.understood(cascade.threshold) and not only_unknown_places(g.reason), g.reason
+    assert cascade.second.texts == ["Base to Unit: apple in the fridge. Negative on ignition. Over."]
+    assert not only_unknown_places("the kitchen cannot do this: there is no gunk in this kitchen; "
+                                   "the knife cannot be heated")
+
+
+def test_a_second_reading_of_a_place_the_text_never_names_is_not_taken(cascade):
+    # "the gazebo" is no place of the kitchen: the second grounder's fridge is its own invention
+    g = cascade.ground("Put the apple in the gazebo")
+    assert cascade.second.texts == ["Put the apple in the gazebo"]
+    assert not g.understood(cascade.threshold) and "fridge" in g.reason
+    assert cascade.usage()["second_rejected"]["unnamed_place"] == 1
+
+
+@pytest.mark.parametrize("goal, text, unnamed", [
+    (["in(apple,fridge)"], "apple in the icebox", []),
+    (["in(apple,fridge)"], "apple in the car", ["fridge"]),
+    (["on(mug,counter_sink)"], "mug on the worktop", []),
+    (["on(mug,counter_sink)"], "mug next to the sink", []),
+    (["on(mug,counter_sink)"], "mug on the shelf", ["counter_sink"]),
+    (["on(pan,burner_left)"], "pan on the hob", []),
+    (["on(pan,burner_left)", "in(cup,cabinet)"], "pan on the stove and the cup away", ["cabinet"]),
+    (["clean(mug)"], "wash the mug", []),
+])
+def test_places_not_named(goal, text, unnamed):
+    from uamcts.domain.goals import parse_goal
+    from uamcts.models.grounders.cascade import places_not_named
+
+    assert places_not_named(parse_goal(goal), text) == unnamed
+
+
 def test_options_are_checked():
     with pytest.raises(ConfigError, match="sure"):
         CascadeGrounder(sure=1.5, second="embedding")
