@@ -103,7 +103,7 @@ class Kitchen:
         self.data = mujoco.MjData(self.model)
         self._qpos = self.data.qpos  # MjData's buffer: a view for the per-step readers
         self.robot_spec = robot_spec(self.config.robot)
-        self.layout: Layout = resolve_layout(self.config.layout, station_offset=self.robot_spec.station_offset)
+        self.layout: Layout = self._resolve_layout()
         self.states = ObjectStates()
         self._base_rgba = self.model.geom_rgba.copy()
         self._base_body_pos = self.model.body_pos.copy()
@@ -120,6 +120,11 @@ class Kitchen:
         self.servo = JointServo(self)
 
     # -- episode lifecycle -----------------------------------------------------------------
+    def _resolve_layout(self, jitter=None) -> Layout:
+        """The layout with this arm's station offsets (``jitter``: see ``resolve_layout``)."""
+        return resolve_layout(self.config.layout, jitter=jitter, station_offset=self.robot_spec.station_offset,
+                              station_offsets=self.robot_spec.station_offsets_by_name())
+
     def reset(self, placement, seed: int, max_attempts: int = 8) -> int:
         """Start an episode: jitter, colours, placement, settle. Returns the attempt used.
 
@@ -161,9 +166,9 @@ class Kitchen:
         jitter[:, :2] = rng.uniform(-cfg.jitter_pos, cfg.jitter_pos, (n, 2))
         jitter[:, 2] = rng.uniform(-cfg.jitter_yaw, cfg.jitter_yaw, n)
         try:
-            self.layout = resolve_layout(cfg.layout, jitter=jitter, station_offset=self.robot_spec.station_offset)
+            self.layout = self._resolve_layout(jitter)
         except SceneError:  # a jitter that breaks clearance: fall back to the nominal layout
-            self.layout = resolve_layout(cfg.layout, station_offset=self.robot_spec.station_offset)
+            self.layout = self._resolve_layout()
         m = self.model
         m.body_pos[:] = self._base_body_pos
         m.body_quat[:] = self._base_body_quat

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -105,6 +105,9 @@ class Layout:
     # fixture's own station (measured with the Panda), so that another arm's shoulder stands
     # where the Panda's does (RobotSpec.station_offset)
     station_offset: tuple[float, float] = (0.0, 0.0)
+    # the same, for single stations where an arm needs another spot than at the rest
+    # (RobotSpec.station_offsets)
+    station_offsets: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -112,7 +115,7 @@ class Layout:
 
     def station(self, name: str) -> Pose2D:
         s = self.fixtures[name].station_pose
-        back, right = self.station_offset
+        back, right = self.station_offsets.get(name, self.station_offset)
         if not (back or right):
             return s
         c, n = math.cos(s.yaw), math.sin(s.yaw)
@@ -199,15 +202,24 @@ def _validate(layout: Layout, paths: bool = True) -> None:
                         raise SceneError(f"layout {layout.name}: path {s}->{g} hits {name}")
 
 
+def _check_station_offset(what: str, offset: tuple[float, float]) -> None:
+    back, right = offset
+    if not (0.0 <= back < AISLE_BACKOFF and abs(right) <= MAX_STATION_SHIFT):
+        raise ConfigError(f"{what} (back, right) must have back in [0, {AISLE_BACKOFF}) m and "
+                          f"|right| <= {MAX_STATION_SHIFT} m, got {tuple(offset)}")
+
+
 def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | None = None,
-                   station_offset: tuple[float, float] = (0.0, 0.0)) -> Layout:
+                   station_offset: tuple[float, float] = (0.0, 0.0),
+                   station_offsets: dict[str, tuple[float, float]] | None = None) -> Layout:
     """Place every fixture of layout ``name``; ``jitter`` (n_modules, 3) nudges each row of
     modules (its first two entries: a shift) and each free-standing fixture (all three);
-    ``station_offset``: see ``Layout.station_offset``."""
-    back, right = station_offset
-    if not (0.0 <= back < AISLE_BACKOFF and abs(right) <= MAX_STATION_SHIFT):
-        raise ConfigError(f"station_offset (back, right) must have back in [0, {AISLE_BACKOFF}) m and "
-                          f"|right| <= {MAX_STATION_SHIFT} m, got {tuple(station_offset)}")
+    ``station_offset`` and ``station_offsets``: see ``Layout.station_offset``."""
+    _check_station_offset("station_offset", station_offset)
+    for station, offset in (station_offsets or {}).items():
+        if station not in FIXTURE_BUILDERS:
+            raise UnknownNameError("station", station, sorted(FIXTURE_BUILDERS))
+        _check_station_offset(f"station_offsets[{station!r}]", offset)
     if name not in LAYOUTS:
         raise UnknownNameError("layout", name, LAYOUT_NAMES)
     spec = LAYOUTS[name]
@@ -225,7 +237,8 @@ def resolve_layout(name: str, style: Style | None = None, jitter: np.ndarray | N
     missing = set(FIXTURE_BUILDERS) - set(fixtures)
     if missing:  # pragma: no cover - guarded by tests
         raise SceneError(f"layout {name} lacks fixtures {sorted(missing)}")
-    layout = Layout(spec, fixtures, tuple(station_offset))
+    layout = Layout(spec, fixtures, tuple(station_offset),
+                    {k: tuple(v) for k, v in (station_offsets or {}).items()})
     if jitter is None:
         _validate_nominal(name)
     else:

@@ -32,6 +32,8 @@ class RobotSpec:
     # (back, right) metres the base stands from each fixture's station (measured with the
     # Panda), so the shoulder stands where the Panda's does: see Layout.station_offset
     station_offset: tuple[float, float] = (0.0, 0.0)
+    # (station, back, right) for single stations where this arm stands elsewhere than at the rest
+    station_offsets: tuple[tuple[str, float, float], ...] = ()
     # planning limits, (joint index, low, high) radians, narrower than the arm's own: IK and
     # joint targets stay inside them (a UR5e's joints turn two full turns, and IK from a random
     # start lands in branches with the shoulder turned over backwards)
@@ -43,6 +45,9 @@ class RobotSpec:
     # the expert sweep meets the skills' targets with this arm (docs/skills.md, "Robots"); the
     # CLI says so when an arm that does not is chosen
     validated: bool = False
+
+    def station_offsets_by_name(self) -> dict[str, tuple[float, float]]:
+        return {name: (back, right) for name, back, right in self.station_offsets}
 
     def __post_init__(self):
         low, high = TORSO_TRAVEL

@@ -161,6 +161,17 @@ def test_a_robot_station_offset_moves_every_station_back_and_to_the_right():
     for bad in ((-0.1, 0.0), (0.6, 0.0), (0.0, 0.3)):
         with pytest.raises(ConfigError, match="station_offset"):
             resolve_layout("galley", station_offset=bad)
+    # one station's own offset, over the rest's
+    both = resolve_layout("galley", station_offset=(0.08, 0.12), station_offsets={"drawer": (0.12, 0.0)})
+    a, b = nominal.station("drawer"), both.station("drawer")
+    assert b.yaw == a.yaw and np.array([b.x - a.x, b.y - a.y]) @ np.array([np.cos(a.yaw), np.sin(a.yaw)]) \
+        == pytest.approx(-0.12)
+    for name in set(nominal.fixtures) - {"drawer"}:
+        assert np.allclose(both.station(name).as_array(), moved.station(name).as_array()), name
+    with pytest.raises(ConfigError, match="station_offsets\\['drawer'\\]"):
+        resolve_layout("galley", station_offsets={"drawer": (-0.1, 0.0)})
+    with pytest.raises(ConfigError, match="station"):
+        resolve_layout("galley", station_offsets={"garage": (0.1, 0.0)})
     assert robot_spec("Sawyer").station_offset != (0.0, 0.0)
     k = Kitchen(KitchenConfig(robot="Sawyer"))
     k.reset(BASIC, seed=0)
