@@ -12,9 +12,9 @@ Three kinds of text, each with its truth:
   when it is not understood;
 * **more sets** (:data:`EXTRA_SETS`), each written blind by someone who saw neither the
   grounders nor the other sets' texts: ``heldout_*``, ``test_*``, ``dev3_*`` and ``test3_*`` to
-  ``test11_*`` (``domain/suites/``; their README says in which voices, docs/language.md which
+  ``test13_*`` (``domain/suites/``; their README says in which voices, docs/language.md which
   were development data when each figure was measured). Each was a blind test when first read;
-  ``test10_*`` and ``test11_*`` are the ones no grounder has been revised or trained on.
+  ``test12_*`` and ``test13_*`` are the ones no grounder has been revised or trained on.
 
 ``sets`` picks the rewording and refusal sets read (:data:`SET_NAMES`; ``dev`` is the first
 three kinds' own files); the canonical instructions are always read.
@@ -40,7 +40,7 @@ REFUSED = SUITES_DIR / "refused_instructions.json"
 #: the order they were written
 EXTRA_SETS = tuple((name, SUITES_DIR / f"{name}_rewordings.json", SUITES_DIR / f"{name}_refused.json")
                    for name in ("heldout", "test", "dev3", "test3", "test4", "test5", "test6",
-                                "test7", "test8", "test9", "test10", "test11"))
+                                "test7", "test8", "test9", "test10", "test11", "test12", "test13"))
 #: the sets ``evaluate_grounder(sets=...)`` can pick
 SET_NAMES = ("dev",) + tuple(name for name, _r, _p in EXTRA_SETS)
 

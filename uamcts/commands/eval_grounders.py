@@ -14,6 +14,7 @@ import sys
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from uamcts.models.grounders import DEFAULT_GROUNDER, GROUNDER_NAMES
+    from uamcts.models.grounders.evaluation import SET_NAMES
 
     parser.add_argument("--grounders", default=DEFAULT_GROUNDER, metavar="G1,G2",
                         help=f"grounders to measure, comma separated: {', '.join(GROUNDER_NAMES)} "
@@ -28,8 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="read a seeded sample of N rewordings and N refused texts of every set "
                              "(canonical instructions all), for slow grounders; default: every text")
     parser.add_argument("--sets", default=None, metavar="S1,S2",
-                        help="rewording and refusal sets to read: dev, heldout, test, dev3, test3 "
-                             "to test11 (default: all; the canonical instructions are always read)")
+                        help=f"rewording and refusal sets to read: {', '.join(SET_NAMES)} (default: "
+                             "all; the canonical instructions are always read)")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="write grounding.md and grounding.json here")
     parser.add_argument("--json", action="store_true", help="print the reports as JSON")
