@@ -8,7 +8,10 @@ sure (``sure``), and its refusals of what the kitchen cannot do or what contradi
 rules read those clearly; not where the only thing it cannot do is an unknown word after "in" or
 "on", "on Friday", "in this house", which is asked, unless the word names a kitchen thing this
 kitchen lacks or the robot's hand, :data:`~uamcts.models.grounders.lexicon.ABSENT_PLACES` and its
-neighbours); every other text is asked
+neighbours; and not where they read one thing in two places, which is asked and whose second
+reading is taken only at ``two_places_sure`` or more, with the thing in one of those places: an
+aside misread as a second place is common, a real contradiction the second grounder reads
+unsure); every other text is asked
 of the second grounder, whose reading is taken where it understands it and it passes three
 checks, else the rules' own answer stands:
 
@@ -29,7 +32,8 @@ grounder cannot be built (its extra not installed: ``pip install 'uamcts[hf-grou
 rules' answer stands, counted in ``usage()["second_unavailable"]`` with the reason.
 
 Options: ``second`` (a registry name, default ``hf``), ``second_options`` (its keyword options),
-``sure`` (the rules' confidence kept without asking, default 0.95), ``threshold``.
+``sure`` (the rules' confidence kept without asking, default 0.95), ``two_places_sure`` (default
+0.9), ``threshold``.
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ class CascadeGrounder(GoalGrounder):
     name = "cascade"
 
     def __init__(self, *, second: str = "hf", second_options: dict | None = None, sure: float = 0.95,
-                 **kw: Any):
+                 two_places_sure: float = 0.9, **kw: Any):
         super().__init__(**kw)
         from uamcts.models.grounders.rules import RulesGrounder
 
@@ -61,18 +65,22 @@ class CascadeGrounder(GoalGrounder):
             raise ConfigError(f"option 'second' must be another grounder than {second!r}")
         if isinstance(sure, bool) or not isinstance(sure, (int, float)) or not 0.0 <= float(sure) <= 1.0:
             raise ConfigError(f"option 'sure' must be a number in [0, 1], got {sure!r}")
+        if isinstance(two_places_sure, bool) or not isinstance(two_places_sure, (int, float)) or \
+                not 0.0 <= float(two_places_sure) <= 1.0:
+            raise ConfigError(f"option 'two_places_sure' must be a number in [0, 1], got {two_places_sure!r}")
         if second_options is not None and not isinstance(second_options, dict):
             raise ConfigError(f"option 'second_options' must be a dict, got {second_options!r}")
         from uamcts.models.grounders.base import grounder_class
         from uamcts.models.options import check_options
 
         self.sure = float(sure)
+        self.two_places_sure = float(two_places_sure)
         self.first = RulesGrounder(threshold=self.threshold, cache_size=0)
         check_options("grounder", second, grounder_class(second), second_options or {})
         self._second_spec = (second, dict(second_options or {}))
         self._second: GoalGrounder | None = None
         self.asked = 0  # texts the second grounder was asked
-        self.rejected = {"unnamed_object": 0, "unnamed_place": 0, "fewer_literals": 0}  # its readings not taken, by check
+        self.rejected = {"two_places": 0, "unnamed_object": 0, "unnamed_place": 0, "fewer_literals": 0}  # its readings not taken, by check
         self.unavailable: str | None = None  # why the second grounder could not be built
         self.unavailable_count = 0
 
@@ -89,11 +97,12 @@ class CascadeGrounder(GoalGrounder):
 
     def _cache_extra(self) -> str:
         name, options = self._second_spec
-        return f"{super()._cache_extra()}|{self.sure}|{name}|{sorted(options.items())!r}"
+        return f"{super()._cache_extra()}|{self.sure}|{self.two_places_sure}|{name}|{sorted(options.items())!r}"
 
     def info(self) -> dict[str, Any]:
         name, options = self._second_spec
-        return {**super().info(), "sure": self.sure, "second": name, "second_options": options}
+        return {**super().info(), "sure": self.sure, "two_places_sure": self.two_places_sure, "second": name,
+                "second_options": options}
 
     def usage(self) -> dict[str, Any]:
         out = {**super().usage(), "second_asked": self.asked, "second_rejected": dict(self.rejected)}
@@ -107,8 +116,9 @@ class CascadeGrounder(GoalGrounder):
         first = self.first._ground(instruction, facts)
         if first.goal is not None and first.confidence >= self.sure:
             return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
+        two_places = _TWO_PLACES.match(first.reason) if first.goal is None else None
         if first.goal is None and first.reason.startswith(DEFINITE_REFUSALS) and \
-                not only_unknown_places(first.reason):
+                not only_unknown_places(first.reason) and two_places is None:
             return Grounding(None, 0.0, "cascade:rules", reason=first.reason)
         if not names_a_kitchen_thing(instruction):
             return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
@@ -122,6 +132,12 @@ class CascadeGrounder(GoalGrounder):
             return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
         self.asked += 1
         second = second_grounder.ground(instruction, facts)
+        if two_places is not None and not _one_of_the_places(second, two_places, self.two_places_sure):
+            # the rules read one thing put in two places: a contradiction, or their misreading of
+            # an aside ("sponge in the drawer - pan in the cupboard - knife, sink"); the second
+            # reading is taken only where it is sure and puts the thing in one of those places
+            self.rejected["two_places"] += 1
+            return Grounding(None, 0.0, "cascade:rules", reason=first.reason)
         if second.understood(self.threshold):
             unnamed = objects_not_named(second.goal, instruction)
             if unnamed:
@@ -159,6 +175,18 @@ def names_a_kitchen_thing(text: str) -> bool:
 
 
 _UNKNOWN_PLACE = re.compile(r"^there is no (\S+) in this kitchen$")
+_TWO_PLACES = re.compile(r"^the goal puts the (\w+) in two places at once: ([\w, ]+)$")
+
+
+def _one_of_the_places(second: Grounding, two_places: re.Match, sure: float) -> bool:
+    """Whether ``second`` is sure (``sure``) and puts the thing the rules put in two places in
+    one of them (``two_places``: the rules' refusal, matched)."""
+    if second.goal is None or second.confidence < sure:
+        return False
+    from uamcts.domain.goals import object_goals
+
+    thing, places = two_places.group(1), {p.strip() for p in two_places.group(2).split(",")}
+    return any(og.obj == thing and og.where in places for og in object_goals(second.goal))
 
 
 def only_unknown_places(reason: str) -> bool:

@@ -57,8 +57,14 @@ for _name, _things in _COUNTER_OF.items():
         for word in ("counter", "countertop", "worktop")) + tuple(
         f"{thing} {word}" for thing in _things for word in ("counter", "countertop", "worktop"))
 
+#: the stove's burners said as a cook says them ("the left eye of the stove") or a sailor
+#: ("the port burner")
+_BURNER_SIDE_WORDS = {"left": ("left", "port"), "right": ("right", "starboard")}
 for _side in ("left", "right"):
     RECEPTACLE_PHRASES[f"burner_{_side}"] = tuple(
+        f"{word} {noun}" for word in _BURNER_SIDE_WORDS[_side][1:] for noun in ("burner", "ring", "hob")) + tuple(
+        f"{_side} {eye}{tail}" for eye in ("eye", "eye of the stove", "eye on the stove")
+        for tail in ("",)) + tuple(
         f"{pre}{_side}{hand} {noun}" for pre in ("", "stove ", "cooker ")
         for hand in ("", " hand") for noun in ("burner", "hob", "ring", "stove burner",
                                                "cooker ring", "plate")) + tuple(

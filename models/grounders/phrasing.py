@@ -68,6 +68,27 @@ _INCLUDED = re.compile(r",\s*(?:the |that |including the )?[a-z ]{1,25}? include
 _ALL_TOO = re.compile(r"\b((?:every|all|each)(?: the)? (?:appliances?|doors?|switch(?:es)?)|everything),\s*"
                       r"(?:the |that |even the |including the )?[a-z ]{1,25}?(?: included| too| as well)\s*,")
 _SINGLE = re.compile(r"\b(every|each|any|a) single\b")
+#: "all appliances, including both burners, are off": an aside inside the phrase
+_INCLUDING = re.compile(r"\b((?:every|all|each)(?: the)? (?:appliances?|doors?|switch(?:es)?)|everything),\s*"
+                        r"including (?:the |both |that )?[a-z ]{1,25}?\s*,")
+#: the switch's words said as its verb: "off everything", "on the tap" (Singaporean, Nigerian,
+#: Indian English), at the start of a clause ("on" only before the tap or the microwave: "wash the
+#: pan, on the right ring" puts it there)
+_SWITCHABLE = (r"(?:the |that |both |all |every )?(?:tap|faucet|water|microwave|stove|cooker|burners?|"
+               r"hobs?|rings?|(?:left|right)(?: hand)? (?:burner|hob|ring)|appliances?|everything|all)")
+_OFF_ON_VERB = re.compile(rf"(^|[,;:.!?-] ?|\bthen |\band then |\bafter that |\band )(off) (?={_SWITCHABLE}\b)|"
+                          rf"(^|[.;!?] ?|\bthen |\band then |\bafter that )(on) (?=(?:the |that )?(?:tap|faucet|water|microwave)\b)")
+#: "cut off the water", "cut everything off", "cut it on" (American Southern): switching, where the
+#: thing cut is a switch (a slice cut off the loaf is no switch)
+_CUT_SWITCH = re.compile(rf"\bcut(?:s|ting)? (off|on) (?={_SWITCHABLE}\b)")
+_CUT_THING_SWITCH = re.compile(rf"\bcut(?:s|ting)? ({_SWITCHABLE}|it|them) (off|on)\b")
+_IS_CUT = re.compile(r"\b(everything|all|it all)(?:'s| is| are)? cut (off|on)\b")
+#: "leave her lit", "set her on the ring": a thing called "she", as sailors and cooks do
+_SHE_THING = re.compile(r"\b(leave|keep|set|put|get|have|scrub|wash|stow) her\b(?= (?:lit|on|off|running|going|"
+                        r"clean|in|on|onto|down|up)\b)")
+#: "if all the doors were closed": as a wish, what should be
+_WERE_AS_WISH = re.compile(r"\b((?:all|every|each|both) (?:the |of the )?(?:doors?|appliances?|burners?|"
+                           r"rings?|switch(?:es)?)|everything) were\b")
 #: "please see that", "check that", "see to it that", "be sure": what the request must make true
 _SEE_THAT = re.compile(r"\b(?:(?:please )?(?:see|check|confirm|make certain)(?: to it)? that|"
                        r"be (?:sure|certain) (?:that )?)")
@@ -241,6 +262,13 @@ def plain_request(text: str) -> str:
     and its paraphrases said plainly ("give it a wash": wash it; "see that": make sure)."""
     text = _GIVE_A.sub(r"\2 \1", text)
     text = _SINGLE.sub(r"\1", text)
+    text = _INCLUDING.sub(r"\1 ", text)
+    text = _CUT_SWITCH.sub(r"switch \1 ", text)
+    text = _CUT_THING_SWITCH.sub(r"switch \1 \2", text)
+    text = _IS_CUT.sub(r"\1 switched \2", text)
+    text = _OFF_ON_VERB.sub(lambda m: f"{m.group(1) or m.group(3)}switch {m.group(2) or m.group(4)} ", text)
+    text = _WERE_AS_WISH.sub(r"\1 should be", text)
+    text = _SHE_THING.sub(r"\1 it", text)
     text = _INCLUDED.sub(" ", text)
     text = _ALL_TOO.sub(r"\1 ", text)
     text = _FRAMES.sub(" , ", text)

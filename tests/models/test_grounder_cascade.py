@@ -15,6 +15,7 @@ class _Second(GoalGrounder):
 
     name = "second"
     READS = ["in(apple,fridge)"]
+    CONFIDENCE = 0.9
 
     def __init__(self, **kw):
         super().__init__(**kw)
@@ -22,7 +23,7 @@ class _Second(GoalGrounder):
 
     def _ground(self, instruction, facts):
         self.texts.append(instruction)
-        return Grounding(make_goal(self.READS, []), 0.9, self.name)
+        return Grounding(make_goal(self.READS, []), self.CONFIDENCE, self.name)
 
 
 @pytest.fixture
@@ -123,7 +124,6 @@ def test_refusals_the_rules_read_clearly_stand(cascade):
     from uamcts.models.grounders.cascade import DEFINITE_REFUSALS
 
     for text in ("Slice the mug", "Open the fridge and keep the fridge closed",
-                 "the apple in the fridge and also on the table",  # two places: a contradiction
                  "Keep holding the mug and the cup."):  # two things in one hand
         g = cascade.ground(text)
         assert not g.understood(cascade.threshold), text
@@ -172,10 +172,32 @@ def test_places_not_named(goal, text, unnamed):
     assert places_not_named(parse_goal(goal), text) == unnamed
 
 
+def test_one_thing_in_two_places_is_asked_and_taken_only_where_sure_of_one_of_them(cascade):
+    text = "the apple in the fridge and also on the table"  # a contradiction, or an aside misread
+    first = make_grounder("rules").ground(text)
+    assert first.goal is None and "two places" in first.reason
+    _Second.CONFIDENCE = 0.8  # below two_places_sure (0.9): the refusal stands
+    try:
+        g = cascade.ground(text)
+        assert cascade.second.texts == [text]
+        assert not g.understood(cascade.threshold) and g.reason == first.reason
+        assert cascade.usage()["second_rejected"]["two_places"] == 1
+        _Second.CONFIDENCE = 0.95
+        _Second.READS = ["in(apple,cabinet)"]  # sure, but of neither place
+        assert not cascade.ground(text + ".").understood(cascade.threshold)
+        _Second.READS = ["in(apple,fridge)"]  # sure, and one of them
+        g = cascade.ground(text + "!")
+        assert g.grounder == "cascade:second" and g.goal.true == ("in(apple,fridge)",)
+    finally:
+        _Second.CONFIDENCE, _Second.READS = 0.9, ["in(apple,fridge)"]
+
+
 def test_options_are_checked():
     with pytest.raises(ConfigError, match="sure"):
         CascadeGrounder(sure=1.5, second="embedding")
     with pytest.raises(ConfigError, match="second"):
         CascadeGrounder(second="cascade")
+    with pytest.raises(ConfigError, match="two_places_sure"):
+        CascadeGrounder(two_places_sure=2, second="embedding")
     with pytest.raises(ConfigError, match="thresh"):  # the second's options, before it is built
         CascadeGrounder(second="embedding", second_options={"thresh": 0.5})

@@ -37,3 +37,31 @@ def test_two_states_with_both_after_them_are_both_asked():
     assert r.understood() and format_goal(r.goal) == "clean(mug), hot(mug), on(mug,dining_table)"
     r = g.ground("Get the cup cold and warm both, then onto the table.")
     assert not r.understood() and "contradicts itself" in r.reason
+
+
+@pytest.mark.parametrize("text, goal", [
+    # the switch's word as its verb, at a clause's start
+    ("Bin the apple, then shut every door and off everything.", "in(apple,trash_can), tidy"),
+    ("On the tap and leave it running.", "is_on(faucet)"),
+    # "on" before a burner after a comma is a place, not a switch
+    ("Wash the pan, on the left ring.", "clean(pan), on(pan,burner_left)"),
+    # "cut off" and "cut on" said of switches; a slice cut off stays a slice
+    ("Put the mug in the sink and cut off the water.", "in(mug,sink_basin), not is_on(faucet)"),
+    ("Set the pan on the right burner and cut it on.", "on(pan,burner_right), is_on(burner_right)"),
+    ("Put the cup in the sink, then everything's cut off and every door shut.", "in(cup,sink_basin), tidy"),
+    ("Cut a slice off the loaf and put it in the fridge.", "in(bread_slice,fridge)"),
+    # a wish's "were" and an aside after "including"
+    ("Mug in the cupboard; it'd be nice if all the doors were closed and every appliance turned off.",
+     "in(mug,cabinet), tidy"),
+    ("Apple in the fridge, all doors closed and all appliances, including both burners, off.",
+     "in(apple,fridge), tidy"),
+    # the burners as a cook and a sailor call them, and a thing called "her"
+    ("Put the pan on the left eye of the stove.", "on(pan,burner_left)"),
+    ("Pan on the starboard ring, and leave her lit.", "on(pan,burner_right), is_on(burner_right)"),
+])
+def test_switch_words_and_burner_names_of_more_voices(text, goal):
+    from uamcts.domain.goals import goal_key, parse_goal
+    from uamcts.models.grounders import make_grounder
+
+    r = make_grounder("rules").ground(text)
+    assert r.understood() and goal_key(r.goal) == goal_key(parse_goal(goal)), (r.goal, r.reason)
