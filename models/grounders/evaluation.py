@@ -12,9 +12,9 @@ Three kinds of text, each with its truth:
   when it is not understood;
 * **more sets** (:data:`EXTRA_SETS`), each written blind by someone who saw neither the
   grounders nor the other sets' texts: ``heldout_*``, ``test_*``, ``dev3_*`` and ``test3_*`` to
-  ``test13_*`` (``domain/suites/``; their README says in which voices, docs/language.md which
+  ``test15_*`` (``domain/suites/``; their README says in which voices, docs/language.md which
   were development data when each figure was measured). Each was a blind test when first read;
-  ``test12_*`` and ``test13_*`` are the ones no grounder has been revised or trained on.
+  ``test14_*`` and ``test15_*`` are the ones no grounder has been revised or trained on.
 
 ``sets`` picks the rewording and refusal sets read (:data:`SET_NAMES`; ``dev`` is the first
 three kinds' own files); the canonical instructions are always read.
