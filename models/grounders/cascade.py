@@ -139,20 +139,14 @@ class CascadeGrounder(GoalGrounder):
             self.rejected["two_places"] += 1
             return Grounding(None, 0.0, "cascade:rules", reason=first.reason)
         if second.understood(self.threshold):
-            unnamed = objects_not_named(second.goal, instruction)
-            if unnamed:
-                self.rejected["unnamed_object"] += 1
-                reason = (f"{second.grounder} read {', '.join(unnamed)}, which the text does not name"
-                          if first.goal is None else first.reason)
-                return Grounding(first.goal, first.confidence if first.goal is not None else 0.0,
-                                 "cascade:rules", reason=reason)
-            unplaced = places_not_named(second.goal, instruction)
-            if unplaced:
-                self.rejected["unnamed_place"] += 1
-                reason = (f"{second.grounder} read {', '.join(unplaced)}, which the text does not name"
-                          if first.goal is None else first.reason)
-                return Grounding(first.goal, first.confidence if first.goal is not None else 0.0,
-                                 "cascade:rules", reason=reason)
+            for check, unnamed in (("unnamed_object", objects_not_named(second.goal, instruction)),
+                                   ("unnamed_place", places_not_named(second.goal, instruction))):
+                if unnamed:
+                    self.rejected[check] += 1
+                    reason = (f"{second.grounder} read {', '.join(unnamed)}, which the text does not name"
+                              if first.goal is None else first.reason)
+                    return Grounding(first.goal, first.confidence if first.goal is not None else 0.0,
+                                     "cascade:rules", reason=reason)
             if first.goal is not None and _literals(second.goal) < _literals(first.goal):
                 self.rejected["fewer_literals"] += 1
                 return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
