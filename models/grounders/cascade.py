@@ -39,6 +39,7 @@ Options: ``second`` (a registry name, default ``hf``), ``second_options`` (its k
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -63,11 +64,9 @@ class CascadeGrounder(GoalGrounder):
 
         if second in ("cascade", "rules"):
             raise ConfigError(f"option 'second' must be another grounder than {second!r}")
-        if isinstance(sure, bool) or not isinstance(sure, (int, float)) or not 0.0 <= float(sure) <= 1.0:
-            raise ConfigError(f"option 'sure' must be a number in [0, 1], got {sure!r}")
-        if isinstance(two_places_sure, bool) or not isinstance(two_places_sure, (int, float)) or \
-                not 0.0 <= float(two_places_sure) <= 1.0:
-            raise ConfigError(f"option 'two_places_sure' must be a number in [0, 1], got {two_places_sure!r}")
+        for option, value in (("sure", sure), ("two_places_sure", two_places_sure)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
+                raise ConfigError(f"option '{option}' must be a number in [0, 1], got {value!r}")
         if second_options is not None and not isinstance(second_options, dict):
             raise ConfigError(f"option 'second_options' must be a dict, got {second_options!r}")
         from uamcts.models.grounders.base import grounder_class
@@ -139,8 +138,8 @@ class CascadeGrounder(GoalGrounder):
             self.rejected["two_places"] += 1
             return Grounding(None, 0.0, "cascade:rules", reason=first.reason)
         if second.understood(self.threshold):
-            for check, unnamed in (("unnamed_object", objects_not_named(second.goal, instruction)),
-                                   ("unnamed_place", places_not_named(second.goal, instruction))):
+            for check, find in (("unnamed_object", objects_not_named), ("unnamed_place", places_not_named)):
+                unnamed = find(second.goal, instruction)
                 if unnamed:
                     self.rejected[check] += 1
                     reason = (f"{second.grounder} read {', '.join(unnamed)}, which the text does not name"
@@ -183,19 +182,24 @@ def _one_of_the_places(second: Grounding, two_places: re.Match, sure: float) -> 
     return any(og.obj == thing and og.where in places for og in object_goals(second.goal))
 
 
+@lru_cache(maxsize=1)
+def _absent_words() -> frozenset[str]:
+    """The words of the kitchen things this kitchen lacks, and of the robot's hand."""
+    from uamcts.models.grounders.lexicon import ABSENT_OBJECTS, ABSENT_PLACES, SELF_PLACES
+
+    return frozenset(w for phrase in ABSENT_PLACES | ABSENT_OBJECTS | SELF_PLACES for w in phrase.split())
+
+
 def only_unknown_places(reason: str) -> bool:
     """Whether the rules refused only for words after "in" or "on" they do not know, none of
     them a kitchen thing this kitchen lacks or the robot's own hand (``reason``: the rules'
     refusal)."""
-    from uamcts.models.grounders.lexicon import ABSENT_OBJECTS, ABSENT_PLACES, SELF_PLACES
-
     prefix = "the kitchen cannot do this: "
     if not reason.startswith(prefix):
         return False
-    absent_words = {w for phrase in ABSENT_PLACES | ABSENT_OBJECTS | SELF_PLACES for w in phrase.split()}
     for part in reason[len(prefix):].split("; "):
         m = _UNKNOWN_PLACE.match(part)
-        if m is None or m.group(1) in absent_words:
+        if m is None or m.group(1) in _absent_words():
             return False
     return True
 
