@@ -1,30 +1,43 @@
-"""The ``cascade`` grounder: the rules grounder first, a language model where the rules are unsure.
+"""The ``cascade`` grounder: the rules grounder and a language model, each checking the other.
 
-The rules grounder is precise where it reads (readings at confidence >= 0.95 were right 93-97%
+The rules grounder is precise where it is sure (readings at confidence >= 0.95 were right 93-97%
 of the time on every development set, docs/language.md) and reads few of a new person's
-phrasings; the ``hf`` grounder (SmolLM2-135M and its adapter trained here) reads more of them
-and is slower (seconds a text on two cores). The cascade keeps the rules' reading when it is
-sure (``sure``), and its refusals of what the kitchen cannot do or what contradicts itself (the
-rules read those clearly; not where the only thing it cannot do is an unknown word after "in" or
-"on", "on Friday", "in this house", which is asked, unless the word names a kitchen thing this
-kitchen lacks or the robot's hand, :data:`~uamcts.models.grounders.lexicon.ABSENT_PLACES` and its
-neighbours; and not where they read one thing in two places, which is asked and whose second
-reading is taken only at ``two_places_sure`` or more, with the thing in one of those places: an
-aside misread as a second place is common, a real contradiction the second grounder reads
-unsure); every other text is asked
-of the second grounder, whose reading is taken where it understands it and it passes three
-checks, else the rules' own answer stands:
+phrasings; the ``hf`` grounder (SmolLM2-135M and its adapter trained here) reads more of them, is
+slower (seconds a text on two cores), and drops a part of a long request more often than it
+misreads one. The cascade reads every text with the rules, and asks the second grounder of every
+text that names a kitchen thing, except where the rules read a refusal clearly:
 
-- **every object its goal names is named in the text** (a vocabulary phrase of the object, or for
-  a slice its loaf or a slice phrase): a language model trained to answer with vocabulary facts
-  writes some object into a request the kitchen cannot do ("heat the knife" read as a hot mug);
-  the rules' lexicon says which objects a text names, whatever the grammar around them;
-- **every place its goal puts an object is named in the text** (a phrase of that place; for a
-  counter, any counter or the fixture it stands beside; for a burner, any burner or the stove): a
-  request for a place the kitchen lacks ("the mug in the car") must not become a place it has;
-- **it does not drop what the rules read**: where the rules' own reading holds every literal of
-  the language model's and more, the rules' reading stands (the small model's measured failure is
-  writing one object goal of a composition, docs/language.md).
+- **the rules' refusals stand** where they read what the kitchen cannot do or a contradiction,
+  except (i) where the only impossibility is an unknown word after "in" or "on" ("on Friday",
+  "in this house"; not a kitchen thing this kitchen lacks nor the robot's hand,
+  :data:`~uamcts.models.grounders.lexicon.ABSENT_PLACES` and its neighbours): asked as any text;
+  (ii) where they read one thing in two places (an aside misread as a second place is common, a
+  real contradiction the second grounder reads unsure): the second reading is taken only at
+  ``two_places_sure`` or more with the thing in one of those places; (iii) where every
+  impossibility is a verb the rules gave the wrong thing ("warm the loaf, and wash the mug" read
+  as a washed loaf; "the cup in the icebox" read as moving the fridge): taken at
+  ``misread_sure`` or more where the second reading gives that state to another thing the text
+  names, or uses that fixture as a place;
+- **where both read the same goal** it is taken, at the higher confidence;
+- **where the rules are sure** (``sure``) their reading stands, unless the second grounder reads
+  every literal of the rules' and more, passing the checks below (the rules skip a phrase they do
+  not know, "put the pan on the right fire", and are sure of the rest). A second grounder that
+  reads no request where the rules are sure is not heeded: the shipped ``hf`` adapter refused
+  short plain requests ("Put the mug in the microwave") until it was trained on them;
+- **elsewhere** the second reading is taken where it is understood and passes three checks, else
+  the rules' own answer stands:
+
+  - **every object its goal names is named in the text** (a vocabulary phrase of the object, or
+    for a slice its loaf or a slice phrase): a language model trained to answer with vocabulary
+    facts writes some object into a request the kitchen cannot do ("heat the knife" read as a
+    hot mug); the rules' lexicon says which objects a text names, whatever the grammar around
+    them;
+  - **every place its goal puts an object is named in the text** (a phrase of that place; for a
+    counter, any counter or the fixture it stands beside; for a burner, any burner or the stove):
+    a request for a place the kitchen lacks ("the mug in the car") must not become a place it
+    has;
+  - **it does not drop what the rules read**: where the rules' own reading holds every literal
+    of the language model's and more, the rules' reading stands.
 
 A text that names nothing in the kitchen (no object, receptacle or appliance the lexicon knows)
 is refused without asking: no reading of it could pass the first check. Where the second
@@ -32,8 +45,10 @@ grounder cannot be built (its extra not installed: ``pip install 'uamcts[hf-grou
 rules' answer stands, counted in ``usage()["second_unavailable"]`` with the reason.
 
 Options: ``second`` (a registry name, default ``hf``), ``second_options`` (its keyword options),
-``sure`` (the rules' confidence kept without asking, default 0.95), ``two_places_sure`` (default
-0.9), ``threshold``.
+``sure`` (default 0.95), ``verify`` (ask the second grounder of the rules' sure readings too,
+default true; false keeps a sure reading without asking, and never loads the language model for
+the built-in tasks' own instructions), ``two_places_sure`` (default 0.7), ``misread_sure``
+(default 0.7), ``threshold``.
 """
 
 from __future__ import annotations
@@ -58,13 +73,15 @@ class CascadeGrounder(GoalGrounder):
     name = "cascade"
 
     def __init__(self, *, second: str = "hf", second_options: dict | None = None, sure: float = 0.95,
-                 two_places_sure: float = 0.9, **kw: Any):
+                 verify: bool = True, two_places_sure: float = 0.7, misread_sure: float = 0.7, **kw: Any):
         super().__init__(**kw)
         from uamcts.models.grounders.rules import RulesGrounder
 
         if second in ("cascade", "rules"):
             raise ConfigError(f"option 'second' must be another grounder than {second!r}")
-        for option, value in (("sure", sure), ("two_places_sure", two_places_sure)):
+        if not isinstance(verify, bool):
+            raise ConfigError(f"option 'verify' must be true or false, got {verify!r}")
+        for option, value in (("sure", sure), ("two_places_sure", two_places_sure), ("misread_sure", misread_sure)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
                 raise ConfigError(f"option '{option}' must be a number in [0, 1], got {value!r}")
         if second_options is not None and not isinstance(second_options, dict):
@@ -74,19 +91,23 @@ class CascadeGrounder(GoalGrounder):
 
         self.sure = float(sure)
         self.two_places_sure = float(two_places_sure)
+        self.misread_sure = float(misread_sure)
+        self.verify = verify
         self.first = RulesGrounder(threshold=self.threshold, cache_size=0)
         check_options("grounder", second, grounder_class(second), second_options or {})
         self._second_spec = (second, dict(second_options or {}))
         self._second: GoalGrounder | None = None
         self.asked = 0  # texts the second grounder was asked
-        self.rejected = {"two_places": 0, "unnamed_object": 0, "unnamed_place": 0, "fewer_literals": 0}  # its readings not taken, by check
+        self.rejected = {"two_places": 0, "misread": 0, "unnamed_object": 0, "unnamed_place": 0,
+                         "fewer_literals": 0}  # its readings not taken, by check
+        self.confirmed = 0  # texts both read the same
         self.unavailable: str | None = None  # why the second grounder could not be built
         self.unavailable_count = 0
 
     @property
     def second(self) -> GoalGrounder:
-        """Built when first asked: a language model takes half a minute to load, and the rules
-        are sure of every built-in task's own instruction."""
+        """Built when first asked: a language model takes seconds to load, and with ``verify``
+        off the rules are sure of every built-in task's own instruction."""
         if self._second is None:
             from uamcts.models.grounders.base import make_grounder
 
@@ -96,15 +117,17 @@ class CascadeGrounder(GoalGrounder):
 
     def _cache_extra(self) -> str:
         name, options = self._second_spec
-        return f"{super()._cache_extra()}|{self.sure}|{self.two_places_sure}|{name}|{sorted(options.items())!r}"
+        return (f"{super()._cache_extra()}|{self.sure}|{self.verify}|{self.two_places_sure}|{self.misread_sure}|"
+                f"{name}|{sorted(options.items())!r}")
 
     def info(self) -> dict[str, Any]:
         name, options = self._second_spec
-        return {**super().info(), "sure": self.sure, "two_places_sure": self.two_places_sure, "second": name,
-                "second_options": options}
+        return {**super().info(), "sure": self.sure, "verify": self.verify, "two_places_sure": self.two_places_sure,
+                "misread_sure": self.misread_sure, "second": name, "second_options": options}
 
     def usage(self) -> dict[str, Any]:
-        out = {**super().usage(), "second_asked": self.asked, "second_rejected": dict(self.rejected)}
+        out = {**super().usage(), "second_asked": self.asked, "second_confirmed": self.confirmed,
+               "second_rejected": dict(self.rejected)}
         if self.unavailable is not None:
             out["second_unavailable"] = {"count": self.unavailable_count, "reason": self.unavailable}
         if self._second is not None:
@@ -113,14 +136,58 @@ class CascadeGrounder(GoalGrounder):
 
     def _ground(self, instruction: str, facts: np.ndarray | None) -> Grounding:
         first = self.first._ground(instruction, facts)
-        if first.goal is not None and first.confidence >= self.sure:
-            return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
+        sure = first.goal is not None and first.confidence >= self.sure
+        rules = Grounding(first.goal, first.confidence if first.goal is not None else 0.0, "cascade:rules",
+                          reason=first.reason)
+        if sure and not self.verify:
+            return rules
         two_places = _TWO_PLACES.match(first.reason) if first.goal is None else None
-        if first.goal is None and first.reason.startswith(DEFINITE_REFUSALS) and \
-                not only_unknown_places(first.reason) and two_places is None:
-            return Grounding(None, 0.0, "cascade:rules", reason=first.reason)
+        definite = first.goal is None and first.reason.startswith(DEFINITE_REFUSALS) and \
+            not only_unknown_places(first.reason) and two_places is None
+        if definite and not may_be_misread(first.reason):
+            return rules
         if not names_a_kitchen_thing(instruction):
-            return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
+            return rules
+        second = self._ask(instruction, facts)
+        if second is None:
+            return rules
+        if two_places is not None:
+            # the rules read one thing put in two places: a contradiction, or their misreading of
+            # an aside ("sponge in the drawer - pan in the cupboard - knife, sink"); the second
+            # reading is taken only where it is sure and puts the thing in one of those places
+            if not _one_of_the_places(second, two_places, self.two_places_sure):
+                self.rejected["two_places"] += 1
+                return rules
+        elif definite:
+            if not (second.goal is not None and second.confidence >= self.misread_sure
+                    and misread(first.reason, second.goal)):
+                self.rejected["misread"] += 1
+                return rules
+        if first.goal is not None and second.goal is not None and _literals(second.goal) == _literals(first.goal):
+            self.confirmed += 1
+            return Grounding(first.goal, max(first.confidence, second.confidence), "cascade:rules",
+                             reason=first.reason, details={"confirmed_by": second.grounder,
+                                                           "second_confidence": float(second.confidence)})
+        if not second.understood(self.threshold):
+            return rules
+        for check, find in (("unnamed_object", objects_not_named), ("unnamed_place", places_not_named)):
+            unnamed = find(second.goal, instruction)
+            if unnamed:
+                self.rejected[check] += 1
+                if first.goal is None:
+                    return Grounding(None, 0.0, "cascade:rules",
+                                     reason=f"{second.grounder} read {', '.join(unnamed)}, which the text does not name")
+                return rules
+        if first.goal is not None:
+            if sure and not _literals(second.goal) > _literals(first.goal):
+                return rules  # sure rules are kept unless the second reads all of theirs and more
+            if _literals(second.goal) < _literals(first.goal):
+                self.rejected["fewer_literals"] += 1
+                return rules
+        return Grounding(second.goal, second.confidence, f"cascade:{second.grounder}", reason=second.reason)
+
+    def _ask(self, instruction: str, facts: np.ndarray | None) -> Grounding | None:
+        """The second grounder's reading, or None where it cannot be built."""
         if self.unavailable is None:
             try:
                 second_grounder = self.second
@@ -128,30 +195,9 @@ class CascadeGrounder(GoalGrounder):
                 self.unavailable = f"{type(e).__name__}: {e}"
         if self.unavailable is not None:
             self.unavailable_count += 1
-            return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
+            return None
         self.asked += 1
-        second = second_grounder.ground(instruction, facts)
-        if two_places is not None and not _one_of_the_places(second, two_places, self.two_places_sure):
-            # the rules read one thing put in two places: a contradiction, or their misreading of
-            # an aside ("sponge in the drawer - pan in the cupboard - knife, sink"); the second
-            # reading is taken only where it is sure and puts the thing in one of those places
-            self.rejected["two_places"] += 1
-            return Grounding(None, 0.0, "cascade:rules", reason=first.reason)
-        if second.understood(self.threshold):
-            for check, find in (("unnamed_object", objects_not_named), ("unnamed_place", places_not_named)):
-                unnamed = find(second.goal, instruction)
-                if unnamed:
-                    self.rejected[check] += 1
-                    reason = (f"{second.grounder} read {', '.join(unnamed)}, which the text does not name"
-                              if first.goal is None else first.reason)
-                    return Grounding(first.goal, first.confidence if first.goal is not None else 0.0,
-                                     "cascade:rules", reason=reason)
-            if first.goal is not None and _literals(second.goal) < _literals(first.goal):
-                self.rejected["fewer_literals"] += 1
-                return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
-            return Grounding(second.goal, second.confidence, f"cascade:{second.grounder}",
-                             reason=second.reason)
-        return Grounding(first.goal, first.confidence, "cascade:rules", reason=first.reason)
+        return second_grounder.ground(instruction, facts)
 
     def close(self) -> None:
         if self._second is not None:
@@ -200,6 +246,69 @@ def only_unknown_places(reason: str) -> bool:
     for part in reason[len(prefix):].split("; "):
         m = _UNKNOWN_PLACE.match(part)
         if m is None or m.group(1) in _absent_words():
+            return False
+    return True
+
+
+_CANNOT_PREFIX = "the kitchen cannot do this: "
+_CANNOT_STATE = re.compile(r"^(.+) cannot be (cleaned|heated|cooled|sliced)$")
+_CANNOT_MOVE = re.compile(r"^(.+) is not something the robot can move$")
+_STATE_OF = {"cleaned": "clean", "heated": "hot", "cooled": "cold", "sliced": "sliced"}
+
+
+@lru_cache(maxsize=1)
+def _names_of_texts() -> dict[str, str]:
+    """The vocabulary name of each object's and receptacle's text ("the bread loaf": bread)."""
+    from uamcts.domain.vocabulary import OBJECTS, RECEPTACLES
+
+    return {spec.text: spec.name for spec in (*OBJECTS, *RECEPTACLES)}
+
+
+def _misread_parts(reason: str) -> list[tuple[str, str, str]] | None:
+    """The parts of a "cannot do" refusal (``reason``) a misattributed verb explains, as
+    (kind, name, state): ("state", object, predicate) for "X cannot be heated", ("move",
+    receptacle, "") for "X is not something the robot can move", ("word", w, "") for an unknown
+    word after "in"/"on" that names no kitchen thing this kitchen lacks; None where any part is
+    something else (the request really asks what the kitchen cannot do)."""
+    if not reason.startswith(_CANNOT_PREFIX):
+        return None
+    names = _names_of_texts()
+    parts = []
+    for part in reason[len(_CANNOT_PREFIX):].split("; "):
+        if (m := _UNKNOWN_PLACE.match(part)) is not None and m.group(1) not in _absent_words():
+            parts.append(("word", m.group(1), ""))
+        elif (m := _CANNOT_STATE.match(part)) is not None and m.group(1) in names:
+            parts.append(("state", names[m.group(1)], _STATE_OF[m.group(2)]))
+        elif (m := _CANNOT_MOVE.match(part)) is not None and m.group(1) in names:
+            parts.append(("move", names[m.group(1)], ""))
+        else:
+            return None
+    return parts
+
+
+def may_be_misread(reason: str) -> bool:
+    """Whether every impossibility of the rules' refusal (``reason``) could be a verb they gave
+    the wrong thing (:func:`misread`)."""
+    return _misread_parts(reason) is not None
+
+
+def misread(reason: str, goal) -> bool:
+    """Whether ``goal`` (another reading) explains every impossibility of the rules' refusal
+    (``reason``) as a verb the rules gave the wrong thing: the state they could not give an
+    object it gives another ("warm up the loaf, wash the mug" read as a washed loaf), the fixture
+    they read as moved it uses as a place ("the cup in the icebox" read as moving the fridge)."""
+    from uamcts.domain.goals import object_goals
+
+    parts = _misread_parts(reason)
+    if parts is None or goal is None:
+        return False
+    literals = _literals(goal)
+    places = {og.where for og in object_goals(goal)}
+    for kind, name, state in parts:
+        if kind == "state" and not any(lit.startswith(f"{state}(") and lit != f"{state}({name})"
+                                       for lit in literals):
+            return False
+        if kind == "move" and name not in places:
             return False
     return True
 
@@ -257,5 +366,5 @@ def objects_not_named(goal, text: str) -> list[str]:
     return out
 
 
-__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "names_a_kitchen_thing", "objects_not_named",
-           "only_unknown_places", "places_not_named"]
+__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "may_be_misread", "misread", "names_a_kitchen_thing",
+           "objects_not_named", "only_unknown_places", "places_not_named"]

@@ -205,6 +205,21 @@ def load_smollm2(gguf_path: str | None = None):
     return tok, model
 
 
+@lru_cache(maxsize=2)
+def _adapted_smollm2(gguf_path: str | None, checkpoint: str, stamp):
+    """(tokenizer, model with the adapter of ``checkpoint``, its header), shared by every grounder
+    of this process that reads with it: the agent builds a grounder for each episode, and the
+    model is only read (decoding runs under ``torch.inference_mode``). ``stamp`` (the weights
+    file's time and size) keys a rewritten adapter apart."""
+    import copy
+
+    base_tok, base = load_smollm2(gguf_path)
+    model = copy.deepcopy(base)
+    header = load_adapter(checkpoint, model)
+    model.eval()
+    return base_tok, model, header
+
+
 # -- decoding ------------------------------------------------------------------------------------
 
 
@@ -337,12 +352,10 @@ class HFGrounder(GoalGrounder):
         self.checkpoint = None
         header: dict[str, Any] = {}
         if model is None or tokenizer is None:
-            import copy
-
-            base_tok, base = load_smollm2(gguf_path)
-            tokenizer, model = base_tok, copy.deepcopy(base)
             ck = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
-            header = load_adapter(ck, model)
+            weights = ck / "model.safetensors" if ck.is_dir() else ck
+            stamp = (weights.stat().st_mtime_ns, weights.stat().st_size) if weights.exists() else None
+            tokenizer, model, header = _adapted_smollm2(gguf_path, str(ck.resolve()), stamp)
             self.checkpoint = str(ck)
         elif checkpoint is not None:
             header = load_adapter(checkpoint, model)

@@ -164,6 +164,8 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
      _OFF_FALSE),
     (re.compile(rf"\b(?:close|closing|shut|shutting)(?: up)? {_ALL_DOORS}\b|"
                 r"\b(?:close|closing|shut|shutting) (?:everything(?: else)?|it all|them all)\b|"
+                # "close all and turn off all": "all" with nothing after it is every door
+                r"\b(?:close|shut) all(?= ?(?:and\b|[.,;!?]|please\b|$))|"
                 r"\b(?:close|shut) up(?: (?:after|behind) (?:yourself|you))?\b(?!\s+(?:the|a|an|that|this|"
                 r"it|them)\b)|\b(?:there is|there are|with) (?:not |no )(?:a |any |one )?(?:single )?"
                 r"(?:doors?|drawers?)(?: left)? open\b|"

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from uamcts.domain.goals import TIDY_FALSE, format_goal, goal_key, make_goal, parse_goal
 from uamcts.domain.tasks import TARGET_PLACES, TASKS, family_triples
-from uamcts.domain.vocabulary import APPLIANCES, OPENABLES, object_spec, receptacle_spec, ReceptacleKind
+from uamcts.domain.vocabulary import APPLIANCES, FACT_INDEX, OPENABLES, object_spec, receptacle_spec, ReceptacleKind
 
 # -- words ---------------------------------------------------------------------------------------
 
@@ -370,6 +370,67 @@ def phrase(rng, pieces, extras, tidy) -> tuple[str, list]:
     return text, order
 
 
+# -- short plain requests -----------------------------------------------------------------------
+
+_STATE_VERBS = {"clean": CLEAN_VERBS, "hot": HEAT_VERBS, "cold": COOL_VERBS}
+_STATE_ADJ = {"clean": CLEAN_ADJ, "hot": HOT_ADJ, "cold": COLD_ADJ}
+
+
+def short_request(rng: random.Random) -> tuple[str, list[str]]:
+    """A one-line request of one or two literals ("Put the mug in the microwave", "Wash the
+    cup", "Open the fridge", "Turn on the tap and put the pan on the left ring") and its answer.
+
+    The texts to refuse are mostly short imperatives ("put the apple in the freezer"); without
+    short requests beside them the model learns that a short imperative is refused."""
+    kind = rng.choices(["place", "state", "door", "switch", "two"], weights=[5, 2, 1, 1, 2])[0]
+
+    def place():
+        obj, props, where = _pick(rng, PIECES)
+        verb = _pick(rng, [v for v in PUT_VERBS if v != "leave"])
+        if props and rng.random() < 0.5:
+            text = f"{verb} a {_pick(rng, _STATE_ADJ[props[0]])} {_obj(rng, obj, article=False)} {_prep(rng, where)} {_rec(rng, where)}"
+        elif props:
+            text = f"{_pick(rng, _STATE_VERBS[props[0]])} {_obj(rng, obj)} and {verb} it {_prep(rng, where)} {_rec(rng, where)}"
+        else:
+            text = f"{verb} {_obj(rng, obj)} {_prep(rng, where)} {_rec(rng, where)}"
+        return text, goal_literals_of([(obj, props, where)], [], False)
+
+    def state():
+        while True:
+            o, p = _pick(rng, [o for o in OBJ_WORDS if not o.endswith("_slice")]), _pick(rng, list(_STATE_VERBS))
+            if f"{p}({o})" in FACT_INDEX:
+                return f"{_pick(rng, _STATE_VERBS[p])} {_obj(rng, o)}", [f"{p}({o})"]
+
+    def door():
+        d = _pick(rng, [x.name for x in OPENABLES])
+        if rng.random() < 0.5:
+            return f"open the {_pick(rng, DOOR_WORDS[d])}", [f"open({d})"]
+        return f"{_pick(rng, ['close', 'shut'])} the {_pick(rng, DOOR_WORDS[d])}", [f"not open({d})"]
+
+    def switch():
+        a = _pick(rng, [x.name for x in APPLIANCES])
+        w = f"the {_pick(rng, APP_WORDS[a])}"
+        if rng.random() < 0.5:
+            return _pick(rng, [f"turn on {w}", f"switch on {w}", f"turn {w} on"]), [f"is_on({a})"]
+        return _pick(rng, [f"turn off {w}", f"switch off {w}", f"turn {w} off"]), [f"not is_on({a})"]
+
+    if kind == "two":
+        (t1, l1), (t2, l2) = place(), _pick(rng, [door, switch, state])()
+        while any(x.split("(")[1] == y.split("(")[1] for x in l1 for y in l2 if x[:3] in ("hot", "col", "cle")
+                  or y[:3] in ("hot", "col", "cle")) and l2[0].split("(")[0] in _STATE_VERBS:
+            t2, l2 = state()  # a state of the thing placed: another thing's, so no draw contradicts itself
+        if rng.random() < 0.5:
+            (t1, l1), (t2, l2) = (t2, l2), (t1, l1)
+        text, lits = f"{t1} {_pick(rng, ['and', 'then', 'and then'])} {t2}", l1 + [x for x in l2 if x not in l1]
+    else:
+        text, lits = {"place": place, "state": state, "door": door, "switch": switch}[kind]()
+    if rng.random() < 0.3:
+        text = _pick(rng, POLITE_PRE) + text + _pick(rng, ["?", ".", ""]) + _pick(rng, POLITE_POST)
+    else:
+        text = text[0].upper() + text[1:] + _pick(rng, [".", "", "!"])
+    return text, lits
+
+
 # -- texts to refuse -----------------------------------------------------------------------------
 
 _SYLL = ["bl", "zor", "qua", "fli", "mip", "grok", "tev", "snu", "plo", "wib", "dra", "kex", "yum",
@@ -453,17 +514,26 @@ def refusal_text(rng: random.Random) -> str:
 # -- the data set --------------------------------------------------------------------------------
 
 
-def make_examples(n: int, seed: int = 0, refuse_fraction: float = 0.12) -> list[tuple[str, list[str]]]:
-    """``n`` (instruction, answer literals) pairs; the answer of a text to refuse is
-    ``["not understood"]``."""
+def make_examples(n: int, seed: int = 0, refuse_fraction: float = 0.12,
+                  short_fraction: float = 0.1) -> list[tuple[str, list[str]]]:
+    """``n`` (instruction, answer literals) pairs: ``refuse_fraction`` of them texts to refuse
+    (answer ``["not understood"]``), ``short_fraction`` short plain requests
+    (:func:`short_request`), the rest composed goals."""
     from uamcts.models.grounders.hf import NOT_UNDERSTOOD
 
     rng = random.Random(seed)
     bad = forbidden_goals()
     out = []
     while len(out) < n:
-        if rng.random() < refuse_fraction:
+        draw = rng.random()
+        if draw < refuse_fraction:
             out.append((refusal_text(rng), [NOT_UNDERSTOOD]))
+            continue
+        if draw < refuse_fraction + short_fraction:
+            text, lits = short_request(rng)
+            goal = parse_goal(lits)
+            if goal_key(goal) not in bad:
+                out.append((text, lits))
             continue
         pieces, extras, tidy = sample_goal(rng)
         lits0 = goal_literals_of(pieces, extras, tidy)

@@ -1,4 +1,4 @@
-"""The cascade grounder: the rules first, the second grounder only where the rules are unsure."""
+"""The cascade grounder: the rules and a second grounder, each checking the other."""
 
 from __future__ import annotations
 
@@ -23,6 +23,8 @@ class _Second(GoalGrounder):
 
     def _ground(self, instruction, facts):
         self.texts.append(instruction)
+        if self.READS is None:
+            return Grounding(None, 0.0, self.name, reason="not a request")
         return Grounding(make_goal(self.READS, []), self.CONFIDENCE, self.name)
 
 
@@ -34,19 +36,53 @@ def cascade(monkeypatch):
     return make_grounder("cascade", second="second")
 
 
-def test_a_sure_reading_of_the_rules_is_kept_without_asking(cascade):
+def test_with_verify_off_a_sure_reading_of_the_rules_is_kept_without_asking(monkeypatch):
+    import uamcts.models.grounders.base as base
+
+    monkeypatch.setitem(base._REGISTRY, "second", f"{__name__}:_Second")
+    cascade = make_grounder("cascade", second="second", verify=False)
     g = cascade.ground("Put the mug in the microwave")
     assert g.grounder == "cascade:rules" and g.confidence >= cascade.sure
     assert cascade._second is None and cascade.asked == 0  # never built: never needed
     assert "second" not in cascade.usage()
 
 
+def test_a_sure_reading_of_the_rules_is_checked_by_the_second(cascade):
+    text = "Put the mug in the microwave"
+    rules = make_grounder("rules").ground(text)
+    assert rules.confidence >= cascade.sure
+    g = cascade.ground(text)  # the second reads another goal: the sure rules stand
+    assert cascade.second.texts == [text] and g.grounder == "cascade:rules" and g.goal == rules.goal
+    _Second.READS, _Second.CONFIDENCE = ["in(mug,microwave)"], 0.6
+    try:
+        g = cascade.ground(text + ".")  # both read it: taken at the higher confidence
+        assert g.goal == rules.goal and g.confidence == rules.confidence
+        assert g.details["confirmed_by"] == "second" and g.details["second_confidence"] == 0.6
+        assert cascade.usage()["second_confirmed"] == 1
+        _Second.READS, _Second.CONFIDENCE = ["in(mug,microwave)", "is_on(microwave)"], 0.8
+        g = cascade.ground(text + "!")  # all the rules read and more: the second's
+        assert g.grounder == "cascade:second" and set(g.goal.true) == {"in(mug,microwave)", "is_on(microwave)"}
+        _Second.READS = ["in(mug,microwave)", "on(pan,burner_left)"]  # and more, of a thing never named
+        assert cascade.ground(text + "?").goal == rules.goal
+        _Second.READS = None  # no request at all: the sure reading stands
+        assert cascade.ground(text + "!!").goal == rules.goal
+    finally:
+        _Second.CONFIDENCE, _Second.READS = 0.9, ["in(apple,fridge)"]
+
+
 def test_what_the_rules_cannot_read_is_asked_of_the_second(cascade):
     text = "the apple, fridge wise, if you would be so kind as to sort it"
     g = cascade.ground(text)
     assert cascade.second.texts == [text] and cascade.asked == 1
-    assert g.grounder == "cascade:second" and g.goal.true == ("in(apple,fridge)",)
-    assert cascade.usage()["second_asked"] == 1
+    # the rules' unsure reading (0.28) is the second's (0.9): taken, at the higher confidence
+    assert g.goal.true == ("in(apple,fridge)",) and g.confidence == 0.9 and g.details["confirmed_by"] == "second"
+    assert cascade.usage()["second_asked"] == 1 and cascade.usage()["second_confirmed"] == 1
+    _Second.READS = ["in(apple,fridge)", "is_on(faucet)"]
+    try:
+        g = cascade.ground(text + ", and the tap, running wise")  # the rules: the tap alone
+    finally:
+        _Second.READS = ["in(apple,fridge)"]
+    assert g.grounder == "cascade:second" and set(g.goal.true) == {"in(apple,fridge)", "is_on(faucet)"}
 
 
 def test_a_second_reading_of_an_object_the_text_never_names_is_not_taken(cascade):
@@ -128,7 +164,9 @@ def test_refusals_the_rules_read_clearly_stand(cascade):
         g = cascade.ground(text)
         assert not g.understood(cascade.threshold), text
         assert g.reason.startswith(DEFINITE_REFUSALS), g.reason
-    assert cascade.second.texts == []
+    # a mug that cannot be sliced could be a verb the rules gave the wrong thing: asked, and the
+    # second reading (an apple in the fridge, sliced nothing) does not explain it
+    assert cascade.second.texts == ["Slice the mug"] and cascade.usage()["second_rejected"]["misread"] == 1
 
 
 def test_an_unknown_word_after_on_is_asked_and_a_place_the_kitchen_lacks_is_refused(cascade):
@@ -176,7 +214,7 @@ def test_one_thing_in_two_places_is_asked_and_taken_only_where_sure_of_one_of_th
     text = "the apple in the fridge and also on the table"  # a contradiction, or an aside misread
     first = make_grounder("rules").ground(text)
     assert first.goal is None and "two places" in first.reason
-    _Second.CONFIDENCE = 0.8  # below two_places_sure (0.9): the refusal stands
+    _Second.CONFIDENCE = 0.6  # below two_places_sure (0.7): the refusal stands
     try:
         g = cascade.ground(text)
         assert cascade.second.texts == [text]
@@ -192,6 +230,36 @@ def test_one_thing_in_two_places_is_asked_and_taken_only_where_sure_of_one_of_th
         _Second.CONFIDENCE, _Second.READS = 0.9, ["in(apple,fridge)"]
 
 
+def test_a_verb_the_rules_gave_the_wrong_thing_is_asked(cascade):
+    from uamcts.models.grounders.cascade import may_be_misread, misread
+
+    text = ("warm up the loaf of bread and put it on the dining table throw the apple in the bin wash the "
+            "mug and put it on the table too then close all doors and turn every thing off")
+    first = make_grounder("rules").ground(text)
+    assert first.goal is None and "cannot be cleaned" in first.reason and may_be_misread(first.reason)
+    read = ["hot(bread)", "on(bread,dining_table)", "in(apple,trash_can)", "clean(mug)", "on(mug,dining_table)"]
+    _Second.READS = read
+    try:
+        _Second.CONFIDENCE = 0.6  # below misread_sure (0.7): the refusal stands
+        assert not cascade.ground(text).understood(cascade.threshold)
+        _Second.CONFIDENCE = 0.8
+        g = cascade.ground(text + ".")
+        assert g.grounder == "cascade:second" and set(g.goal.true) == set(read)
+        # the knife really asked hot: the second reading gives no other thing the heat
+        _Second.READS = ["on(knife,dining_table)"]
+        g = cascade.ground("heat the knife and put it on the dining table")
+        assert not g.understood(cascade.threshold) and "cannot be heated" in g.reason
+    finally:
+        _Second.CONFIDENCE, _Second.READS = 0.9, ["in(apple,fridge)"]
+    from uamcts.domain.goals import parse_goal
+
+    moved = "the kitchen cannot do this: the fridge is not something the robot can move"
+    assert misread(moved, parse_goal(["in(cup,fridge)"])) and not misread(moved, parse_goal(["in(cup,cabinet)"]))
+    assert not may_be_misread("the kitchen cannot do this: there is no dishwasher in this kitchen")
+    assert not may_be_misread("the kitchen cannot do this: the bowl is not a place to put things")
+    assert not may_be_misread("the goal contradicts itself: open(fridge) both true and false")
+
+
 def test_options_are_checked():
     with pytest.raises(ConfigError, match="sure"):
         CascadeGrounder(sure=1.5, second="embedding")
@@ -199,5 +267,9 @@ def test_options_are_checked():
         CascadeGrounder(second="cascade")
     with pytest.raises(ConfigError, match="two_places_sure"):
         CascadeGrounder(two_places_sure=2, second="embedding")
+    with pytest.raises(ConfigError, match="misread_sure"):
+        CascadeGrounder(misread_sure=-1, second="embedding")
+    with pytest.raises(ConfigError, match="verify"):
+        CascadeGrounder(verify="yes", second="embedding")
     with pytest.raises(ConfigError, match="thresh"):  # the second's options, before it is built
         CascadeGrounder(second="embedding", second_options={"thresh": 0.5})
