@@ -107,6 +107,26 @@ def test_generated_data_avoid_the_evaluation_goals():
     assert make_examples(20, seed=3) == ex[:20]  # seeded
 
 
+def test_short_plain_requests_are_trained_on_beside_the_short_texts_to_refuse():
+    import random
+
+    from uamcts.models.grounders.train_hf import short_request
+
+    rng = random.Random(0)
+    drawn = [short_request(rng) for _ in range(400)]
+    for text, lits in drawn:
+        parse_goal(lits)
+        assert 1 <= len(lits) <= 3 and len(text) < 160, (text, lits)
+        assert len(set(lits)) == len(lits)
+        things = [lit.split("(")[1] for lit in lits if lit.startswith(("hot(", "cold(", "clean("))]
+        assert len(things) == len(set(things)), lits  # never hot and cold at once
+    one_literal = {lits[0].split("(")[0] for _, lits in drawn if len(lits) == 1}
+    assert {"in", "on", "clean", "hot", "cold", "open", "not open", "is_on", "not is_on"} <= one_literal
+    short = [t for t, lits in make_examples(1000, seed=2) if lits != [NOT_UNDERSTOOD] and len(lits) <= 2
+             and len(t) < 80]
+    assert len(short) >= 60  # about a tenth of the examples
+
+
 def test_training_runs_and_the_saved_adapter_loads_back(tmp_path):
     tok = CharTokenizer()
     model = tiny_model()

@@ -148,7 +148,6 @@ def run(args: argparse.Namespace) -> int:
     base = with_grounder(agent_config(args, method=methods[0]), args)
     if getattr(args, "strict_backends", False) and not base.strict_backends:
         base = base.replace(strict_backends=True)
-    _check_understood(base, tasks, reworded, seeds[0], args.force)
     for m in methods:
         base.replace(method=m)  # validates every method's config before anything runs
     check_world_model(base.world_model)
@@ -157,6 +156,8 @@ def run(args: argparse.Namespace) -> int:
             print("uamcts eval: note: --workers is ignored with --ray (Ray runs one episode per "
                   "CPU it has)", file=sys.stderr)
         connect_ray(args.ray)  # an unreachable address fails here, before any episode
+    # after the cheap checks: grounding may load a language model (seconds)
+    _check_understood(base, tasks, reworded, seeds[0], args.force)
 
     specs = make_specs(tasks, methods, seeds, reworded)
     with ExitStack() as held:
