@@ -181,3 +181,8 @@ def test_the_shipped_checkpoint_reads_t1_to_t5_as_measured():
         right += bool(r.understood() and same_goal(r.goal, t.goal))
     assert right >= 4, right
     assert not g.ground("xyzzy plugh frobnicate the quux").understood()
+    # one-line states, doors and switches are read since the sixth run (3 of 3 as measured)
+    short = {"Wash the mug": ["clean(mug)"], "Open the fridge": ["open(fridge)"], "Turn on the tap": ["is_on(faucet)"]}
+    read = sum(bool(r.understood() and list(r.goal.true) == lits and not r.goal.false)
+               for r, lits in ((g.ground(text), lits) for text, lits in short.items()))
+    assert read >= 2, read
