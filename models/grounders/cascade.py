@@ -163,7 +163,9 @@ class CascadeGrounder(GoalGrounder):
                     and misread(first.reason, second.goal)):
                 self.rejected["misread"] += 1
                 return rules
-        if first.goal is not None and second.goal is not None and _literals(second.goal) == _literals(first.goal):
+        first_literals = _literals(first.goal) if first.goal is not None else None
+        second_literals = _literals(second.goal) if second.goal is not None else None
+        if first_literals is not None and first_literals == second_literals:
             self.confirmed += 1
             return Grounding(first.goal, max(first.confidence, second.confidence), "cascade:rules",
                              reason=first.reason, details={"confirmed_by": second.grounder,
@@ -179,9 +181,9 @@ class CascadeGrounder(GoalGrounder):
                                      reason=f"{second.grounder} read {', '.join(unnamed)}, which the text does not name")
                 return rules
         if first.goal is not None:
-            if sure and not _literals(second.goal) > _literals(first.goal):
+            if sure and not second_literals > first_literals:
                 return rules  # sure rules are kept unless the second reads all of theirs and more
-            if _literals(second.goal) < _literals(first.goal):
+            if second_literals < first_literals:
                 self.rejected["fewer_literals"] += 1
                 return rules
         return Grounding(second.goal, second.confidence, f"cascade:{second.grounder}", reason=second.reason)
