@@ -194,10 +194,15 @@ def load_smollm2(gguf_path: str | None = None):
         from transformers.utils import logging as hf_logging
 
         hf_logging.disable_progress_bar()
-        tok = AutoTokenizer.from_pretrained(str(path.parent), gguf_file=path.name,
-                                            local_files_only=True)
-        model = AutoModelForCausalLM.from_pretrained(str(path.parent), gguf_file=path.name,
-                                                     local_files_only=True)
+        import contextlib
+        import io
+
+        # the GGUF de-quantiser draws its own progress bar: a refusal stays one line on stderr
+        with contextlib.redirect_stderr(io.StringIO()):
+            tok = AutoTokenizer.from_pretrained(str(path.parent), gguf_file=path.name,
+                                                local_files_only=True)
+            model = AutoModelForCausalLM.from_pretrained(str(path.parent), gguf_file=path.name,
+                                                         local_files_only=True)
     except (ImportError, OSError, ValueError, KeyError) as e:
         raise ConfigError(f"cannot load SmolLM2 from {path}: {e} (the hf grounder needs the gguf "
                           "and accelerate packages: pip install 'uamcts[hf-grounder]')") from e
