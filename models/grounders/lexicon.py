@@ -36,7 +36,7 @@ OBJECT_PHRASES: dict[str, tuple[str, ...]] = {
 
 #: extra phrases per receptacle
 RECEPTACLE_PHRASES: dict[str, tuple[str, ...]] = {
-    "fridge": ("fridge", "refrigerator", "icebox", "cooler", "frig"),
+    "fridge": ("fridge", "refrigerator", "icebox", "cooler", "frig", "frigo", "ref"),
     "drawer": ("drawer", "kitchen drawer", "cutlery drawer"),
     "sink_basin": ("sink basin", "sink", "basin"),
     "microwave": ("microwave", "microwave oven", "micro"),
@@ -63,6 +63,8 @@ _BURNER_SIDE_WORDS = {"left": ("left", "port"), "right": ("right", "starboard")}
 for _side in ("left", "right"):
     RECEPTACLE_PHRASES[f"burner_{_side}"] = tuple(
         f"{word} {noun}" for word in _BURNER_SIDE_WORDS[_side][1:] for noun in ("burner", "ring", "hob")) + tuple(
+        f"{_side}{hand} fire{tail}" for hand in ("", " hand", "-hand")
+        for tail in ("", " of the stove", " of the cooker", " on the stove", " on the cooker")) + tuple(
         f"{_side} {eye}{tail}" for eye in ("eye", "eye of the stove", "eye on the stove")
         for tail in ("",)) + tuple(
         f"{pre}{_side}{hand} {noun}" for pre in ("", "stove ", "cooker ")
@@ -100,6 +102,9 @@ APPLIANCE_GROUPS: dict[str, tuple[str, ...]] = {
     "gas burners": ("burner_left", "burner_right"),
     "gas rings": ("burner_left", "burner_right"),
     "both gas burners": ("burner_left", "burner_right"),
+    # a French speaker's "feux": the stove's fires ("the fires too")
+    "fires": ("burner_left", "burner_right"),
+    "both fires": ("burner_left", "burner_right"),
 }
 
 #: places and appliances people keep in kitchens that this kitchen does not have: a request for
@@ -127,9 +132,9 @@ VERBS: dict[str, tuple[str, ...]] = {
               "drop", "carry", "transfer", "stash", "stick", "lay", "pop", "shelve", "serve",
               "deliver", "take", "get", "have", "make", "ensure", "want", "should", "must", "needs",
               "need", "belong", "belongs", "sit", "rest", "load", "hang", "plonk", "park", "shove", "plop",
-              "tuck", "lie", "bung"),
+              "tuck", "lie", "bung", "pose"),
     "discard": ("throw", "toss", "discard", "dispose", "bin", "trash", "chuck", "ditch", "rid",
-                "junk", "scrap", "dump", "86"),
+                "junk", "scrap", "dump", "86", "yeet"),
     "clean": ("clean", "wash", "rinse", "scrub", "wipe", "cleanse"),
     "heat": ("heat", "warm", "cook", "reheat", "microwave", "nuke", "zap"),
     "cool": ("cool", "chill", "refrigerate", "freeze"),

@@ -77,7 +77,15 @@ _INCLUDING = re.compile(r"\b((?:every|all|each)(?: the)? (?:appliances?|doors?|s
 _SWITCHABLE = (r"(?:the |that |both |all |every )?(?:tap|faucet|water|microwave|stove|cooker|burners?|"
                r"hobs?|rings?|(?:left|right)(?: hand)? (?:burner|hob|ring)|appliances?|everything|all)")
 _OFF_ON_VERB = re.compile(rf"(^|[,;:.!?-] ?|\bthen |\band then |\bafter that |\band )(off) (?={_SWITCHABLE}\b)|"
-                          rf"(^|[.;!?] ?|\bthen |\band then |\bafter that )(on) (?=(?:the |that )?(?:tap|faucet|water|microwave)\b)")
+                          rf"((?:^|[.;!?] ?|\bthen |\band then |\bafter that )(?:please |kindly )?)(on) (?=(?:the |that )?(?:tap|faucet|water|microwave|fridge|refrigerator|ref)\b)")
+#: "close the tap", "open the stove" (Filipino, Indian, French speakers' English): a switch that
+#: has no door is opened by switching it on and closed by switching it off; "the tap left open"
+_DOORLESS_SWITCH = (r"(?:the |that |both |all |every )?(?:tap|faucet|water|stove|cooker|burners?|hobs?|gas|"
+                    r"(?:left|right)(?: hand)? (?:burner|hob|ring))\b(?! door)")
+_CLOSE_SWITCH = re.compile(rf"\b(?:close|closes|closed|closing|shut|shuts|shutting)(?= {_DOORLESS_SWITCH})")
+_OPEN_SWITCH = re.compile(rf"\b(?:open|opens|opened|opening)(?= {_DOORLESS_SWITCH})")
+_SWITCH_LEFT = re.compile(r"\b((?:the |that )?(?:tap|faucet|water)(?: (?:is|left|kept|stays|remains|still))?) "
+                          r"(open|closed|shut)\b")
 #: "cut off the water", "cut everything off", "cut it on" (American Southern): switching, where the
 #: thing cut is a switch (a slice cut off the loaf is no switch)
 _CUT_SWITCH = re.compile(rf"\bcut(?:s|ting)? (off|on) (?={_SWITCHABLE}\b)")
@@ -181,6 +189,14 @@ _WHERE_NOW = re.compile(r"\b(?:which|that) (?:is|are|was|were|sits|lies|stands) 
                         r"already )?(?:in|on|inside|at) (?:the |a )?(?:[a-z]+ ){0,2}?[a-z]+(?= ?[,:;.]|$)")
 #: "left not in order": a state of the kitchen, no place
 _IN_ORDER = re.compile(r"\b(?:not |out of )?in (?:good |proper )?order\b(?! to\b)")
+#: chat fillers and politeness particles that carry no request ("lowkey need ...", "ngl", "no
+#: cap", Filipino "po"): cut, so the clause reads from its verb
+_FILLERS = re.compile(r"\b(?:lowkey|highkey|ngl|tbh|no cap|fr fr|fr|lol|lmao|po|ha|haha)\b")
+#: "shut all the doors - fridge, drawer, microwave, cabinet": the doors listed after "all the
+#: doors" are those doors, not places
+_DOOR = r"(?:the )?(?:fridge|refrigerator|frig|frigo|ref|drawer|microwave|micro|cabinet|cupboard)(?: door)?"
+_ALL_DOORS_LISTED = re.compile(rf"\b((?:all|every|each)(?: of)?(?: the)? doors?)\s*[,:;(-]?\s*"
+                               rf"{_DOOR}(?:\s*(?:,|and|&|\+|/)\s*{_DOOR}){{2,}}\s*,?(?=\s*(?:,|and\b|$|[.;!?]))")
 #: words a typo may be corrected to, and words that are read already (never corrected)
 _TYPO_AFTER = frozenset(("the", "a", "an", "my", "your", "our", "in", "into", "on", "onto", "to",
                          "from", "of", "that", "this", "clean", "hot", "cold"))
@@ -263,6 +279,9 @@ def plain_request(text: str) -> str:
     text = _GIVE_A.sub(r"\2 \1", text)
     text = _SINGLE.sub(r"\1", text)
     text = _INCLUDING.sub(r"\1 ", text)
+    text = _CLOSE_SWITCH.sub("switch off", text)
+    text = _OPEN_SWITCH.sub("switch on", text)
+    text = _SWITCH_LEFT.sub(lambda m: f"{m.group(1)} {'on' if m.group(2) == 'open' else 'off'}", text)
     text = _CUT_SWITCH.sub(r"switch \1 ", text)
     text = _CUT_THING_SWITCH.sub(r"switch \1 \2", text)
     text = _IS_CUT.sub(r"\1 switched \2", text)
@@ -292,6 +311,8 @@ def plain_request(text: str) -> str:
     text = _STATES_BOTH.sub(r"both \1 and \2", text)
     text = _WHERE_NOW.sub(" ", text)
     text = _IN_ORDER.sub(" ", text)
+    text = _FILLERS.sub(" ", text)
+    text = _ALL_DOORS_LISTED.sub(r"\1", text)
     return " ".join(text.split())
 
 

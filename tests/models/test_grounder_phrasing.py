@@ -65,3 +65,31 @@ def test_switch_words_and_burner_names_of_more_voices(text, goal):
 
     r = make_grounder("rules").ground(text)
     assert r.understood() and goal_key(r.goal) == goal_key(parse_goal(goal)), (r.goal, r.reason)
+
+
+@pytest.mark.parametrize("text, goal", [
+    # a switch with no door is closed by switching it off and opened by switching it on
+    ("Close the tap and the stove.", "not is_on(faucet), not is_on(burner_left), not is_on(burner_right)"),
+    ("Open the faucet and leave it open.", "is_on(faucet)"),
+    ("Put the mug in the sink and leave the tap open.", "in(mug,sink_basin), is_on(faucet)"),
+    # the doors listed after "all the doors" are those doors, not places for the thing
+    ("Put the mug in the sink, then shut all the doors: fridge, drawer, microwave, cabinet.",
+     "in(mug,sink_basin), not open(fridge), not open(drawer), not open(microwave), not open(cabinet)"),
+    # chat fillers and politeness particles carry no request
+    ("lowkey need a slice of bread in the fridge, doors all shut and everything off no cap",
+     "in(bread_slice,fridge), tidy"),
+    ("Pls put the pan po on the right fire, the bread in the ref po.", "on(pan,burner_right), in(bread,fridge)"),
+])
+def test_doorless_switches_listed_doors_and_fillers(text, goal):
+    from uamcts.domain.goals import goal_key, parse_goal
+    from uamcts.models.grounders import make_grounder
+
+    r = make_grounder("rules").ground(text)
+    assert r.understood() and goal_key(r.goal) == goal_key(parse_goal(goal)), (r.goal, r.reason)
+
+
+def test_switching_on_the_fridge_is_refused_however_it_is_said():
+    from uamcts.models.grounders import make_grounder
+
+    r = make_grounder("rules").ground("Pls on the ref po, I think it's off, the apple inside might spoil.")
+    assert not r.understood() and "does not switch on" in r.reason
