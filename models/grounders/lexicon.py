@@ -39,7 +39,7 @@ RECEPTACLE_PHRASES: dict[str, tuple[str, ...]] = {
     "fridge": ("fridge", "refrigerator", "icebox", "cooler", "frig", "frigo", "ref"),
     "drawer": ("drawer", "kitchen drawer", "cutlery drawer"),
     "sink_basin": ("sink basin", "sink", "basin"),
-    "microwave": ("microwave", "microwave oven", "micro"),
+    "microwave": ("microwave", "microwave oven", "micro wave", "micro"),
     "cabinet": ("cabinet", "cupboard", "countertop cabinet"),
     "trash_can": ("trash can", "trash", "bin", "garbage", "garbage can", "rubbish bin", "waste bin",
                   "dustbin", "rubbish", "trash bin"),
@@ -78,7 +78,7 @@ for _side in ("left", "right"):
 #: appliances, as switched things (the microwave and the burners are receptacles too)
 APPLIANCE_PHRASES: dict[str, tuple[str, ...]] = {
     "faucet": ("faucet", "tap", "water", "sink tap", "kitchen tap"),
-    "microwave": ("microwave", "micro"),
+    "microwave": ("microwave", "micro wave", "micro"),
     "burner_left": ("left burner",),
     "burner_right": ("right burner",),
 }
@@ -132,7 +132,7 @@ VERBS: dict[str, tuple[str, ...]] = {
               "drop", "carry", "transfer", "stash", "stick", "lay", "pop", "shelve", "serve",
               "deliver", "take", "get", "have", "make", "ensure", "want", "should", "must", "needs",
               "need", "belong", "belongs", "sit", "rest", "load", "hang", "plonk", "park", "shove", "plop",
-              "tuck", "lie", "bung", "pose"),
+              "tuck", "lie", "bung", "pose", "position", "secure"),
     "discard": ("throw", "toss", "discard", "dispose", "bin", "trash", "chuck", "ditch", "rid",
                 "junk", "scrap", "dump", "86", "yeet"),
     "clean": ("clean", "wash", "rinse", "scrub", "wipe", "cleanse"),

@@ -84,6 +84,17 @@ _DOORLESS_SWITCH = (r"(?:the |that |both |all |every )?(?:tap|faucet|water|stove
                     r"(?:left|right)(?: hand)? (?:burner|hob|ring))\b(?! door)")
 _CLOSE_SWITCH = re.compile(rf"\b(?:close|closes|closed|closing|shut|shuts|shutting)(?= {_DOORLESS_SWITCH})")
 _OPEN_SWITCH = re.compile(rf"\b(?:open|opens|opened|opening)(?= {_DOORLESS_SWITCH})")
+#: "the tap, the microwave and the right burner must all be off": the list's own state, not a
+#: placement ("must")
+_LISTED_SWITCHES_STATE = re.compile(
+    r"\b(tap|faucet|water|microwave|burners?|hobs?|rings?|stove|cooker|gas|fires?)\s+"
+    r"(?:must|should|needs? to|have to|has to|will|are to|is to)\s+(?:all |both )?(?:be\s+)?"
+    r"(?=(?:left |kept )?(?:switched |turned )?(?:off|on)\b)")
+#: "make sure the tap, the microwave and both rings are off": the list is the subject of its own
+#: state, not the object of "make"
+_SURE_LIST = re.compile(r"\b(?:make sure|ensure|check)(?: that)? (?=(?:the |both )?(?:tap|faucet|water|microwave|stove|"
+                        r"cooker|hobs?|burners|rings|gas|(?:left|right)(?: hand)? (?:burner|ring|hob))\b[^.;!?:]*?,"
+                        r"[^.;!?:]*\b(?:are|is)\b)")
 _SWITCH_LEFT = re.compile(r"\b((?:the |that )?(?:tap|faucet|water)(?: (?:is|left|kept|stays|remains|still))?) "
                           r"(open|closed|shut)\b")
 #: "cut off the water", "cut everything off", "cut it on" (American Southern): switching, where the
@@ -117,7 +128,12 @@ _RELAYED = re.compile(r"\b(?:(?:[a-z]+ ){0,2}?(?:says|said|asked me|wanted me|to
                       r"(?:recipe|note|label|box)\b)")
 #: "Work order:", "Required end state:": a heading naming nothing in the kitchen
 _HEADING = re.compile(r"(^|[.;!?] )(?:[a-z]+ ){0,3}(?:order|state|procedure|ticket|task|job|request|"
-                      r"instructions?|note|to do|todo|spec|target|goal|summary)\s*:\s*")
+                      r"instructions?|note|to do|todo|spec|target|goal|summary|mission|execution|objective|"
+                      r"action|tasking|requirements?|end result|intent)\s*:\s*")
+#: an operation order's "SITUATION: mug dirty." (its background): how things are now, up to the
+#: next heading, no request
+_SITUATION = re.compile(r"(^|[.;!?] )(?:situation|background|context|current state|status|as things stand)"
+                        r"\s*:[^:]*?(?=(?:^|[.;!?] )[a-z]+(?: [a-z]+){0,2}\s*:|$)")
 #: a work order's "is to be washed", "are to go": what should be
 _IS_TO = re.compile(r"\b(?:is|are) to (?=be\b|go\b|remain\b|stay\b|end\b|sit\b)")
 #: "piping hot", "ice cold", "spotlessly clean": the state itself
@@ -192,11 +208,15 @@ _IN_ORDER = re.compile(r"\b(?:not |out of )?in (?:good |proper )?order\b(?! to\b
 #: chat fillers and politeness particles that carry no request ("lowkey need ...", "ngl", "no
 #: cap", Filipino "po"): cut, so the clause reads from its verb
 _FILLERS = re.compile(r"\b(?:lowkey|highkey|ngl|tbh|no cap|fr fr|fr|lol|lmao|po|ha|haha)\b")
-#: "shut all the doors - fridge, drawer, microwave, cabinet": the doors listed after "all the
-#: doors" are those doors, not places
-_DOOR = r"(?:the )?(?:fridge|refrigerator|frig|frigo|ref|drawer|microwave|micro|cabinet|cupboard)(?: door)?"
-_ALL_DOORS_LISTED = re.compile(rf"\b((?:all|every|each)(?: of)?(?: the)? doors?)\s*[,:;(-]?\s*"
-                               rf"{_DOOR}(?:\s*(?:,|and|&|\+|/)\s*{_DOOR}){{2,}}\s*,?(?=\s*(?:,|and\b|$|[.;!?]))")
+#: "shut all the doors - fridge, drawer, microwave, cabinet", "all appliances (tap, microwave,
+#: both burners) off", "shut the lot: ...": the doors and switches listed after the words for all
+#: of them are those, not places
+_LISTED = (r"(?:the |both )?(?:fridge|refrigerator|frig|frigo|ref|drawer|microwave|micro wave|micro|cabinet|"
+           r"cupboard|tap|faucet|water|stove|cooker|hobs?|burners|rings|gas|"
+           r"(?:left|right)(?: hand)? (?:burner|ring|hob|fire)|left and right (?:burners|rings|hobs))(?: doors?)?")
+_ALL_LISTED = re.compile(rf"\b((?:all|every|each)(?: of)?(?: the)? (?:doors?|appliances?|switch(?:es)?)|the lot)"
+                         rf"\s*[,:;(-]?\s*{_LISTED}(?:\s*(?:,|and|&|\+|/)\s*{_LISTED}){{1,}}\s*,?"
+                         rf"(?=\s*(?:,|and\b|an\b|then\b|$|[.;!?]|(?:are |is |must be |should be )?(?:switched |turned )?(?:off|on|closed|shut|open)\b))")
 #: words a typo may be corrected to, and words that are read already (never corrected)
 _TYPO_AFTER = frozenset(("the", "a", "an", "my", "your", "our", "in", "into", "on", "onto", "to",
                          "from", "of", "that", "this", "clean", "hot", "cold"))
@@ -281,6 +301,8 @@ def plain_request(text: str) -> str:
     text = _INCLUDING.sub(r"\1 ", text)
     text = _CLOSE_SWITCH.sub("switch off", text)
     text = _OPEN_SWITCH.sub("switch on", text)
+    text = _SURE_LIST.sub("", text)
+    text = _LISTED_SWITCHES_STATE.sub(r"\1 ", text)
     text = _SWITCH_LEFT.sub(lambda m: f"{m.group(1)} {'on' if m.group(2) == 'open' else 'off'}", text)
     text = _CUT_SWITCH.sub(r"switch \1 ", text)
     text = _CUT_THING_SWITCH.sub(r"switch \1 \2", text)
@@ -296,6 +318,7 @@ def plain_request(text: str) -> str:
     text = _NOUN_VERB.sub(r"\1the \2 ", text)
     text = _self_corrected(text)
     text = _RELAYED.sub(" ", text)
+    text = _SITUATION.sub(r"\1", text)
     text = _HEADING.sub(r"\1", text)
     text = _IS_TO.sub("should ", text)
     text = _NEEDS_A.sub(r"\1 \2", text)
@@ -312,7 +335,7 @@ def plain_request(text: str) -> str:
     text = _WHERE_NOW.sub(" ", text)
     text = _IN_ORDER.sub(" ", text)
     text = _FILLERS.sub(" ", text)
-    text = _ALL_DOORS_LISTED.sub(r"\1", text)
+    text = _ALL_LISTED.sub(r"\1 ", text)
     return " ".join(text.split())
 
 

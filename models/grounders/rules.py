@@ -163,7 +163,7 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
     (re.compile(r"\b(?:and |then )(?:switch|turn)(?:ing)? off(?= ?(?:[.,;!?]|please\b|after\b|at the end\b|$))"),
      _OFF_FALSE),
     (re.compile(rf"\b(?:close|closing|shut|shutting)(?: up)? {_ALL_DOORS}\b|"
-                r"\b(?:close|closing|shut|shutting) (?:everything(?: else)?|it all|them all)\b|"
+                r"\b(?:close|closing|shut|shutting) (?:everything(?: else)?|it all|them all|the lot)\b|"
                 # "close all and turn off all": "all" with nothing after it is every door
                 r"\b(?:close|shut) all(?= ?(?:and\b|[.,;!?]|please\b|$))|"
                 r"\b(?:close|shut) up(?: (?:after|behind) (?:yourself|you))?\b(?!\s+(?:the|a|an|that|this|"
@@ -188,7 +188,7 @@ _TIDY_PATTERNS: tuple[tuple[re.Pattern, tuple[str, ...]], ...] = (
                 r"\bno (?:appliances?|switch(?:es)?)(?: is| are| should be| left| still| switched| turned)* "
                 r"(?:on|running|going)\b"), _OFF_FALSE),
 )
-_EXCEPTION_RE = re.compile(r"\b(?:other|else|apart from|except|but|besides)\b")
+_EXCEPTION_RE = re.compile(r"\b(?:other|else|apart from|except|but|besides|rest)\b")
 #: "no need to tidy up", "you do not have to tidy anything else": no tidiness asked
 _NOT_ASKED_RE = re.compile(r"(?:no need to|do not (?:have|need) to|need not|not necessary to|"
                            r"nothing else needs|do not bother to|no need for)\s*(?:\w+\s+){0,2}$")

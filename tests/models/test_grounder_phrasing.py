@@ -93,3 +93,30 @@ def test_switching_on_the_fridge_is_refused_however_it_is_said():
 
     r = make_grounder("rules").ground("Pls on the ref po, I think it's off, the apple inside might spoil.")
     assert not r.understood() and "does not switch on" in r.reason
+
+
+@pytest.mark.parametrize("text, goal", [
+    # an operation order: its SITUATION is how things are now; MISSION and EXECUTION are headings
+    ("SITUATION: Apple cold. MISSION: Heated apple on dining table; bread loaf secured in cabinet. "
+     "EXECUTION: Refrigerator door CLOSED.", "hot(apple), on(apple,dining_table), in(bread,cabinet), not open(fridge)"),
+    # "the rest" is everything but what was asked on
+    ("Put the pan on the left burner and leave it on. The rest switched off.",
+     "on(pan,burner_left), is_on(burner_left), not is_on(faucet), not is_on(microwave), not is_on(burner_right)"),
+    # a list of switches with its own state, after "must" and after "make sure"
+    ("Every door is to be closed, and the faucet, the microwave and the right-hand burner must all be off.",
+     "not is_on(faucet), not is_on(microwave), not is_on(burner_right), not open(fridge), not open(drawer), "
+     "not open(microwave), not open(cabinet)"),
+    ("Make sure the tap, the microwave and both rings are off.",
+     "not is_on(faucet), not is_on(microwave), not is_on(burner_left), not is_on(burner_right)"),
+    # the doors and switches listed after the words for all of them
+    ("Wash the mug and put it in the microwave. All doors (fridge, drawer, microwave, cabinet) closed. "
+     "All appliances (faucet, microwave, left and right burners) off.", "clean(mug), in(mug,microwave), tidy"),
+    ("Apple in the fridge, then shut the lot - fridge, drawer, microwave, cupboard.",
+     "in(apple,fridge), not open(fridge), not open(drawer), not open(microwave), not open(cabinet)"),
+])
+def test_orders_lists_and_the_rest(text, goal):
+    from uamcts.domain.goals import goal_key, parse_goal
+    from uamcts.models.grounders import make_grounder
+
+    r = make_grounder("rules").ground(text)
+    assert r.understood() and goal_key(r.goal) == goal_key(parse_goal(goal)), (r.goal, r.reason)
