@@ -18,7 +18,12 @@ text that names a kitchen thing, except where the rules read a refusal clearly:
   as a washed loaf; "the cup in the icebox" read as moving the fridge): taken at
   ``misread_sure`` or more where the second reading gives that state to another thing the text
   names, or uses that fixture as a place;
-- **where both read the same goal** it is taken, at the higher confidence;
+- **where both read the same goal** it is taken, at the higher confidence and at least
+  ``agree_sure``: two readers this unlike seldom agree on a wrong conjunction (all 95 rewordings of
+  ``test16``/``test17`` they read alike were right), while each alone is unsure of texts in a voice
+  neither was built on (an operation order's "MISSION: ... secured in refrigerator"). The second
+  reading agrees too where it reads the same and more only about things the text never names
+  (a language model adds "in(mug,trash_can)" to a request for the apple): those are dropped first;
 - **where the rules are sure** (``sure``) their reading stands, unless the second grounder reads
   every literal of the rules' and more, passing the checks below (the rules skip a phrase they do
   not know, "put the pan on the right fire", and are sure of the rest). A second grounder that
@@ -48,7 +53,7 @@ Options: ``second`` (a registry name, default ``hf``), ``second_options`` (its k
 ``sure`` (default 0.95), ``verify`` (ask the second grounder of the rules' sure readings too,
 default true; false keeps a sure reading without asking, and never loads the language model for
 the built-in tasks' own instructions), ``two_places_sure`` (default 0.7), ``misread_sure``
-(default 0.7), ``threshold``.
+(default 0.7), ``agree_sure`` (default 0.6), ``threshold``.
 """
 
 from __future__ import annotations
@@ -73,7 +78,8 @@ class CascadeGrounder(GoalGrounder):
     name = "cascade"
 
     def __init__(self, *, second: str = "hf", second_options: dict | None = None, sure: float = 0.95,
-                 verify: bool = True, two_places_sure: float = 0.7, misread_sure: float = 0.7, **kw: Any):
+                 verify: bool = True, two_places_sure: float = 0.7, misread_sure: float = 0.7, agree_sure: float = 0.6,
+                 **kw: Any):
         super().__init__(**kw)
         from uamcts.models.grounders.rules import RulesGrounder
 
@@ -81,7 +87,8 @@ class CascadeGrounder(GoalGrounder):
             raise ConfigError(f"option 'second' must be another grounder than {second!r}")
         if not isinstance(verify, bool):
             raise ConfigError(f"option 'verify' must be true or false, got {verify!r}")
-        for option, value in (("sure", sure), ("two_places_sure", two_places_sure), ("misread_sure", misread_sure)):
+        for option, value in (("sure", sure), ("two_places_sure", two_places_sure), ("misread_sure", misread_sure),
+                              ("agree_sure", agree_sure)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
                 raise ConfigError(f"option '{option}' must be a number in [0, 1], got {value!r}")
         if second_options is not None and not isinstance(second_options, dict):
@@ -92,6 +99,7 @@ class CascadeGrounder(GoalGrounder):
         self.sure = float(sure)
         self.two_places_sure = float(two_places_sure)
         self.misread_sure = float(misread_sure)
+        self.agree_sure = float(agree_sure)
         self.verify = verify
         self.first = RulesGrounder(threshold=self.threshold, cache_size=0)
         check_options("grounder", second, grounder_class(second), second_options or {})
@@ -118,12 +126,13 @@ class CascadeGrounder(GoalGrounder):
     def _cache_extra(self) -> str:
         name, options = self._second_spec
         return (f"{super()._cache_extra()}|{self.sure}|{self.verify}|{self.two_places_sure}|{self.misread_sure}|"
-                f"{name}|{sorted(options.items())!r}")
+                f"{self.agree_sure}|{name}|{sorted(options.items())!r}")
 
     def info(self) -> dict[str, Any]:
         name, options = self._second_spec
         return {**super().info(), "sure": self.sure, "verify": self.verify, "two_places_sure": self.two_places_sure,
-                "misread_sure": self.misread_sure, "second": name, "second_options": options}
+                "misread_sure": self.misread_sure, "agree_sure": self.agree_sure, "second": name,
+                "second_options": options}
 
     def usage(self) -> dict[str, Any]:
         out = {**super().usage(), "second_asked": self.asked, "second_confirmed": self.confirmed,
@@ -165,11 +174,17 @@ class CascadeGrounder(GoalGrounder):
                 return rules
         first_literals = _literals(first.goal) if first.goal is not None else None
         second_literals = _literals(second.goal) if second.goal is not None else None
-        if first_literals is not None and first_literals == second_literals:
-            self.confirmed += 1
-            return Grounding(first.goal, max(first.confidence, second.confidence), "cascade:rules",
-                             reason=first.reason, details={"confirmed_by": second.grounder,
-                                                           "second_confidence": float(second.confidence)})
+        if first_literals is not None and second_literals is not None:
+            # both read the same goal, or the second the same with facts about things the text
+            # never names (a language model adds "in(mug,trash_can)" to a request for the apple)
+            invented = objects_not_named(second.goal, instruction)
+            if first_literals == _without_objects(second_literals, invented):
+                self.confirmed += 1
+                details = {"confirmed_by": second.grounder, "second_confidence": float(second.confidence)}
+                if invented:
+                    details["second_invented"] = invented
+                return Grounding(first.goal, max(first.confidence, second.confidence, self.agree_sure),
+                                 "cascade:rules", reason=first.reason, details=details)
         if not second.understood(self.threshold):
             return rules
         for check, find in (("unnamed_object", objects_not_named), ("unnamed_place", places_not_named)):
@@ -339,6 +354,15 @@ def places_not_named(goal, text: str) -> list[str]:
             continue
         out.append(where)
     return list(dict.fromkeys(out))
+
+
+def _without_objects(literals: frozenset, objects) -> frozenset:
+    """``literals`` less those about any of ``objects`` (an argument of the literal)."""
+    if not objects:
+        return literals
+    drop = set(objects)
+    return frozenset(lit for lit in literals
+                     if not drop & set(lit.removeprefix("not ").partition("(")[2].rstrip(")").split(",")))
 
 
 def _literals(goal) -> frozenset:

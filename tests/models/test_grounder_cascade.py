@@ -269,7 +269,34 @@ def test_options_are_checked():
         CascadeGrounder(two_places_sure=2, second="embedding")
     with pytest.raises(ConfigError, match="misread_sure"):
         CascadeGrounder(misread_sure=-1, second="embedding")
+    with pytest.raises(ConfigError, match="agree_sure"):
+        CascadeGrounder(agree_sure=True, second="embedding")
     with pytest.raises(ConfigError, match="verify"):
         CascadeGrounder(verify="yes", second="embedding")
     with pytest.raises(ConfigError, match="thresh"):  # the second's options, before it is built
         CascadeGrounder(second="embedding", second_options={"thresh": 0.5})
+
+
+def test_two_readings_that_agree_are_taken_at_agree_sure_or_more(cascade):
+    # the rules read it unsure (an unknown aside), the second the same goal plus a thing the text
+    # never names: the two agree on what the text names, taken at agree_sure
+    text = "Dispose of the apple in the trash can. Report when kitchen secure."
+    rules = make_grounder("rules").ground(text)
+    assert rules.goal is not None and rules.confidence < 0.5
+    _Second.READS, _Second.CONFIDENCE = ["in(apple,trash_can)", "in(mug,trash_can)"], 0.2
+    try:
+        g = cascade.ground(text)
+        assert g.goal == rules.goal and g.confidence == cascade.agree_sure and g.understood()
+        assert g.details["confirmed_by"] == "second" and g.details["second_invented"] == ["mug"]
+        _Second.READS = ["in(mug,trash_can)"]  # no agreement on what the text names: not taken
+        assert not cascade.ground(text + ".").understood()
+    finally:
+        _Second.CONFIDENCE, _Second.READS = 0.9, ["in(apple,fridge)"]
+
+
+def test_without_objects():
+    from uamcts.models.grounders.cascade import _without_objects
+
+    lits = frozenset({"in(mug,trash_can)", "clean(mug)", "in(apple,fridge)", "not open(fridge)"})
+    assert _without_objects(lits, ["mug"]) == {"in(apple,fridge)", "not open(fridge)"}
+    assert _without_objects(lits, []) == lits
