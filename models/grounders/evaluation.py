@@ -41,7 +41,7 @@ REFUSED = SUITES_DIR / "refused_instructions.json"
 EXTRA_SETS = tuple((name, SUITES_DIR / f"{name}_rewordings.json", SUITES_DIR / f"{name}_refused.json")
                    for name in ("heldout", "test", "dev3", "test3", "test4", "test5", "test6",
                                 "test7", "test8", "test9", "test10", "test11", "test12", "test13", "test14", "test15",
-                                "test16", "test17"))
+                                "test16", "test17", "test18", "test19"))
 #: the sets ``evaluate_grounder(sets=...)`` can pick
 SET_NAMES = ("dev",) + tuple(name for name, _r, _p in EXTRA_SETS)
 

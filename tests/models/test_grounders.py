@@ -466,7 +466,7 @@ def test_evaluation_reads_only_the_sets_asked_and_every_canonical_text():
     rows = task_texts(("unseen",))
     assert {set_of(r) for r in rows} == {"dev", "heldout", "test", "dev3", "test3", "test4", "test5", "test6",
                                          "test7", "test8", "test9", "test10", "test11", "test12", "test13", "test14", "test15",
-                                         "test16", "test17"}
+                                         "test16", "test17", "test18", "test19"}
     with make_grounder("rules") as g:
         rep = evaluate_grounder(g, ("unseen",), sets=["test4"])
         with pytest.raises(ConfigError, match="test99"):
