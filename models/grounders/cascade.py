@@ -5,19 +5,24 @@ of the time on every development set, docs/language.md) and reads few of a new p
 phrasings; the ``hf`` grounder (SmolLM2-135M and its adapter trained here) reads more of them, is
 slower (seconds a text on two cores), and drops a part of a long request more often than it
 misreads one. The cascade reads every text with the rules, and asks the second grounder of every
-text that names a kitchen thing, except where the rules read a refusal clearly:
+text that names a kitchen thing:
 
-- **the rules' refusals stand** where they read what the kitchen cannot do or a contradiction,
-  except (i) where the only impossibility is an unknown word after "in" or "on" ("on Friday",
-  "in this house"; not a kitchen thing this kitchen lacks nor the robot's hand,
-  :data:`~uamcts.models.grounders.lexicon.ABSENT_PLACES` and its neighbours): asked as any text;
-  (ii) where they read one thing in two places (an aside misread as a second place is common, a
-  real contradiction the second grounder reads unsure): the second reading is taken only at
-  ``two_places_sure`` or more with the thing in one of those places; (iii) where every
-  impossibility is a verb the rules gave the wrong thing ("warm the loaf, and wash the mug" read
-  as a washed loaf; "the cup in the icebox" read as moving the fridge): taken at
-  ``misread_sure`` or more where the second reading gives that state to another thing the text
-  names, or uses that fixture as a place;
+- **a refusal the rules read clearly** (what the kitchen cannot do, a contradiction) stands
+  unless the second grounder is sure of a goal (``overrule_sure``) that passes the checks below,
+  and the refusal is not that a thing cannot take a state ("heat the knife": a language model
+  drops the state and reads the rest). The rules misread asides and a new voice's words as a
+  second place, a contradiction or a fixture to move ("the left stove plate ... but the plate
+  stays off" read as both burners on and off; "Max, NOT on the sofa"); on the texts to refuse the
+  second grounder is seldom sure. Taken more readily: (i) where the only impossibility is an
+  unknown word after "in" or "on" ("on Friday", "in this house"; not a kitchen thing this
+  kitchen lacks nor the robot's hand, :data:`~uamcts.models.grounders.lexicon.ABSENT_PLACES` and
+  its neighbours), the second reading is judged as any text's; (ii) where the rules read one
+  thing in two places (an aside misread as a second place is common, a real contradiction the
+  second grounder reads unsure), it is taken at ``two_places_sure`` or more with the thing in
+  one of those places; (iii) where every impossibility is a verb the rules gave the wrong thing
+  ("warm the loaf, and wash the mug" read as a washed loaf; "the cup in the icebox" read as
+  moving the fridge), at ``misread_sure`` or more where it gives that state to another thing the
+  text names, or uses that fixture as a place;
 - **where both read the same goal** it is taken, at the higher confidence and at least
   ``agree_sure``: two readers this unlike seldom agree on a wrong conjunction (all 95 rewordings of
   ``test16``/``test17`` they read alike were right), while each alone is unsure of texts in a voice
@@ -53,7 +58,8 @@ Options: ``second`` (a registry name, default ``hf``), ``second_options`` (its k
 ``sure`` (default 0.95), ``verify`` (ask the second grounder of the rules' sure readings too,
 default true; false keeps a sure reading without asking, and never loads the language model for
 the built-in tasks' own instructions), ``two_places_sure`` (default 0.7), ``misread_sure``
-(default 0.7), ``agree_sure`` (default 0.6), ``threshold``.
+(default 0.7), ``agree_sure`` (default 0.6), ``overrule_sure`` (default 0.8; 1 keeps every
+clear refusal of the rules without asking), ``threshold``.
 """
 
 from __future__ import annotations
@@ -79,7 +85,7 @@ class CascadeGrounder(GoalGrounder):
 
     def __init__(self, *, second: str = "hf", second_options: dict | None = None, sure: float = 0.95,
                  verify: bool = True, two_places_sure: float = 0.7, misread_sure: float = 0.7, agree_sure: float = 0.6,
-                 **kw: Any):
+                 overrule_sure: float = 0.8, **kw: Any):
         super().__init__(**kw)
         from uamcts.models.grounders.rules import RulesGrounder
 
@@ -88,7 +94,7 @@ class CascadeGrounder(GoalGrounder):
         if not isinstance(verify, bool):
             raise ConfigError(f"option 'verify' must be true or false, got {verify!r}")
         for option, value in (("sure", sure), ("two_places_sure", two_places_sure), ("misread_sure", misread_sure),
-                              ("agree_sure", agree_sure)):
+                              ("agree_sure", agree_sure), ("overrule_sure", overrule_sure)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
                 raise ConfigError(f"option '{option}' must be a number in [0, 1], got {value!r}")
         if second_options is not None and not isinstance(second_options, dict):
@@ -100,6 +106,7 @@ class CascadeGrounder(GoalGrounder):
         self.two_places_sure = float(two_places_sure)
         self.misread_sure = float(misread_sure)
         self.agree_sure = float(agree_sure)
+        self.overrule_sure = float(overrule_sure)
         self.verify = verify
         self.first = RulesGrounder(threshold=self.threshold, cache_size=0)
         check_options("grounder", second, grounder_class(second), second_options or {})
@@ -126,12 +133,13 @@ class CascadeGrounder(GoalGrounder):
     def _cache_extra(self) -> str:
         name, options = self._second_spec
         return (f"{super()._cache_extra()}|{self.sure}|{self.verify}|{self.two_places_sure}|{self.misread_sure}|"
-                f"{self.agree_sure}|{name}|{sorted(options.items())!r}")
+                f"{self.agree_sure}|{self.overrule_sure}|{name}|{sorted(options.items())!r}")
 
     def info(self) -> dict[str, Any]:
         name, options = self._second_spec
         return {**super().info(), "sure": self.sure, "verify": self.verify, "two_places_sure": self.two_places_sure,
-                "misread_sure": self.misread_sure, "agree_sure": self.agree_sure, "second": name,
+                "misread_sure": self.misread_sure, "agree_sure": self.agree_sure,
+                "overrule_sure": self.overrule_sure, "second": name,
                 "second_options": options}
 
     def usage(self) -> dict[str, Any]:
@@ -153,7 +161,7 @@ class CascadeGrounder(GoalGrounder):
         two_places = _TWO_PLACES.match(first.reason) if first.goal is None else None
         definite = first.goal is None and first.reason.startswith(DEFINITE_REFUSALS) and \
             not only_unknown_places(first.reason) and two_places is None
-        if definite and not may_be_misread(first.reason):
+        if definite and not may_be_misread(first.reason) and self.overrule_sure >= 1.0:
             return rules
         if not names_a_kitchen_thing(instruction):
             return rules
@@ -168,8 +176,14 @@ class CascadeGrounder(GoalGrounder):
                 self.rejected["two_places"] += 1
                 return rules
         elif definite:
-            if not (second.goal is not None and second.confidence >= self.misread_sure
-                    and misread(first.reason, second.goal)):
+            # a refusal the rules read clearly stands unless the second reading is sure of a goal
+            # (``overrule_sure``) or explains every impossibility as a verb the rules gave the
+            # wrong thing (``misread_sure``); the name checks below still apply
+            explained = second.goal is not None and second.confidence >= self.misread_sure \
+                and misread(first.reason, second.goal)
+            overruled = second.goal is not None and second.confidence >= self.overrule_sure \
+                and not asks_an_impossible_state(first.reason)
+            if not explained and not overruled:
                 self.rejected["misread"] += 1
                 return rules
         first_literals = _literals(first.goal) if first.goal is not None else None
@@ -191,7 +205,7 @@ class CascadeGrounder(GoalGrounder):
             unnamed = find(second.goal, instruction)
             if unnamed:
                 self.rejected[check] += 1
-                if first.goal is None:
+                if first.goal is None and not definite:  # a clear refusal keeps its own reason
                     return Grounding(None, 0.0, "cascade:rules",
                                      reason=f"{second.grounder} read {', '.join(unnamed)}, which the text does not name")
                 return rules
@@ -303,6 +317,16 @@ def _misread_parts(reason: str) -> list[tuple[str, str, str]] | None:
     return parts
 
 
+def asks_an_impossible_state(reason: str) -> bool:
+    """Whether the rules' refusal (``reason``) says a thing cannot take a state ("the knife cannot
+    be heated"): a language model reads such a request without the state more often than it
+    reads it right ("Apple sliced and secured in refrigerator" read as the apple in the fridge),
+    so no sure second reading overrules it."""
+    if not reason.startswith(_CANNOT_PREFIX):
+        return False
+    return any(_CANNOT_STATE.match(part) for part in reason[len(_CANNOT_PREFIX):].split("; "))
+
+
 def may_be_misread(reason: str) -> bool:
     """Whether every impossibility of the rules' refusal (``reason``) could be a verb they gave
     the wrong thing (:func:`misread`)."""
@@ -392,5 +416,5 @@ def objects_not_named(goal, text: str) -> list[str]:
     return out
 
 
-__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "may_be_misread", "misread", "names_a_kitchen_thing",
+__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "asks_an_impossible_state", "may_be_misread", "misread", "names_a_kitchen_thing",
            "objects_not_named", "only_unknown_places", "places_not_named"]

@@ -164,9 +164,38 @@ def test_refusals_the_rules_read_clearly_stand(cascade):
         g = cascade.ground(text)
         assert not g.understood(cascade.threshold), text
         assert g.reason.startswith(DEFINITE_REFUSALS), g.reason
-    # a mug that cannot be sliced could be a verb the rules gave the wrong thing: asked, and the
-    # second reading (an apple in the fridge, sliced nothing) does not explain it
-    assert cascade.second.texts == ["Slice the mug"] and cascade.usage()["second_rejected"]["misread"] == 1
+    # each is asked; the second reading (an apple in the fridge) names what the texts do not, or
+    # (a mug that cannot be sliced) explains no impossibility: each refusal keeps its reason
+    assert len(cascade.second.texts) == 3 and cascade.usage()["second_rejected"]["misread"] == 1
+    assert cascade.usage()["second_rejected"]["unnamed_object"] == 2
+
+
+def test_a_clear_refusal_is_overruled_only_by_a_sure_reading_and_never_for_a_state(monkeypatch):
+    import uamcts.models.grounders.base as base
+
+    monkeypatch.setitem(base._REGISTRY, "second", f"{__name__}:_Second")
+    cascade = make_grounder("cascade", second="second", cache_size=0, second_options={"cache_size": 0})
+    # the rules misread "the plate stays off" as both burners, a contradiction; a sure second
+    # reading of what the text names overrules it, an unsure one does not
+    text = "Ja, the frying pan must be clean and on the left stove plate, hey. But the plate stays off - everything off and all the doors closed, lekker."
+    first = make_grounder("rules").ground(text)
+    assert first.goal is None and "contradicts itself" in first.reason, first.reason
+    _Second.READS = ["clean(pan)", "on(pan,burner_left)"]
+    try:
+        _Second.CONFIDENCE = 0.7
+        assert not cascade.ground(text).understood() and cascade.ground(text).reason == first.reason
+        _Second.CONFIDENCE = 0.9
+        g = cascade.ground(text)
+        assert g.understood() and g.grounder == "cascade:second"
+        # a thing that cannot take a state: never overruled ("Apple sliced and put in the fridge")
+        _Second.READS = ["in(apple,fridge)"]
+        g = cascade.ground("Apple sliced and secured in the fridge.")
+        assert not g.understood() and "cannot be sliced" in g.reason
+        off = make_grounder("cascade", second="second", overrule_sure=1.0, cache_size=0)
+        _Second.READS = ["clean(pan)", "on(pan,burner_left)"]
+        assert not off.ground(text).understood()
+    finally:
+        _Second.CONFIDENCE, _Second.READS = 0.9, ["in(apple,fridge)"]
 
 
 def test_an_unknown_word_after_on_is_asked_and_a_place_the_kitchen_lacks_is_refused(cascade):
@@ -180,7 +209,9 @@ def test_an_unknown_word_after_on_is_asked_and_a_place_the_kitchen_lacks_is_refu
     for text in ("Put the apple in the dishwasher", "Pop the apple in the toaster"):
         g = cascade.ground(text)
         assert not g.understood(cascade.threshold) and not only_unknown_places(g.reason), g.reason
-    assert cascade.second.texts == ["Base to Unit: apple in the fridge. Negative on ignition. Over."]
+    # each asked; the second's fridge is named by neither text: refused with the rules' reason
+    assert cascade.second.texts[0] == "Base to Unit: apple in the fridge. Negative on ignition. Over."
+    assert "dishwasher" in cascade.ground("Put the apple in the dishwasher").reason
     assert not only_unknown_places("the kitchen cannot do this: there is no gunk in this kitchen; "
                                    "the knife cannot be heated")
 
@@ -269,6 +300,8 @@ def test_options_are_checked():
         CascadeGrounder(two_places_sure=2, second="embedding")
     with pytest.raises(ConfigError, match="misread_sure"):
         CascadeGrounder(misread_sure=-1, second="embedding")
+    with pytest.raises(ConfigError, match="overrule_sure"):
+        CascadeGrounder(overrule_sure=1.2, second="embedding")
     with pytest.raises(ConfigError, match="agree_sure"):
         CascadeGrounder(agree_sure=True, second="embedding")
     with pytest.raises(ConfigError, match="verify"):
