@@ -31,7 +31,9 @@ text that names a kitchen thing:
   (a language model adds "in(mug,trash_can)" to a request for the apple): those are dropped first;
 - **where the rules are sure** (``sure``) their reading stands, unless the second grounder reads
   every literal of the rules' and more, passing the checks below (the rules skip a phrase they do
-  not know, "put the pan on the right fire", and are sure of the rest). A second grounder that
+  not know, "put the pan on the right fire", and are sure of the rest), and more than the place a
+  text names as the means of a state ("heat the apple in the microwave": hot, not in the
+  microwave; :func:`only_means`, wherever the rules read a goal). A second grounder that
   reads no request where the rules are sure is not heeded: the shipped ``hf`` adapter refused
   short plain requests ("Put the mug in the microwave") until it was trained on them;
 - **elsewhere** the second reading is taken where it is understood and passes three checks, else
@@ -114,7 +116,7 @@ class CascadeGrounder(GoalGrounder):
         self._second: GoalGrounder | None = None
         self.asked = 0  # texts the second grounder was asked
         self.rejected = {"two_places": 0, "misread": 0, "unnamed_object": 0, "unnamed_place": 0,
-                         "fewer_literals": 0}  # its readings not taken, by check
+                         "fewer_literals": 0, "means": 0}  # its readings not taken, by check
         self.confirmed = 0  # texts both read the same
         self.unavailable: str | None = None  # why the second grounder could not be built
         self.unavailable_count = 0
@@ -210,6 +212,9 @@ class CascadeGrounder(GoalGrounder):
                                      reason=f"{second.grounder} read {', '.join(unnamed)}, which the text does not name")
                 return rules
         if first.goal is not None:
+            if second_literals > first_literals and only_means(second_literals - first_literals, first_literals):
+                self.rejected["means"] += 1
+                return rules  # "heat the apple in the microwave": the rules read how, not where
             if sure and not second_literals > first_literals:
                 return rules  # sure rules are kept unless the second reads all of theirs and more
             if second_literals < first_literals:
@@ -317,6 +322,24 @@ def _misread_parts(reason: str) -> list[tuple[str, str, str]] | None:
     return parts
 
 
+#: where a state is given: the place a text names as the means ("heat it in the microwave")
+_MEANS_PLACE = {"hot": "microwave", "clean": "sink_basin", "cold": "fridge"}
+
+
+def only_means(extra, literals) -> bool:
+    """Whether every literal of ``extra`` puts a thing where ``literals`` give it its state
+    ("in(apple,microwave)" beside "hot(apple)"): the place a text names as the way to the state,
+    which the rules read as no end condition and a language model may read as one."""
+    out = []
+    for lit in extra:
+        m = re.fullmatch(r"in\((\w+),(\w+)\)", lit)
+        if m is None or not any(_MEANS_PLACE[state] == m.group(2) and f"{state}({m.group(1)})" in literals
+                                for state in _MEANS_PLACE):
+            return False
+        out.append(lit)
+    return bool(out)
+
+
 def asks_an_impossible_state(reason: str) -> bool:
     """Whether the rules' refusal (``reason``) says a thing cannot take a state ("the knife cannot
     be heated"): a language model reads such a request without the state more often than it
@@ -416,5 +439,5 @@ def objects_not_named(goal, text: str) -> list[str]:
     return out
 
 
-__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "asks_an_impossible_state", "may_be_misread", "misread", "names_a_kitchen_thing",
+__all__ = ["CascadeGrounder", "DEFINITE_REFUSALS", "asks_an_impossible_state", "may_be_misread", "only_means", "misread", "names_a_kitchen_thing",
            "objects_not_named", "only_unknown_places", "places_not_named"]

@@ -333,3 +333,19 @@ def test_without_objects():
     lits = frozenset({"in(mug,trash_can)", "clean(mug)", "in(apple,fridge)", "not open(fridge)"})
     assert _without_objects(lits, ["mug"]) == {"in(apple,fridge)", "not open(fridge)"}
     assert _without_objects(lits, []) == lits
+
+
+def test_a_place_said_as_the_means_of_a_state_is_not_added(cascade):
+    from uamcts.models.grounders.cascade import only_means
+
+    # "heat the apple in the microwave": the rules read how it gets hot, not where it ends
+    text = "please heat the apple in the microwave"
+    _Second.READS = ["hot(apple)", "in(apple,microwave)"]
+    try:
+        g = cascade.ground(text)
+        assert g.grounder == "cascade:rules" and list(g.goal.true) == ["hot(apple)"]
+        assert cascade.usage()["second_rejected"]["means"] == 1
+    finally:
+        _Second.READS = ["in(apple,fridge)"]
+    assert only_means({"in(apple,microwave)"}, {"hot(apple)"})
+    assert not only_means({"in(apple,fridge)"}, {"hot(apple)"}) and not only_means(set(), {"hot(apple)"})
