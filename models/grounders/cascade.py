@@ -190,10 +190,12 @@ class CascadeGrounder(GoalGrounder):
                 return rules
         first_literals = _literals(first.goal) if first.goal is not None else None
         second_literals = _literals(second.goal) if second.goal is not None else None
+        # the objects of the second reading the text never names (read once: the agreement and
+        # the name check below both use them)
+        invented = objects_not_named(second.goal, instruction) if second.goal is not None else []
         if first_literals is not None and second_literals is not None:
             # both read the same goal, or the second the same with facts about things the text
             # never names (a language model adds "in(mug,trash_can)" to a request for the apple)
-            invented = objects_not_named(second.goal, instruction)
             if first_literals == _without_objects(second_literals, invented):
                 self.confirmed += 1
                 details = {"confirmed_by": second.grounder, "second_confidence": float(second.confidence)}
@@ -203,8 +205,7 @@ class CascadeGrounder(GoalGrounder):
                                  "cascade:rules", reason=first.reason, details=details)
         if not second.understood(self.threshold):
             return rules
-        for check, find in (("unnamed_object", objects_not_named), ("unnamed_place", places_not_named)):
-            unnamed = find(second.goal, instruction)
+        for check, unnamed in (("unnamed_object", invented), ("unnamed_place", places_not_named(second.goal, instruction))):
             if unnamed:
                 self.rejected[check] += 1
                 if first.goal is None and not definite:  # a clear refusal keeps its own reason
@@ -330,14 +331,12 @@ def only_means(extra, literals) -> bool:
     """Whether every literal of ``extra`` puts a thing where ``literals`` give it its state
     ("in(apple,microwave)" beside "hot(apple)"): the place a text names as the way to the state,
     which the rules read as no end condition and a language model may read as one."""
-    out = []
-    for lit in extra:
+    def means(lit: str) -> bool:
         m = re.fullmatch(r"in\((\w+),(\w+)\)", lit)
-        if m is None or not any(_MEANS_PLACE[state] == m.group(2) and f"{state}({m.group(1)})" in literals
-                                for state in _MEANS_PLACE):
-            return False
-        out.append(lit)
-    return bool(out)
+        return m is not None and any(place == m.group(2) and f"{state}({m.group(1)})" in literals
+                                     for state, place in _MEANS_PLACE.items())
+
+    return bool(extra) and all(means(lit) for lit in extra)
 
 
 def asks_an_impossible_state(reason: str) -> bool:
